@@ -1,0 +1,132 @@
+//! The `sailtow` command line (clap). `bins/sailtow.rs` only calls [`main`].
+
+mod args;
+mod deflect;
+mod design;
+mod paper;
+
+use clap::{Args, Parser, Subcommand};
+use std::process::ExitCode;
+
+use crate::model::{Asteroid, Elements, Sail, constants::AU_M};
+
+/// Formation-flying solar-sail gravity tractors (Gong, Li & BaoYin 2009).
+#[derive(Debug, Parser)]
+#[command(name = "sailtow", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do; without one, the paper replication report runs.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Displaced-orbit design: ω3, f_c0, β, SRP, stability and eigenvalues.
+    Design(design::DesignArgs),
+    /// Deflection of the asteroid's orbit by the towing formation.
+    Deflect(deflect::DeflectArgs),
+    /// The paper replication report: one row per quantitative claim.
+    Paper(paper::PaperArgs),
+}
+
+/// Asteroid element overrides (default: Apophis as in the paper).
+#[derive(Debug, Clone, Args)]
+pub struct AsteroidArgs {
+    /// Semi-major axis [AU].
+    #[arg(long, value_name = "AU", default_value_t = crate::model::constants::APOPHIS_A_AU, value_parser = args::positive)]
+    pub a_au: f64,
+    /// Eccentricity, 0 ≤ e < 1.
+    #[arg(long, value_name = "E", default_value_t = crate::model::constants::APOPHIS_E, value_parser = args::eccentricity)]
+    pub e: f64,
+    /// Inclination [deg].
+    #[arg(long, value_name = "DEG", default_value_t = crate::model::constants::APOPHIS_I_DEG, value_parser = args::finite)]
+    pub i_deg: f64,
+    /// Argument of perihelion [deg].
+    #[arg(long, value_name = "DEG", default_value_t = crate::model::constants::APOPHIS_ARGP_DEG, value_parser = args::finite)]
+    pub argp_deg: f64,
+    /// Longitude of the ascending node [deg].
+    #[arg(long, value_name = "DEG", default_value_t = crate::model::constants::APOPHIS_RAAN_DEG, value_parser = args::finite)]
+    pub raan_deg: f64,
+    /// Asteroid mass [kg].
+    #[arg(long, value_name = "KG", default_value_t = crate::model::constants::APOPHIS_MASS_KG, value_parser = args::positive)]
+    pub asteroid_mass_kg: f64,
+}
+
+impl AsteroidArgs {
+    /// The asteroid these flags describe.
+    #[must_use]
+    pub fn asteroid(&self) -> Asteroid {
+        Asteroid {
+            elements: Elements {
+                a_m: self.a_au * AU_M,
+                e: self.e,
+                i_rad: self.i_deg.to_radians(),
+                argp_rad: self.argp_deg.to_radians(),
+                raan_rad: self.raan_deg.to_radians(),
+            },
+            mass_kg: self.asteroid_mass_kg,
+        }
+    }
+}
+
+/// Sail flags shared by several subcommands.
+#[derive(Debug, Clone, Args)]
+pub struct SailArgs {
+    /// Number of sails on the ring.
+    #[arg(long, value_name = "N", default_value_t = 6, value_parser = args::sails)]
+    pub sails: u32,
+    /// Mass of each sail [kg].
+    #[arg(long, value_name = "KG", default_value_t = 2500.0, value_parser = args::positive)]
+    pub mass_kg: f64,
+    /// Side of each square sail [m].
+    #[arg(long, value_name = "M", default_value_t = 100.0, value_parser = args::positive)]
+    pub side_m: f64,
+    /// Sun angle γ [deg], 0 ≤ γ < 90.
+    #[arg(long, value_name = "DEG", default_value_t = 35.0, value_parser = args::sun_angle_deg)]
+    pub gamma_deg: f64,
+}
+
+impl SailArgs {
+    /// The sail these flags describe.
+    #[must_use]
+    pub fn sail(&self) -> Sail {
+        Sail {
+            mass_kg: self.mass_kg,
+            side_m: self.side_m,
+            gamma_rad: self.gamma_deg.to_radians(),
+        }
+    }
+}
+
+/// Number of worker threads for sweeps: the CPUs this process may use.
+#[must_use]
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
+}
+
+/// Parse the command line, run, and map the outcome to an exit status:
+/// 0 on success, 2 for bad input (clap's and ours), 1 for other failures.
+#[must_use]
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    let result = match cli.command {
+        None => paper::run(&paper::PaperArgs::default()),
+        Some(Command::Design(a)) => design::run(&a),
+        Some(Command::Deflect(a)) => deflect::run(&a),
+        Some(Command::Paper(a)) => paper::run(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

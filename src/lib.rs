@@ -1,0 +1,13 @@
+//! sailtow: a hardware-in-the-loop style rehearsal rig for a formation of
+//! solar-sail gravity tractors (Gong, Li & BaoYin, Celest Mech Dyn Astr
+//! 105:159–177, 2009).
+//!
+//! The pure core — [`model`], [`design`], [`analysis`] — does no IO, reads no
+//! clock and knows no IPC. The command line lives in [`cli`].
+
+pub mod analysis;
+pub mod cli;
+pub mod control;
+pub mod design;
+pub mod model;
+pub mod plot;

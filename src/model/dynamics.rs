@@ -1,0 +1,165 @@
+//! Relative dynamics of N sails about the asteroid in oxyz (MODEL.md §4):
+//! the full model (eq 10) and the simplified model (eqs 17/18).
+
+use super::constants::MU_SUN_M3_S2;
+use super::frames::{FrameAt, Geometry};
+use nalgebra::Vector3;
+
+/// Position and velocity of one sail in oxyz; also used for its derivative.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SailState {
+    /// Position r [m] (derivative: velocity [m/s]).
+    pub r_m: Vector3<f64>,
+    /// Velocity ṙ [m/s] (derivative: acceleration [m/s²]).
+    pub v_m_s: Vector3<f64>,
+}
+
+impl SailState {
+    /// A state from position and velocity arrays.
+    #[must_use]
+    pub fn new(r_m: [f64; 3], v_m_s: [f64; 3]) -> Self {
+        Self {
+            r_m: Vector3::from(r_m),
+            v_m_s: Vector3::from(v_m_s),
+        }
+    }
+}
+
+/// Which equations of motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelKind {
+    /// eq 10: rotating-frame terms with ḟ and f̈, Sun tidal term, full SRP.
+    Full,
+    /// eqs 17/18: ω3 only, no tidal term, a_s(t) along z.
+    Simplified,
+}
+
+/// The environment at one instant, shared by all sails.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Env {
+    /// Time [s].
+    pub t_s: f64,
+    /// The frame at t.
+    pub frame: FrameAt,
+    /// a_s(t) = β μs cos²γ / R(t)² (eq 18) [m/s²].
+    pub a_s_m_s2: f64,
+}
+
+/// The sails' equations of motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dynamics {
+    /// Full or simplified.
+    pub kind: ModelKind,
+    /// The asteroid's orbit, γ and ω3.
+    pub geometry: Geometry,
+    /// μa = G·M of the asteroid [m³/s²].
+    pub mu_a_m3_s2: f64,
+    /// Lightness number β of each sail.
+    pub beta: f64,
+}
+
+/// μ r0/|r0|³ − μ (r0+r)/|r0+r|³ without cancellation (MODEL.md §4, and
+/// Encke's method of §8): (μ/|r0|³)[−r + (1 − q)(r0 + r)],
+/// q = (1 + x)^{-3/2}, x = (2 r0·r + r²)/|r0|², 1 − q = −expm1(−1.5 log1p(x)).
+#[must_use]
+pub fn tidal_accel(mu_m3_s2: f64, r0_m: &Vector3<f64>, r_m: &Vector3<f64>) -> Vector3<f64> {
+    let r0sq = r0_m.norm_squared();
+    let x = (2.0 * r0_m.dot(r_m) + r_m.norm_squared()) / r0sq;
+    let one_minus_q = -(-1.5 * x.ln_1p()).exp_m1();
+    let k = mu_m3_s2 / (r0sq * r0sq.sqrt());
+    k * (-r_m + one_minus_q * (r0_m + r_m))
+}
+
+/// The Sun's tidal term of eq 10, μs r0/|r0|³ − μs (r0+r)/|r0+r|³.
+#[must_use]
+pub fn sun_tidal_accel(r0_m: &Vector3<f64>, r_m: &Vector3<f64>) -> Vector3<f64> {
+    tidal_accel(MU_SUN_M3_S2, r0_m, r_m)
+}
+
+/// SRP on a sail with normal n = z at r (oxyz), Sun → asteroid r0:
+/// a = β μs/|r0+r|² (n·s)² n with n·s clipped at 0 (MODEL.md §4).
+#[must_use]
+pub fn srp_accel(beta: f64, r0_m: &Vector3<f64>, r_m: &Vector3<f64>) -> Vector3<f64> {
+    let d = r0_m + r_m;
+    let dsq = d.norm_squared();
+    let ns = (d.z / dsq.sqrt()).max(0.0);
+    Vector3::new(0.0, 0.0, beta * MU_SUN_M3_S2 * ns * ns / dsq)
+}
+
+/// Point-mass gravity of the asteroid −μa r/|r|³.
+#[must_use]
+pub fn asteroid_gravity(mu_a: f64, r_m: &Vector3<f64>) -> Vector3<f64> {
+    let rsq = r_m.norm_squared();
+    -mu_a / (rsq * rsq.sqrt()) * r_m
+}
+
+/// eqs 17/18: natural acceleration of the simplified model for frame rate
+/// ω3 and SRP acceleration a_s along z.
+#[must_use]
+pub fn simplified_accel(
+    omega3: f64,
+    mu_a: f64,
+    a_s_m_s2: f64,
+    r_m: &Vector3<f64>,
+    v_m_s: &Vector3<f64>,
+) -> Vector3<f64> {
+    let w2 = omega3 * omega3;
+    let g = asteroid_gravity(mu_a, r_m);
+    Vector3::new(
+        2.0 * omega3 * v_m_s.y + w2 * r_m.x + g.x,
+        -2.0 * omega3 * v_m_s.x + w2 * r_m.y + g.y,
+        a_s_m_s2 + g.z,
+    )
+}
+
+impl Dynamics {
+    /// The environment at time t (one Kepler solve, shared by all sails).
+    #[must_use]
+    pub fn env(&self, t_s: f64) -> Env {
+        let frame = self.geometry.frame_at(t_s);
+        let c = self.geometry.gamma_rad.cos();
+        let a_s = self.beta * MU_SUN_M3_S2 * c * c / (frame.r_sun_m * frame.r_sun_m);
+        Env {
+            t_s,
+            frame,
+            a_s_m_s2: a_s,
+        }
+    }
+
+    /// Natural acceleration (no control, no perturbation) of a sail at (r, ṙ).
+    #[must_use]
+    pub fn natural_accel(
+        &self,
+        env: &Env,
+        r_m: &Vector3<f64>,
+        v_m_s: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        match self.kind {
+            ModelKind::Simplified => simplified_accel(
+                self.geometry.omega3_rad_s,
+                self.mu_a_m3_s2,
+                env.a_s_m_s2,
+                r_m,
+                v_m_s,
+            ),
+            ModelKind::Full => {
+                let fr = &env.frame;
+                let w = &fr.omega;
+                -2.0 * w.cross(v_m_s) - w.cross(&w.cross(r_m)) - fr.omega_dot.cross(r_m)
+                    + asteroid_gravity(self.mu_a_m3_s2, r_m)
+                    + sun_tidal_accel(&fr.r0_m, r_m)
+                    + srp_accel(self.beta, &fr.r0_m, r_m)
+            }
+        }
+    }
+
+    /// Derivatives of all sails: ẋ = (ṙ, natural + control). `ctrl` holds
+    /// the control acceleration of each sail (fci + fpi) [m/s²].
+    pub fn derivs(&self, t_s: f64, x: &[SailState], ctrl: &[Vector3<f64>], out: &mut [SailState]) {
+        let env = self.env(t_s);
+        for ((s, u), d) in x.iter().zip(ctrl).zip(out.iter_mut()) {
+            d.r_m = s.v_m_s;
+            d.v_m_s = self.natural_accel(&env, &s.r_m, &s.v_m_s) + u;
+        }
+    }
+}
