@@ -2,12 +2,10 @@
 //! Li & BaoYin (2009) (MODEL.md §8–9), each with the paper's value,
 //! sailtow's value under a stated reading and a verdict with its reason.
 
-use super::deflection::{
-    DeflectParams, DeflectSummary, Tow, TowDirection, TowMagnitude, deflect, sweep_m0,
-};
+use super::deflection::{DeflectParams, DeflectSummary, Tow, TowDirection, TowMagnitude, deflect, sweep_m0};
 use crate::design::{
-    DisplacedOrbit, eig_controlled, eig_mismatch, eig_uncontrolled, eigenvalues, gamma_opt_rad,
-    jacobian_simplified, rho0_min_natural_m,
+    DisplacedOrbit, eig_controlled, eig_mismatch, eig_uncontrolled, eigenvalues, gamma_opt_rad, jacobian_simplified,
+    rho0_min_natural_m,
 };
 use crate::model::constants::{AU_M, G0_M_S2, OMEGA_EARTH_RAD_S, YEAR_S};
 use crate::model::integrate::GbsError;
@@ -74,21 +72,10 @@ fn pct(a: f64, b: f64) -> String {
 /// The paper's six-sail deflection example (230 m / 167 m, γ = 35°, 5 + 3
 /// years) under one reading.
 #[must_use]
-pub fn paper_deflect_params(
-    magnitude: TowMagnitude,
-    direction: TowDirection,
-    m0_deg: f64,
-) -> DeflectParams {
+pub fn paper_deflect_params(magnitude: TowMagnitude, direction: TowDirection, m0_deg: f64) -> DeflectParams {
     DeflectParams {
         asteroid: Asteroid::apophis(),
-        tow: Tow {
-            n_sails: 6,
-            sail: Sail::paper(),
-            rho0_m: 230.0,
-            z0_m: 167.0,
-            magnitude,
-            direction,
-        },
+        tow: Tow { n_sails: 6, sail: Sail::paper(), rho0_m: 230.0, z0_m: 167.0, magnitude, direction },
         m0_rad: m0_deg.to_radians(),
         tow_s: 5.0 * YEAR_S,
         coast_s: 3.0 * YEAR_S,
@@ -97,17 +84,9 @@ pub fn paper_deflect_params(
     }
 }
 
-const MAGS: [TowMagnitude; 3] = [
-    TowMagnitude::Zgrav,
-    TowMagnitude::Gravmag,
-    TowMagnitude::Srp,
-];
-const DIRS: [TowDirection; 4] = [
-    TowDirection::Vector,
-    TowDirection::AlongProj,
-    TowDirection::AlongSin,
-    TowDirection::AlongFull,
-];
+const MAGS: [TowMagnitude; 3] = [TowMagnitude::Zgrav, TowMagnitude::Gravmag, TowMagnitude::Srp];
+const DIRS: [TowDirection; 4] =
+    [TowDirection::Vector, TowDirection::AlongProj, TowDirection::AlongSin, TowDirection::AlongFull];
 
 /// Every tow reading swept over the initial mean anomaly.
 struct Readings {
@@ -120,11 +99,7 @@ impl Readings {
         let mut runs = Vec::new();
         for m in MAGS {
             for d in DIRS {
-                runs.push((
-                    m,
-                    d,
-                    sweep_m0(&paper_deflect_params(m, d, 0.0), step_deg, jobs)?,
-                ));
+                runs.push((m, d, sweep_m0(&paper_deflect_params(m, d, 0.0), step_deg, jobs)?));
             }
         }
         Ok(Self { runs })
@@ -146,23 +121,9 @@ impl Readings {
     }
 
     /// Range of a figure over m0 for one reading.
-    fn range(
-        &self,
-        m: TowMagnitude,
-        d: TowDirection,
-        fig: impl Fn(&DeflectSummary) -> f64,
-    ) -> (f64, f64) {
-        let s = &self
-            .runs
-            .iter()
-            .find(|r| r.0 == m && r.1 == d)
-            .expect("reading swept")
-            .2;
-        s.iter()
-            .map(&fig)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v), hi.max(v))
-            })
+    fn range(&self, m: TowMagnitude, d: TowDirection, fig: impl Fn(&DeflectSummary) -> f64) -> (f64, f64) {
+        let s = &self.runs.iter().find(|r| r.0 == m && r.1 == d).expect("reading swept").2;
+        s.iter().map(&fig).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
     }
 }
 
@@ -180,11 +141,7 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
     // 1. 0.056 N of solar thrust.
     {
         let ideal = sail.srp_force_n(AU_M);
-        let orbit = DisplacedOrbit {
-            rho0_m: 197.0,
-            z0_m: 200.0,
-            mu_a_m3_s2: mu,
-        };
+        let orbit = DisplacedOrbit { rho0_m: 197.0, z0_m: 200.0, mu_a_m3_s2: mu };
         let grav = sail.mass_kg * orbit.fc0_m_s2();
         let eta = 0.9;
         let with_eta = eta * ideal;
@@ -215,14 +172,7 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
 
     // 2. ω3/ωE ≈ 2300 for ρ0 = 197 m, z0 = 200 m.
     {
-        let w = |rho: f64, z: f64| {
-            DisplacedOrbit {
-                rho0_m: rho,
-                z0_m: z,
-                mu_a_m3_s2: mu,
-            }
-            .omega3_rad_s()
-        };
+        let w = |rho: f64, z: f64| DisplacedOrbit { rho0_m: rho, z0_m: z, mu_a_m3_s2: mu }.omega3_rad_s();
         let lit = w(197.0, 200.0) / OMEGA_EARTH_RAD_S;
         let alt = w(197.0, 146.0) / OMEGA_EARTH_RAD_S;
         rows.push(PaperRow {
@@ -265,16 +215,10 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
 
     // 4–6. eq 19, eq 20, eq 31: closed forms against the numerical Jacobian.
     {
-        let o = DisplacedOrbit {
-            rho0_m: 206.0,
-            z0_m: 146.0,
-            mu_a_m3_s2: mu,
-        };
+        let o = DisplacedOrbit { rho0_m: 206.0, z0_m: 146.0, mu_a_m3_s2: mu };
         let w3 = o.omega3_rad_s();
-        let m19 = eig_mismatch(
-            &eig_uncontrolled(w3, o.cos_theta()),
-            &eigenvalues(&jacobian_simplified(&o, None)),
-        ) / w3;
+        let m19 =
+            eig_mismatch(&eig_uncontrolled(w3, o.cos_theta()), &eigenvalues(&jacobian_simplified(&o, None), &o)) / w3;
         rows.push(PaperRow {
             id: "eq19",
             claim: "eq 19: λ²[λ⁴ + 2ω3²λ² + (1 − 9cos²ϑ)ω3⁴] = 0 about (ρ0, 0, z0)",
@@ -290,15 +234,9 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
         // eq 20: find the stability boundary numerically by bisection on ρ0.
         let z0 = 146.0;
         let unstable = |rho: f64| {
-            let o = DisplacedOrbit {
-                rho0_m: rho,
-                z0_m: z0,
-                mu_a_m3_s2: mu,
-            };
+            let o = DisplacedOrbit { rho0_m: rho, z0_m: z0, mu_a_m3_s2: mu };
             let w = o.omega3_rad_s();
-            eigenvalues(&jacobian_simplified(&o, None))
-                .iter()
-                .any(|l| l.re > 1e-3 * w)
+            eigenvalues(&jacobian_simplified(&o, None), &o).iter().any(|l| l.re > 1e-3 * w)
         };
         let (mut lo, mut hi) = (50.0, 2000.0);
         for _ in 0..60 {
@@ -323,10 +261,9 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
                 .into(),
         });
         let lz = w3;
-        let m31 = eig_mismatch(
-            &eig_controlled(w3, o.sin_theta(), lz),
-            &eigenvalues(&jacobian_simplified(&o, Some(lz))),
-        ) / w3;
+        let m31 =
+            eig_mismatch(&eig_controlled(w3, o.sin_theta(), lz), &eigenvalues(&jacobian_simplified(&o, Some(lz)), &o))
+                / w3;
         rows.push(PaperRow {
             id: "eq31",
             claim: "eq 31: with eq 29 and λz = ω3, eigenvalues −ω3 (double) and ±i√(4 − 3sin²ϑ) ω3",
@@ -341,15 +278,8 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
 
     // 7–9. Deflection figures, every tow reading over the initial anomaly.
     let readings = Readings::new(sweep_step_deg, jobs)?;
-    let default = deflect(&paper_deflect_params(
-        TowMagnitude::Zgrav,
-        TowDirection::Vector,
-        0.0,
-    ))?
-    .summary;
-    let (dlo, dhi) = readings.range(TowMagnitude::Zgrav, TowDirection::Vector, |s| {
-        s.deflection_tow_end_m
-    });
+    let default = deflect(&paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, 0.0))?.summary;
+    let (dlo, dhi) = readings.range(TowMagnitude::Zgrav, TowDirection::Vector, |s| s.deflection_tow_end_m);
     for (id, claim, target, unit, scale, fig, note) in [
         (
             "deflection_5y",
@@ -360,16 +290,14 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
             (|s: &DeflectSummary| s.deflection_tow_end_m) as fn(&DeflectSummary) -> f64,
             format!(
                 "the physical tow (N·G·m·z0/r0³ = {:.3e} m/s² along e3) gives {:.1}–{:.1} km over the initial mean \
-                 anomaly (m0 = 0°: {:.1} km)",
-                DisplacedOrbit {
-                    rho0_m: 230.0,
-                    z0_m: 167.0,
-                    mu_a_m3_s2: mu
-                }
-                .tow_accel_m_s2(6, 2500.0),
+                 anomaly (m0 = 0°: {:.1} km); 95.6 km is close to ¼ × 2.453 mm/s × 5 years = {:.1} km, while the \
+                 linearised 1.5·a_t·T² for the a_t behind 2.453 mm/s is {:.1} km, so no single tow reading gives both",
+                DisplacedOrbit { rho0_m: 230.0, z0_m: 167.0, mu_a_m3_s2: mu }.tow_accel_m_s2(6, 2500.0),
                 dlo * 1e-3,
                 dhi * 1e-3,
-                default.deflection_tow_end_m * 1e-3
+                default.deflection_tow_end_m * 1e-3,
+                0.25 * 2.453e-3 * 5.0 * YEAR_S * 1e-3,
+                0.5 * 2.453e-3 * 5.0 * YEAR_S * 1e-3
             ),
         ),
         (
@@ -427,28 +355,16 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
     {
         let single = |d_m: f64| {
             let mut p = paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, 0.0);
-            p.tow = Tow {
-                n_sails: 1,
-                sail: Sail {
-                    side_m: 90.0,
-                    ..Sail::paper()
-                },
-                rho0_m: 0.0,
-                z0_m: d_m,
-                ..p.tow
-            };
+            p.tow = Tow { n_sails: 1, sail: Sail { side_m: 90.0, ..Sail::paper() }, rho0_m: 0.0, z0_m: d_m, ..p.tow };
             sweep_m0(&p, sweep_step_deg, jobs).map(|s| {
                 s.iter()
                     .map(|x| x.deflection_end_m)
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                        (a.min(v), b.max(v))
-                    })
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
             })
         };
         let (lo340, hi340) = single(340.0)?;
         let (lo500, hi500) = single(500.0)?;
-        let in_range =
-            |lo: f64, hi: f64| 30e3 >= lo * (1.0 - REPRO_RTOL) && 30e3 <= hi * (1.0 + REPRO_RTOL);
+        let in_range = |lo: f64, hi: f64| 30e3 >= lo * (1.0 - REPRO_RTOL) && 30e3 <= hi * (1.0 + REPRO_RTOL);
         rows.push(PaperRow {
             id: "wie_single_sail",
             claim: "a single 2500 kg, 90 m sail hovering 340 m above Apophis: 30 km after 5 + 3 years (Wie 2007, §2)",
@@ -497,9 +413,7 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
             deflect(&p).map(|r| r.summary.deflection_end_m)
         };
         let (d1, d6, d24) = (d(1)?, d(6)?, d(24)?);
-        let dev = ((d6 / d1 - 6.0) / 6.0)
-            .abs()
-            .max(((d24 / d1 - 24.0) / 24.0).abs());
+        let dev = ((d6 / d1 - 6.0) / 6.0).abs().max(((d24 / d1 - 24.0) / 24.0).abs());
         rows.push(PaperRow {
             id: "linear_in_sails",
             claim: "the deflection grows linearly with the number of sails (§7)",
@@ -507,11 +421,7 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
             sailtow: format!("d6/d1 = {:.6}, d24/d1 = {:.6}", d6 / d1, d24 / d1),
             reading: "physical tow, sails on one ring".into(),
             reading_value: format!("largest deviation from linear {dev:.1e}"),
-            verdict: if dev < 1e-3 {
-                Verdict::Reproduced
-            } else {
-                Verdict::NotReproduced
-            },
+            verdict: if dev < 1e-3 { Verdict::Reproduced } else { Verdict::NotReproduced },
             reason: "the tow is N times one sail's; the orbit response is linear to ~|Δr|/R".into(),
         });
     }

@@ -7,9 +7,7 @@ use nalgebra::Vector3;
 /// `r_m` (oxyz, asteroid at the origin): Σ G m rᵢ/|rᵢ|³ [m/s²].
 #[must_use]
 pub fn pull_on_asteroid(sail_mass_kg: f64, r_m: &[Vector3<f64>]) -> Vector3<f64> {
-    r_m.iter().fold(Vector3::zeros(), |acc, r| {
-        acc + G_M3_KG_S2 * sail_mass_kg / r.norm().powi(3) * r
-    })
+    r_m.iter().fold(Vector3::zeros(), |acc, r| acc + G_M3_KG_S2 * sail_mass_kg / r.norm().powi(3) * r)
 }
 
 /// Reference points of a regular ring of N sails:
@@ -32,19 +30,11 @@ mod tests {
     #[test]
     fn val_uniform_ring_in_plane_pull_cancels_and_is_linear_in_n() {
         let (rho, z) = (230.0, 167.0);
-        let o = DisplacedOrbit {
-            rho0_m: rho,
-            z0_m: z,
-            mu_a_m3_s2: 1.0,
-        };
+        let o = DisplacedOrbit { rho0_m: rho, z0_m: z, mu_a_m3_s2: 1.0 };
         for n in 2..=24 {
             let p = pull_on_asteroid(2500.0, &ring_points(n, rho, z));
             let a = o.tow_accel_m_s2(n as u32, 2500.0);
-            assert!(
-                p.xy().norm() < 1e-13 * a,
-                "n={n}: in-plane {:e}",
-                p.xy().norm()
-            );
+            assert!(p.xy().norm() < 1e-13 * a, "n={n}: in-plane {:e}", p.xy().norm());
             assert!((p.z - a).abs() < 1e-12 * a, "n={n}: {} vs {a}", p.z);
         }
         // Linear: twelve sails pull exactly twice as hard as six.

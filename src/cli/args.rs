@@ -2,39 +2,25 @@
 //! and the allowed range, and exits with status 2.
 
 fn number(s: &str) -> Result<f64, String> {
-    s.trim()
-        .parse::<f64>()
-        .map_err(|_| format!("'{s}' is not a number"))
+    s.trim().parse::<f64>().map_err(|_| format!("'{s}' is not a number"))
 }
 
 /// A finite number > 0.
 pub fn positive(s: &str) -> Result<f64, String> {
     let v = number(s)?;
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("must be a finite number > 0, got {s}"))
-    }
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(format!("must be a finite number > 0, got {s}")) }
 }
 
 /// A finite number ≥ 0.
 pub fn non_negative(s: &str) -> Result<f64, String> {
     let v = number(s)?;
-    if v.is_finite() && v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("must be a finite number ≥ 0, got {s}"))
-    }
+    if v.is_finite() && v >= 0.0 { Ok(v) } else { Err(format!("must be a finite number ≥ 0, got {s}")) }
 }
 
 /// Any finite number.
 pub fn finite(s: &str) -> Result<f64, String> {
     let v = number(s)?;
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(format!("must be a finite number, got {s}"))
-    }
+    if v.is_finite() { Ok(v) } else { Err(format!("must be a finite number, got {s}")) }
 }
 
 /// An eccentricity of a closed orbit, 0 ≤ e < 1.
@@ -43,9 +29,7 @@ pub fn eccentricity(s: &str) -> Result<f64, String> {
     if v.is_finite() && (0.0..1.0).contains(&v) {
         Ok(v)
     } else {
-        Err(format!(
-            "must be an eccentricity in [0, 1) (a closed orbit), got {s}"
-        ))
+        Err(format!("must be an eccentricity in [0, 1) (a closed orbit), got {s}"))
     }
 }
 
@@ -73,9 +57,7 @@ pub fn sweep_step_deg(s: &str) -> Result<f64, String> {
 pub fn sails(s: &str) -> Result<u32, String> {
     match s.trim().parse::<u32>() {
         Ok(n) if (1..=1000).contains(&n) => Ok(n),
-        _ => Err(format!(
-            "must be a whole number of sails from 1 to 1000, got {s}"
-        )),
+        _ => Err(format!("must be a whole number of sails from 1 to 1000, got {s}")),
     }
 }
 
@@ -83,8 +65,6 @@ pub fn sails(s: &str) -> Result<u32, String> {
 pub fn jobs(s: &str) -> Result<usize, String> {
     match s.trim().parse::<usize>() {
         Ok(n) if (1..=256).contains(&n) => Ok(n),
-        _ => Err(format!(
-            "must be a whole number of threads from 1 to 256, got {s}"
-        )),
+        _ => Err(format!("must be a whole number of threads from 1 to 256, got {s}")),
     }
 }

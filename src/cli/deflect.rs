@@ -2,8 +2,7 @@
 
 use super::{AsteroidArgs, SailArgs, args, default_jobs};
 use crate::analysis::deflection::{
-    DeflectParams, DeflectResult, DeflectSummary, Tow, TowDirection, TowMagnitude, deflect,
-    sweep_m0,
+    DeflectParams, DeflectResult, DeflectSummary, Tow, TowDirection, TowMagnitude, deflect, sweep_m0,
 };
 use crate::model::constants::{DAY_S, YEAR_S};
 use crate::plot::{LinePlot, Series};
@@ -14,23 +13,21 @@ use std::io::Write;
 use std::path::PathBuf;
 
 fn magnitude(s: &str) -> Result<TowMagnitude, String> {
-    s.parse()
-        .map_err(|e: crate::analysis::deflection::UnknownName| e.to_string())
+    s.parse().map_err(|e: crate::analysis::deflection::UnknownName| e.to_string())
 }
 
 fn direction(s: &str) -> Result<TowDirection, String> {
-    s.parse()
-        .map_err(|e: crate::analysis::deflection::UnknownName| e.to_string())
+    s.parse().map_err(|e: crate::analysis::deflection::UnknownName| e.to_string())
 }
 
 /// Flags of `sailtow deflect`.
 #[derive(Debug, Clone, Args)]
 pub struct DeflectArgs {
     /// Displaced-orbit radius ρ0 [m] (≥ 0).
-    #[arg(long, value_name = "M", default_value_t = 230.0, value_parser = args::non_negative)]
+    #[arg(long, value_name = "M", default_value_t = 230.0, value_parser = args::non_negative, allow_negative_numbers = true)]
     pub rho0_m: f64,
     /// Displacement z0 [m] (> 0).
-    #[arg(long, value_name = "M", default_value_t = 167.0, value_parser = args::positive)]
+    #[arg(long, value_name = "M", default_value_t = 167.0, value_parser = args::positive, allow_negative_numbers = true)]
     pub z0_m: f64,
     #[command(flatten)]
     pub sail: SailArgs,
@@ -41,22 +38,22 @@ pub struct DeflectArgs {
     #[arg(long, value_name = "KIND", default_value = "vector", value_parser = direction)]
     pub tow_direction: TowDirection,
     /// Initial mean anomaly of the asteroid [deg].
-    #[arg(long, value_name = "DEG", default_value_t = 0.0, value_parser = args::finite)]
+    #[arg(long, value_name = "DEG", default_value_t = 0.0, value_parser = args::finite, allow_negative_numbers = true)]
     pub m0_deg: f64,
     /// Towing time [Julian years] (≥ 0).
-    #[arg(long, value_name = "YEARS", default_value_t = 5.0, value_parser = args::non_negative)]
+    #[arg(long, value_name = "YEARS", default_value_t = 5.0, value_parser = args::non_negative, allow_negative_numbers = true)]
     pub tow_years: f64,
     /// Coasting time after the tow [Julian years] (≥ 0).
-    #[arg(long, value_name = "YEARS", default_value_t = 3.0, value_parser = args::non_negative)]
+    #[arg(long, value_name = "YEARS", default_value_t = 3.0, value_parser = args::non_negative, allow_negative_numbers = true)]
     pub coast_years: f64,
     /// Specific impulse of the station-keeping thrusters [s] (> 0).
-    #[arg(long, value_name = "S", value_parser = args::positive)]
+    #[arg(long, value_name = "S", value_parser = args::positive, allow_negative_numbers = true)]
     pub isp_s: Option<f64>,
     /// Spacing of the time series [days] (> 0).
-    #[arg(long, value_name = "DAYS", default_value_t = 1.0, value_parser = args::positive)]
+    #[arg(long, value_name = "DAYS", default_value_t = 1.0, value_parser = args::positive, allow_negative_numbers = true)]
     pub output_step_days: f64,
     /// Also sweep the initial mean anomaly from 0 to 360° in steps of K degrees.
-    #[arg(long, value_name = "K", value_parser = args::sweep_step_deg)]
+    #[arg(long, value_name = "K", value_parser = args::sweep_step_deg, allow_negative_numbers = true)]
     pub sweep_m0_step_deg: Option<f64>,
     /// Threads for the sweep (default: the CPUs available).
     #[arg(long, value_name = "N", value_parser = args::jobs)]
@@ -117,25 +114,15 @@ fn params(a: &DeflectArgs) -> DeflectParams {
 
 /// Element-wise extreme of the sweep by the end deflection.
 fn extreme(runs: &[DeflectSummary], max: bool) -> DeflectSummary {
-    let cmp = |a: &&DeflectSummary, b: &&DeflectSummary| {
-        a.deflection_end_m.total_cmp(&b.deflection_end_m)
-    };
-    let pick = if max {
-        runs.iter().max_by(cmp)
-    } else {
-        runs.iter().min_by(cmp)
-    };
+    let cmp = |a: &&DeflectSummary, b: &&DeflectSummary| a.deflection_end_m.total_cmp(&b.deflection_end_m);
+    let pick = if max { runs.iter().max_by(cmp) } else { runs.iter().min_by(cmp) };
     *pick.expect("sweep has at least one run")
 }
 
 fn write_csv(path: &PathBuf, r: &DeflectResult) -> anyhow::Result<()> {
-    let f = std::fs::File::create(path)
-        .with_context(|| format!("cannot create CSV file {}", path.display()))?;
+    let f = std::fs::File::create(path).with_context(|| format!("cannot create CSV file {}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
-    writeln!(
-        w,
-        "t_day,dr_m,radial_m,along_m,normal_m,dv_m_s,int_at_m_s,at_m_s2,a_tow_m_s2"
-    )?;
+    writeln!(w, "t_day,dr_m,radial_m,along_m,normal_m,dv_m_s,int_at_m_s,at_m_s2,a_tow_m_s2")?;
     for s in &r.samples {
         writeln!(
             w,
@@ -151,8 +138,7 @@ fn write_csv(path: &PathBuf, r: &DeflectResult) -> anyhow::Result<()> {
             s.a_tow_m_s2
         )?;
     }
-    w.flush()
-        .with_context(|| format!("cannot write CSV file {}", path.display()))
+    w.flush().with_context(|| format!("cannot write CSV file {}", path.display()))
 }
 
 fn write_plot(path: &PathBuf, a: &DeflectArgs, r: &DeflectResult) -> anyhow::Result<()> {
@@ -164,35 +150,12 @@ fn write_plot(path: &PathBuf, a: &DeflectArgs, r: &DeflectResult) -> anyhow::Res
         "time since the start of the tow [day]",
         "deflection [km]",
     );
-    p.add(Series::new(
-        "|Δr|",
-        r.samples
-            .iter()
-            .map(|s| (s.t_s / DAY_S, s.dr_m * 1e-3))
-            .collect(),
-    ));
+    p.add(Series::new("|Δr|", r.samples.iter().map(|s| (s.t_s / DAY_S, s.dr_m * 1e-3)).collect()));
     p.add(
-        Series::new(
-            "along-track Δr",
-            r.samples
-                .iter()
-                .map(|s| (s.t_s / DAY_S, s.along_m * 1e-3))
-                .collect(),
-        )
-        .dashed(),
+        Series::new("along-track Δr", r.samples.iter().map(|s| (s.t_s / DAY_S, s.along_m * 1e-3)).collect()).dashed(),
     );
-    p.add(
-        Series::new(
-            "radial Δr",
-            r.samples
-                .iter()
-                .map(|s| (s.t_s / DAY_S, s.radial_m * 1e-3))
-                .collect(),
-        )
-        .dashed(),
-    );
-    std::fs::write(path, p.render())
-        .with_context(|| format!("cannot write plot {}", path.display()))
+    p.add(Series::new("radial Δr", r.samples.iter().map(|s| (s.t_s / DAY_S, s.radial_m * 1e-3)).collect()).dashed());
+    std::fs::write(path, p.render()).with_context(|| format!("cannot write plot {}", path.display()))
 }
 
 /// Run `sailtow deflect`.
@@ -210,14 +173,8 @@ pub fn run(a: &DeflectArgs) -> anyhow::Result<()> {
     }
     let sweep = match a.sweep_m0_step_deg {
         Some(k) => {
-            let runs =
-                sweep_m0(&p, k, a.jobs.unwrap_or_else(default_jobs)).context("sweep failed")?;
-            Some(Sweep {
-                step_deg: k,
-                min: extreme(&runs, false),
-                max: extreme(&runs, true),
-                runs,
-            })
+            let runs = sweep_m0(&p, k, a.jobs.unwrap_or_else(default_jobs)).context("sweep failed")?;
+            Some(Sweep { step_deg: k, min: extreme(&runs, false), max: extreme(&runs, true), runs })
         }
         None => None,
     };
@@ -238,14 +195,7 @@ pub fn run(a: &DeflectArgs) -> anyhow::Result<()> {
     }
     println!(
         "deflection of the asteroid: {} sails × {} kg on ρ0 = {} m, z0 = {} m, γ = {}°; tow {}/{}; m0 = {}°",
-        a.sail.sails,
-        a.sail.mass_kg,
-        a.rho0_m,
-        a.z0_m,
-        a.sail.gamma_deg,
-        a.tow_magnitude,
-        a.tow_direction,
-        a.m0_deg
+        a.sail.sails, a.sail.mass_kg, a.rho0_m, a.z0_m, a.sail.gamma_deg, a.tow_magnitude, a.tow_direction, a.m0_deg
     );
     println!(
         "                         after {} y of towing    after {} more y of coasting",
@@ -256,30 +206,16 @@ pub fn run(a: &DeflectArgs) -> anyhow::Result<()> {
         s.deflection_tow_end_m * 1e-3,
         s.deflection_end_m * 1e-3
     );
-    println!(
-        "  along-track Δr         {:>12.3} km        {:>12.3} km",
-        s.along_tow_end_m * 1e-3,
-        s.along_end_m * 1e-3
-    );
-    println!(
-        "  |Δv|                   {:>12.4} mm/s      {:>12.4} mm/s",
-        s.dv_tow_end_m_s * 1e3,
-        s.dv_end_m_s * 1e3
-    );
+    println!("  along-track Δr         {:>12.3} km        {:>12.3} km", s.along_tow_end_m * 1e-3, s.along_end_m * 1e-3);
+    println!("  |Δv|                   {:>12.4} mm/s      {:>12.4} mm/s", s.dv_tow_end_m_s * 1e3, s.dv_end_m_s * 1e3);
     println!(
         "  ∫ a·v̂ dt               {:>12.4} mm/s      (3∫ a·v̂ dt = {:.4} mm/s)",
         s.int_at_tow_end_m_s * 1e3,
         s.three_int_at_tow_end_m_s * 1e3
     );
-    println!(
-        "  station-keeping impulse {:>11.4e} N s per sail",
-        s.impulse_per_sail_n_s
-    );
+    println!("  station-keeping impulse {:>11.4e} N s per sail", s.impulse_per_sail_n_s);
     match s.propellant_per_sail_kg {
-        Some(kg) => println!(
-            "  propellant per sail    {kg:>12.2} kg at Isp = {} s",
-            a.isp_s.unwrap_or_default()
-        ),
+        Some(kg) => println!("  propellant per sail    {kg:>12.2} kg at Isp = {} s", a.isp_s.unwrap_or_default()),
         None => println!("  propellant per sail    (give --isp-s)"),
     }
     println!(
@@ -287,14 +223,8 @@ pub fn run(a: &DeflectArgs) -> anyhow::Result<()> {
         r.stats.accepted, r.stats.rejected, r.stats.evals
     );
     if let Some(sw) = &sweep {
-        println!(
-            "sweep over the initial mean anomaly (step {}°):",
-            sw.step_deg
-        );
-        println!(
-            "  {:>7}  {:>14}  {:>14}  {:>12}",
-            "m0 [°]", "|Δr| tow [km]", "|Δr| end [km]", "|Δv| [mm/s]"
-        );
+        println!("sweep over the initial mean anomaly (step {}°):", sw.step_deg);
+        println!("  {:>7}  {:>14}  {:>14}  {:>12}", "m0 [°]", "|Δr| tow [km]", "|Δr| end [km]", "|Δv| [mm/s]");
         for x in &sw.runs {
             println!(
                 "  {:>7.1}  {:>14.3}  {:>14.3}  {:>12.4}",

@@ -34,22 +34,22 @@ pub enum Command {
 #[derive(Debug, Clone, Args)]
 pub struct AsteroidArgs {
     /// Semi-major axis [AU].
-    #[arg(long, value_name = "AU", default_value_t = crate::model::constants::APOPHIS_A_AU, value_parser = args::positive)]
+    #[arg(long, value_name = "AU", default_value_t = crate::model::constants::APOPHIS_A_AU, value_parser = args::positive, allow_negative_numbers = true)]
     pub a_au: f64,
     /// Eccentricity, 0 ≤ e < 1.
-    #[arg(long, value_name = "E", default_value_t = crate::model::constants::APOPHIS_E, value_parser = args::eccentricity)]
+    #[arg(long, value_name = "E", default_value_t = crate::model::constants::APOPHIS_E, value_parser = args::eccentricity, allow_negative_numbers = true)]
     pub e: f64,
     /// Inclination [deg].
-    #[arg(long, value_name = "DEG", default_value_t = crate::model::constants::APOPHIS_I_DEG, value_parser = args::finite)]
+    #[arg(long, value_name = "DEG", default_value_t = crate::model::constants::APOPHIS_I_DEG, value_parser = args::finite, allow_negative_numbers = true)]
     pub i_deg: f64,
     /// Argument of perihelion [deg].
-    #[arg(long, value_name = "DEG", default_value_t = crate::model::constants::APOPHIS_ARGP_DEG, value_parser = args::finite)]
+    #[arg(long, value_name = "DEG", default_value_t = crate::model::constants::APOPHIS_ARGP_DEG, value_parser = args::finite, allow_negative_numbers = true)]
     pub argp_deg: f64,
     /// Longitude of the ascending node [deg].
-    #[arg(long, value_name = "DEG", default_value_t = crate::model::constants::APOPHIS_RAAN_DEG, value_parser = args::finite)]
+    #[arg(long, value_name = "DEG", default_value_t = crate::model::constants::APOPHIS_RAAN_DEG, value_parser = args::finite, allow_negative_numbers = true)]
     pub raan_deg: f64,
     /// Asteroid mass [kg].
-    #[arg(long, value_name = "KG", default_value_t = crate::model::constants::APOPHIS_MASS_KG, value_parser = args::positive)]
+    #[arg(long, value_name = "KG", default_value_t = crate::model::constants::APOPHIS_MASS_KG, value_parser = args::positive, allow_negative_numbers = true)]
     pub asteroid_mass_kg: f64,
 }
 
@@ -77,13 +77,13 @@ pub struct SailArgs {
     #[arg(long, value_name = "N", default_value_t = 6, value_parser = args::sails)]
     pub sails: u32,
     /// Mass of each sail [kg].
-    #[arg(long, value_name = "KG", default_value_t = 2500.0, value_parser = args::positive)]
+    #[arg(long, value_name = "KG", default_value_t = 2500.0, value_parser = args::positive, allow_negative_numbers = true)]
     pub mass_kg: f64,
     /// Side of each square sail [m].
-    #[arg(long, value_name = "M", default_value_t = 100.0, value_parser = args::positive)]
+    #[arg(long, value_name = "M", default_value_t = 100.0, value_parser = args::positive, allow_negative_numbers = true)]
     pub side_m: f64,
     /// Sun angle γ [deg], 0 ≤ γ < 90.
-    #[arg(long, value_name = "DEG", default_value_t = 35.0, value_parser = args::sun_angle_deg)]
+    #[arg(long, value_name = "DEG", default_value_t = 35.0, value_parser = args::sun_angle_deg, allow_negative_numbers = true)]
     pub gamma_deg: f64,
 }
 
@@ -91,11 +91,7 @@ impl SailArgs {
     /// The sail these flags describe.
     #[must_use]
     pub fn sail(&self) -> Sail {
-        Sail {
-            mass_kg: self.mass_kg,
-            side_m: self.side_m,
-            gamma_rad: self.gamma_deg.to_radians(),
-        }
+        Sail { mass_kg: self.mass_kg, side_m: self.side_m, gamma_rad: self.gamma_deg.to_radians() }
     }
 }
 
@@ -109,6 +105,13 @@ pub fn default_jobs() -> usize {
 /// 0 on success, 2 for bad input (clap's and ours), 1 for other failures.
 #[must_use]
 pub fn main() -> ExitCode {
+    // A closed pipe (`sailtow paper | head`) ends the program quietly, as
+    // for any Unix filter, instead of panicking in println!.
+    // SAFETY: restoring the default disposition of SIGPIPE before any
+    // thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {

@@ -12,7 +12,7 @@ pub struct PaperArgs {
     #[arg(long)]
     pub json: bool,
     /// Spacing of the initial mean anomalies tried for the deflection rows [deg].
-    #[arg(long, value_name = "K", default_value_t = 30.0, value_parser = args::sweep_step_deg)]
+    #[arg(long, value_name = "K", default_value_t = 30.0, value_parser = args::sweep_step_deg, allow_negative_numbers = true)]
     pub sweep_m0_step_deg: f64,
     /// Threads (default: the CPUs available).
     #[arg(long, value_name = "N", value_parser = args::jobs)]
@@ -21,11 +21,7 @@ pub struct PaperArgs {
 
 impl Default for PaperArgs {
     fn default() -> Self {
-        Self {
-            json: false,
-            sweep_m0_step_deg: 30.0,
-            jobs: None,
-        }
+        Self { json: false, sweep_m0_step_deg: 30.0, jobs: None }
     }
 }
 
@@ -52,23 +48,22 @@ fn wrap(text: &str, width: usize, indent: &str) -> String {
     out
 }
 
+/// At most `n` characters, with an ellipsis where cut.
+fn clip(s: &str, n: usize) -> String {
+    if s.chars().count() <= n { s.to_string() } else { s.chars().take(n - 1).chain(std::iter::once('…')).collect() }
+}
+
 fn print_table(rows: &[PaperRow]) {
-    println!(
-        "sailtow paper replication: Gong, Li & BaoYin, Celest Mech Dyn Astr 105:159–177 (2009)"
-    );
+    println!("sailtow paper replication: Gong, Li & BaoYin, Celest Mech Dyn Astr 105:159–177 (2009)");
     println!();
-    println!(
-        "{:<3} {:<17} {:<16} {:<44} {}",
-        "#", "claim", "paper", "sailtow (default reading)", "verdict"
-    );
+    println!("{:<3} {:<16} {:<22} {:<40} verdict", "#", "claim", "paper", "sailtow (default reading)");
     for (k, r) in rows.iter().enumerate() {
-        let ours: String = r.sailtow.chars().take(44).collect();
         println!(
-            "{:<3} {:<17} {:<16} {:<44} {}",
+            "{:<3} {:<16} {:<22} {:<40} {}",
             k + 1,
             r.id,
-            r.paper,
-            ours,
+            clip(&r.paper, 22),
+            clip(&r.sailtow, 40),
             r.verdict.label()
         );
     }
@@ -78,14 +73,7 @@ fn print_table(rows: &[PaperRow]) {
         print!("{}", wrap(r.claim, 100, "    claim:   "));
         println!("    paper:   {}", r.paper);
         println!("    sailtow: {}", r.sailtow);
-        print!(
-            "{}",
-            wrap(
-                &format!("{} → {}", r.reading, r.reading_value),
-                100,
-                "    reading: "
-            )
-        );
+        print!("{}", wrap(&format!("{} → {}", r.reading, r.reading_value), 100, "    reading: "));
         print!("{}", wrap(&r.reason, 100, "    why:     "));
     }
     let count = |v| rows.iter().filter(|r| r.verdict == v).count();

@@ -14,8 +14,5 @@ pub fn altitude_control_m_s2(
     r_m: &Vector3<f64>,
     v_m_s: &Vector3<f64>,
 ) -> f64 {
-    -asteroid_gravity(mu_a, r_m).z
-        - a_s_m_s2
-        - 2.0 * lambda_z * v_m_s.z
-        - lambda_z * lambda_z * (r_m.z - z0_m)
+    -asteroid_gravity(mu_a, r_m).z - a_s_m_s2 - 2.0 * lambda_z * v_m_s.z - lambda_z * lambda_z * (r_m.z - z0_m)
 }

@@ -106,14 +106,7 @@ pub fn eig_uncontrolled(omega3: f64, cos_theta: f64) -> [Complex<f64>; 6] {
 pub fn eig_controlled(omega3: f64, sin_theta: f64, lambda_z: f64) -> [Complex<f64>; 6] {
     let w = (4.0 - 3.0 * sin_theta * sin_theta).sqrt() * omega3;
     let z = Complex::new(0.0, 0.0);
-    [
-        Complex::new(-lambda_z, 0.0),
-        Complex::new(-lambda_z, 0.0),
-        Complex::new(0.0, w),
-        Complex::new(0.0, -w),
-        z,
-        z,
-    ]
+    [Complex::new(-lambda_z, 0.0), Complex::new(-lambda_z, 0.0), Complex::new(0.0, w), Complex::new(0.0, -w), z, z]
 }
 
 /// Numerical Jacobian of the nonlinear simplified dynamics (eqs 17/18) of
@@ -154,16 +147,38 @@ pub fn jacobian_simplified(orbit: &DisplacedOrbit, lambda_z: Option<f64>) -> Mat
     j
 }
 
-/// Eigenvalues of a 6×6 real matrix, sorted by imaginary then real part.
+/// Eigenvalues of a 6×6 state Jacobian (positions in m, velocities in m/s)
+/// whose natural time scale is 1/ω, sorted by real then imaginary part.
+///
+/// The matrix is made dimensionless first (velocities scaled by ω, time by
+/// 1/ω) so that its entries are O(1); the Schur iteration is capped, and
+/// `None` means it did not converge.
 #[must_use]
-pub fn eigenvalues(m: &Matrix6<f64>) -> [Complex<f64>; 6] {
-    let ev = m.complex_eigenvalues();
+pub fn eigenvalues_scaled(m: &Matrix6<f64>, omega_rad_s: f64) -> Option<[Complex<f64>; 6]> {
+    let mut d = *m;
+    for i in 0..6 {
+        for j in 0..6 {
+            // D J D⁻¹ / ω with D = diag(1, 1, 1, 1/ω, 1/ω, 1/ω).
+            let si = if i < 3 { 1.0 } else { 1.0 / omega_rad_s };
+            let sj = if j < 3 { 1.0 } else { omega_rad_s };
+            d[(i, j)] = m[(i, j)] * si * sj / omega_rad_s;
+        }
+    }
+    let schur = nalgebra::linalg::Schur::try_new(d, f64::EPSILON, 10_000)?;
+    let ev = schur.complex_eigenvalues();
     let mut out = [Complex::new(0.0, 0.0); 6];
     for (o, e) in out.iter_mut().zip(ev.iter()) {
-        *o = *e;
+        *o = *e * omega_rad_s;
     }
     sort_eigs(&mut out);
-    out
+    Some(out)
+}
+
+/// Eigenvalues of the Jacobian of a displaced orbit (time scale 1/ω3);
+/// NaN where the eigen solver did not converge.
+#[must_use]
+pub fn eigenvalues(m: &Matrix6<f64>, orbit: &DisplacedOrbit) -> [Complex<f64>; 6] {
+    eigenvalues_scaled(m, orbit.omega3_rad_s()).unwrap_or([Complex::new(f64::NAN, f64::NAN); 6])
 }
 
 /// Sort eigenvalues by real part, then imaginary part (a stable order for
@@ -268,18 +283,14 @@ pub fn design_report(
     z0_m: f64,
     lambda_z: Option<f64>,
 ) -> DesignReport {
-    let orbit = DisplacedOrbit {
-        rho0_m,
-        z0_m,
-        mu_a_m3_s2: asteroid.mu_m3_s2(),
-    };
+    let orbit = DisplacedOrbit { rho0_m, z0_m, mu_a_m3_s2: asteroid.mu_m3_s2() };
     let w3 = orbit.omega3_rad_s();
     let lz = lambda_z.unwrap_or(w3);
     let a_m = asteroid.elements.a_m;
     let eu = eig_uncontrolled(w3, orbit.cos_theta());
     let ec = eig_controlled(w3, orbit.sin_theta(), lz);
-    let nu = eigenvalues(&jacobian_simplified(&orbit, None));
-    let nc = eigenvalues(&jacobian_simplified(&orbit, Some(lz)));
+    let nu = eigenvalues(&jacobian_simplified(&orbit, None), &orbit);
+    let nc = eigenvalues(&jacobian_simplified(&orbit, Some(lz)), &orbit);
     let mism = eig_mismatch(&eu, &nu).max(eig_mismatch(&ec, &nc)) / w3;
     DesignReport {
         rho0_m,

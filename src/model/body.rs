@@ -44,10 +44,7 @@ impl Asteroid {
     /// Apophis as used by the paper.
     #[must_use]
     pub fn apophis() -> Self {
-        Self {
-            elements: Elements::apophis(),
-            mass_kg: APOPHIS_MASS_KG,
-        }
+        Self { elements: Elements::apophis(), mass_kg: APOPHIS_MASS_KG }
     }
 
     /// μa = G·M [m³/s²].
@@ -72,11 +69,7 @@ impl Sail {
     /// The paper's 100 m, 2500 kg sail at γ = 35°.
     #[must_use]
     pub fn paper() -> Self {
-        Self {
-            mass_kg: SAIL_MASS_KG,
-            side_m: SAIL_SIDE_M,
-            gamma_rad: SAIL_GAMMA_DEG.to_radians(),
-        }
+        Self { mass_kg: SAIL_MASS_KG, side_m: SAIL_SIDE_M, gamma_rad: SAIL_GAMMA_DEG.to_radians() }
     }
 
     /// Area A [m²].

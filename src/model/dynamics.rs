@@ -18,10 +18,7 @@ impl SailState {
     /// A state from position and velocity arrays.
     #[must_use]
     pub fn new(r_m: [f64; 3], v_m_s: [f64; 3]) -> Self {
-        Self {
-            r_m: Vector3::from(r_m),
-            v_m_s: Vector3::from(v_m_s),
-        }
+        Self { r_m: Vector3::from(r_m), v_m_s: Vector3::from(v_m_s) }
     }
 }
 
@@ -105,11 +102,7 @@ pub fn simplified_accel(
 ) -> Vector3<f64> {
     let w2 = omega3 * omega3;
     let g = asteroid_gravity(mu_a, r_m);
-    Vector3::new(
-        2.0 * omega3 * v_m_s.y + w2 * r_m.x + g.x,
-        -2.0 * omega3 * v_m_s.x + w2 * r_m.y + g.y,
-        a_s_m_s2 + g.z,
-    )
+    Vector3::new(2.0 * omega3 * v_m_s.y + w2 * r_m.x + g.x, -2.0 * omega3 * v_m_s.x + w2 * r_m.y + g.y, a_s_m_s2 + g.z)
 }
 
 impl Dynamics {
@@ -119,29 +112,16 @@ impl Dynamics {
         let frame = self.geometry.frame_at(t_s);
         let c = self.geometry.gamma_rad.cos();
         let a_s = self.beta * MU_SUN_M3_S2 * c * c / (frame.r_sun_m * frame.r_sun_m);
-        Env {
-            t_s,
-            frame,
-            a_s_m_s2: a_s,
-        }
+        Env { t_s, frame, a_s_m_s2: a_s }
     }
 
     /// Natural acceleration (no control, no perturbation) of a sail at (r, ṙ).
     #[must_use]
-    pub fn natural_accel(
-        &self,
-        env: &Env,
-        r_m: &Vector3<f64>,
-        v_m_s: &Vector3<f64>,
-    ) -> Vector3<f64> {
+    pub fn natural_accel(&self, env: &Env, r_m: &Vector3<f64>, v_m_s: &Vector3<f64>) -> Vector3<f64> {
         match self.kind {
-            ModelKind::Simplified => simplified_accel(
-                self.geometry.omega3_rad_s,
-                self.mu_a_m3_s2,
-                env.a_s_m_s2,
-                r_m,
-                v_m_s,
-            ),
+            ModelKind::Simplified => {
+                simplified_accel(self.geometry.omega3_rad_s, self.mu_a_m3_s2, env.a_s_m_s2, r_m, v_m_s)
+            }
             ModelKind::Full => {
                 let fr = &env.frame;
                 let w = &fr.omega;
@@ -161,5 +141,120 @@ impl Dynamics {
             d.r_m = s.v_m_s;
             d.v_m_s = self.natural_accel(&env, &s.r_m, &s.v_m_s) + u;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::design::DisplacedOrbit;
+    use crate::model::constants::MU_SUN_M3_S2;
+    use crate::model::{Asteroid, KeplerOrbit, Rk4, Sail};
+
+    fn dynamics(kind: ModelKind, f0: f64) -> Dynamics {
+        let ast = Asteroid::apophis();
+        let sail = Sail::paper();
+        let o = DisplacedOrbit { rho0_m: 206.0, z0_m: 146.0, mu_a_m3_s2: ast.mu_m3_s2() };
+        Dynamics {
+            kind,
+            geometry: Geometry {
+                orbit: KeplerOrbit::from_true_anomaly(ast.elements, MU_SUN_M3_S2, f0),
+                gamma_rad: sail.gamma_rad,
+                omega3_rad_s: o.omega3_rad_s(),
+            },
+            mu_a_m3_s2: ast.mu_m3_s2(),
+            beta: sail.beta(),
+        }
+    }
+
+    #[test]
+    fn tidal_term_without_cancellation_matches_extended_precision() {
+        // Compare with the direct difference computed on offsets small
+        // enough that f64 keeps it: scale r0 down, keep the ratio |r|/|r0|.
+        let r0: Vector3<f64> = Vector3::new(3.0e3, -1.0e3, 2.0e3);
+        let r: Vector3<f64> = Vector3::new(0.3, 0.2, -0.1);
+        let mu = 1.0e12;
+        let direct = mu * r0 / r0.norm().powi(3) - mu * (r0 + r) / (r0 + r).norm().powi(3);
+        let ours = tidal_accel(mu, &r0, &r);
+        assert!((ours - direct).norm() < 1e-9 * direct.norm(), "{ours:?} vs {direct:?}");
+        // And the leading-order tidal tensor at the real scale.
+        let r0: Vector3<f64> = Vector3::new(0.0, 0.8e11, 1.1e11);
+        let r = Vector3::new(200.0, -50.0, 146.0);
+        let k = MU_SUN_M3_S2 / r0.norm().powi(3);
+        let u = r0.normalize();
+        let lin = k * (3.0 * u * u.dot(&r) - r);
+        let ours = sun_tidal_accel(&r0, &r);
+        assert!((ours - lin).norm() < 1e-6 * lin.norm(), "{ours:?} vs {lin:?}");
+    }
+
+    #[test]
+    fn srp_is_zero_on_the_dark_side() {
+        let r0 = Vector3::new(0.0, 0.0, -1.0e11);
+        assert_eq!(srp_accel(0.01, &r0, &Vector3::new(1.0, 2.0, 3.0)).z, 0.0);
+        let lit = srp_accel(0.01, &-r0, &Vector3::zeros()).z;
+        assert!((lit - 0.01 * MU_SUN_M3_S2 / 1.0e22).abs() < 1e-12 * lit);
+    }
+
+    #[test]
+    fn val_full_rotating_frame_agrees_with_inertial_integration_over_4h() {
+        // Rotating frame (eq 10) against Newton in asteroid-centred axes
+        // that do not rotate: Sun tidal pull + asteroid + SRP on a normal
+        // along e3 = cos γ r̂ + sin γ θ̂.
+        let d = dynamics(ModelKind::Full, 1.1);
+        let g = d.geometry;
+        let dt = 1.0;
+        let n = 4 * 3600;
+        let mut rot = [SailState::new([206.0, 3.0, 146.0], [0.01, -0.02, 0.005])];
+        let c0 = g.oxyz_to_ecliptic(0.0);
+        let w0 = d.env(0.0).frame.omega;
+        let mut ine = [SailState { r_m: c0 * rot[0].r_m, v_m_s: c0 * (rot[0].v_m_s + w0.cross(&rot[0].r_m)) }];
+        let mut rk = Rk4::new(1);
+        let zero = [Vector3::zeros()];
+        let mut t = 0.0;
+        let (sg, cg) = g.gamma_rad.sin_cos();
+        let mut worst = 0.0_f64;
+        for k in 0..n {
+            rk.step(t, dt, &mut rot, |tt, x, out| d.derivs(tt, x, &zero, out));
+            rk.step(t, dt, &mut ine, |tt, x, out| {
+                let (rs, vs) = g.orbit.state_at(tt);
+                let rhat = rs.normalize();
+                let that = rs.cross(&vs).normalize().cross(&rhat);
+                let nrm = cg * rhat + sg * that;
+                let p = x[0].r_m;
+                let dsun = rs + p;
+                let ns = (nrm.dot(&dsun) / dsun.norm()).max(0.0);
+                let srp = d.beta * MU_SUN_M3_S2 * ns * ns / dsun.norm_squared() * nrm;
+                out[0].r_m = x[0].v_m_s;
+                out[0].v_m_s = asteroid_gravity(d.mu_a_m3_s2, &p) + sun_tidal_accel(&rs, &p) + srp;
+            });
+            t += dt;
+            if k % 600 == 599 {
+                let back = g.oxyz_to_ecliptic(t).transpose() * ine[0].r_m;
+                worst = worst.max((back - rot[0].r_m).norm());
+            }
+        }
+        assert!(worst < 1e-6, "rotating vs inertial differ by {worst:e} m");
+        // The sail really moved: the check is not trivial.
+        assert!((rot[0].r_m - Vector3::new(206.0, 3.0, 146.0)).norm() > 10.0);
+    }
+
+    #[test]
+    fn full_and_simplified_agree_near_the_displaced_orbit() {
+        // The simplified model drops terms ~ḟ/ω3 ≈ 1e-3: over one orbit
+        // the two stay within a few metres of each other.
+        let mut a = [SailState::new([206.0, 0.0, 146.0], [0.0; 3])];
+        let mut b = a;
+        let full = dynamics(ModelKind::Full, 0.0);
+        let simp = dynamics(ModelKind::Simplified, 0.0);
+        let mut rk = Rk4::new(1);
+        let zero = [Vector3::zeros()];
+        let mut t = 0.0;
+        for _ in 0..1400 {
+            rk.step(t, 10.0, &mut a, |tt, x, o| full.derivs(tt, x, &zero, o));
+            rk.step(t, 10.0, &mut b, |tt, x, o| simp.derivs(tt, x, &zero, o));
+            t += 10.0;
+        }
+        let d = (a[0].r_m - b[0].r_m).norm();
+        assert!(d > 1e-6 && d < 10.0, "full vs simplified after one orbit: {d} m");
     }
 }

@@ -23,13 +23,7 @@ impl Rk4 {
     #[must_use]
     pub fn new(n: usize) -> Self {
         let z = vec![SailState::default(); n];
-        Self {
-            k1: z.clone(),
-            k2: z.clone(),
-            k3: z.clone(),
-            k4: z.clone(),
-            tmp: z,
-        }
+        Self { k1: z.clone(), k2: z.clone(), k3: z.clone(), k4: z.clone(), tmp: z }
     }
 
     /// Number of sails the buffers hold.
@@ -50,11 +44,7 @@ impl Rk4 {
     where
         F: FnMut(f64, &[SailState], &mut [SailState]),
     {
-        assert_eq!(
-            x.len(),
-            self.tmp.len(),
-            "rk4: state length differs from buffers"
-        );
+        assert_eq!(x.len(), self.tmp.len(), "rk4: state length differs from buffers");
         let h2 = 0.5 * dt_s;
         f(t_s, x, &mut self.k1);
         axpy(&mut self.tmp, x, h2, &self.k1);
@@ -108,9 +98,7 @@ pub struct GbsStats {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum GbsError {
     /// The step fell below the smallest allowed one.
-    #[error(
-        "step size {h_s:e} s at t = {t_s} s is below the minimum: the problem is too stiff or not finite"
-    )]
+    #[error("step size {h_s:e} s at t = {t_s} s is below the minimum: the problem is too stiff or not finite")]
     StepTooSmall {
         /// Time of the failure [s].
         t_s: f64,
@@ -138,12 +126,7 @@ impl<const N: usize> Gbs<N> {
     /// A new integrator that tries `h0_s` first.
     #[must_use]
     pub fn new(cfg: GbsConfig<N>, h0_s: f64) -> Self {
-        Self {
-            cfg,
-            h_s: h0_s,
-            stats: GbsStats::default(),
-            table: [[0.0; N]; 8],
-        }
+        Self { cfg, h_s: h0_s, stats: GbsStats::default(), table: [[0.0; N]; 8] }
     }
 
     /// Integrate `x` from `t0_s` to `t1_s` (t1 > t0), adapting the step;
@@ -151,24 +134,14 @@ impl<const N: usize> Gbs<N> {
     ///
     /// # Errors
     /// [`GbsError::StepTooSmall`] when the step collapses (non-finite rhs).
-    pub fn integrate<F>(
-        &mut self,
-        mut f: F,
-        t0_s: f64,
-        x: &mut [f64; N],
-        t1_s: f64,
-    ) -> Result<(), GbsError>
+    pub fn integrate<F>(&mut self, mut f: F, t0_s: f64, x: &mut [f64; N], t1_s: f64) -> Result<(), GbsError>
     where
         F: FnMut(f64, &[f64; N]) -> [f64; N],
     {
         let mut t = t0_s;
         while t < t1_s {
             let last = t + self.h_s >= t1_s;
-            let h = if last {
-                t1_s - t
-            } else {
-                self.h_s.min(self.cfg.h_max_s)
-            };
+            let h = if last { t1_s - t } else { self.h_s.min(self.cfg.h_max_s) };
             let dx0 = f(t, x);
             self.stats.evals += 1;
             let (accepted, fac) = self.try_step(&mut f, t, x, &dx0, h);
@@ -183,10 +156,7 @@ impl<const N: usize> Gbs<N> {
                 self.stats.rejected += 1;
                 self.h_s = h * fac;
                 if self.h_s < self.cfg.h_min_s || !self.h_s.is_finite() {
-                    return Err(GbsError::StepTooSmall {
-                        t_s: t,
-                        h_s: self.h_s,
-                    });
+                    return Err(GbsError::StepTooSmall { t_s: t, h_s: self.h_s });
                 }
             }
         }
@@ -194,14 +164,7 @@ impl<const N: usize> Gbs<N> {
     }
 
     /// One extrapolated step; returns (accepted, step factor).
-    fn try_step<F>(
-        &mut self,
-        f: &mut F,
-        t: f64,
-        x: &mut [f64; N],
-        dx0: &[f64; N],
-        h: f64,
-    ) -> (bool, f64)
+    fn try_step<F>(&mut self, f: &mut F, t: f64, x: &mut [f64; N], dx0: &[f64; N], h: f64) -> (bool, f64)
     where
         F: FnMut(f64, &[f64; N]) -> [f64; N],
     {
@@ -212,8 +175,7 @@ impl<const N: usize> Gbs<N> {
             for k in (0..j).rev() {
                 let ratio = (n as f64 / SEQ[k] as f64).powi(2) - 1.0;
                 for i in 0..N {
-                    self.table[k][i] =
-                        self.table[k + 1][i] + (self.table[k + 1][i] - self.table[k][i]) / ratio;
+                    self.table[k][i] = self.table[k + 1][i] + (self.table[k + 1][i] - self.table[k][i]) / ratio;
                 }
             }
             if j == 0 {
@@ -228,11 +190,7 @@ impl<const N: usize> Gbs<N> {
             }
             let err = (acc / N as f64).sqrt();
             let expo = 1.0 / (2 * j + 1) as f64;
-            let fac = if err == 0.0 {
-                4.0
-            } else {
-                (0.94 * (0.65 / err).powf(expo)).clamp(0.2, 4.0)
-            };
+            let fac = if err == 0.0 { 4.0 } else { (0.94 * (0.65 / err).powf(expo)).clamp(0.2, 4.0) };
             if err <= 1.0 && err.is_finite() {
                 *x = self.table[0];
                 // Converging early means the step can grow.
@@ -253,15 +211,7 @@ impl<const N: usize> Gbs<N> {
     }
 
     /// Gragg's modified midpoint rule with `n` substeps and smoothing.
-    fn midpoint<F>(
-        &mut self,
-        f: &mut F,
-        t: f64,
-        x: &[f64; N],
-        dx0: &[f64; N],
-        h_big: f64,
-        n: usize,
-    ) -> [f64; N]
+    fn midpoint<F>(&mut self, f: &mut F, t: f64, x: &[f64; N], dx0: &[f64; N], h_big: f64, n: usize) -> [f64; N]
     where
         F: FnMut(f64, &[f64; N]) -> [f64; N],
     {
@@ -310,8 +260,7 @@ mod tests {
                 });
                 t += dt;
             }
-            (x[0].r_m - Vector3::new(t.cos(), 0.0, 0.0)).norm()
-                + (x[0].v_m_s - Vector3::new(-t.sin(), 0.0, 0.0)).norm()
+            (x[0].r_m - Vector3::new(t.cos(), 0.0, 0.0)).norm() + (x[0].v_m_s - Vector3::new(-t.sin(), 0.0, 0.0)).norm()
         };
         let e1 = run(std::f64::consts::TAU / 100.0);
         let e2 = run(std::f64::consts::TAU / 200.0);
@@ -321,16 +270,10 @@ mod tests {
 
     #[test]
     fn val_gbs_exponential_and_oscillator() {
-        let cfg = GbsConfig {
-            rtol: 1e-13,
-            atol: [1e-15; 2],
-            h_max_s: 10.0,
-            h_min_s: 1e-12,
-        };
+        let cfg = GbsConfig { rtol: 1e-13, atol: [1e-15; 2], h_max_s: 10.0, h_min_s: 1e-12 };
         let mut g = Gbs::new(cfg, 0.1);
         let mut x = [1.0, 0.0];
-        g.integrate(|_, s| [s[1], -s[0]], 0.0, &mut x, 20.0)
-            .unwrap();
+        g.integrate(|_, s| [s[1], -s[0]], 0.0, &mut x, 20.0).unwrap();
         assert!((x[0] - 20f64.cos()).abs() < 1e-11, "{}", x[0]);
         assert!((x[1] + 20f64.sin()).abs() < 1e-11);
         assert!(g.stats.rejected < g.stats.accepted);
@@ -338,12 +281,7 @@ mod tests {
 
     #[test]
     fn gbs_reports_non_finite_rhs() {
-        let cfg = GbsConfig {
-            rtol: 1e-10,
-            atol: [1e-12; 1],
-            h_max_s: 1.0,
-            h_min_s: 1e-6,
-        };
+        let cfg = GbsConfig { rtol: 1e-10, atol: [1e-12; 1], h_max_s: 1.0, h_min_s: 1e-6 };
         let mut g = Gbs::new(cfg, 0.5);
         let mut x = [1.0];
         let r = g.integrate(|_, _| [f64::NAN], 0.0, &mut x, 1.0);

@@ -83,13 +83,7 @@ impl KeplerOrbit {
     #[must_use]
     pub fn new(elements: Elements, mu_m3_s2: f64, m0_rad: f64) -> Self {
         let n_rad_s = (mu_m3_s2 / elements.a_m.powi(3)).sqrt();
-        Self {
-            elements,
-            mu_m3_s2,
-            m0_rad,
-            n_rad_s,
-            rot: perifocal_rotation(&elements),
-        }
+        Self { elements, mu_m3_s2, m0_rad, n_rad_s, rot: perifocal_rotation(&elements) }
     }
 
     /// An orbit with true anomaly `f0_rad` at t = 0.
@@ -212,10 +206,7 @@ mod tests {
             let num = (fp - fm) / (2.0 * h);
             let ana = o.fddot(o.true_anomaly(t));
             let scale = o.n_rad_s.powi(2) * 0.19104;
-            assert!(
-                (num - ana).abs() < 1e-7 * scale,
-                "t={t} num={num} ana={ana}"
-            );
+            assert!((num - ana).abs() < 1e-7 * scale, "t={t} num={num} ana={ana}");
         }
     }
 

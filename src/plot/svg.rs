@@ -10,9 +10,7 @@
 
 use std::fmt::Write;
 
-const PALETTE: [&str; 8] = [
-    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
-];
+const PALETTE: [&str; 8] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf"];
 
 /// One line of a plot.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,11 +27,7 @@ impl Series {
     /// A solid series.
     #[must_use]
     pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
-        Self {
-            label: label.into(),
-            points,
-            dashed: false,
-        }
+        Self { label: label.into(), points, dashed: false }
     }
 
     /// The same series, dashed.
@@ -64,11 +58,7 @@ pub struct LinePlot {
 impl LinePlot {
     /// An empty plot.
     #[must_use]
-    pub fn new(
-        title: impl Into<String>,
-        x_label: impl Into<String>,
-        y_label: impl Into<String>,
-    ) -> Self {
+    pub fn new(title: impl Into<String>, x_label: impl Into<String>, y_label: impl Into<String>) -> Self {
         Self {
             title: title.into(),
             x_label: x_label.into(),
@@ -102,12 +92,7 @@ impl LinePlot {
                 .flat_map(|s| s.points.iter())
                 .filter(|(x, y)| x.is_finite() && y.is_finite() && (!self.log_x || *x > 0.0))
         };
-        let (mut x0, mut x1, mut y0, mut y1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
         for &(x, y) in pts() {
             let x = self.tx(x);
             x0 = x0.min(x);
@@ -172,9 +157,7 @@ impl LinePlot {
         let xt: Vec<(f64, String)> = if !self.x_ticks.is_empty() {
             self.x_ticks.clone()
         } else if self.log_x {
-            (x0.floor() as i32..=x1.ceil() as i32)
-                .map(|k| (10f64.powi(k), format!("1e{k}")))
-                .collect()
+            (x0.floor() as i32..=x1.ceil() as i32).map(|k| (10f64.powi(k), format!("1e{k}"))).collect()
         } else {
             let (t, st) = ticks(x0, x1);
             t.into_iter().map(|v| (v, fmt_tick(v, st))).collect()
@@ -193,10 +176,7 @@ impl LinePlot {
                 esc(label)
             );
         }
-        let _ = write!(
-            s,
-            r#"<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="black"/>"#
-        );
+        let _ = write!(s, r#"<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="black"/>"#);
         let _ = write!(
             s,
             r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
@@ -219,24 +199,11 @@ impl LinePlot {
                     pen_up = true;
                     continue;
                 }
-                let _ = write!(
-                    d,
-                    "{}{:.2},{:.2} ",
-                    if pen_up { "M" } else { "L" },
-                    px(x),
-                    py(y)
-                );
+                let _ = write!(d, "{}{:.2},{:.2} ", if pen_up { "M" } else { "L" }, px(x), py(y));
                 pen_up = false;
             }
-            let dash = if ser.dashed {
-                r#" stroke-dasharray="6,4""#
-            } else {
-                ""
-            };
-            let _ = write!(
-                s,
-                r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"{dash}/>"#
-            );
+            let dash = if ser.dashed { r#" stroke-dasharray="6,4""# } else { "" };
+            let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"{dash}/>"#);
             let ly = mt + 14.0 + 16.0 * k as f64;
             let lx = ml + pw - 190.0;
             let _ = write!(
@@ -258,11 +225,7 @@ fn ticks(lo: f64, hi: f64) -> (Vec<f64>, f64) {
     let span = hi - lo;
     let raw = span / 6.0;
     let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0]
-        .iter()
-        .map(|m| m * mag)
-        .find(|s| *s >= raw)
-        .unwrap_or(10.0 * mag);
+    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
     let first = (lo / step).floor() * step;
     let mut v = Vec::new();
     let mut k = 0.0;
@@ -289,9 +252,7 @@ fn fmt_tick(v: f64, step: f64) -> String {
 }
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
 
 #[cfg(test)]
@@ -308,10 +269,7 @@ mod tests {
     #[test]
     fn render_skips_non_finite_and_escapes() {
         let mut p = LinePlot::new("a<b", "x", "y");
-        p.add(Series::new(
-            "s&t",
-            vec![(0.0, 1.0), (1.0, f64::NAN), (2.0, 3.0)],
-        ));
+        p.add(Series::new("s&t", vec![(0.0, 1.0), (1.0, f64::NAN), (2.0, 3.0)]));
         let svg = p.render();
         assert!(svg.contains("a&lt;b") && svg.contains("s&amp;t"));
         assert_eq!(svg.matches('M').count() >= 2, true);

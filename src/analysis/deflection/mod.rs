@@ -60,10 +60,7 @@ impl FromStr for TowMagnitude {
             "zgrav" => Ok(Self::Zgrav),
             "gravmag" => Ok(Self::Gravmag),
             "srp" => Ok(Self::Srp),
-            _ => Err(UnknownName {
-                value: s.to_string(),
-                allowed: "zgrav | gravmag | srp",
-            }),
+            _ => Err(UnknownName { value: s.to_string(), allowed: "zgrav | gravmag | srp" }),
         }
     }
 }
@@ -76,10 +73,7 @@ impl FromStr for TowDirection {
             "along_proj" => Ok(Self::AlongProj),
             "along_sin" => Ok(Self::AlongSin),
             "along_full" => Ok(Self::AlongFull),
-            _ => Err(UnknownName {
-                value: s.to_string(),
-                allowed: "vector | along_proj | along_sin | along_full",
-            }),
+            _ => Err(UnknownName { value: s.to_string(), allowed: "vector | along_proj | along_sin | along_full" }),
         }
     }
 }
@@ -130,9 +124,7 @@ impl Tow {
         let n = f64::from(self.n_sails);
         let r0sq = self.rho0_m * self.rho0_m + self.z0_m * self.z0_m;
         let mag = match self.magnitude {
-            TowMagnitude::Zgrav => {
-                n * G_M3_KG_S2 * self.sail.mass_kg * self.z0_m / (r0sq * r0sq.sqrt())
-            }
+            TowMagnitude::Zgrav => n * G_M3_KG_S2 * self.sail.mass_kg * self.z0_m / (r0sq * r0sq.sqrt()),
             TowMagnitude::Gravmag => n * G_M3_KG_S2 * self.sail.mass_kg / r0sq,
             TowMagnitude::Srp => n * self.sail.srp_force_n(r.norm()) / asteroid_mass_kg,
             TowMagnitude::Fixed(a) => a,
@@ -240,12 +232,7 @@ pub struct DeflectResult {
 const NS: usize = 8;
 
 fn gbs_config(h_max_s: f64) -> GbsConfig<NS> {
-    GbsConfig {
-        rtol: 1e-12,
-        atol: [1e-7, 1e-7, 1e-7, 1e-14, 1e-14, 1e-14, 1e-15, 1e-11],
-        h_max_s,
-        h_min_s: 1e-3,
-    }
+    GbsConfig { rtol: 1e-12, atol: [1e-7, 1e-7, 1e-7, 1e-14, 1e-14, 1e-14, 1e-15, 1e-11], h_max_s, h_min_s: 1e-3 }
 }
 
 /// Run one deflection study.
@@ -286,11 +273,7 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
         let dr = Vector3::new(x[0], x[1], x[2]);
         let dv = Vector3::new(x[3], x[4], x[5]);
         let (r, v) = (rk + dr, vk + dv);
-        let a = if towing {
-            p.tow.accel(mass, &r, &v)
-        } else {
-            Vector3::zeros()
-        };
+        let a = if towing { p.tow.accel(mass, &r, &v) } else { Vector3::zeros() };
         DeflectSample {
             t_s: t,
             dr_m: dr.norm(),
@@ -341,11 +324,7 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
         impulse_per_sail_n_s: impulse,
         propellant_per_sail_kg: p.isp_s.map(|isp| impulse / (isp * G0_M_S2)),
     };
-    Ok(DeflectResult {
-        samples,
-        summary,
-        stats: gbs.stats,
-    })
+    Ok(DeflectResult { samples, summary, stats: gbs.stats })
 }
 
 /// The same study for initial mean anomalies 0, K, 2K, … < 360° on `jobs`
@@ -353,16 +332,9 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
 ///
 /// # Errors
 /// The first integrator failure.
-pub fn sweep_m0(
-    p: &DeflectParams,
-    step_deg: f64,
-    jobs: usize,
-) -> Result<Vec<DeflectSummary>, GbsError> {
+pub fn sweep_m0(p: &DeflectParams, step_deg: f64, jobs: usize) -> Result<Vec<DeflectSummary>, GbsError> {
     let n = (360.0 / step_deg).ceil() as usize;
-    let m0s: Vec<f64> = (0..n)
-        .map(|k| k as f64 * step_deg)
-        .filter(|m| *m < 360.0)
-        .collect();
+    let m0s: Vec<f64> = (0..n).map(|k| k as f64 * step_deg).filter(|m| *m < 360.0).collect();
     let jobs = jobs.clamp(1, m0s.len().max(1));
     let chunk = m0s.len().div_ceil(jobs);
     let results: Vec<Result<Vec<DeflectSummary>, GbsError>> = std::thread::scope(|s| {
@@ -373,21 +345,14 @@ pub fn sweep_m0(
                     c.iter()
                         .map(|m| {
                             // Only the summary is kept: sample coarsely.
-                            let q = DeflectParams {
-                                m0_rad: m.to_radians(),
-                                output_step_s: 10.0 * 86_400.0,
-                                ..*p
-                            };
+                            let q = DeflectParams { m0_rad: m.to_radians(), output_step_s: 10.0 * 86_400.0, ..*p };
                             deflect(&q).map(|r| r.summary)
                         })
                         .collect()
                 })
             })
             .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("sweep thread panicked"))
-            .collect()
+        handles.into_iter().map(|h| h.join().expect("sweep thread panicked")).collect()
     });
     let mut out = Vec::with_capacity(m0s.len());
     for r in results {
@@ -403,10 +368,7 @@ pub fn sweep_m0(
 ///
 /// # Errors
 /// When the integrator fails.
-pub fn direct_difference(
-    p: &DeflectParams,
-    times_s: &[f64],
-) -> Result<Vec<Vector3<f64>>, GbsError> {
+pub fn direct_difference(p: &DeflectParams, times_s: &[f64]) -> Result<Vec<Vector3<f64>>, GbsError> {
     let orbit = KeplerOrbit::new(p.asteroid.elements, MU_SUN_M3_S2, p.m0_rad);
     let (r0, v0) = orbit.state_at(0.0);
     let mut x = [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z];

@@ -7,14 +7,7 @@ fn params(e: f64, magnitude: TowMagnitude, direction: TowDirection, n: u32) -> D
     asteroid.elements.e = e;
     DeflectParams {
         asteroid,
-        tow: Tow {
-            n_sails: n,
-            sail: Sail::paper(),
-            rho0_m: 230.0,
-            z0_m: 167.0,
-            magnitude,
-            direction,
-        },
+        tow: Tow { n_sails: n, sail: Sail::paper(), rho0_m: 230.0, z0_m: 167.0, magnitude, direction },
         m0_rad: 0.7,
         tow_s: 1.0 * YEAR_S,
         coast_s: 0.5 * YEAR_S,
@@ -27,25 +20,13 @@ fn params(e: f64, magnitude: TowMagnitude, direction: TowDirection, n: u32) -> D
 fn val_encke_matches_direct_integration_for_a_large_tow() {
     let p = params(0.19104, TowMagnitude::Fixed(1e-7), TowDirection::Vector, 6);
     let r = deflect(&p).unwrap();
-    let times: Vec<f64> = [60.0, 200.0, 365.25, 400.25, 547.25]
-        .iter()
-        .map(|d| d * 86_400.0)
-        .collect();
+    let times: Vec<f64> = [60.0, 200.0, 365.25, 400.25, 547.25].iter().map(|d| d * 86_400.0).collect();
     let direct = direct_difference(&p, &times).unwrap();
     for (t, d) in times.iter().zip(&direct) {
-        let s = r
-            .samples
-            .iter()
-            .min_by(|a, b| (a.t_s - t).abs().total_cmp(&(b.t_s - t).abs()))
-            .unwrap();
+        let s = r.samples.iter().min_by(|a, b| (a.t_s - t).abs().total_cmp(&(b.t_s - t).abs())).unwrap();
         assert!((s.t_s - t).abs() < 1.0);
         let rel = (s.dr_m - d.norm()).abs() / d.norm();
-        assert!(
-            rel < 1e-6,
-            "t={t}: encke {} direct {} rel {rel:e}",
-            s.dr_m,
-            d.norm()
-        );
+        assert!(rel < 1e-6, "t={t}: encke {} direct {} rel {rel:e}", s.dr_m, d.norm());
     }
 }
 
@@ -64,16 +45,8 @@ fn val_circular_limit_constant_along_track_accel() {
         let t = s.t_s;
         let along = -1.5 * a_t * t * t + 4.0 * a_t / (n * n) * (1.0 - (n * t).cos());
         let radial = 2.0 * a_t * t / n - 2.0 * a_t / (n * n) * (n * t).sin();
-        assert!(
-            (s.along_m - along).abs() < 1e-5 * along.abs(),
-            "t={t} along {} cw {along}",
-            s.along_m
-        );
-        assert!(
-            (s.radial_m - radial).abs() < 1e-5 * along.abs(),
-            "t={t} radial {} cw {radial}",
-            s.radial_m
-        );
+        assert!((s.along_m - along).abs() < 1e-5 * along.abs(), "t={t} along {} cw {along}", s.along_m);
+        assert!((s.radial_m - radial).abs() < 1e-5 * along.abs(), "t={t} radial {} cw {radial}", s.radial_m);
         assert!(s.normal_m.abs() < 1e-9 * along.abs());
         assert!((s.int_at_m_s - a_t * t).abs() < 1e-9 * a_t * t);
     }
@@ -99,16 +72,7 @@ fn val_station_keeping_impulse_on_a_circular_orbit() {
 
 #[test]
 fn val_deflection_linear_in_number_of_sails() {
-    let d = |n| {
-        deflect(&params(
-            0.19104,
-            TowMagnitude::Zgrav,
-            TowDirection::Vector,
-            n,
-        ))
-        .unwrap()
-        .summary
-    };
+    let d = |n| deflect(&params(0.19104, TowMagnitude::Zgrav, TowDirection::Vector, n)).unwrap().summary;
     let (d6, d12, d1) = (d(6), d(12), d(1));
     assert!((d12.deflection_end_m / d6.deflection_end_m - 2.0).abs() < 1e-5);
     assert!((d6.deflection_end_m / d1.deflection_end_m - 6.0).abs() < 1e-4);
@@ -120,40 +84,22 @@ fn no_tow_no_deflection() {
     let mut p = params(0.19104, TowMagnitude::Zgrav, TowDirection::Vector, 6);
     p.tow_s = 0.0;
     let r = deflect(&p).unwrap();
-    assert!(
-        r.summary.deflection_end_m < 1e-6,
-        "{}",
-        r.summary.deflection_end_m
-    );
+    assert!(r.summary.deflection_end_m < 1e-6, "{}", r.summary.deflection_end_m);
 }
 
 #[test]
 fn tow_readings_differ_as_documented() {
-    let el = Elements {
-        e: 0.0,
-        ..Elements::apophis()
-    };
+    let el = Elements { e: 0.0, ..Elements::apophis() };
     let (r, v) = KeplerOrbit::new(el, MU_SUN_M3_S2, 0.0).state_at(0.0);
-    let tow = |m, d| Tow {
-        n_sails: 6,
-        sail: Sail::paper(),
-        rho0_m: 230.0,
-        z0_m: 167.0,
-        magnitude: m,
-        direction: d,
-    };
+    let tow = |m, d| Tow { n_sails: 6, sail: Sail::paper(), rho0_m: 230.0, z0_m: 167.0, magnitude: m, direction: d };
     let g = tow(TowMagnitude::Zgrav, TowDirection::Vector).accel(4.7e10, &r, &v);
     let s = tow(TowMagnitude::Zgrav, TowDirection::AlongSin).accel(4.7e10, &r, &v);
     // On a circular orbit the along-track part of e3 is sin γ.
     assert!((g.dot(&v.normalize()) - s.norm()).abs() < 1e-12 * s.norm());
-    let srp = tow(TowMagnitude::Srp, TowDirection::AlongFull)
-        .accel(4.7e10, &r, &v)
-        .norm();
+    let srp = tow(TowMagnitude::Srp, TowDirection::AlongFull).accel(4.7e10, &r, &v).norm();
     let exp = 6.0 * Sail::paper().srp_force_n(0.92239 * AU_M) / 4.7e10;
     assert!((srp - exp).abs() < 1e-12 * exp);
-    let gm = tow(TowMagnitude::Gravmag, TowDirection::AlongFull)
-        .accel(4.7e10, &r, &v)
-        .norm();
+    let gm = tow(TowMagnitude::Gravmag, TowDirection::AlongFull).accel(4.7e10, &r, &v).norm();
     assert!((gm * 167.0 / 230f64.hypot(167.0) - g.norm()).abs() < 1e-12 * g.norm());
 }
 
@@ -165,14 +111,6 @@ fn sweep_covers_the_orbit_in_order() {
     let s = sweep_m0(&p, 90.0, 2).unwrap();
     let m: Vec<f64> = s.iter().map(|x| x.m0_deg.round()).collect();
     assert_eq!(m, vec![0.0, 90.0, 180.0, 270.0]);
-    let single = deflect(&DeflectParams {
-        m0_rad: 90f64.to_radians(),
-        output_step_s: 864_000.0,
-        ..p
-    })
-    .unwrap();
-    assert_eq!(
-        single.summary.deflection_end_m.to_bits(),
-        s[1].deflection_end_m.to_bits()
-    );
+    let single = deflect(&DeflectParams { m0_rad: 90f64.to_radians(), output_step_s: 864_000.0, ..p }).unwrap();
+    assert_eq!(single.summary.deflection_end_m.to_bits(), s[1].deflection_end_m.to_bits());
 }
