@@ -5,6 +5,9 @@
 //! The pure core — [`model`], [`design`], [`analysis`] — does no IO, reads no
 //! clock and knows no IPC. The command line lives in [`cli`].
 
+// Index loops read like the equations in the numerical kernels.
+#![allow(clippy::needless_range_loop)]
+
 pub mod analysis;
 pub mod cli;
 pub mod control;

@@ -195,7 +195,7 @@ impl<const N: usize> Gbs<N> {
                 *x = self.table[0];
                 // Converging early means the step can grow.
                 let grow = if j < 4 {
-                    fac.max(1.5).min(4.0)
+                    fac.clamp(1.5, 4.0)
                 } else if j >= 6 {
                     fac.min(1.0)
                 } else {

@@ -272,6 +272,6 @@ mod tests {
         p.add(Series::new("s&t", vec![(0.0, 1.0), (1.0, f64::NAN), (2.0, 3.0)]));
         let svg = p.render();
         assert!(svg.contains("a&lt;b") && svg.contains("s&amp;t"));
-        assert_eq!(svg.matches('M').count() >= 2, true);
+        assert!(svg.matches('M').count() >= 2);
     }
 }
