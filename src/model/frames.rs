@@ -45,10 +45,10 @@ impl Geometry {
     /// The frame at time t.
     #[must_use]
     pub fn frame_at(&self, t_s: f64) -> FrameAt {
-        let f = self.orbit.true_anomaly(t_s);
-        let r_sun_m = self.orbit.radius_m(f);
-        let fdot = self.orbit.fdot(f);
-        let fddot = self.orbit.fddot(f);
+        let an = self.orbit.anomaly_at(t_s);
+        let (f, r_sun_m) = (an.f_rad, an.r_m);
+        let fdot = self.orbit.fdot_at(&an);
+        let fddot = self.orbit.fddot_at(&an);
         let (s, c) = (self.omega3_rad_s * t_s).sin_cos();
         let e1 = Vector3::new(c, -s, 0.0);
         let e2 = Vector3::new(s, c, 0.0);

@@ -18,6 +18,25 @@ pub struct KeplerOrbit {
     pub n_rad_s: f64,
     /// Perifocal → ecliptic rotation R3(Ω) R1(i) R3(ω).
     pub rot: Matrix3<f64>,
+    /// √(1 − e²).
+    sqrt_1me2: f64,
+    /// n / (1 − e²)^{3/2}, the factor of eq 3.
+    fdot_k: f64,
+    /// 2 n² e / (1 − e²)³, the factor of eq 4.
+    fddot_k: f64,
+}
+
+/// Where the body is on its orbit at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Anomaly {
+    /// True anomaly f (continuous in t, not wrapped) [rad].
+    pub f_rad: f64,
+    /// sin f.
+    pub sin_f: f64,
+    /// cos f.
+    pub cos_f: f64,
+    /// Distance from the central body R [m].
+    pub r_m: f64,
 }
 
 /// Eccentric anomaly E from the mean anomaly M (Kepler's equation
@@ -25,10 +44,16 @@ pub struct KeplerOrbit {
 #[must_use]
 pub fn eccentric_from_mean(m_rad: f64, e: f64) -> f64 {
     let m = m_rad.rem_euclid(TAU);
-    let mut ea = if e < 0.8 { m } else { std::f64::consts::PI };
+    let mut ea = if e < 0.8 {
+        // Second-order start: Newton then needs two or three steps.
+        let (sm, cm) = m.sin_cos();
+        m + e * sm / (1.0 - e * cm).max(0.2)
+    } else {
+        std::f64::consts::PI
+    };
     for _ in 0..50 {
-        let f = ea - e * ea.sin() - m;
-        let d = f / (1.0 - e * ea.cos());
+        let (s, c) = ea.sin_cos();
+        let d = (ea - e * s - m) / (1.0 - e * c);
         ea -= d;
         if d.abs() < 1e-15 * (1.0 + ea.abs()) {
             break;
@@ -83,7 +108,18 @@ impl KeplerOrbit {
     #[must_use]
     pub fn new(elements: Elements, mu_m3_s2: f64, m0_rad: f64) -> Self {
         let n_rad_s = (mu_m3_s2 / elements.a_m.powi(3)).sqrt();
-        Self { elements, mu_m3_s2, m0_rad, n_rad_s, rot: perifocal_rotation(&elements) }
+        let e = elements.e;
+        let one_me2 = 1.0 - e * e;
+        Self {
+            elements,
+            mu_m3_s2,
+            m0_rad,
+            n_rad_s,
+            rot: perifocal_rotation(&elements),
+            sqrt_1me2: one_me2.sqrt(),
+            fdot_k: n_rad_s / (one_me2 * one_me2.sqrt()),
+            fddot_k: 2.0 * n_rad_s * n_rad_s * e / (one_me2 * one_me2 * one_me2),
+        }
     }
 
     /// An orbit with true anomaly `f0_rad` at t = 0.
@@ -122,6 +158,36 @@ impl KeplerOrbit {
         ea + d
     }
 
+    /// The anomaly at time t in one Kepler solve: f, sin f, cos f and R
+    /// from the eccentric anomaly E (cos f = (cos E − e)/(1 − e cos E),
+    /// sin f = √(1−e²) sin E/(1 − e cos E), R = a(1 − e cos E)).
+    #[must_use]
+    pub fn anomaly_at(&self, t_s: f64) -> Anomaly {
+        let e = self.elements.e;
+        let ea = eccentric_from_mean(self.mean_anomaly(t_s), e);
+        let (se, ce) = ea.sin_cos();
+        let den = 1.0 - e * ce;
+        let cos_f = (ce - e) / den;
+        let sin_f = self.sqrt_1me2 * se / den;
+        // f − E is periodic and small: add it to the unwrapped E.
+        let f_rad = ea + (sin_f * ce - cos_f * se).atan2(cos_f * ce + sin_f * se);
+        Anomaly { f_rad, sin_f, cos_f, r_m: self.elements.a_m * den }
+    }
+
+    /// eq 3 from an [`Anomaly`] [rad/s].
+    #[must_use]
+    pub fn fdot_at(&self, an: &Anomaly) -> f64 {
+        let k = 1.0 + self.elements.e * an.cos_f;
+        self.fdot_k * k * k
+    }
+
+    /// eq 4 (power 3) from an [`Anomaly`] [rad/s²].
+    #[must_use]
+    pub fn fddot_at(&self, an: &Anomaly) -> f64 {
+        let k = 1.0 + self.elements.e * an.cos_f;
+        -self.fddot_k * an.sin_f * k * k * k
+    }
+
     /// Heliocentric distance R = a(1 − e²)/(1 + e cos f) [m].
     #[must_use]
     pub fn radius_m(&self, f_rad: f64) -> f64 {
@@ -131,18 +197,16 @@ impl KeplerOrbit {
     /// eq 3: ḟ = n (1 + e cos f)² / (1 − e²)^{3/2} [rad/s].
     #[must_use]
     pub fn fdot(&self, f_rad: f64) -> f64 {
-        let e = self.elements.e;
-        let k = 1.0 + e * f_rad.cos();
-        self.n_rad_s * k * k / (1.0 - e * e).powf(1.5)
+        let k = 1.0 + self.elements.e * f_rad.cos();
+        self.fdot_k * k * k
     }
 
     /// eq 4 with the power 3 (MODEL.md §2; the dump prints 4):
     /// f̈ = −2 n² e sin f (1 + e cos f)³ / (1 − e²)³ [rad/s²].
     #[must_use]
     pub fn fddot(&self, f_rad: f64) -> f64 {
-        let e = self.elements.e;
-        let k = 1.0 + e * f_rad.cos();
-        -2.0 * self.n_rad_s.powi(2) * e * f_rad.sin() * k.powi(3) / (1.0 - e * e).powi(3)
+        let k = 1.0 + self.elements.e * f_rad.cos();
+        -self.fddot_k * f_rad.sin() * k * k * k
     }
 
     /// Heliocentric ecliptic position and velocity at true anomaly f.
@@ -160,7 +224,11 @@ impl KeplerOrbit {
     /// Heliocentric ecliptic position and velocity at time t.
     #[must_use]
     pub fn state_at(&self, t_s: f64) -> (Vector3<f64>, Vector3<f64>) {
-        self.state_at_true(self.true_anomaly(t_s))
+        let an = self.anomaly_at(t_s);
+        let k = (self.mu_m3_s2 / self.p_m()).sqrt();
+        let r_pf = Vector3::new(an.r_m * an.cos_f, an.r_m * an.sin_f, 0.0);
+        let v_pf = Vector3::new(-k * an.sin_f, k * (self.elements.e + an.cos_f), 0.0);
+        (self.rot * r_pf, self.rot * v_pf)
     }
 
     /// Unit orbit normal ĥ (ecliptic components).
@@ -237,6 +305,20 @@ mod tests {
             let num = (o.true_anomaly(t + h) - o.true_anomaly(t - h)) / (2.0 * h);
             let ana = o.fdot(o.true_anomaly(t));
             assert!((num - ana).abs() < 1e-8 * ana, "num={num} ana={ana}");
+        }
+    }
+
+    #[test]
+    fn val_anomaly_at_agrees_with_the_true_anomaly_route() {
+        let o = orbit();
+        for k in -30..30 {
+            let t = f64::from(k) * 3.3e6;
+            let an = o.anomaly_at(t);
+            let f = o.true_anomaly(t);
+            assert!((an.f_rad - f).abs() < 1e-12 * (1.0 + f.abs()), "t={t}");
+            assert!((an.r_m - o.radius_m(f)).abs() < 1e-12 * an.r_m);
+            assert!((o.fdot_at(&an) - o.fdot(f)).abs() < 1e-12 * o.fdot(f));
+            assert!((o.fddot_at(&an) - o.fddot(f)).abs() < 1e-12 * o.fdot(0.0).powi(2));
         }
     }
 
