@@ -14,3 +14,4 @@ pub mod control;
 pub mod design;
 pub mod model;
 pub mod plot;
+pub mod scenario;
