@@ -10,8 +10,16 @@
 
 pub mod analysis;
 pub mod cli;
+pub mod clock;
 pub mod control;
 pub mod design;
+pub mod measure;
+pub mod metrics;
 pub mod model;
+pub mod msg;
+pub mod node;
+pub mod orchestrate;
 pub mod plot;
+pub mod rng;
 pub mod scenario;
+pub mod sim;

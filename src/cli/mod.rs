@@ -4,6 +4,11 @@ mod args;
 mod deflect;
 mod design;
 mod paper;
+pub mod procs;
+pub mod progress;
+pub mod run;
+mod scenario;
+pub mod sim;
 
 use clap::{Args, Parser, Subcommand};
 use std::process::ExitCode;
@@ -14,7 +19,7 @@ use crate::model::{Asteroid, Elements, Sail, constants::AU_M};
 #[derive(Debug, Parser)]
 #[command(name = "sailtow", version, about, long_about = None)]
 pub struct Cli {
-    /// What to do; without one, the paper replication report runs.
+    /// What to do; without one, `sailtow run` on the embedded default scenario.
     #[command(subcommand)]
     pub command: Option<Command>,
 }
@@ -28,6 +33,13 @@ pub enum Command {
     Deflect(deflect::DeflectArgs),
     /// The paper replication report: one row per quantitative claim.
     Paper(paper::PaperArgs),
+    /// The in-process simulation of a scenario: trajectory, events, summary, plots.
+    Sim(sim::SimArgs),
+    /// The real-time loop: plant and per-sail processes over iceoryx2 shared memory.
+    Run(run::RunArgs),
+    /// Scenario files.
+    #[command(subcommand)]
+    Scenario(scenario::ScenarioCmd),
 }
 
 /// Asteroid element overrides (default: Apophis as in the paper).
@@ -120,16 +132,23 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        None => paper::run(&paper::PaperArgs::default()),
+        None => run::run_loop(&run::RunArgs::default()),
         Some(Command::Design(a)) => design::run(&a),
         Some(Command::Deflect(a)) => deflect::run(&a),
         Some(Command::Paper(a)) => paper::run(&a),
+        Some(Command::Sim(a)) => sim::run_sim(&a),
+        Some(Command::Run(a)) => run::run_loop(&a),
+        Some(Command::Scenario(c)) => match scenario::run(&c) {
+            Ok(code) => return code,
+            Err(e) => Err(e),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(1)
+            // Bad input (a scenario that does not validate) is status 2.
+            ExitCode::from(if e.downcast_ref::<sim::BadScenario>().is_some() { 2 } else { 1 })
         }
     }
 }

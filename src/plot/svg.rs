@@ -21,13 +21,22 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// Dashed line.
     pub dashed: bool,
+    /// Draw a circle at each point instead of a line.
+    pub markers: bool,
 }
 
 impl Series {
     /// A solid series.
     #[must_use]
     pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
-        Self { label: label.into(), points, dashed: false }
+        Self { label: label.into(), points, dashed: false, markers: false }
+    }
+
+    /// The same series, drawn as markers.
+    #[must_use]
+    pub fn markers(mut self) -> Self {
+        self.markers = true;
+        self
     }
 
     /// The same series, dashed.
@@ -203,7 +212,18 @@ impl LinePlot {
                 pen_up = false;
             }
             let dash = if ser.dashed { r#" stroke-dasharray="6,4""# } else { "" };
-            let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"{dash}/>"#);
+            if ser.markers {
+                for &(x, y) in ser.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()) {
+                    let _ = write!(
+                        s,
+                        r#"<circle cx="{:.2}" cy="{:.2}" r="4" fill="none" stroke="{color}" stroke-width="1.5"/>"#,
+                        px(x),
+                        py(y)
+                    );
+                }
+            } else {
+                let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"{dash}/>"#);
+            }
             let ly = mt + 14.0 + 16.0 * k as f64;
             let lx = ml + pw - 190.0;
             let _ = write!(

@@ -9,7 +9,7 @@
 pub mod schema;
 mod validate;
 
-pub use validate::{ScenarioError, parse, parse_with_overrides};
+pub use validate::{Problem, ScenarioError, parse, parse_with_overrides};
 
 /// The paper's loose example (§5.4), embedded in the binary: the default
 /// scenario when no file is given.
@@ -232,6 +232,47 @@ pub struct RunSection {
     pub converged_tol_m: f64,
 }
 
+/// `[loop] mode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoopMode {
+    /// Ticks on an absolute monotonic schedule at `rate_hz`.
+    Realtime,
+    /// No wall clock: the plant waits for every sail (deterministic).
+    Lockstep,
+}
+
+/// `[loop] on_late`: what a sail whose control missed the deadline gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnLate {
+    /// Its last accepted control.
+    HoldLast,
+    /// Zero control.
+    Zero,
+}
+
+/// `[loop]`: the real-time loop of `sailtow run`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LoopSection {
+    /// Realtime or lockstep.
+    pub mode: LoopMode,
+    /// Tick rate in realtime mode [Hz].
+    pub rate_hz: f64,
+    /// Controls are due this fraction of a period after the state.
+    pub deadline_fraction: f64,
+    /// Policy for a late control.
+    pub on_late: OnLate,
+    /// Run at most this many ticks (default: run.duration_s / dt_s).
+    pub ticks: Option<u64>,
+    /// How long the plant waits for every sail to connect [s].
+    pub connect_timeout_s: f64,
+    /// A sail that gets no state for this long assumes the plant is dead [s].
+    pub peer_timeout_s: f64,
+    /// Controls with a larger magnitude are rejected [m/s²].
+    pub max_control_m_s2: f64,
+}
+
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Scenario {
@@ -251,4 +292,7 @@ pub struct Scenario {
     pub initial: InitialSection,
     /// `[run]`.
     pub run: RunSection,
+    /// `[loop]`.
+    #[serde(rename = "loop")]
+    pub run_loop: LoopSection,
 }

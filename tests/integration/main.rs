@@ -3,6 +3,7 @@
 //!   JSON keys, files written, error texts).
 
 mod cli;
+mod scenario;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

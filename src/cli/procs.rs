@@ -1,0 +1,156 @@
+//! Command lines of the loop processes `sailtow-plant` and `sailtow-sail`.
+
+use super::sim::{BadScenario, load_scenario};
+use crate::clock::{die_with_parent, set_timer_slack_ns};
+use crate::msg::check_run_id;
+use crate::node::plant::{PlantOptions, run_plant};
+use crate::node::sail::{SailOptions, run_sail};
+use crate::sim::Setup;
+use clap::Parser;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+fn run_id(s: &str) -> Result<String, String> {
+    check_run_id(s).map(|()| s.to_string())
+}
+
+/// The plant process of a real-time run.
+#[derive(Debug, Parser)]
+#[command(name = "sailtow-plant", version, about)]
+pub struct PlantCli {
+    /// Scenario file (default: the embedded loose example).
+    pub scenario: Option<PathBuf>,
+    /// Override a scenario key (repeatable), as for `sailtow sim`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run id: service names are under sailtow/<run id>/.
+    #[arg(long, value_parser = run_id)]
+    pub run_id: String,
+    /// Run folder to write.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Print a live status line on standard error.
+    #[arg(long)]
+    pub status: bool,
+    /// Exit when the parent process dies (set by `sailtow run`).
+    #[arg(long, hide = true)]
+    pub die_with_parent: bool,
+}
+
+/// One sail's controller process.
+#[derive(Debug, Parser)]
+#[command(name = "sailtow-sail", version, about)]
+pub struct SailCli {
+    /// Scenario file (default: the embedded loose example).
+    pub scenario: Option<PathBuf>,
+    /// Override a scenario key (repeatable), as for `sailtow sim`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run id: service names are under sailtow/<run id>/.
+    #[arg(long, value_parser = run_id)]
+    pub run_id: String,
+    /// Which sail this process plays (0-based).
+    #[arg(long)]
+    pub sail: usize,
+    /// Message version to speak (for interoperability tests).
+    #[arg(long, hide = true, default_value_t = crate::msg::WIRE_VERSION)]
+    pub wire_version: u32,
+    /// Exit when the parent process dies (set by `sailtow run`).
+    #[arg(long, hide = true)]
+    pub die_with_parent: bool,
+}
+
+fn parse<T: Parser>() -> Result<T, ExitCode> {
+    T::try_parse().map_err(|e| {
+        let _ = e.print();
+        ExitCode::from(if e.use_stderr() { 2 } else { 0 })
+    })
+}
+
+fn scenario_or_exit(
+    path: Option<&std::path::Path>,
+    set: &[String],
+    who: &str,
+) -> Result<crate::scenario::Scenario, ExitCode> {
+    load_scenario(path, set).map_err(|e| {
+        eprintln!("{who}: error: {e:#}");
+        ExitCode::from(if e.downcast_ref::<BadScenario>().is_some() { 2 } else { 1 })
+    })
+}
+
+/// `sailtow-plant`.
+#[must_use]
+pub fn plant_main() -> ExitCode {
+    let a: PlantCli = match parse() {
+        Ok(a) => a,
+        Err(c) => return c,
+    };
+    if a.die_with_parent {
+        die_with_parent();
+    }
+    let s = match scenario_or_exit(a.scenario.as_deref(), &a.set, "sailtow-plant") {
+        Ok(s) => s,
+        Err(c) => return c,
+    };
+    let _ = set_timer_slack_ns(1);
+    if let Err(e) = std::fs::create_dir_all(&a.out) {
+        eprintln!("sailtow-plant: error: cannot create run folder {}: {e}", a.out.display());
+        return ExitCode::from(1);
+    }
+    let o = PlantOptions {
+        run_id: a.run_id,
+        out_dir: a.out,
+        loop_cfg: s.run_loop.clone(),
+        scenario: s,
+        status_line: a.status,
+    };
+    match run_plant(&o) {
+        Ok(sum) if sum.interrupted => ExitCode::from(130),
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("sailtow-plant: error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+/// `sailtow-sail`.
+#[must_use]
+pub fn sail_main() -> ExitCode {
+    let a: SailCli = match parse() {
+        Ok(a) => a,
+        Err(c) => return c,
+    };
+    if a.die_with_parent {
+        die_with_parent();
+    }
+    let s = match scenario_or_exit(a.scenario.as_deref(), &a.set, "sailtow-sail") {
+        Ok(s) => s,
+        Err(c) => return c,
+    };
+    if a.sail >= s.sail.count {
+        eprintln!(
+            "sailtow-sail: error: invalid value '{}' for '--sail': the scenario has {} sails (0 to {})",
+            a.sail,
+            s.sail.count,
+            s.sail.count - 1
+        );
+        return ExitCode::from(2);
+    }
+    let _ = set_timer_slack_ns(1);
+    let setup = Setup::from_scenario(&s);
+    let o = SailOptions {
+        run_id: a.run_id,
+        sail: a.sail,
+        connect_timeout_s: s.run_loop.connect_timeout_s,
+        peer_timeout_s: s.run_loop.peer_timeout_s,
+        wire_version: a.wire_version,
+    };
+    match run_sail(&o, &setup.controller) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("sailtow-sail {}: error: {e}", o.sail);
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

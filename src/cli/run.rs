@@ -1,0 +1,202 @@
+//! `sailtow run`: the real-time loop — plant and per-sail controller
+//! processes over iceoryx2 — and its run folder.
+
+use super::sim::{Row, load_scenario, run_dir, write_plots};
+use crate::model::SailState;
+use crate::orchestrate::{RunOptions, exe_dir, new_run_id, orchestrate};
+use crate::plot::{LinePlot, Series};
+use anyhow::{Context, bail};
+use clap::Args;
+use nalgebra::Vector3;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+/// Flags of `sailtow run`.
+#[derive(Debug, Clone, Args, Default)]
+pub struct RunArgs {
+    /// Scenario file (default: the paper's loose example, embedded).
+    pub scenario: Option<PathBuf>,
+    /// Run folder (default: runs/run-<unix time>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Override a scenario key, e.g. --set loop.mode=lockstep (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run id (default: a fresh one); service names are sailtow/<run id>/…
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// No live status line; print only the run folder.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Read trajectory.csv back into rows for the plots.
+fn read_rows(path: &Path, n: usize) -> anyhow::Result<Vec<Row>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut rows: Vec<Row> = Vec::new();
+    for line in text.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').filter_map(|x| x.parse().ok()).collect();
+        if v.len() != 11 {
+            continue;
+        }
+        let (t, i) = (v[0], v[1] as usize);
+        if i == 0 {
+            rows.push(Row { t_s: t, states: Vec::with_capacity(n), ctrl: Vec::with_capacity(n) });
+        }
+        if let Some(r) = rows.last_mut() {
+            r.states.push(SailState::new([v[2], v[3], v[4]], [v[5], v[6], v[7]]));
+            r.ctrl.push(Vector3::new(v[8], v[9], v[10]));
+        }
+    }
+    rows.retain(|r| r.states.len() == n);
+    Ok(rows)
+}
+
+/// Percentile plot (x: 1/(1−p), log) from the .hgrm files of a run.
+fn latency_plot(dir: &Path, tags: &[&str]) -> anyhow::Result<PathBuf> {
+    let mut p = LinePlot::new("Loop latency percentiles", "percentile", "latency [µs]");
+    p.log_x = true;
+    p.x_ticks = [
+        (1.0, "0%"),
+        (2.0, "50%"),
+        (10.0, "90%"),
+        (100.0, "99%"),
+        (1000.0, "99.9%"),
+        (10000.0, "99.99%"),
+        (100000.0, "99.999%"),
+    ]
+    .iter()
+    .map(|(x, l)| (*x, (*l).to_string()))
+    .collect();
+    for tag in tags {
+        let path = dir.join(format!("{tag}.hgrm"));
+        let Ok(text) = std::fs::read_to_string(&path) else { continue };
+        let pts: Vec<(f64, f64)> = text
+            .lines()
+            .filter_map(|l| {
+                let c: Vec<&str> = l.split_whitespace().collect();
+                let v: f64 = c.first()?.parse().ok()?;
+                let q: f64 = c.get(1)?.parse().ok()?;
+                (q < 1.0).then(|| (1.0 / (1.0 - q), v))
+            })
+            .collect();
+        if !pts.is_empty() {
+            p.add(Series::new(*tag, pts));
+        }
+    }
+    let out = dir.join("latency.svg");
+    std::fs::write(&out, p.render()).with_context(|| format!("cannot write {}", out.display()))?;
+    Ok(out)
+}
+
+fn f(v: &Value, k: &str) -> f64 {
+    v.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN)
+}
+
+/// Print the final table of a loop run.
+pub fn print_table(s: &Value) {
+    let c = &s["counts"];
+    println!(
+        "run {}: {} mode, {} ticks in {:.2} s ({:.0} ticks/s){}",
+        s["run_id"].as_str().unwrap_or("?"),
+        s["mode"].as_str().unwrap_or("?"),
+        c["ticks"],
+        f(s, "wall_s"),
+        f(s, "achieved_rate_hz"),
+        if s["interrupted"] == true { " — INTERRUPTED" } else { "" }
+    );
+    println!(
+        "  {:<22} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "latency [µs]", "p50", "p90", "p99", "p99.9", "p99.99", "max", "count"
+    );
+    for k in ["round_trip", "state_one_way", "sail_compute", "tick_lateness"] {
+        let h = &s[k];
+        println!(
+            "  {:<22} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",
+            k,
+            f(h, "p50_us"),
+            f(h, "p90_us"),
+            f(h, "p99_us"),
+            f(h, "p999_us"),
+            f(h, "p9999_us"),
+            f(h, "max_us"),
+            h["count"]
+        );
+    }
+    let sum = |k: &str| c[k].as_array().map_or(0, |a| a.iter().filter_map(Value::as_u64).sum::<u64>());
+    println!(
+        "  ticks {}  complete {}  incomplete {}  late {}  missed {}  stale {}  lost {}  duplicate {}  rejected {}  stalls {}",
+        c["ticks"],
+        c["complete"],
+        c["incomplete"],
+        sum("late_per_sail"),
+        c["missed"],
+        c["stale"],
+        sum("lost_per_sail"),
+        c["duplicate"],
+        c["rejected"],
+        c["stalls"]
+    );
+    let fm = &s["formation"];
+    println!(
+        "  formation: min pair {:.2} m, avoidance triggers {}, final altitude error {:.3e} m, max target error {:.2} m",
+        f(fm, "min_pair_distance_m"),
+        fm["avoidance_triggers"],
+        f(fm, "final_altitude_error_m"),
+        f(fm, "max_target_error_m")
+    );
+    println!("  trajectory hash {}", s["trajectory_hash"].as_str().unwrap_or("?"));
+}
+
+/// Run `sailtow run`; returns the process exit code.
+///
+/// # Errors
+/// Scenario problems (status 2), failed processes, file errors.
+pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
+    let s = load_scenario(a.scenario.as_deref(), &a.set)?;
+    let dir = run_dir(a.out.as_deref(), "run")?;
+    let run_id = match &a.run_id {
+        Some(id) => {
+            crate::msg::check_run_id(id).map_err(|e| super::sim::BadScenario(format!("--run-id: {e}")))?;
+            id.clone()
+        }
+        None => new_run_id(),
+    };
+    let o = RunOptions {
+        scenario: a.scenario.clone(),
+        set: a.set.clone(),
+        sails: s.sail.count,
+        out_dir: dir.clone(),
+        run_id,
+        status_line: !a.quiet,
+        exe_dir: exe_dir()?,
+        sail_extra_args: Vec::new(),
+    };
+    let out = orchestrate(&o)?;
+    let summary_path = dir.join("summary.json");
+    let summary: Option<Value> =
+        std::fs::read_to_string(&summary_path).ok().and_then(|t| serde_json::from_str(&t).ok());
+    if let Some(sum) = &summary {
+        if let Ok(rows) = read_rows(&dir.join("trajectory.csv"), s.sail.count) {
+            let targets = crate::control::tight::ring(s.sail.count, s.orbit.rho0_m, s.orbit.z0_m);
+            write_plots(&dir, &s, &rows, &targets)?;
+        }
+        latency_plot(&dir, &["round_trip", "state_one_way", "sail_compute", "tick_lateness"])?;
+        if a.quiet {
+            println!("{}", dir.display());
+        } else {
+            print_table(sum);
+            println!("run folder: {}", dir.display());
+        }
+    }
+    if !out.failures.is_empty() {
+        bail!("run {} failed: {}", o.run_id, out.failures.join("; "));
+    }
+    if summary.is_none() {
+        bail!("the plant wrote no summary ({})", summary_path.display());
+    }
+    if out.interrupted {
+        bail!("interrupted: what was measured so far is in {}", dir.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,114 @@
+//! The only code that reads a clock or arms a timer: CLOCK_MONOTONIC and a
+//! timerfd on an absolute schedule (µs resolution), waitable by an
+//! iceoryx2 WaitSet.
+
+use iceoryx2::prelude::{FileDescriptor, FileDescriptorBased, SynchronousMultiplexing};
+
+/// CLOCK_MONOTONIC now [ns].
+#[must_use]
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: ts is a valid timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+fn timespec(ns: u64) -> libc::timespec {
+    libc::timespec { tv_sec: (ns / 1_000_000_000) as libc::time_t, tv_nsec: (ns % 1_000_000_000) as libc::c_long }
+}
+
+/// A periodic CLOCK_MONOTONIC timerfd: first expiry at an absolute time,
+/// then every period. Non-blocking; [`TimerFd::expirations`] reads how
+/// many periods passed since the last read.
+#[derive(Debug)]
+pub struct TimerFd {
+    fd: FileDescriptor,
+}
+
+impl TimerFd {
+    /// A timer whose first expiry is at `start_ns` (CLOCK_MONOTONIC), then
+    /// every `period_ns`.
+    ///
+    /// # Errors
+    /// The OS error of timerfd_create / timerfd_settime.
+    pub fn periodic(start_ns: u64, period_ns: u64) -> std::io::Result<Self> {
+        // SAFETY: plain syscalls with valid arguments; the fd is owned below.
+        let raw = unsafe { libc::timerfd_create(libc::CLOCK_MONOTONIC, libc::TFD_NONBLOCK | libc::TFD_CLOEXEC) };
+        if raw < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        let fd = FileDescriptor::new(raw).ok_or_else(|| std::io::Error::other("timerfd: invalid descriptor"))?;
+        let spec = libc::itimerspec { it_interval: timespec(period_ns), it_value: timespec(start_ns) };
+        // SAFETY: raw is the timerfd just created; spec is valid.
+        let rc = unsafe { libc::timerfd_settime(raw, libc::TFD_TIMER_ABSTIME, &spec, std::ptr::null_mut()) };
+        if rc < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(Self { fd })
+    }
+
+    /// Re-arm as a one-shot timer expiring at `at_ns` (CLOCK_MONOTONIC).
+    ///
+    /// # Errors
+    /// The OS error of timerfd_settime.
+    pub fn arm_once(&self, at_ns: u64) -> std::io::Result<()> {
+        let spec = libc::itimerspec { it_interval: timespec(0), it_value: timespec(at_ns.max(1)) };
+        // SAFETY: our timerfd; spec is valid.
+        let rc = unsafe {
+            libc::timerfd_settime(self.fd.native_handle(), libc::TFD_TIMER_ABSTIME, &spec, std::ptr::null_mut())
+        };
+        if rc < 0 { Err(std::io::Error::last_os_error()) } else { Ok(()) }
+    }
+
+    /// Periods elapsed since the last call (0 if none).
+    pub fn expirations(&self) -> u64 {
+        let mut buf = [0u8; 8];
+        // SAFETY: reading 8 bytes into a valid buffer from our timerfd.
+        let n = unsafe { libc::read(self.fd.native_handle(), buf.as_mut_ptr().cast(), 8) };
+        if n == 8 { u64::from_ne_bytes(buf) } else { 0 }
+    }
+}
+
+impl FileDescriptorBased for TimerFd {
+    fn file_descriptor(&self) -> &FileDescriptor {
+        &self.fd
+    }
+}
+
+impl SynchronousMultiplexing for TimerFd {}
+
+/// Set this thread's timer slack (prctl PR_SET_TIMERSLACK) [ns]; returns
+/// the value in force afterwards.
+#[must_use]
+pub fn set_timer_slack_ns(ns: u64) -> u64 {
+    // SAFETY: prctl with PR_SET_TIMERSLACK / PR_GET_TIMERSLACK takes plain integers.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0);
+        libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) as u64
+    }
+}
+
+/// Ask the kernel to send SIGTERM to this process when its parent dies
+/// (the orchestrator killed: children do not run on forever).
+pub fn die_with_parent() {
+    // SAFETY: prctl(PR_SET_PDEATHSIG) takes a signal number.
+    unsafe {
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn monotonic_advances_and_timer_expires() {
+        let a = monotonic_ns();
+        let t = TimerFd::periodic(a + 1_000_000, 1_000_000).unwrap();
+        assert_eq!(t.expirations(), 0);
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        let n = t.expirations();
+        assert!(n >= 3, "{n} expirations after 5 ms of a 1 ms timer");
+        assert!(monotonic_ns() > a);
+    }
+}

@@ -1,0 +1,263 @@
+//! Latency measurement with hdrhistogram: the recorders of the loop, the
+//! HdrHistogram interval log (`latency.hlog`, format 1.3) and the
+//! percentile-distribution text format (`.hgrm`). Values are recorded in
+//! ns and reported in µs.
+
+use hdrhistogram::Histogram;
+use hdrhistogram::serialization::V2DeflateSerializer;
+use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
+use serde::Serialize;
+use std::io::Write;
+use std::time::{Duration, SystemTime};
+
+/// A histogram of ns values from 1 ns to 100 s, 3 significant digits.
+#[must_use]
+pub fn new_histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
+}
+
+/// One histogram in summary.json [µs].
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Percentiles {
+    /// Median.
+    pub p50_us: f64,
+    /// 90th percentile.
+    pub p90_us: f64,
+    /// 99th.
+    pub p99_us: f64,
+    /// 99.9th.
+    pub p999_us: f64,
+    /// 99.99th.
+    pub p9999_us: f64,
+    /// Largest.
+    pub max_us: f64,
+    /// Mean (with the percentiles, never alone).
+    pub mean_us: f64,
+    /// Values recorded (including coordinated-omission corrections).
+    pub count: u64,
+}
+
+impl Percentiles {
+    /// From a ns histogram.
+    #[must_use]
+    pub fn of(h: &Histogram<u64>) -> Self {
+        let q = |p: f64| if h.is_empty() { 0.0 } else { h.value_at_quantile(p) as f64 / 1e3 };
+        Self {
+            p50_us: q(0.5),
+            p90_us: q(0.9),
+            p99_us: q(0.99),
+            p999_us: q(0.999),
+            p9999_us: q(0.9999),
+            max_us: if h.is_empty() { 0.0 } else { h.max() as f64 / 1e3 },
+            mean_us: if h.is_empty() { 0.0 } else { h.mean() / 1e3 },
+            count: h.len(),
+        }
+    }
+}
+
+/// A cumulative histogram and its current one-second interval.
+#[derive(Debug, Clone)]
+pub struct Recorder {
+    /// Tag in the interval log and file stem of the .hgrm.
+    pub tag: String,
+    /// Everything so far.
+    pub total: Histogram<u64>,
+    /// Since the last interval was written.
+    pub interval: Histogram<u64>,
+}
+
+impl Recorder {
+    /// An empty recorder.
+    #[must_use]
+    pub fn new(tag: impl Into<String>) -> Self {
+        Self { tag: tag.into(), total: new_histogram(), interval: new_histogram() }
+    }
+
+    /// Record a value [ns] (clamped to the histogram's range).
+    pub fn record(&mut self, ns: u64) {
+        self.total.saturating_record(ns.max(1));
+        self.interval.saturating_record(ns.max(1));
+    }
+
+    /// Record a value [ns] with coordinated-omission correction for the
+    /// expected interval between samples [ns].
+    pub fn record_correct(&mut self, ns: u64, expected_interval_ns: u64) {
+        let v = ns.clamp(1, self.total.high());
+        let _ = self.total.record_correct(v, expected_interval_ns);
+        let _ = self.interval.record_correct(v, expected_interval_ns);
+    }
+}
+
+/// Writes `latency.hlog` as the run goes: a header, then one interval per
+/// recorder per call of [`HlogWriter::interval`].
+pub struct HlogWriter<W: Write> {
+    out: W,
+    serializer: V2DeflateSerializer,
+    start: SystemTime,
+}
+
+impl<W: Write> HlogWriter<W> {
+    /// Write the header (format version 1.3, start and base time).
+    ///
+    /// # Errors
+    /// IO errors.
+    pub fn new(mut out: W, start: SystemTime, comment: &str) -> std::io::Result<Self> {
+        writeln!(out, "#[{comment}]")?;
+        writeln!(out, "#[Histogram log format version 1.3]")?;
+        writeln!(out, "#[Values in ns; one interval per histogram per second; tags name the histograms]")?;
+        let mut serializer = V2DeflateSerializer::new();
+        IntervalLogWriterBuilder::new()
+            .with_start_time(start)
+            .with_base_time(start)
+            .begin_log_with(&mut out, &mut serializer)?;
+        writeln!(out, "\"StartTimestamp\",\"Interval_Length\",\"Interval_Max\",\"Interval_Compressed_Histogram\"")?;
+        Ok(Self { out, serializer, start })
+    }
+
+    /// Write each recorder's interval histogram (tagged) for the interval
+    /// that started at `from` and lasted `len`, then reset the intervals.
+    ///
+    /// # Errors
+    /// IO or serialization errors.
+    pub fn interval(
+        &mut self,
+        recorders: &mut [&mut Recorder],
+        from: SystemTime,
+        len: Duration,
+    ) -> std::io::Result<()> {
+        let start = from.duration_since(self.start).unwrap_or_default();
+        for r in recorders.iter_mut() {
+            let mut w = IntervalLogWriterBuilder::new()
+                .begin_log_with(&mut self.out, &mut self.serializer)
+                .map_err(std::io::Error::other)?;
+            let tag = Tag::new(&r.tag);
+            w.write_histogram(&r.interval, start, len, tag).map_err(|e| std::io::Error::other(format!("{e:?}")))?;
+            r.interval.reset();
+        }
+        self.out.flush()
+    }
+
+    /// The writer back.
+    pub fn into_inner(self) -> W {
+        self.out
+    }
+}
+
+/// HdrHistogram's percentile-distribution text format (the `.hgrm` of
+/// `outputPercentileDistribution`), values in µs.
+#[must_use]
+pub fn hgrm(h: &Histogram<u64>) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
+    let mut total = 0u64;
+    if !h.is_empty() {
+        for v in h.iter_quantiles(5) {
+            total += v.count_since_last_iteration();
+            let p = v.quantile_iterated_to();
+            let value_us = v.value_iterated_to() as f64 / 1e3;
+            if p < 1.0 {
+                let _ = writeln!(s, "{value_us:>12.3} {p:>14.12} {total:>10} {:>14.2}", 1.0 / (1.0 - p));
+            } else {
+                let _ = writeln!(s, "{value_us:>12.3} {p:>14.12} {total:>10}");
+            }
+        }
+    }
+    let (mean, sd, max) =
+        if h.is_empty() { (0.0, 0.0, 0.0) } else { (h.mean() / 1e3, h.stdev() / 1e3, h.max() as f64 / 1e3) };
+    let _ = writeln!(s, "#[Mean    = {mean:>12.3}, StdDeviation   = {sd:>12.3}]");
+    let _ = writeln!(s, "#[Max     = {max:>12.3}, Total count    = {:>12}]", h.len());
+    let _ = writeln!(s, "#[Buckets = {:>12}, SubBuckets     = {:>12}]", h.buckets(), h.distinct_values());
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hdrhistogram::serialization::Deserializer;
+    use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+
+    #[test]
+    fn percentiles_and_coordinated_omission() {
+        let mut r = Recorder::new("x");
+        for v in 1..=1000u64 {
+            r.record(v * 1000);
+        }
+        let p = Percentiles::of(&r.total);
+        assert_eq!(p.count, 1000);
+        assert!((p.p50_us - 500.0).abs() <= 1.0 && (p.max_us - 1000.0).abs() <= 1.0);
+        let mut c = Recorder::new("y");
+        c.record_correct(10_000_000, 1_000_000); // one 10 ms stall at a 1 ms interval
+        assert_eq!(c.total.len(), 10);
+    }
+
+    #[test]
+    fn hlog_round_trips_with_tags() {
+        let mut a = Recorder::new("round_trip");
+        let mut b = Recorder::new("tick_lateness");
+        a.record(120_000);
+        b.record(30_000);
+        let t0 = SystemTime::UNIX_EPOCH + Duration::from_secs(1_700_000_000);
+        let mut w = HlogWriter::new(Vec::new(), t0, "test").unwrap();
+        w.interval(&mut [&mut a, &mut b], t0, Duration::from_secs(1)).unwrap();
+        a.record(130_000);
+        w.interval(&mut [&mut a, &mut b], t0 + Duration::from_secs(1), Duration::from_secs(1)).unwrap();
+        let bytes = w.into_inner();
+        let text = String::from_utf8(bytes.clone()).unwrap();
+        assert!(text.contains("#[Histogram log format version 1.3]"));
+        let mut tags = Vec::new();
+        let mut counts = Vec::new();
+        for e in IntervalLogIterator::new(&bytes) {
+            if let Ok(LogEntry::Interval(h)) = e {
+                tags.push(h.tag().unwrap().as_str().to_string());
+                let raw = base64_decode(h.encoded_histogram());
+                let hist: Histogram<u64> = Deserializer::new().deserialize(&mut raw.as_slice()).unwrap();
+                counts.push(hist.len());
+            }
+        }
+        assert_eq!(tags, vec!["round_trip", "tick_lateness", "round_trip", "tick_lateness"]);
+        assert_eq!(counts, vec![1, 1, 1, 0]);
+        assert_eq!(a.total.len(), 2);
+    }
+
+    fn base64_decode(s: &str) -> Vec<u8> {
+        let table = |c: u8| match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' => 62,
+            _ => 63,
+        };
+        let bytes: Vec<u8> = s.bytes().filter(|c| *c != b'=').collect();
+        let mut out = Vec::new();
+        for chunk in bytes.chunks(4) {
+            let mut acc = 0u32;
+            for (k, c) in chunk.iter().enumerate() {
+                acc |= u32::from(table(*c)) << (18 - 6 * k);
+            }
+            for k in 0..chunk.len().saturating_sub(1) {
+                out.push((acc >> (16 - 8 * k)) as u8);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn hgrm_has_running_totals_and_footer() {
+        let mut r = Recorder::new("x");
+        for v in 1..=100u64 {
+            r.record(v * 1000);
+        }
+        let text = hgrm(&r.total);
+        assert!(text.contains("#[Max     ="));
+        let last_total: u64 = text
+            .lines()
+            .filter(|l| l.split_whitespace().next().is_some_and(|c| c.parse::<f64>().is_ok()))
+            .last()
+            .and_then(|l| l.split_whitespace().nth(2))
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert_eq!(last_total, 100);
+    }
+}

@@ -1,0 +1,104 @@
+//! The plant and sail processes' loops over iceoryx2 shared memory.
+//!
+//! Every process passes iceoryx2 an explicit configuration (the built-in
+//! defaults, [`ipc_config`]): nothing is read from the working directory.
+//! Every wait has a deadline after which the subscribers are polled: the
+//! library can lose a wakeup (IPC-NOTES.md pitfall 1).
+
+pub mod plant;
+pub mod sail;
+
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+
+/// Errors of the loop processes.
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError {
+    /// An iceoryx2 call failed.
+    #[error("iceoryx2: {what}: {detail}")]
+    Ipc {
+        /// What was being done (with the service name).
+        what: String,
+        /// The library's error.
+        detail: String,
+    },
+    /// A peer did not show up in time.
+    #[error("{0}")]
+    Timeout(String),
+    /// A peer broke the protocol (another message version, a bad run id).
+    #[error("{0}")]
+    Protocol(String),
+    /// The plant stopped publishing.
+    #[error("no state from the plant for {0} s: the plant is gone")]
+    PlantGone(f64),
+    /// A file could not be written.
+    #[error("{what}: {source}")]
+    Io {
+        /// Which file.
+        what: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+impl LoopError {
+    /// Exit status for a process that failed with this error.
+    #[must_use]
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Protocol(_) => 2,
+            Self::PlantGone(_) => 3,
+            Self::Timeout(_) => 4,
+            Self::Ipc { .. } | Self::Io { .. } => 1,
+        }
+    }
+}
+
+/// Wrap an iceoryx2 result with what was being done.
+///
+/// # Errors
+/// [`LoopError::Ipc`].
+pub fn ipc<T, E: Debug>(r: Result<T, E>, what: impl FnOnce() -> String) -> Result<T, LoopError> {
+    r.map_err(|e| LoopError::Ipc { what: what(), detail: format!("{e:?}") })
+}
+
+/// Wrap an IO result with the file it concerns.
+///
+/// # Errors
+/// [`LoopError::Io`].
+pub fn io<T>(r: std::io::Result<T>, what: impl FnOnce() -> String) -> Result<T, LoopError> {
+    r.map_err(|source| LoopError::Io { what: what(), source })
+}
+
+/// The iceoryx2 configuration every sailtow process uses: the library's
+/// built-in defaults, explicitly, so no `config/iceoryx2.toml` in the
+/// working directory or the user's home changes behaviour.
+#[must_use]
+pub fn ipc_config() -> Config {
+    Config::default()
+}
+
+/// A node named `name` on [`ipc_config`].
+///
+/// # Errors
+/// [`LoopError::Ipc`].
+pub fn create_node(name: &str) -> Result<Node<ipc::Service>, LoopError> {
+    let cfg = ipc_config();
+    let node_name = ipc(NodeName::new(name), || format!("node name '{name}'"))?;
+    ipc(NodeBuilder::new().name(&node_name).config(&cfg).create::<ipc::Service>(), || format!("create node '{name}'"))
+}
+
+/// A service name.
+///
+/// # Errors
+/// [`LoopError::Ipc`].
+pub fn service_name(name: &str) -> Result<ServiceName, LoopError> {
+    ipc(ServiceName::new(name), || format!("service name '{name}'"))
+}
+
+/// Remove what dead sailtow (or other) nodes left behind; returns how many
+/// were cleaned.
+#[must_use]
+pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> u64 {
+    node.try_cleanup_dead_nodes().cleanups
+}

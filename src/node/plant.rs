@@ -1,0 +1,624 @@
+//! The plant process: integrates the sails, publishes each tick's state,
+//! collects the controls, measures the loop, writes the run folder.
+
+use super::{LoopError, cleanup_dead_nodes, create_node, io, ipc, service_name};
+use crate::clock::{TimerFd, monotonic_ns};
+use crate::measure::{HlogWriter, Percentiles, Recorder, hgrm};
+use crate::metrics::{Event, FormationMetrics, FormationSummary};
+use crate::msg::{
+    FLAG_FINAL, FLAG_STOP, MAX_SAILS, PlantState, SailControl, WIRE_VERSION, control_event, control_service,
+    state_service,
+};
+use crate::scenario::{LoopMode, LoopSection, OnLate, Scenario};
+use crate::sim::{Plant, Setup};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+/// How the plant is set up.
+#[derive(Debug, Clone)]
+pub struct PlantOptions {
+    /// Run id.
+    pub run_id: String,
+    /// Run folder (created by the caller).
+    pub out_dir: PathBuf,
+    /// The validated scenario.
+    pub scenario: Scenario,
+    /// The loop settings.
+    pub loop_cfg: LoopSection,
+    /// Print a live status line on standard error.
+    pub status_line: bool,
+}
+
+/// Counts of the loop. They add up: `complete + incomplete = ticks`;
+/// every late control either arrived later (`stale`) or never (`lost`).
+#[derive(Debug, Clone, Default, Serialize, PartialEq, Eq)]
+pub struct Counts {
+    /// Ticks run (states published and stepped).
+    pub ticks: u64,
+    /// Ticks with every control in time.
+    pub complete: u64,
+    /// Ticks with at least one control late.
+    pub incomplete: u64,
+    /// Late (deadline missed) per sail.
+    pub late_per_sail: Vec<u64>,
+    /// Timer periods skipped after an overrun (realtime).
+    pub missed: u64,
+    /// Controls for an earlier tick, discarded, per sail.
+    pub stale_per_sail: Vec<u64>,
+    /// All stale controls.
+    pub stale: u64,
+    /// Late controls that never arrived, per sail.
+    pub lost_per_sail: Vec<u64>,
+    /// Second controls for the same tick, discarded.
+    pub duplicate: u64,
+    /// Controls for a future tick, discarded.
+    pub wrong_tick: u64,
+    /// Controls naming another sail than their service's, discarded.
+    pub wrong_sail: u64,
+    /// Controls with NaN, infinity or a magnitude above the maximum, rejected.
+    pub rejected: u64,
+    /// Lockstep waits that outlasted one poll period without progress.
+    pub stalls: u64,
+}
+
+/// Facts about the host that shape the figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct HostFacts {
+    /// `uname -r`.
+    pub kernel: String,
+    /// CPUs this process may use.
+    pub cpus: usize,
+    /// Scheduling policy of the plant.
+    pub sched_policy: String,
+    /// Timer slack of the plant thread [ns].
+    pub timer_slack_ns: u64,
+}
+
+/// summary.json of a loop run.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopSummary {
+    /// Run id.
+    pub run_id: String,
+    /// Lockstep or realtime.
+    pub mode: LoopMode,
+    /// Tick rate [Hz] (realtime).
+    pub rate_hz: f64,
+    /// Ticks planned.
+    pub ticks_planned: u64,
+    /// Wall time of the tick loop [s].
+    pub wall_s: f64,
+    /// Ticks per wall second.
+    pub achieved_rate_hz: f64,
+    /// Ended by SIGINT/SIGTERM before the last tick.
+    pub interrupted: bool,
+    /// The counts.
+    pub counts: Counts,
+    /// State published → all controls in [µs].
+    pub round_trip: Percentiles,
+    /// State published → this sail's control in, per sail [µs].
+    pub round_trip_per_sail: Vec<Percentiles>,
+    /// Sail receive − plant publish (same monotonic clock) [µs].
+    pub state_one_way: Percentiles,
+    /// The sails' compute time [µs].
+    pub sail_compute: Percentiles,
+    /// Timer wake − scheduled tick (realtime) [µs].
+    pub tick_lateness: Percentiles,
+    /// Formation figures (as in `sim`).
+    pub formation: FormationSummary,
+    /// Trajectory hash (equals `sim` with control = "sampled" in lockstep).
+    pub trajectory_hash: String,
+    /// Host facts.
+    pub host: HostFacts,
+    /// The scenario.
+    pub scenario: Scenario,
+}
+
+fn read_trim(p: &str) -> String {
+    std::fs::read_to_string(p).map(|s| s.trim().to_string()).unwrap_or_default()
+}
+
+/// Host facts of this process.
+#[must_use]
+pub fn host_facts() -> HostFacts {
+    // SAFETY: sched_getscheduler(0) queries this process.
+    let pol = unsafe { libc::sched_getscheduler(0) };
+    let sched_policy = match pol {
+        libc::SCHED_OTHER => "SCHED_OTHER",
+        libc::SCHED_FIFO => "SCHED_FIFO",
+        libc::SCHED_RR => "SCHED_RR",
+        libc::SCHED_BATCH => "SCHED_BATCH",
+        libc::SCHED_IDLE => "SCHED_IDLE",
+        _ => "unknown",
+    }
+    .to_string();
+    HostFacts {
+        kernel: read_trim("/proc/sys/kernel/osrelease"),
+        cpus: std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
+        sched_policy,
+        // SAFETY: PR_GET_TIMERSLACK takes no pointer.
+        timer_slack_ns: unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) } as u64,
+    }
+}
+
+struct Files {
+    traj: BufWriter<File>,
+    events: BufWriter<File>,
+    hlog: HlogWriter<BufWriter<File>>,
+}
+
+fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, LoopError> {
+    let p = dir.join(name);
+    Ok(BufWriter::new(io(File::create(&p), || format!("cannot create {}", p.display()))?))
+}
+
+/// The plant's measurement state.
+struct Meas {
+    round_trip: Recorder,
+    per_sail: Vec<Recorder>,
+    one_way: Recorder,
+    compute: Recorder,
+    lateness: Recorder,
+}
+
+impl Meas {
+    fn new(n: usize) -> Self {
+        Self {
+            round_trip: Recorder::new("round_trip"),
+            per_sail: (0..n).map(|i| Recorder::new(format!("round_trip_sail{i}"))).collect(),
+            one_way: Recorder::new("state_one_way"),
+            compute: Recorder::new("sail_compute"),
+            lateness: Recorder::new("tick_lateness"),
+        }
+    }
+
+    fn all(&mut self) -> Vec<&mut Recorder> {
+        let mut v = vec![&mut self.round_trip, &mut self.one_way, &mut self.compute, &mut self.lateness];
+        v.extend(self.per_sail.iter_mut());
+        v
+    }
+}
+
+/// Run the plant to the end (or until SIGINT/SIGTERM) and write the run
+/// folder. Returns the summary it wrote.
+///
+/// # Errors
+/// Sails that do not connect, a protocol mismatch, iceoryx2 or file errors.
+#[allow(clippy::too_many_lines)]
+pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
+    let s = &o.scenario;
+    let lc = &o.loop_cfg;
+    let setup = Setup::from_scenario(s);
+    let n = setup.initial.len();
+    let run = &o.run_id;
+    // SAFETY: isatty only inspects the descriptor.
+    let status_line = o.status_line && unsafe { libc::isatty(2) } == 1;
+    let node = create_node(&format!("sailtow-plant-{run}"))?;
+    let _ = cleanup_dead_nodes(&node);
+    let st_name = service_name(&state_service(run))?;
+    let ev_name = service_name(&control_event(run))?;
+    let already = |what: &str| format!("create {what} (is another plant running with run id '{run}'?)");
+    let state = ipc(
+        node.service_builder(&st_name)
+            .publish_subscribe::<PlantState>()
+            .max_publishers(1)
+            .max_subscribers(n + 4)
+            .subscriber_max_buffer_size(1)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .create(),
+        || already(&format!("service {st_name}")),
+    )?;
+    let state_ev = ipc(node.service_builder(&st_name).event().max_notifiers(1).max_listeners(n + 4).create(), || {
+        already(&format!("event service {st_name}"))
+    })?;
+    let ctl_ev = ipc(node.service_builder(&ev_name).event().max_notifiers(n + 2).max_listeners(2).create(), || {
+        already(&format!("event service {ev_name}"))
+    })?;
+    let mut ctl_services = Vec::with_capacity(n);
+    for i in 0..n {
+        let name = service_name(&control_service(run, i))?;
+        let svc = ipc(
+            node.service_builder(&name)
+                .publish_subscribe::<SailControl>()
+                .max_publishers(1)
+                .max_subscribers(2)
+                .subscriber_max_buffer_size(8)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create(),
+            || already(&format!("service {name}")),
+        )?;
+        ctl_services.push((name, svc));
+    }
+    let publisher = ipc(state.publisher_builder().create(), || format!("publisher on {st_name}"))?;
+    let notifier = ipc(state_ev.notifier_builder().create(), || format!("notifier on {st_name}"))?;
+    let listener = ipc(ctl_ev.listener_builder().create(), || format!("listener on {ev_name}"))?;
+    let mut subs = Vec::with_capacity(n);
+    for (name, svc) in &ctl_services {
+        subs.push(ipc(svc.subscriber_builder().create(), || format!("subscriber on {name}"))?);
+    }
+
+    // Wait for every sail to connect (publisher on its control service,
+    // subscriber on the state service), with a deadline.
+    let t_conn = monotonic_ns();
+    loop {
+        let missing: Vec<usize> =
+            (0..n).filter(|i| ctl_services[*i].1.dynamic_config().number_of_publishers() == 0).collect();
+        let subs_ok = state.dynamic_config().number_of_subscribers() >= n;
+        if missing.is_empty() && subs_ok {
+            break;
+        }
+        if (monotonic_ns() - t_conn) as f64 > lc.connect_timeout_s * 1e9 {
+            return Err(LoopError::Timeout(format!(
+                "sails {missing:?} did not connect within {} s (run id '{run}')",
+                lc.connect_timeout_s
+            )));
+        }
+        let _ = listener.timed_wait(|_| {}, Duration::from_millis(10));
+    }
+
+    let dir = &o.out_dir;
+    let start_wall = SystemTime::now();
+    let mut files = Files {
+        traj: create(dir, "trajectory.csv")?,
+        events: create(dir, "events.csv")?,
+        hlog: io(HlogWriter::new(create(dir, "latency.hlog")?, start_wall, &format!("sailtow run {run}")), || {
+            "cannot write latency.hlog".into()
+        })?,
+    };
+    io(writeln!(files.traj, "{}", crate::cli::sim::TRAJECTORY_HEADER), || "trajectory.csv".into())?;
+    io(writeln!(files.events, "t_s,kind,i,j,distance_m"), || "events.csv".into())?;
+
+    let ws = ipc(WaitSetBuilder::new().create::<ipc::Service>(), || "waitset".into())?;
+    let period_ns = (1e9 / lc.rate_hz).round() as u64;
+    let realtime = lc.mode == LoopMode::Realtime;
+    let t0_ns = monotonic_ns() + 2_000_000;
+    let tick_timer = io(TimerFd::periodic(t0_ns, period_ns), || "tick timerfd".into())?;
+    let deadline_timer = io(TimerFd::periodic(u64::MAX / 2, 0), || "deadline timerfd".into())?;
+    let g_ctl = ipc(ws.attach_deadline(&listener, Duration::from_millis(10)), || "attach listener".into())?;
+    let g_tick =
+        if realtime { Some(ipc(ws.attach_notification(&tick_timer), || "attach timer".into())?) } else { None };
+    let g_dl =
+        if realtime { Some(ipc(ws.attach_notification(&deadline_timer), || "attach timer".into())?) } else { None };
+
+    let mut plant = Plant::new(setup.dynamics, &setup.initial, setup.dt_s);
+    let mut metrics = FormationMetrics::new(n, setup.metrics.clone());
+    let mut meas = Meas::new(n);
+    let mut counts = Counts {
+        late_per_sail: vec![0; n],
+        stale_per_sail: vec![0; n],
+        lost_per_sail: vec![0; n],
+        ..Counts::default()
+    };
+    let ticks_planned = lc.ticks.unwrap_or(setup.n_steps).min(setup.n_steps).max(1);
+    let mut ctrl = vec![Vector3::<f64>::zeros(); n];
+    let mut last = vec![Vector3::<f64>::zeros(); n];
+    let mut got = vec![false; n];
+    let mut seq = 0u64;
+    let mut interrupted = false;
+    let mut slot: u64 = 0; // timer periods elapsed
+    let mut last_interval_ns = monotonic_ns();
+    let mut last_interval_wall = SystemTime::now();
+    let loop_start_ns = monotonic_ns();
+    let mut event_err: Option<std::io::Error> = None;
+    let max_u = lc.max_control_m_s2;
+    let mut events_buf: Vec<Event> = Vec::with_capacity(64);
+
+    let mut publish = |k: u64, t_sim_s: f64, states: &[crate::model::SailState], flags: u32, deadline_ns: u64| {
+        let mut m = PlantState::empty();
+        m.flags = flags;
+        m.tick = k;
+        m.seq = seq;
+        seq += 1;
+        m.t_sim_s = t_sim_s;
+        m.deadline_ns = deadline_ns;
+        m.n_sails = n as u32;
+        for (i, st) in states.iter().enumerate().take(MAX_SAILS) {
+            m.pos_m[i] = st.r_m.into();
+            m.vel_m_s[i] = st.v_m_s.into();
+        }
+        let t_pub_ns = monotonic_ns();
+        m.t_pub_ns = t_pub_ns;
+        let sample = ipc(publisher.loan_uninit(), || format!("loan on {st_name}"))?;
+        ipc(sample.write_payload(m).send(), || format!("send on {st_name}"))?;
+        ipc(notifier.notify(), || format!("notify {st_name}"))?;
+        Ok::<u64, LoopError>(t_pub_ns)
+    };
+
+    // Take every control waiting in the subscribers for tick k.
+    let drain = |k: u64,
+                 t_pub_ns: u64,
+                 got: &mut [bool],
+                 ctrl: &mut [Vector3<f64>],
+                 counts: &mut Counts,
+                 meas: &mut Meas|
+     -> Result<(), LoopError> {
+        for (i, sub) in subs.iter().enumerate() {
+            while let Some(sample) = ipc(sub.receive(), || format!("receive on {}", ctl_services[i].0))? {
+                let c: SailControl = *sample;
+                let now = monotonic_ns();
+                if c.version != WIRE_VERSION {
+                    return Err(LoopError::Protocol(format!(
+                        "sail {i} speaks message version {}, the plant speaks version {WIRE_VERSION}: refusing",
+                        c.version
+                    )));
+                }
+                if c.sail as usize != i {
+                    counts.wrong_sail += 1;
+                    continue;
+                }
+                let u = Vector3::from(c.accel_m_s2);
+                if !(u.iter().all(|x| x.is_finite()) && u.norm() <= max_u) {
+                    counts.rejected += 1;
+                    continue;
+                }
+                if c.tick < k {
+                    counts.stale_per_sail[i] += 1;
+                    counts.stale += 1;
+                    continue;
+                }
+                if c.tick > k {
+                    counts.wrong_tick += 1;
+                    continue;
+                }
+                if got[i] {
+                    counts.duplicate += 1;
+                    continue;
+                }
+                got[i] = true;
+                ctrl[i] = u;
+                meas.per_sail[i].record(now.saturating_sub(t_pub_ns));
+                meas.one_way.record(c.t_recv_ns.saturating_sub(t_pub_ns));
+                meas.compute.record(c.compute_ns);
+            }
+        }
+        Ok(())
+    };
+
+    let mut k: u64 = 0;
+    while k < ticks_planned {
+        // 1. Wait for the tick (realtime) — late controls arriving now are stale.
+        let mut scheduled_ns = 0;
+        if realtime {
+            loop {
+                let mut term = false;
+                let r = ipc(
+                    ws.wait_and_process_once_with_timeout(
+                        |_| CallbackProgression::Continue,
+                        Duration::from_millis(100),
+                    ),
+                    || "wait".into(),
+                )?;
+                if matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+                    term = true;
+                }
+                let _ = listener.try_wait(|_| {});
+                got.iter_mut().for_each(|g| *g = true); // everything now is for an earlier tick
+                drain(k, 0, &mut got, &mut ctrl, &mut counts, &mut meas)?;
+                if term {
+                    interrupted = true;
+                    break;
+                }
+                let e = tick_timer.expirations();
+                if e > 0 {
+                    slot += e;
+                    counts.missed += e - 1;
+                    scheduled_ns = t0_ns + (slot - 1) * period_ns;
+                    break;
+                }
+            }
+            if interrupted {
+                break;
+            }
+            let wake = monotonic_ns();
+            meas.lateness.record_correct(wake.saturating_sub(scheduled_ns), period_ns);
+        }
+        // 2. Publish the state of tick k.
+        let t = plant.t_s();
+        let deadline_ns = if realtime { scheduled_ns + (lc.deadline_fraction * period_ns as f64) as u64 } else { 0 };
+        got.iter_mut().for_each(|g| *g = false);
+        let t_pub_ns = publish(k, t, plant.states(), 0, deadline_ns)?;
+        if realtime {
+            let _ = deadline_timer.expirations();
+            io(deadline_timer_arm(&deadline_timer, deadline_ns), || "arm deadline timer".into())?;
+        }
+        // 3. Collect the controls until all are in (or the deadline).
+        let mut last_progress = monotonic_ns();
+        loop {
+            drain(k, t_pub_ns, &mut got, &mut ctrl, &mut counts, &mut meas)?;
+            if got.iter().all(|g| *g) {
+                break;
+            }
+            let now = monotonic_ns();
+            if realtime && now >= deadline_ns {
+                break;
+            }
+            let r = ipc(
+                ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::from_millis(100)),
+                || "wait".into(),
+            )?;
+            let _ = listener.try_wait(|_| {});
+            if matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+                interrupted = true;
+                break;
+            }
+            let before = got.iter().filter(|g| **g).count();
+            drain(k, t_pub_ns, &mut got, &mut ctrl, &mut counts, &mut meas)?;
+            let after = got.iter().filter(|g| **g).count();
+            let now = monotonic_ns();
+            if after > before {
+                last_progress = now;
+            } else if !realtime && now - last_progress > 10_000_000 {
+                counts.stalls += 1;
+                last_progress = now;
+            }
+            if !realtime && (now - t_pub_ns) as f64 > lc.peer_timeout_s * 1e9 {
+                let missing: Vec<usize> = (0..n).filter(|i| !got[*i]).collect();
+                return Err(LoopError::Timeout(format!(
+                    "lockstep: sails {missing:?} sent no control for tick {k} within {} s",
+                    lc.peer_timeout_s
+                )));
+            }
+        }
+        if interrupted {
+            break;
+        }
+        let t_in = monotonic_ns();
+        // 4. Late sails get the on_late policy.
+        let mut complete = true;
+        for i in 0..n {
+            if got[i] {
+                last[i] = ctrl[i];
+            } else {
+                complete = false;
+                counts.late_per_sail[i] += 1;
+                ctrl[i] = match lc.on_late {
+                    OnLate::HoldLast => last[i],
+                    OnLate::Zero => Vector3::zeros(),
+                };
+            }
+        }
+        if complete {
+            counts.complete += 1;
+            if realtime {
+                meas.round_trip.record_correct(t_in - t_pub_ns, period_ns);
+            } else {
+                meas.round_trip.record(t_in - t_pub_ns);
+            }
+        } else {
+            counts.incomplete += 1;
+        }
+        // 5. Score, record, step (exactly as sim does).
+        events_buf.clear();
+        metrics.observe(t, setup.dt_s, plant.states(), &ctrl, |e| events_buf.push(*e));
+        for e in &events_buf {
+            if let Err(err) = writeln!(files.events, "{},{},{},{},{}", e.t_s, e.kind.as_str(), e.i, e.j, e.distance_m) {
+                event_err.get_or_insert(err);
+            }
+        }
+        if k % setup.output_every_steps == 0 {
+            write_rows(&mut files.traj, t, plant.states(), &ctrl)
+                .map_err(|e| LoopError::Io { what: "trajectory.csv".into(), source: e })?;
+        }
+        plant.step_held(&ctrl);
+        counts.ticks += 1;
+        k += 1;
+        // 6. Once a second: an hlog interval and the status line.
+        let now = monotonic_ns();
+        if now - last_interval_ns >= 1_000_000_000 {
+            let wall = SystemTime::now();
+            let len = Duration::from_nanos(now - last_interval_ns);
+            io(files.hlog.interval(&mut meas.all(), last_interval_wall, len), || "latency.hlog".into())?;
+            io(files.traj.flush(), || "trajectory.csv".into())?;
+            io(files.events.flush(), || "events.csv".into())?;
+            last_interval_ns = now;
+            last_interval_wall = wall;
+            if status_line {
+                let el = (now - loop_start_ns) as f64 / 1e9;
+                let p = Percentiles::of(&meas.round_trip.total);
+                let late: u64 = counts.late_per_sail.iter().sum();
+                eprint!(
+                    "\rtick {k}/{ticks_planned}  {:.0} ticks/s  rtt p50 {:.1} µs p99 {:.1} µs  late {late} missed {}   ",
+                    k as f64 / el,
+                    p.p50_us,
+                    p.p99_us,
+                    counts.missed
+                );
+            }
+        }
+    }
+    drop((g_ctl, g_tick, g_dl));
+    let wall_s = (monotonic_ns() - loop_start_ns) as f64 / 1e9;
+    if status_line {
+        eprintln!();
+    }
+
+    // Final row: ask for the controls at the final state (not applied), as
+    // sim's last output row does; then stop the sails.
+    let t = plant.t_s();
+    if !interrupted {
+        got.iter_mut().for_each(|g| *g = false);
+        let t_pub_ns = publish(k, t, plant.states(), FLAG_FINAL, 0)?;
+        let t_end = monotonic_ns() + (lc.peer_timeout_s.min(2.0) * 1e9) as u64;
+        let mut scratch = counts.clone();
+        let mut m2 = Meas::new(n);
+        while !got.iter().all(|g| *g) && monotonic_ns() < t_end {
+            let _ = listener.timed_wait(|_| {}, Duration::from_millis(5));
+            drain(k, t_pub_ns, &mut got, &mut ctrl, &mut scratch, &mut m2)?;
+        }
+        for i in 0..n {
+            if !got[i] {
+                ctrl[i] = last[i];
+            }
+        }
+    }
+    write_rows(&mut files.traj, t, plant.states(), &ctrl)
+        .map_err(|e| LoopError::Io { what: "trajectory.csv".into(), source: e })?;
+    let _ = publish(k, t, plant.states(), FLAG_STOP, 0);
+    for i in 0..n {
+        counts.lost_per_sail[i] = counts.late_per_sail[i].saturating_sub(counts.stale_per_sail[i]);
+    }
+    let wall_now = SystemTime::now();
+    let len = Duration::from_nanos(monotonic_ns() - last_interval_ns);
+    io(files.hlog.interval(&mut meas.all(), last_interval_wall, len), || "latency.hlog".into())?;
+    io(files.traj.flush(), || "trajectory.csv".into())?;
+    io(files.events.flush(), || "events.csv".into())?;
+    let _ = wall_now;
+    if let Some(e) = event_err {
+        return Err(LoopError::Io { what: "events.csv".into(), source: e });
+    }
+    let formation = metrics.summary(t, setup.dt_s, plant.states());
+    let summary = LoopSummary {
+        run_id: run.clone(),
+        mode: lc.mode,
+        rate_hz: lc.rate_hz,
+        ticks_planned,
+        wall_s,
+        achieved_rate_hz: counts.ticks as f64 / wall_s.max(1e-9),
+        interrupted,
+        trajectory_hash: formation.trajectory_hash.clone(),
+        round_trip: Percentiles::of(&meas.round_trip.total),
+        round_trip_per_sail: meas.per_sail.iter().map(|r| Percentiles::of(&r.total)).collect(),
+        state_one_way: Percentiles::of(&meas.one_way.total),
+        sail_compute: Percentiles::of(&meas.compute.total),
+        tick_lateness: Percentiles::of(&meas.lateness.total),
+        counts,
+        formation,
+        host: host_facts(),
+        scenario: s.clone(),
+    };
+    for r in meas.all() {
+        let p = dir.join(format!("{}.hgrm", r.tag));
+        io(std::fs::write(&p, hgrm(&r.total)), || format!("cannot write {}", p.display()))?;
+    }
+    let p = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n";
+    io(std::fs::write(&p, text), || format!("cannot write {}", p.display()))?;
+    Ok(summary)
+}
+
+fn write_rows(
+    w: &mut impl Write,
+    t: f64,
+    states: &[crate::model::SailState],
+    ctrl: &[Vector3<f64>],
+) -> std::io::Result<()> {
+    for (i, (s, u)) in states.iter().zip(ctrl).enumerate() {
+        writeln!(
+            w,
+            "{t},{i},{},{},{},{},{},{},{},{},{}",
+            s.r_m.x, s.r_m.y, s.r_m.z, s.v_m_s.x, s.v_m_s.y, s.v_m_s.z, u.x, u.y, u.z
+        )?;
+    }
+    Ok(())
+}
+
+fn deadline_timer_arm(t: &TimerFd, at_ns: u64) -> std::io::Result<()> {
+    t.arm_once(at_ns)
+}

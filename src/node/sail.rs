@@ -1,0 +1,158 @@
+//! One sail's controller process: subscribes to the plant's state,
+//! computes its control with the formation law, publishes it back.
+
+use super::{LoopError, create_node, ipc, service_name};
+use crate::clock::monotonic_ns;
+use crate::control::Controller;
+use crate::model::SailState;
+use crate::msg::{FLAG_STOP, PlantState, SailControl, WIRE_VERSION, control_event, control_service, state_service};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use nalgebra::Vector3;
+use std::time::Duration;
+
+/// How a sail process is set up.
+#[derive(Debug, Clone)]
+pub struct SailOptions {
+    /// Run id (service names are under `sailtow/<run id>/`).
+    pub run_id: String,
+    /// Which sail.
+    pub sail: usize,
+    /// How long to wait for the plant's services [s].
+    pub connect_timeout_s: f64,
+    /// No state for this long means the plant is gone [s].
+    pub peer_timeout_s: f64,
+    /// The wire version this process speaks (tests set another to check
+    /// that a mismatch is refused).
+    pub wire_version: u32,
+}
+
+/// What a sail did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SailReport {
+    /// Controls published.
+    pub controls: u64,
+}
+
+/// Poll step of every wait [ms]: the WaitSet deadline after which the
+/// subscriber is polled even without a wakeup.
+const POLL: Duration = Duration::from_millis(10);
+
+/// Run the sail loop until the plant says stop.
+///
+/// # Errors
+/// A protocol mismatch, a missing or dead plant, an iceoryx2 failure.
+pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailReport, LoopError> {
+    let node = create_node(&format!("sailtow-sail-{}-{}", o.sail, o.run_id))?;
+    let st_name = service_name(&state_service(&o.run_id))?;
+    let ctl_name = service_name(&control_service(&o.run_id, o.sail))?;
+    let ev_name = service_name(&control_event(&o.run_id))?;
+    // The plant creates the services; wait for them (with a deadline).
+    let t0 = monotonic_ns();
+    let timeout_ns = (o.connect_timeout_s * 1e9) as u64;
+    let (state, state_ev, ctl, ctl_ev) = loop {
+        let r = (
+            node.service_builder(&st_name).publish_subscribe::<PlantState>().open(),
+            node.service_builder(&st_name).event().open(),
+            node.service_builder(&ctl_name).publish_subscribe::<SailControl>().open(),
+            node.service_builder(&ev_name).event().open(),
+        );
+        match r {
+            (Ok(a), Ok(b), Ok(c), Ok(d)) => break (a, b, c, d),
+            (a, b, c, d) => {
+                if monotonic_ns() - t0 > timeout_ns {
+                    let why = [
+                        a.err().map(|e| format!("{st_name}: {e:?}")),
+                        b.err().map(|e| format!("{st_name} (event): {e:?}")),
+                        c.err().map(|e| format!("{ctl_name}: {e:?}")),
+                        d.err().map(|e| format!("{ev_name} (event): {e:?}")),
+                    ];
+                    let why: Vec<String> = why.into_iter().flatten().collect();
+                    return Err(LoopError::Timeout(format!(
+                        "sail {}: the plant's services did not appear within {} s ({})",
+                        o.sail,
+                        o.connect_timeout_s,
+                        why.join("; ")
+                    )));
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    };
+    let sub = ipc(state.subscriber_builder().create(), || format!("subscriber on {st_name}"))?;
+    let listener = ipc(state_ev.listener_builder().create(), || format!("listener on {st_name}"))?;
+    let publisher = ipc(ctl.publisher_builder().create(), || {
+        format!("publisher on {ctl_name} (is another process already playing sail {}?)", o.sail)
+    })?;
+    let notifier = ipc(ctl_ev.notifier_builder().create(), || format!("notifier on {ev_name}"))?;
+    let ws = ipc(WaitSetBuilder::new().create::<ipc::Service>(), || "waitset".into())?;
+    let _guard = ipc(ws.attach_deadline(&listener, POLL), || "attach the state listener".into())?;
+
+    let mut states: Vec<SailState> = Vec::with_capacity(crate::msg::MAX_SAILS);
+    let mut last_seq = u64::MAX;
+    let mut last_rx_ns = monotonic_ns();
+    let mut seq = 0u64;
+    let mut report = SailReport { controls: 0 };
+    loop {
+        let r = ipc(ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, POLL), || {
+            "wait for the state".into()
+        })?;
+        if matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+            return Ok(report);
+        }
+        // Drain the wakeups, then poll the subscriber whatever woke us.
+        let _ = listener.try_wait(|_| {});
+        let mut newest: Option<PlantState> = None;
+        while let Some(s) = ipc(sub.receive(), || format!("receive on {st_name}"))? {
+            newest = Some(*s);
+        }
+        let now = monotonic_ns();
+        let Some(st) = newest.filter(|s| s.seq != last_seq) else {
+            if (now - last_rx_ns) as f64 > o.peer_timeout_s * 1e9 {
+                return Err(LoopError::PlantGone(o.peer_timeout_s));
+            }
+            continue;
+        };
+        last_seq = st.seq;
+        last_rx_ns = now;
+        if st.version != o.wire_version {
+            return Err(LoopError::Protocol(format!(
+                "sail {}: the plant speaks message version {}, this sail speaks version {}: refusing",
+                o.sail, st.version, o.wire_version
+            )));
+        }
+        if st.flags & FLAG_STOP != 0 {
+            return Ok(report);
+        }
+        let n = (st.n_sails as usize).min(crate::msg::MAX_SAILS);
+        if o.sail >= n {
+            return Err(LoopError::Protocol(format!("sail {} does not exist: the plant has {n} sails", o.sail)));
+        }
+        states.clear();
+        for k in 0..n {
+            states.push(SailState { r_m: Vector3::from(st.pos_m[k]), v_m_s: Vector3::from(st.vel_m_s[k]) });
+        }
+        let t_recv_ns = monotonic_ns();
+        let ctx = controller.context(st.t_sim_s);
+        let u = controller.control(&ctx, o.sail, &states);
+        let t_send_ns = monotonic_ns();
+        let msg = SailControl {
+            version: o.wire_version,
+            sail: o.sail as u32,
+            tick: st.tick,
+            seq,
+            t_recv_ns,
+            t_send_ns,
+            compute_ns: t_send_ns - t_recv_ns,
+            accel_m_s2: [u.x, u.y, u.z],
+        };
+        seq += 1;
+        let sample = ipc(publisher.loan_uninit(), || format!("loan on {ctl_name}"))?;
+        ipc(sample.write_payload(msg).send(), || format!("send on {ctl_name}"))?;
+        ipc(notifier.notify(), || format!("notify {ev_name}"))?;
+        report.controls += 1;
+    }
+}
+
+/// The wire version a sail speaks by default.
+pub const DEFAULT_WIRE_VERSION: u32 = WIRE_VERSION;

@@ -1,0 +1,589 @@
+//! TOML text (+ `--set KEY=VALUE` overrides) → checked values → [`Scenario`].
+//!
+//! The text is parsed into a [`toml::Table`], the overrides are applied,
+//! and the table is walked against [`SCHEMA`]; every problem is collected
+//! (unknown section or key, wrong type, out of range, bad word, cross-field
+//! conflicts) before anything is built. Defaults come from [`SCHEMA`] only.
+//! Pure: the caller reads the file.
+//!
+//! ```
+//! let s = sailtow::scenario::parse("[sail]\ncount = 3\n", "mini").unwrap();
+//! assert_eq!(s.sail.count, 3);
+//! assert_eq!(s.orbit.rho0_m, 206.0); // default
+//! let e = sailtow::scenario::parse("[sail]\nmass_kg = -1\n", "bad").unwrap_err();
+//! assert_eq!(e.to_string(), "scenario bad: 1 problem(s)\n  sail.mass_kg = -1: must be a finite number > 0");
+//! ```
+
+use std::cell::RefCell;
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+
+use toml::{Table, Value};
+
+use super::schema::{self, KeyDefault, KeyKind, KeySpec, SCHEMA, fmt_num};
+use super::{
+    AvoidGain, AvoidRule, ControlMode, ControllerKind, ControllerSection, DynamicsSection, InitialOffsets,
+    InitialSection, InitialVelocity, LoopMode, LoopSection, LooseSection, Mission, ModelKind, OnLate, OrbitSection,
+    RandomShape, RunSection, SailSection, Scenario, TightSection,
+};
+
+/// One thing wrong with a scenario.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Problem {
+    /// Dotted key path (`"sail.mass_kg"`, `"initial.offsets_m[2]"`); `""`
+    /// for a problem with the whole text (TOML syntax).
+    pub key: String,
+    /// The value as written (TOML notation); `""` when there is none to show.
+    pub value: String,
+    /// What is wrong or what is allowed, lower-case, no trailing period.
+    pub message: String,
+}
+
+impl Problem {
+    fn new(key: impl Into<String>, value: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { key: key.into(), value: value.into(), message: message.into() }
+    }
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match (self.key.is_empty(), self.value.is_empty()) {
+            (true, _) => write!(f, "{}", self.message),
+            (false, true) => write!(f, "{}: {}", self.key, self.message),
+            (false, false) => write!(f, "{} = {}: {}", self.key, self.value, self.message),
+        }
+    }
+}
+
+/// A scenario that does not validate: every problem found, in schema order.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}", render(.name, .problems))]
+pub struct ScenarioError {
+    /// The scenario's name (file path or "loose (embedded)").
+    pub name: String,
+    /// Everything wrong with it (never empty).
+    pub problems: Vec<Problem>,
+}
+
+fn render(name: &str, problems: &[Problem]) -> String {
+    let mut s = format!("scenario {name}: {} problem(s)", problems.len());
+    for p in problems {
+        s.push_str("\n  ");
+        s.push_str(&p.to_string());
+    }
+    s
+}
+
+/// Parse and validate a scenario file's text; `name` says where it came
+/// from (it is kept in [`Scenario::name`] and in errors).
+///
+/// # Errors
+/// Every problem with the text, each with its key path and value.
+pub fn parse(text: &str, name: &str) -> Result<Scenario, ScenarioError> {
+    parse_with_overrides(text, name, &[])
+}
+
+/// As [`parse`], after applying `overrides`, each `"KEY=VALUE"` with a
+/// dotted key path (`dynamics.model=simplified`, `sail.count=4`,
+/// `initial.offsets_m=[[1,0,0],[0,1,0]]`). VALUE is read as a TOML value,
+/// or else taken as a string. Later overrides of the same key win.
+///
+/// # Errors
+/// Every problem with the text and the overrides.
+pub fn parse_with_overrides(text: &str, name: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+    let mut problems = Vec::new();
+    let table = match text.parse::<Table>() {
+        Ok(t) => Some(t),
+        Err(e) => {
+            problems.push(syntax_problem(text, &e));
+            None
+        }
+    };
+    let sets: Vec<(&'static KeySpec, Value)> =
+        overrides.iter().filter_map(|o| parse_override(o).map_err(|p| problems.push(p)).ok()).collect();
+    let fail = |problems| ScenarioError { name: name.to_owned(), problems };
+    let Some(mut table) = table else { return Err(fail(problems)) };
+    for (spec, value) in sets {
+        set_path(&mut table, spec.path, value);
+    }
+    let mut checked = Checked::default();
+    let mut found = Vec::new();
+    walk(&table, "", &mut checked, &mut found);
+    checked.fill_defaults(&mut found);
+    found.sort_by_key(|p| schema::order(p.key.split('[').next().unwrap_or("")));
+    problems.extend(found);
+    cross_check(&checked, &mut problems);
+    if problems.is_empty() { Ok(build(&checked, name)) } else { Err(fail(problems)) }
+}
+
+/// A TOML syntax error, with its line and column (1-based).
+fn syntax_problem(text: &str, e: &toml::de::Error) -> Problem {
+    let message = e.message().trim().to_owned();
+    let at = e.span().map(|span| {
+        let before = text.get(..span.start).unwrap_or(text);
+        let line = before.matches('\n').count() + 1;
+        let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        format!(" at line {line}, column {col}")
+    });
+    Problem::new("", "", format!("toml syntax error{}: {message}", at.unwrap_or_default()))
+}
+
+/// `KEY=VALUE` → the key's spec and the value.
+fn parse_override(raw: &str) -> Result<(&'static KeySpec, Value), Problem> {
+    let bad = || Problem::new("", "", format!("--set needs KEY=VALUE, got {raw:?} (e.g. --set sail.count=4)"));
+    let (key, value) = raw.split_once('=').ok_or_else(bad)?;
+    let (key, value) = (key.trim(), value.trim());
+    if key.is_empty() {
+        return Err(bad());
+    }
+    let Some(spec) = schema::find(key) else {
+        let (section, name) = key.rsplit_once('.').unwrap_or(("", key));
+        let hint = if schema::is_section(key) {
+            format!("[{key}] is a section; --set takes a key: {}", schema::allowed_in(key).join(", "))
+        } else if schema::is_section(section) {
+            unknown_hint(section, name)
+        } else {
+            format!("no section [{section}]; sections: {}", schema::allowed_in("").join(", "))
+        };
+        return Err(Problem::new(key, value, format!("unknown key in --set; {hint}")));
+    };
+    let value = value.parse::<Value>().unwrap_or_else(|_| Value::String(value.to_owned()));
+    Ok((spec, value))
+}
+
+/// Put `value` at the dotted `path`, making tables on the way. Where a
+/// section on the way is not a table the walk reports that, so leave it.
+fn set_path(table: &mut Table, path: &str, value: Value) {
+    let mut parts: Vec<&str> = path.split('.').collect();
+    let last = parts.pop().unwrap_or(path);
+    let mut t = table;
+    for p in parts {
+        let entry = t.entry(p.to_owned()).or_insert_with(|| Value::Table(Table::new()));
+        let Some(next) = entry.as_table_mut() else { return };
+        t = next;
+    }
+    t.insert(last.to_owned(), value);
+}
+
+/// "allowed in [sail]: count, mass_kg, … (did you mean mass_kg?)"
+fn unknown_hint(section: &str, name: &str) -> String {
+    let place = if section.is_empty() { "sections".to_owned() } else { format!("allowed in [{section}]") };
+    let s = format!("{place}: {}", schema::allowed_in(section).join(", "));
+    let near = schema::names_in(section)
+        .into_iter()
+        .map(|c| (edit_distance(c, name), c))
+        .filter(|&(d, c)| d <= 2 && d < c.len())
+        .min();
+    match near {
+        Some((_, c)) => format!("{s} (did you mean {c}?)"),
+        None => s,
+    }
+}
+
+/// Levenshtein distance, for "did you mean".
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = (prev + usize::from(ca != cb)).min(row[j] + 1).min(cur + 1);
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}
+
+/// A checked value of one key.
+#[derive(Debug, Clone, PartialEq)]
+enum Val {
+    Float(f64),
+    Int(i64),
+    Word(String),
+    Bool(bool),
+    Seed(u64),
+    Vec3s(Vec<[f64; 3]>),
+}
+
+/// The checked values, by key path: the valid ones given, then defaults.
+#[derive(Debug, Default)]
+struct Checked {
+    vals: BTreeMap<&'static str, Val>,
+    /// Keys present in the table (valid or not).
+    given: BTreeSet<&'static str>,
+    /// Keys the builder has read (a test checks it reads them all).
+    read: RefCell<BTreeSet<&'static str>>,
+}
+
+impl Checked {
+    fn fill_defaults(&mut self, problems: &mut Vec<Problem>) {
+        for k in SCHEMA {
+            if self.given.contains(k.path) {
+                continue;
+            }
+            let v = match k.default {
+                KeyDefault::Required => {
+                    problems.push(Problem::new(k.path, "", format!("is required: {}", k.kind.allowed())));
+                    continue;
+                }
+                KeyDefault::Optional => continue,
+                KeyDefault::Float(x) => Val::Float(x),
+                KeyDefault::Int(n) => Val::Int(n),
+                KeyDefault::Word(w) => Val::Word(w.to_owned()),
+                KeyDefault::Bool(b) => Val::Bool(b),
+                KeyDefault::Seed(s) => Val::Seed(s),
+            };
+            self.vals.insert(k.path, v);
+        }
+    }
+
+    fn get(&self, path: &'static str) -> Option<&Val> {
+        assert!(schema::find(path).is_some(), "bug: {path} is not in the scenario schema");
+        self.read.borrow_mut().insert(path);
+        self.vals.get(path)
+    }
+
+    fn bug(path: &str, v: Option<&Val>) -> ! {
+        panic!("bug: scenario key {path} is missing or of another kind after validation: {v:?}")
+    }
+
+    fn float(&self, path: &'static str) -> f64 {
+        self.opt_float(path).unwrap_or_else(|| Self::bug(path, None))
+    }
+
+    fn opt_float(&self, path: &'static str) -> Option<f64> {
+        match self.get(path) {
+            Some(Val::Float(x)) => Some(*x),
+            None => None,
+            v => Self::bug(path, v),
+        }
+    }
+
+    fn int(&self, path: &'static str) -> i64 {
+        match self.get(path) {
+            Some(Val::Int(n)) => *n,
+            v => Self::bug(path, v),
+        }
+    }
+
+    fn opt_int(&self, path: &'static str) -> Option<i64> {
+        match self.get(path) {
+            Some(Val::Int(n)) => Some(*n),
+            None => None,
+            v => Self::bug(path, v),
+        }
+    }
+
+    fn word(&self, path: &'static str) -> &str {
+        match self.get(path) {
+            Some(Val::Word(w)) => w,
+            v => Self::bug(path, v),
+        }
+    }
+
+    fn seed(&self, path: &'static str) -> u64 {
+        match self.get(path) {
+            Some(Val::Seed(s)) => *s,
+            v => Self::bug(path, v),
+        }
+    }
+
+    fn opt_vec3s(&self, path: &'static str) -> Option<&[[f64; 3]]> {
+        match self.get(path) {
+            Some(Val::Vec3s(v)) => Some(v),
+            None => None,
+            v => Self::bug(path, v),
+        }
+    }
+
+    /// A float or its word (for `FloatOrWord` keys).
+    fn float_or_word(&self, path: &'static str) -> Result<f64, &str> {
+        match self.get(path) {
+            Some(Val::Float(x)) => Ok(*x),
+            Some(Val::Word(w)) => Err(w),
+            v => Self::bug(path, v),
+        }
+    }
+}
+
+/// "a string", "an integer", …
+fn a_type(v: &Value) -> String {
+    let t = v.type_str();
+    let article = if t.starts_with(['a', 'e', 'i', 'o', 'u']) { "an" } else { "a" };
+    format!("{article} {t}")
+}
+
+/// The value as written, for messages (tables are not shown).
+fn written(v: &Value) -> String {
+    if v.is_table() { String::new() } else { v.to_string() }
+}
+
+/// Walk `table` (at dotted `prefix`) against the schema.
+fn walk(table: &Table, prefix: &str, out: &mut Checked, problems: &mut Vec<Problem>) {
+    for (k, v) in table {
+        let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        if let Some(spec) = schema::find(&path) {
+            out.given.insert(spec.path);
+            if let Some(val) = check_value(spec, v, problems) {
+                out.vals.insert(spec.path, val);
+            }
+        } else if schema::is_section(&path) {
+            match v.as_table() {
+                Some(t) => walk(t, &path, out, problems),
+                None => problems.push(Problem::new(
+                    &path,
+                    written(v),
+                    format!("must be a section [{path}] (a table), got {}", a_type(v)),
+                )),
+            }
+        } else {
+            let what = match (v.is_table(), prefix.is_empty()) {
+                (true, _) => "unknown section",
+                (false, true) => "unknown top-level key",
+                (false, false) => "unknown key",
+            };
+            problems.push(Problem::new(&path, written(v), format!("{what}; {}", unknown_hint(prefix, k))));
+        }
+    }
+}
+
+/// A number from a TOML integer or float.
+fn number(v: &Value) -> Option<f64> {
+    match v {
+        #[allow(clippy::cast_precision_loss)] // the user wrote an integer for a float key
+        Value::Integer(n) => Some(*n as f64),
+        Value::Float(x) => Some(*x),
+        _ => None,
+    }
+}
+
+/// Check one value against its key; `None` (and a problem) if it does not fit.
+fn check_value(spec: &'static KeySpec, v: &Value, problems: &mut Vec<Problem>) -> Option<Val> {
+    let path = spec.path;
+    let allowed = spec.kind.allowed();
+    let mut fail = |msg: String| {
+        problems.push(Problem::new(path, written(v), msg));
+        None
+    };
+    let got = || format!(", got {}", a_type(v));
+    match (spec.kind, v) {
+        (KeyKind::Float { .. }, _) => match number(v) {
+            Some(x) if spec.kind.admits(x) => Some(Val::Float(x)),
+            Some(_) => fail(format!("must be {allowed}")),
+            None => fail(format!("must be {allowed}{}", got())),
+        },
+        (KeyKind::FloatOrWord { word, .. }, _) => match (number(v), v.as_str()) {
+            (Some(x), _) if spec.kind.admits(x) => Some(Val::Float(x)),
+            (_, Some(s)) if s == word => Some(Val::Word(word.to_owned())),
+            (Some(_), _) | (_, Some(_)) => fail(format!("must be {allowed}")),
+            _ => fail(format!("must be {allowed}{}", got())),
+        },
+        (KeyKind::Int { min, max }, Value::Integer(n)) => {
+            if (min..=max).contains(n) {
+                Some(Val::Int(*n))
+            } else {
+                fail(format!("must be {allowed}"))
+            }
+        }
+        (KeyKind::Int { .. }, _) => fail(format!("must be {allowed}{}", got())),
+        (KeyKind::Enum(words), Value::String(s)) => {
+            if words.contains(&s.as_str()) {
+                Some(Val::Word(s.clone()))
+            } else {
+                fail(format!("expected {allowed}"))
+            }
+        }
+        (KeyKind::Enum(_), _) => fail(format!("expected {allowed}{}", got())),
+        (KeyKind::Bool, Value::Boolean(b)) => Some(Val::Bool(*b)),
+        (KeyKind::Bool, _) => fail(format!("must be {allowed}{}", got())),
+        (KeyKind::Seed, Value::Integer(n)) => match u64::try_from(*n) {
+            Ok(s) => Some(Val::Seed(s)),
+            Err(_) => fail(format!("must be {allowed}")),
+        },
+        (KeyKind::Seed, _) => fail(format!("must be {allowed}{}", got())),
+        (KeyKind::Vec3List, Value::Array(items)) => {
+            let mut out = Vec::with_capacity(items.len());
+            let mut ok = true;
+            for (i, item) in items.iter().enumerate() {
+                let xyz = item.as_array().filter(|a| a.len() == 3).and_then(|a| {
+                    let n: Vec<f64> = a.iter().filter_map(number).filter(|x| x.is_finite()).collect();
+                    <[f64; 3]>::try_from(n).ok()
+                });
+                match xyz {
+                    Some(p) => out.push(p),
+                    None => {
+                        ok = false;
+                        problems.push(Problem::new(
+                            format!("{path}[{i}]"),
+                            written(item),
+                            "must be [x, y, z]: 3 finite numbers",
+                        ));
+                    }
+                }
+            }
+            ok.then_some(Val::Vec3s(out))
+        }
+        (KeyKind::Vec3List, _) => fail(format!("must be {allowed}{}", got())),
+    }
+}
+
+/// Problems that involve more than one key (each key already valid).
+fn cross_check(c: &Checked, problems: &mut Vec<Problem>) {
+    let (offsets, radius) = ("initial.offsets_m", "initial.random_radius_m");
+    if c.given.contains(offsets) && c.given.contains(radius) {
+        problems.push(Problem::new("initial", "", "give offsets_m or random_radius_m, not both"));
+    }
+    if let (Some(Val::Vec3s(v)), Some(Val::Int(n))) = (c.vals.get(offsets), c.vals.get("sail.count"))
+        && i64::try_from(v.len()) != Ok(*n)
+    {
+        problems.push(Problem::new(
+            offsets,
+            "",
+            format!(
+                "has {} {} but sail.count = {n}: give one [x, y, z] per sail",
+                v.len(),
+                if v.len() == 1 { "entry" } else { "entries" }
+            ),
+        ));
+    }
+    if let (Some(Val::Float(every)), Some(Val::Float(dt))) =
+        (c.vals.get("run.output_every_s"), c.vals.get("dynamics.dt_s"))
+        && every < dt
+    {
+        problems.push(Problem::new(
+            "run.output_every_s",
+            fmt_num(*every),
+            format!("must be ≥ dynamics.dt_s = {}", fmt_num(*dt)),
+        ));
+    }
+}
+
+/// The validated scenario from checked values (every key valid, defaults in).
+fn build(c: &Checked, name: &str) -> Scenario {
+    // Words are those of the schema's `Enum` lists; a test builds every one.
+    let word = |path: &'static str| -> &str { c.word(path) };
+    let unknown = |path: &str, w: &str| -> ! { panic!("bug: {path} = {w:?} passed validation but is not handled") };
+
+    let mission = Mission {
+        a_au: c.float("mission.a_au"),
+        e: c.float("mission.e"),
+        i_deg: c.float("mission.i_deg"),
+        argp_deg: c.float("mission.argp_deg"),
+        raan_deg: c.float("mission.raan_deg"),
+        mass_kg: c.float("mission.mass_kg"),
+        radius_m: c.float("mission.radius_m"),
+        f0_deg: c.float("mission.f0_deg"),
+    };
+    let sail = SailSection {
+        count: usize::try_from(c.int("sail.count")).unwrap_or_else(|_| Checked::bug("sail.count", None)),
+        mass_kg: c.float("sail.mass_kg"),
+        side_m: c.float("sail.side_m"),
+        gamma_deg: c.float("sail.gamma_deg"),
+    };
+    let orbit = OrbitSection { rho0_m: c.float("orbit.rho0_m"), z0_m: c.float("orbit.z0_m") };
+    let model = match word("dynamics.model") {
+        "full" => ModelKind::Full,
+        "simplified" => ModelKind::Simplified,
+        w => unknown("dynamics.model", w),
+    };
+    // RK4 is the only integrator: nothing to carry.
+    match word("dynamics.integrator") {
+        "rk4" => {}
+        w => unknown("dynamics.integrator", w),
+    }
+    let dynamics = DynamicsSection { model, dt_s: c.float("dynamics.dt_s") };
+    let kind = match word("controller.kind") {
+        "loose" => ControllerKind::Loose,
+        "tight" => ControllerKind::Tight,
+        w => unknown("controller.kind", w),
+    };
+    let control = match word("controller.control") {
+        "continuous" => ControlMode::Continuous,
+        "sampled" => ControlMode::Sampled,
+        w => unknown("controller.control", w),
+    };
+    let rule = match word("controller.loose.rule") {
+        "index" => AvoidRule::Index,
+        "upper" => AvoidRule::Upper,
+        w => unknown("controller.loose.rule", w),
+    };
+    let loose = LooseSection {
+        lambda_z: c.float("controller.loose.lambda_z"),
+        w: c.float("controller.loose.w"),
+        l_m: c.float("controller.loose.l_m"),
+        rule,
+    };
+    let b = match c.float_or_word("controller.tight.b") {
+        Ok(b) => AvoidGain::Value(b),
+        Err("consistent") => AvoidGain::Consistent,
+        Err(w) => unknown("controller.tight.b", w),
+    };
+    let tight = TightSection {
+        c: c.float("controller.tight.c"),
+        d: c.float("controller.tight.d"),
+        b,
+        k_a: c.float("controller.tight.k_a"),
+        k_d: c.float("controller.tight.k_d"),
+        p: c.float("controller.tight.p"),
+        f_eps: c.float("controller.tight.f_eps"),
+        phi: c.float("controller.tight.phi"),
+    };
+    let seed = c.seed("initial.seed");
+    let shape = match word("initial.random_shape") {
+        "disc" => RandomShape::Disc,
+        "ball" => RandomShape::Ball,
+        w => unknown("initial.random_shape", w),
+    };
+    let offsets = match (c.opt_vec3s("initial.offsets_m"), c.opt_float("initial.random_radius_m")) {
+        (Some(v), None) => InitialOffsets::Given(v.to_vec()),
+        (None, Some(radius_m)) => InitialOffsets::Random { radius_m, seed, shape },
+        (None, None) => InitialOffsets::Given(vec![[0.0; 3]; sail.count]),
+        (Some(_), Some(_)) => Checked::bug("initial.offsets_m", None),
+    };
+    let velocity = match word("initial.velocity") {
+        "zero" => InitialVelocity::Zero,
+        "drift_free" => InitialVelocity::DriftFree,
+        w => unknown("initial.velocity", w),
+    };
+    let run = RunSection {
+        duration_s: c.float("run.duration_s"),
+        output_every_s: c.float("run.output_every_s"),
+        isp_s: c.float("run.isp_s"),
+        close_approach_m: c.float("run.close_approach_m"),
+        converged_tol_m: c.float("run.converged_tol_m"),
+    };
+    let run_loop = LoopSection {
+        mode: match word("loop.mode") {
+            "realtime" => LoopMode::Realtime,
+            "lockstep" => LoopMode::Lockstep,
+            w => unknown("loop.mode", w),
+        },
+        rate_hz: c.float("loop.rate_hz"),
+        deadline_fraction: c.float("loop.deadline_fraction"),
+        on_late: match word("loop.on_late") {
+            "hold_last" => OnLate::HoldLast,
+            "zero" => OnLate::Zero,
+            w => unknown("loop.on_late", w),
+        },
+        ticks: c.opt_int("loop.ticks").map(|n| n as u64),
+        connect_timeout_s: c.float("loop.connect_timeout_s"),
+        peer_timeout_s: c.float("loop.peer_timeout_s"),
+        max_control_m_s2: c.float("loop.max_control_m_s2"),
+    };
+    Scenario {
+        name: name.to_owned(),
+        mission,
+        sail,
+        orbit,
+        dynamics,
+        controller: ControllerSection { kind, control, loose, tight },
+        initial: InitialSection { offsets, velocity },
+        run,
+        run_loop,
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,274 @@
+//! The in-process simulation (pure): the plant and the controllers by
+//! direct calls in simulated time. Deterministic: the same scenario gives
+//! the same bits. The real-time loop reuses [`Setup`] and [`Plant`].
+
+use crate::control::tight::{FieldGains, consistent_b, ring};
+use crate::control::{ControlModel, Controller, FormationController, Loose, Tight};
+use crate::design::DisplacedOrbit;
+use crate::metrics::{Event, FormationMetrics, FormationSummary, MetricsConfig};
+use crate::model::constants::{AU_M, MU_SUN_M3_S2};
+use crate::model::{Asteroid, Dynamics, Elements, Geometry, KeplerOrbit, Rk4, Sail, SailState};
+use crate::rng::Rng;
+use crate::scenario::{AvoidGain, ControlMode, ControllerKind, InitialOffsets, InitialVelocity, RandomShape, Scenario};
+use nalgebra::Vector3;
+
+/// Everything a run needs, built from a validated scenario.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// The plant's equations of motion.
+    pub dynamics: Dynamics,
+    /// The formation law (with the controller's model).
+    pub controller: FormationController,
+    /// Reference points / targets ξ.
+    pub targets: Vec<Vector3<f64>>,
+    /// Initial states.
+    pub initial: Vec<SailState>,
+    /// Step [s].
+    pub dt_s: f64,
+    /// Number of steps.
+    pub n_steps: u64,
+    /// Output every this many steps.
+    pub output_every_steps: u64,
+    /// Continuous or sampled control.
+    pub mode: ControlMode,
+    /// Metrics settings.
+    pub metrics: MetricsConfig,
+    /// The avoidance gain b actually used (tight; eq 41 solved if asked).
+    pub tight_b: Option<f64>,
+}
+
+/// The asteroid described by a scenario.
+#[must_use]
+pub fn asteroid(s: &Scenario) -> Asteroid {
+    let m = &s.mission;
+    Asteroid {
+        elements: Elements {
+            a_m: m.a_au * AU_M,
+            e: m.e,
+            i_rad: m.i_deg.to_radians(),
+            argp_rad: m.argp_deg.to_radians(),
+            raan_rad: m.raan_deg.to_radians(),
+        },
+        mass_kg: m.mass_kg,
+    }
+}
+
+/// The sail described by a scenario.
+#[must_use]
+pub fn sail(s: &Scenario) -> Sail {
+    Sail { mass_kg: s.sail.mass_kg, side_m: s.sail.side_m, gamma_rad: s.sail.gamma_deg.to_radians() }
+}
+
+/// Initial states: reference points plus offsets, with the chosen velocity.
+#[must_use]
+pub fn initial_states(s: &Scenario, targets: &[Vector3<f64>], omega3: f64) -> Vec<SailState> {
+    let n = targets.len();
+    let offsets: Vec<[f64; 3]> = match &s.initial.offsets {
+        InitialOffsets::Given(v) => v.clone(),
+        InitialOffsets::Random { radius_m, seed, shape } => {
+            let mut rng = Rng::new(*seed);
+            (0..n)
+                .map(|_| match shape {
+                    RandomShape::Disc => rng.in_disc(*radius_m),
+                    RandomShape::Ball => rng.in_ball(*radius_m),
+                })
+                .collect()
+        }
+    };
+    targets
+        .iter()
+        .zip(&offsets)
+        .map(|(xi, o)| {
+            let off = Vector3::from(*o);
+            let phi = xi.y.atan2(xi.x);
+            let radial = Vector3::new(phi.cos(), phi.sin(), 0.0);
+            let v = match s.initial.velocity {
+                InitialVelocity::Zero => Vector3::zeros(),
+                // MODEL.md §6: tangential −2ω3·δρ removes the secular drift.
+                InitialVelocity::DriftFree => {
+                    -2.0 * omega3 * off.dot(&radial) * Vector3::new(-phi.sin(), phi.cos(), 0.0)
+                }
+            };
+            SailState { r_m: xi + off, v_m_s: v }
+        })
+        .collect()
+}
+
+impl Setup {
+    /// Build everything from a validated scenario.
+    #[must_use]
+    pub fn from_scenario(s: &Scenario) -> Self {
+        let ast = asteroid(s);
+        let sail = sail(s);
+        let mu_a = ast.mu_m3_s2();
+        let orbit = KeplerOrbit::from_true_anomaly(ast.elements, MU_SUN_M3_S2, s.mission.f0_deg.to_radians());
+        let disp = DisplacedOrbit { rho0_m: s.orbit.rho0_m, z0_m: s.orbit.z0_m, mu_a_m3_s2: mu_a };
+        let omega3 = disp.omega3_rad_s();
+        let dynamics = Dynamics {
+            kind: s.dynamics.model,
+            geometry: Geometry { orbit, gamma_rad: sail.gamma_rad, omega3_rad_s: omega3 },
+            mu_a_m3_s2: mu_a,
+            beta: sail.beta(),
+        };
+        let model = ControlModel {
+            mu_a_m3_s2: mu_a,
+            omega3_rad_s: omega3,
+            beta: sail.beta(),
+            gamma_rad: sail.gamma_rad,
+            orbit,
+        };
+        let n = s.sail.count;
+        let targets = ring(n, s.orbit.rho0_m, s.orbit.z0_m);
+        let mut tight_b = None;
+        let controller = match s.controller.kind {
+            ControllerKind::Loose => {
+                let l = &s.controller.loose;
+                FormationController::Loose(Loose {
+                    model,
+                    z0_m: s.orbit.z0_m,
+                    lambda_z: l.lambda_z,
+                    w: l.w,
+                    l_m: l.l_m,
+                    rule: l.rule,
+                })
+            }
+            ControllerKind::Tight => {
+                let t = &s.controller.tight;
+                let mut gains = FieldGains { c: t.c, d: t.d, b: 0.0, k_a: t.k_a, k_d: t.k_d, p: t.p };
+                gains.b = match t.b {
+                    AvoidGain::Value(b) => b,
+                    AvoidGain::Consistent => consistent_b(n, s.orbit.rho0_m, s.orbit.z0_m, &gains),
+                };
+                tight_b = Some(gains.b);
+                FormationController::Tight(Tight { model, targets: targets.clone(), gains, f_eps: t.f_eps, phi: t.phi })
+            }
+        };
+        let dt_s = s.dynamics.dt_s;
+        let initial = initial_states(s, &targets, omega3);
+        let metrics = MetricsConfig {
+            targets: targets.clone(),
+            z0_m: s.orbit.z0_m,
+            l_m: s.controller.loose.l_m,
+            close_approach_m: s.run.close_approach_m,
+            converged_tol_m: s.run.converged_tol_m,
+            sail_mass_kg: s.sail.mass_kg,
+            isp_s: s.run.isp_s,
+        };
+        Self {
+            dynamics,
+            controller,
+            targets,
+            initial,
+            dt_s,
+            n_steps: (s.run.duration_s / dt_s).round().max(1.0) as u64,
+            output_every_steps: (s.run.output_every_s / dt_s).round().max(1.0) as u64,
+            mode: s.controller.control,
+            metrics,
+            tight_b,
+        }
+    }
+}
+
+/// The sails' motion, one step at a time. Time is `k·dt`, never a running
+/// sum, so every mode computes the same instants.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    /// Equations of motion.
+    pub dynamics: Dynamics,
+    rk: Rk4,
+    x: Vec<SailState>,
+    buf: Vec<Vector3<f64>>,
+    k: u64,
+    dt_s: f64,
+}
+
+impl Plant {
+    /// A plant at step 0 with the given states.
+    #[must_use]
+    pub fn new(dynamics: Dynamics, initial: &[SailState], dt_s: f64) -> Self {
+        let n = initial.len();
+        Self { dynamics, rk: Rk4::new(n), x: initial.to_vec(), buf: vec![Vector3::zeros(); n], k: 0, dt_s }
+    }
+
+    /// Current time k·dt [s].
+    #[must_use]
+    pub fn t_s(&self) -> f64 {
+        self.k as f64 * self.dt_s
+    }
+
+    /// Steps taken.
+    #[must_use]
+    pub fn step_index(&self) -> u64 {
+        self.k
+    }
+
+    /// Current states.
+    #[must_use]
+    pub fn states(&self) -> &[SailState] {
+        &self.x
+    }
+
+    /// One step with the controls held over it (zero-order hold).
+    pub fn step_held(&mut self, ctrl: &[Vector3<f64>]) {
+        let t = self.t_s();
+        let d = &self.dynamics;
+        self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| d.derivs(tt, s, ctrl, out));
+        self.k += 1;
+    }
+
+    /// One step with the law evaluated at every RK4 stage (continuous).
+    pub fn step_continuous<C: Controller + ?Sized>(&mut self, controller: &C) {
+        let t = self.t_s();
+        let d = &self.dynamics;
+        let buf = &mut self.buf;
+        self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| {
+            controller.control_all(tt, s, buf);
+            d.derivs(tt, s, buf, out);
+        });
+        self.k += 1;
+    }
+}
+
+/// What a simulation reports while it runs.
+pub trait SimObserver {
+    /// An output row: time, states and the control applied from then on.
+    fn output(&mut self, _t_s: f64, _states: &[SailState], _ctrl: &[Vector3<f64>]) {}
+    /// A formation event.
+    fn event(&mut self, _e: &Event) {}
+    /// Progress: steps done of total.
+    fn progress(&mut self, _done: u64, _total: u64) {}
+}
+
+/// An observer that ignores everything.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Quiet;
+impl SimObserver for Quiet {}
+
+/// Run the whole simulation.
+pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
+    let n = setup.initial.len();
+    let mut plant = Plant::new(setup.dynamics, &setup.initial, setup.dt_s);
+    let mut metrics = FormationMetrics::new(n, setup.metrics.clone());
+    let mut ctrl = vec![Vector3::zeros(); n];
+    let progress_every = (setup.n_steps / 200).max(1);
+    for k in 0..setup.n_steps {
+        let t = plant.t_s();
+        setup.controller.control_all(t, plant.states(), &mut ctrl);
+        metrics.observe(t, setup.dt_s, plant.states(), &ctrl, |e| obs.event(e));
+        if k % setup.output_every_steps == 0 {
+            obs.output(t, plant.states(), &ctrl);
+        }
+        match setup.mode {
+            ControlMode::Sampled => plant.step_held(&ctrl),
+            ControlMode::Continuous => plant.step_continuous(&setup.controller),
+        }
+        if k % progress_every == 0 {
+            obs.progress(k, setup.n_steps);
+        }
+    }
+    let t = plant.t_s();
+    setup.controller.control_all(t, plant.states(), &mut ctrl);
+    obs.output(t, plant.states(), &ctrl);
+    obs.progress(setup.n_steps, setup.n_steps);
+    metrics.summary(t, setup.dt_s, plant.states())
+}
