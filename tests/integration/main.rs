@@ -1,8 +1,13 @@
 //! The one integration-test binary. Modules:
 //! - `cli`: the `sailtow` command line as a user runs it (exit codes,
 //!   JSON keys, files written, error texts).
+//! - `run_loop`: the real-time loop with real processes and iceoryx2 shared
+//!   memory (serialized by [`ipc_lock`] so the /dev/shm checks see only
+//!   their own runs).
+//! - `scenario`: scenario files, good and bad, through `sailtow scenario check`.
 
 mod cli;
+mod run_loop;
 mod scenario;
 
 use std::path::PathBuf;
@@ -31,4 +36,25 @@ pub fn json(o: &Output) -> serde_json::Value {
     );
     serde_json::from_slice(&o.stdout)
         .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
+}
+
+static IPC: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Serialize the tests that run iceoryx2 processes: each still runs its
+/// own processes concurrently, but the /dev/shm checks see only theirs.
+pub fn ipc_lock() -> std::sync::MutexGuard<'static, ()> {
+    IPC.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// iceoryx2 entries in /dev/shm other than the per-prefix global_mgmt
+/// file that the library keeps for good.
+pub fn shm_leftovers() -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with("iox2_") && !n.ends_with("global_mgmt"))
+                .collect()
+        })
+        .unwrap_or_default()
 }

@@ -1,0 +1,176 @@
+//! The real-time loop with real processes and real shared memory.
+
+use super::{ipc_lock, json, sailtow, scratch, shm_leftovers};
+use std::process::{Command, Stdio};
+
+fn summary(dir: &std::path::Path) -> serde_json::Value {
+    let t = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
+    serde_json::from_str(&t).expect("summary.json parses")
+}
+
+fn sim_hash(dir: &std::path::Path, sets: &[&str]) -> String {
+    let mut args = vec!["sim", "--quiet", "--out", dir.to_str().unwrap()];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    let o = sailtow(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    summary(dir)["trajectory_hash"].as_str().unwrap().to_string()
+}
+
+fn run_args<'a>(dir: &'a str, sets: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["run", "--quiet", "--out", dir];
+    for s in sets {
+        args.extend(["--set", *s]);
+    }
+    args
+}
+
+const LOCKSTEP: [&str; 2] = ["loop.mode=lockstep", "run.duration_s=1500"];
+
+#[test]
+fn lockstep_with_six_sail_processes_reproduces_sim_bit_for_bit() {
+    let _g = ipc_lock();
+    let d = scratch("lockstep");
+    let (sim_dir, run_dir) = (d.join("sim"), d.join("run"));
+    let h = sim_hash(&sim_dir, &LOCKSTEP);
+    let o = sailtow(&run_args(run_dir.to_str().unwrap(), &LOCKSTEP));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&run_dir);
+    assert_eq!(s["trajectory_hash"].as_str().unwrap(), h);
+    assert_eq!(s["counts"]["ticks"], 1500);
+    assert_eq!(s["counts"]["complete"], 1500);
+    assert_eq!(s["scenario"]["sail"]["count"], 6);
+    let a = std::fs::read(sim_dir.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(run_dir.join("trajectory.csv")).unwrap();
+    assert!(a == b, "trajectory.csv of run and sim differ");
+    // A changed seed changes the hash.
+    let h2 = sim_hash(&d.join("sim2"), &["loop.mode=lockstep", "run.duration_s=1500", "initial.seed=2"]);
+    assert_ne!(h, h2);
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn realtime_run_completes_and_its_counts_add_up() {
+    let _g = ipc_lock();
+    let d = scratch("realtime");
+    let o = sailtow(&run_args(d.to_str().unwrap(), &["loop.ticks=1500", "loop.rate_hz=1000"]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&d);
+    let c = &s["counts"];
+    let u = |v: &serde_json::Value| v.as_u64().unwrap();
+    let ticks = u(&c["ticks"]);
+    assert_eq!(ticks, 1500);
+    assert_eq!(u(&c["complete"]) + u(&c["incomplete"]), ticks);
+    let late: Vec<u64> = c["late_per_sail"].as_array().unwrap().iter().map(u).collect();
+    let stale: Vec<u64> = c["stale_per_sail"].as_array().unwrap().iter().map(u).collect();
+    let lost: Vec<u64> = c["lost_per_sail"].as_array().unwrap().iter().map(u).collect();
+    assert_eq!(late.len(), 6);
+    for i in 0..6 {
+        assert_eq!(lost[i], late[i].saturating_sub(stale[i]), "sail {i}");
+    }
+    assert!(u(&c["incomplete"]) <= late.iter().sum::<u64>());
+    assert!(u(&c["incomplete"]) >= *late.iter().max().unwrap());
+    assert_eq!(u(&c["stale"]), stale.iter().sum::<u64>());
+    for h in ["round_trip", "state_one_way", "sail_compute", "tick_lateness"] {
+        for k in ["p50_us", "p90_us", "p99_us", "p999_us", "p9999_us", "max_us", "count"] {
+            assert!(s[h][k].is_number(), "{h}.{k}");
+        }
+        assert!(d.join(format!("{h}.hgrm")).exists());
+    }
+    assert_eq!(u(&s["round_trip"]["count"]) >= u(&c["complete"]), true);
+    assert_eq!(u(&s["tick_lateness"]["count"]) >= ticks, true);
+    assert_eq!(s["round_trip_per_sail"].as_array().unwrap().len(), 6);
+    let hlog = std::fs::read_to_string(d.join("latency.hlog")).unwrap();
+    assert!(hlog.contains("#[Histogram log format version 1.3]"));
+    assert!(hlog.contains("Tag=round_trip,") && hlog.contains("Tag=tick_lateness,"));
+    for f in ["trajectory.csv", "events.csv", "latency.svg", "formation_xy.svg", "pair_distances.svg"] {
+        assert!(d.join(f).exists(), "{f}");
+    }
+    assert!(s["host"]["kernel"].as_str().is_some_and(|k| !k.is_empty()));
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn two_runs_at_once_do_not_interfere_and_leave_no_shared_memory() {
+    let _g = ipc_lock();
+    let d = scratch("twoatonce");
+    let h = sim_hash(&d.join("sim"), &LOCKSTEP);
+    let exe = env!("CARGO_BIN_EXE_sailtow");
+    let spawn = |name: &str| {
+        let dir = d.join(name);
+        Command::new(exe)
+            .args(run_args(dir.to_str().unwrap(), &LOCKSTEP))
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("sailtow run starts")
+    };
+    let (mut a, mut b) = (spawn("a"), spawn("b"));
+    assert!(a.wait().unwrap().success() && b.wait().unwrap().success());
+    assert_eq!(summary(&d.join("a"))["trajectory_hash"].as_str().unwrap(), h);
+    assert_eq!(summary(&d.join("b"))["trajectory_hash"].as_str().unwrap(), h);
+    assert_ne!(summary(&d.join("a"))["run_id"], summary(&d.join("b"))["run_id"]);
+    let left = shm_leftovers();
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+fn bin(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_BIN_EXE_sailtow")).with_file_name(name)
+}
+
+#[test]
+fn a_sail_with_another_message_version_is_refused_naming_both() {
+    let _g = ipc_lock();
+    let d = scratch("version");
+    let id = format!("ver-{}", std::process::id());
+    let sets = ["--set", "loop.mode=lockstep", "--set", "loop.peer_timeout_s=1", "--set", "run.duration_s=100"];
+    let mut plant = Command::new(bin("sailtow-plant"))
+        .args(sets)
+        .args(["--run-id", &id, "--out", d.to_str().unwrap()])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut sails: Vec<_> = (0..6)
+        .map(|i| {
+            let mut c = Command::new(bin("sailtow-sail"));
+            c.args(sets).args(["--run-id", &id, "--sail", &i.to_string()]).stderr(Stdio::piped());
+            if i == 2 {
+                c.args(["--wire-version", "2"]);
+            }
+            c.spawn().unwrap()
+        })
+        .collect();
+    let bad = sails.remove(2).wait_with_output().unwrap();
+    let e = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(2), "{e}");
+    assert!(e.contains("message version 1") && e.contains("version 2"), "{e}");
+    // Without sail 2 the lockstep plant gives up after peer_timeout_s.
+    let p = plant.wait_with_output().unwrap();
+    let pe = String::from_utf8_lossy(&p.stderr);
+    assert!(!p.status.success());
+    assert!(pe.contains("[2]") && pe.contains("no control"), "{pe}");
+    for s in sails {
+        let _ = s.wait_with_output();
+    }
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_second_plant_on_the_same_run_id_fails_clearly() {
+    let _g = ipc_lock();
+    let d = scratch("twoplants");
+    let id = format!("dup-{}", std::process::id());
+    let args = ["--set", "loop.connect_timeout_s=3", "--run-id", &id, "--out"];
+    let mut first =
+        Command::new(bin("sailtow-plant")).args(args).arg(d.join("a")).stderr(Stdio::null()).spawn().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let second = Command::new(bin("sailtow-plant")).args(args).arg(d.join("b")).output().unwrap();
+    let e = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success());
+    assert!(e.contains("another plant") && e.contains(&id), "{e}");
+    let st = first.wait().unwrap();
+    assert_eq!(st.code(), Some(4), "the first plant times out waiting for sails");
+    let _ = json; // shared helpers
+    std::fs::remove_dir_all(d).unwrap();
+}
