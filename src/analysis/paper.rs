@@ -405,7 +405,37 @@ pub fn replication_report(sweep_step_deg: f64, jobs: usize) -> Result<Vec<PaperR
         });
     }
 
-    // 12. Linear in the number of sails.
+    // 12. The tight formation's b = 0.0171 against eq 41.
+    {
+        use crate::control::tight::{FieldGains, consistent_b, ring_radius_for_b};
+        let g = |p: f64| FieldGains { c: 0.01, d: 0.03, b: 0.0171, k_a: 4e5, k_d: 3e4, p };
+        let b2 = consistent_b(6, 206.0, 146.0, &g(2.0));
+        let b1 = consistent_b(6, 206.0, 146.0, &g(1.0));
+        let rho = ring_radius_for_b(6, 206.0, 146.0, &g(2.0));
+        rows.push(PaperRow {
+            id: "tight_b",
+            claim: "§6.3: kA = 4e5, kD = 3e4, c = 0.01, d = 0.03, b = 0.0171 shape the hexagon at ρ0 = 206 m (eq 41)",
+            paper: "b = 0.0171".into(),
+            sailtow: format!("eq 41 gives b = {b2:.5} (p = 2)"),
+            reading: "p = 1 as printed in the dump".into(),
+            reading_value: format!("b = {b1:.5}"),
+            verdict: if close(b2, 0.0171) {
+                Verdict::Reproduced
+            } else if close(b1, 0.0171) {
+                Verdict::ReproducedUnderReading
+            } else {
+                Verdict::NotReproduced
+            },
+            reason: format!(
+                "the regular hexagon of targets is an equilibrium of the field only for the consistent b; with the \
+                 paper's 0.0171 the ring settles at ρ = {} instead of 206 m (stable), so the paper's b does not \
+                 satisfy eq 41 under either reading of the exponent",
+                rho.map_or("nowhere".to_string(), |r| format!("{r:.2} m"))
+            ),
+        });
+    }
+
+    // 13. Linear in the number of sails.
     {
         let d = |n: u32| {
             let mut p = paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, 0.0);

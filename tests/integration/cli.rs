@@ -126,6 +126,7 @@ fn paper_report_has_a_row_per_claim() {
         "wie_single_sail",
         "propellant",
         "linear_in_sails",
+        "tight_b",
     ] {
         assert!(ids.contains(&id), "missing row {id}");
     }
@@ -177,4 +178,82 @@ fn help_and_version_exit_zero() {
     assert!(sailtow(&["--help"]).status.success());
     assert!(sailtow(&["--version"]).status.success());
     assert!(sailtow(&["deflect", "--help"]).status.success());
+}
+
+#[test]
+fn sim_writes_the_run_folder_and_is_deterministic() {
+    let d = scratch("sim");
+    let run = |name: &str, extra: &[&str]| {
+        let dir = d.join(name);
+        let mut args = vec!["sim", "--quiet", "--out", dir.to_str().unwrap(), "--set", "run.duration_s=3600"];
+        for e in extra {
+            args.extend(["--set", *e]);
+        }
+        let o = sailtow(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+        (dir, s)
+    };
+    let (dir, s) = run("a", &[]);
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    assert_eq!(text.lines().next().unwrap(), "t_s,sail,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,fx_m_s2,fy_m_s2,fz_m_s2");
+    // 61 output times (every 60 s from 0 to 3600) × 6 sails.
+    assert_eq!(text.lines().count(), 1 + 61 * 6);
+    assert!(std::fs::read_to_string(dir.join("events.csv")).unwrap().starts_with("t_s,kind,i,j,distance_m"));
+    for k in [
+        "min_pair_distance_m",
+        "min_pair_distance_t_s",
+        "avoidance_triggers",
+        "dv_ctrl_m_s",
+        "propellant_kg",
+        "final_altitude_error_m",
+        "final_radius_m",
+        "max_target_error_m",
+        "converged_after_s",
+        "trajectory_hash",
+    ] {
+        assert!(s.get(k).is_some(), "summary lacks {k}");
+    }
+    assert_eq!(s["dv_ctrl_m_s"].as_array().unwrap().len(), 6);
+    for f in ["formation_xy.svg", "formation_side.svg", "pair_distances.svg", "control.svg"] {
+        assert!(std::fs::read_to_string(dir.join(f)).unwrap().starts_with("<svg"), "{f}");
+    }
+    let (_, again) = run("b", &[]);
+    assert_eq!(s["trajectory_hash"], again["trajectory_hash"]);
+    let (_, other) = run("c", &["initial.seed=7"]);
+    assert_ne!(s["trajectory_hash"], other["trajectory_hash"]);
+    let (_, simp) = run("d", &["dynamics.model=simplified"]);
+    assert_ne!(s["trajectory_hash"], simp["trajectory_hash"]);
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn tight_sim_with_consistent_b_converges_onto_the_targets() {
+    let d = scratch("tight");
+    let o = sailtow(&[
+        "sim",
+        "config/tight.toml",
+        "--quiet",
+        "--out",
+        d.to_str().unwrap(),
+        "--set",
+        "controller.tight.b=consistent",
+        "--set",
+        "run.duration_s=4000",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+    assert!(s["converged_after_s"].as_f64().is_some_and(|t| t > 0.0 && t < 4000.0), "{}", s["converged_after_s"]);
+    assert!(s["max_target_error_m"].as_f64().unwrap() < 1.0);
+    assert!((s["tight_b"].as_f64().unwrap() - 0.01567).abs() < 1e-5);
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn design_tight_reports_the_consistent_b() {
+    let v = json(&sailtow(&["design", "tight", "--json"]));
+    assert!((v["consistent_b"].as_f64().unwrap() - 0.01567).abs() < 1e-5);
+    assert!((v["ring_radius_for_b_m"].as_f64().unwrap() - 226.57).abs() < 0.01);
+    assert!(v["consistent_b_max_real_eig_per_s"].as_f64().unwrap() < 0.0);
 }
