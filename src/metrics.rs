@@ -282,7 +282,7 @@ mod tests {
     #[test]
     fn pair_index_is_dense() {
         let n = 6;
-        let mut seen = vec![false; 15];
+        let mut seen = [false; 15];
         for i in 0..n {
             for j in i + 1..n {
                 let p = pair_index(n, i, j);

@@ -255,14 +255,14 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
         let t = plant.t_s();
         setup.controller.control_all(t, plant.states(), &mut ctrl);
         metrics.observe(t, setup.dt_s, plant.states(), &ctrl, |e| obs.event(e));
-        if k % setup.output_every_steps == 0 {
+        if k.is_multiple_of(setup.output_every_steps) {
             obs.output(t, plant.states(), &ctrl);
         }
         match setup.mode {
             ControlMode::Sampled => plant.step_held(&ctrl),
             ControlMode::Continuous => plant.step_continuous(&setup.controller),
         }
-        if k % progress_every == 0 {
+        if k.is_multiple_of(progress_every) {
             obs.progress(k, setup.n_steps);
         }
     }

@@ -252,8 +252,7 @@ mod tests {
         assert!(text.contains("#[Max     ="));
         let last_total: u64 = text
             .lines()
-            .filter(|l| l.split_whitespace().next().is_some_and(|c| c.parse::<f64>().is_ok()))
-            .last()
+            .rfind(|l| l.split_whitespace().next().is_some_and(|c| c.parse::<f64>().is_ok()))
             .and_then(|l| l.split_whitespace().nth(2))
             .unwrap()
             .parse()

@@ -502,7 +502,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
                 event_err.get_or_insert(err);
             }
         }
-        if k % setup.output_every_steps == 0 {
+        if k.is_multiple_of(setup.output_every_steps) {
             write_rows(&mut files.traj, t, plant.states(), &ctrl)
                 .map_err(|e| LoopError::Io { what: "trajectory.csv".into(), source: e })?;
         }

@@ -78,8 +78,8 @@ fn realtime_run_completes_and_its_counts_add_up() {
         }
         assert!(d.join(format!("{h}.hgrm")).exists());
     }
-    assert_eq!(u(&s["round_trip"]["count"]) >= u(&c["complete"]), true);
-    assert_eq!(u(&s["tick_lateness"]["count"]) >= ticks, true);
+    assert!(u(&s["round_trip"]["count"]) >= u(&c["complete"]));
+    assert!(u(&s["tick_lateness"]["count"]) >= ticks);
     assert_eq!(s["round_trip_per_sail"].as_array().unwrap().len(), 6);
     let hlog = std::fs::read_to_string(d.join("latency.hlog")).unwrap();
     assert!(hlog.contains("#[Histogram log format version 1.3]"));
@@ -125,7 +125,7 @@ fn a_sail_with_another_message_version_is_refused_naming_both() {
     let d = scratch("version");
     let id = format!("ver-{}", std::process::id());
     let sets = ["--set", "loop.mode=lockstep", "--set", "loop.peer_timeout_s=1", "--set", "run.duration_s=100"];
-    let mut plant = Command::new(bin("sailtow-plant"))
+    let plant = Command::new(bin("sailtow-plant"))
         .args(sets)
         .args(["--run-id", &id, "--out", d.to_str().unwrap()])
         .stderr(Stdio::piped())

@@ -1,0 +1,514 @@
+#!/usr/bin/env python3
+"""A sailtow sail controller in Python: plays sail I in place of `sailtow-sail`.
+
+It follows docs/ICD.md: it opens the plant's four iceoryx2 services under
+`sailtow/<run id>/`, answers every new state (`seq`) with a `SailControl` for
+that tick, computed with the loose formation law (eq 29 altitude control +
+eq 32 avoidance, src/control/loose.rs), and exits 0 when the plant says STOP.
+
+Requirements: Python >= 3.11 (tomllib) and the iceoryx2 package from PyPI,
+the same version as the Rust crate:
+
+    python3 -m venv .venv && .venv/bin/pip install iceoryx2==0.10.0
+
+Run it by hand against the plant and the other sails (here: the embedded
+loose example, six sails, Python plays sail 3; every process gets the same
+scenario, the same --set overrides and the same run id):
+
+    cargo build --bins
+    B=target/debug
+    SETS="--set loop.mode=lockstep --set run.duration_s=600"
+    $B/sailtow-plant $SETS --run-id py1 --out /tmp/py1 &
+    for i in 0 1 2 4 5; do $B/sailtow-sail $SETS --run-id py1 --sail $i & done
+    .venv/bin/python examples/python/sail_controller.py --run-id py1 --sail 3
+    wait
+    cat /tmp/py1/summary.json
+
+In lockstep the plant waits for every sail, so the run is deterministic and
+its trajectory should match `sailtow sim --set run.duration_s=600 --out DIR`.
+Pass the same scenario file to every process (`--scenario FILE` here, a
+positional argument for the Rust binaries); `--set KEY=VALUE` is accepted
+here too for the law's keys (mission.*, sail.*, orbit.*, controller.*,
+loop.connect_timeout_s, loop.peer_timeout_s), so overrides can be mirrored.
+
+Exit status: 0 on STOP; 2 protocol mismatch (message version, sail index,
+incompatible types) or a bad scenario; 3 no new state for
+`loop.peer_timeout_s` (default 5 s: the plant is gone); 4 the plant's
+services did not appear within `loop.connect_timeout_s` (default 20 s);
+130 interrupted (SIGINT/SIGTERM); 1 any other iceoryx2 failure.
+
+The arithmetic of a_s(t) and of the law is written in the same order as the
+Rust code (src/model/kepler.rs, src/control/mod.rs, src/control/loose.rs),
+so in lockstep the controls match `sailtow-sail` to the last bit (glibc's
+libm serves both languages).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import math
+import sys
+import time
+import tomllib
+from dataclasses import dataclass
+
+import iceoryx2 as iox2
+
+# ---------------------------------------------------------------------------
+# Messages (docs/ICD.md "Messages", src/msg/mod.rs)
+# ---------------------------------------------------------------------------
+
+WIRE_VERSION = 1
+MAX_SAILS = 32
+FLAG_STOP = 1
+FLAG_FINAL = 2
+
+
+class PlantState(ctypes.Structure):
+    """`sailtow.PlantState.v1` (1592 bytes, 8-byte aligned)."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("tick", ctypes.c_uint64),
+        ("seq", ctypes.c_uint64),
+        ("t_sim_s", ctypes.c_double),
+        ("t_pub_ns", ctypes.c_uint64),
+        ("deadline_ns", ctypes.c_uint64),
+        ("n_sails", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+        ("pos_m", (ctypes.c_double * 3) * MAX_SAILS),
+        ("vel_m_s", (ctypes.c_double * 3) * MAX_SAILS),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "sailtow.PlantState.v1"
+
+
+class SailControl(ctypes.Structure):
+    """`sailtow.SailControl.v1` (72 bytes, 8-byte aligned)."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("sail", ctypes.c_uint32),
+        ("tick", ctypes.c_uint64),
+        ("seq", ctypes.c_uint64),
+        ("t_recv_ns", ctypes.c_uint64),
+        ("t_send_ns", ctypes.c_uint64),
+        ("compute_ns", ctypes.c_uint64),
+        ("accel_m_s2", ctypes.c_double * 3),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "sailtow.SailControl.v1"
+
+
+def check_layout() -> None:
+    """The layout pinned by src/msg/mod.rs's unit tests."""
+    assert ctypes.sizeof(PlantState) == 1592, ctypes.sizeof(PlantState)
+    assert ctypes.alignment(PlantState) == 8
+    assert PlantState.n_sails.offset == 48
+    assert PlantState.pos_m.offset == 56
+    assert PlantState.vel_m_s.offset == 56 + MAX_SAILS * 24
+    assert ctypes.sizeof(SailControl) == 72, ctypes.sizeof(SailControl)
+    assert ctypes.alignment(SailControl) == 8
+    assert SailControl.compute_ns.offset == 40
+    assert SailControl.accel_m_s2.offset == 48
+
+
+# ---------------------------------------------------------------------------
+# Scenario: the keys the loose law needs, with config/README.md's defaults
+# (they equal config/loose.toml, the embedded default scenario).
+# ---------------------------------------------------------------------------
+
+DEFAULTS: dict[str, dict[str, object]] = {
+    "mission": {
+        "a_au": 0.92239,
+        "e": 0.19104,
+        "i_deg": 3.3312,
+        "argp_deg": 126.365,
+        "raan_deg": 204.462,
+        "mass_kg": 4.7e10,
+        "radius_m": 170.0,
+        "f0_deg": 0.0,
+    },
+    "sail": {"count": 6, "mass_kg": 2500.0, "side_m": 100.0, "gamma_deg": 35.0},
+    "orbit": {"rho0_m": 206.0, "z0_m": 146.0},
+    "controller": {"kind": "loose", "control": "sampled"},
+    "controller.loose": {"lambda_z": 2e-4, "w": 1e-5, "l_m": 100.0, "rule": "index"},
+    "loop": {"connect_timeout_s": 20.0, "peer_timeout_s": 5.0},
+}
+
+
+class BadScenario(Exception):
+    pass
+
+
+def _set_path(doc: dict, key: str, value: object) -> None:
+    parts = key.split(".")
+    d = doc
+    for p in parts[:-1]:
+        d = d.setdefault(p, {})
+        if not isinstance(d, dict):
+            raise BadScenario(f"--set {key}: {p} is not a table")
+    d[parts[-1]] = value
+
+
+def _toml_value(text: str) -> object:
+    """A `--set` value: TOML if it parses, else a string (as the Rust CLI)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def load_scenario(path: str | None, sets: list[str]) -> dict[str, dict[str, object]]:
+    doc: dict = {}
+    if path is not None:
+        try:
+            with open(path, "rb") as f:
+                doc = tomllib.load(f)
+        except OSError as e:
+            raise BadScenario(f"cannot read scenario {path}: {e}") from None
+        except tomllib.TOMLDecodeError as e:
+            raise BadScenario(f"scenario {path} is not valid TOML: {e}") from None
+    for s in sets:
+        if "=" not in s:
+            raise BadScenario(f"--set {s!r}: expected KEY=VALUE")
+        k, v = s.split("=", 1)
+        _set_path(doc, k.strip(), _toml_value(v.strip()))
+    out: dict[str, dict[str, object]] = {}
+    for section, keys in DEFAULTS.items():
+        table: object = doc
+        for p in section.split("."):
+            table = table.get(p, {}) if isinstance(table, dict) else {}
+        if not isinstance(table, dict):
+            raise BadScenario(f"[{section}] must be a table")
+        sec: dict[str, object] = {}
+        for k, default in keys.items():
+            v = table.get(k, default)
+            if isinstance(default, float):
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    raise BadScenario(f"{section}.{k} = {v!r}: must be a finite number")
+                v = float(v)
+            sec[k] = v
+        out[section] = sec
+    if out["controller"]["kind"] != "loose":
+        raise BadScenario(
+            f"controller.kind = {out['controller']['kind']!r}: this example implements the loose law only"
+        )
+    if out["controller.loose"]["rule"] not in ("index", "upper"):
+        raise BadScenario(f"controller.loose.rule = {out['controller.loose']['rule']!r}: expected index | upper")
+    if not 0.0 <= out["mission"]["e"] < 1.0:
+        raise BadScenario(f"mission.e = {out['mission']['e']!r}: must be in [0, 1)")
+    return out
+
+
+# ---------------------------------------------------------------------------
+# The controller's model and the loose law, in the Rust code's order.
+# ---------------------------------------------------------------------------
+
+# src/model/constants.rs
+G_M3_KG_S2 = 6.674e-11
+MU_SUN_M3_S2 = 1.327_124_400_18e20
+AU_M = 1.495_978_707e11
+P0_N_M2 = 4.56e-6
+TAU = 2.0 * math.pi
+RADS_PER_DEG = math.pi / 180.0  # f64::to_radians multiplies by this
+
+
+def to_radians(deg: float) -> float:
+    return deg * RADS_PER_DEG
+
+
+def rem_euclid(x: float, y: float) -> float:
+    """f64::rem_euclid for y > 0 (Python's % differs on -0.0)."""
+    r = math.fmod(x, y)
+    return r + abs(y) if r < 0.0 else r
+
+
+def eccentric_from_mean(m_rad: float, e: float) -> float:
+    """kepler.rs eccentric_from_mean: Newton on M = E - e sin E."""
+    m = rem_euclid(m_rad, TAU)
+    if e < 0.8:
+        sm, cm = math.sin(m), math.cos(m)
+        ea = m + e * sm / max(1.0 - e * cm, 0.2)
+    else:
+        ea = math.pi
+    for _ in range(50):
+        s, c = math.sin(ea), math.cos(ea)
+        d = (ea - e * s - m) / (1.0 - e * c)
+        ea -= d
+        if abs(d) < 1e-15 * (1.0 + abs(ea)):
+            break
+    return ea + (m_rad - m)
+
+
+def eccentric_from_true(f_rad: float, e: float) -> float:
+    s, c = math.sin(f_rad / 2.0), math.cos(f_rad / 2.0)
+    return 2.0 * math.atan2(math.sqrt(1.0 - e) * s, math.sqrt(1.0 + e) * c)
+
+
+def mean_from_true(f_rad: float, e: float) -> float:
+    ea = eccentric_from_true(f_rad, e)
+    return ea - e * math.sin(ea)
+
+
+@dataclass(frozen=True)
+class KeplerOrbit:
+    """The parts of kepler.rs KeplerOrbit that R(t) needs."""
+
+    a_m: float
+    e: float
+    m0_rad: float
+    n_rad_s: float
+
+    @staticmethod
+    def from_true_anomaly(a_m: float, e: float, mu_m3_s2: float, f0_rad: float) -> KeplerOrbit:
+        a3 = a_m * a_m * a_m  # a_m.powi(3)
+        return KeplerOrbit(a_m, e, mean_from_true(f0_rad, e), math.sqrt(mu_m3_s2 / a3))
+
+    def mean_anomaly(self, t_s: float) -> float:
+        return self.m0_rad + self.n_rad_s * t_s
+
+    def r_at(self, t_s: float) -> float:
+        """anomaly_at(t).r_m = a (1 - e cos E)."""
+        e = self.e
+        ea = eccentric_from_mean(self.mean_anomaly(t_s), e)
+        ce = math.cos(ea)
+        den = 1.0 - e * ce
+        return self.a_m * den
+
+
+@dataclass(frozen=True)
+class ControlModel:
+    mu_a_m3_s2: float
+    beta: float
+    gamma_rad: float
+    orbit: KeplerOrbit
+
+    def a_s_m_s2(self, t_s: float) -> float:
+        """a_s(t) = beta mu_s cos^2(gamma) / R(t)^2 (eq 18)."""
+        r = self.orbit.r_at(t_s)
+        c = math.cos(self.gamma_rad)
+        return self.beta * MU_SUN_M3_S2 * c * c / (r * r)
+
+
+@dataclass(frozen=True)
+class Loose:
+    model: ControlModel
+    z0_m: float
+    lambda_z: float
+    w: float
+    l_m: float
+    rule: str
+
+    @staticmethod
+    def from_scenario(s: dict[str, dict[str, object]]) -> Loose:
+        """sim.rs Setup::from_scenario, the loose branch."""
+        m, sl, orb, lo = s["mission"], s["sail"], s["orbit"], s["controller.loose"]
+        a_m = m["a_au"] * AU_M
+        mu_a = G_M3_KG_S2 * m["mass_kg"]
+        orbit = KeplerOrbit.from_true_anomaly(a_m, m["e"], MU_SUN_M3_S2, to_radians(m["f0_deg"]))
+        area = sl["side_m"] * sl["side_m"]
+        beta = 2.0 * P0_N_M2 * area * AU_M * AU_M / (sl["mass_kg"] * MU_SUN_M3_S2)
+        model = ControlModel(mu_a, beta, to_radians(sl["gamma_deg"]), orbit)
+        return Loose(model, orb["z0_m"], lo["lambda_z"], lo["w"], lo["l_m"], lo["rule"])
+
+    def lifted(self, i: int, j: int, pos) -> int:
+        a, b = (i, j) if i < j else (j, i)
+        if self.rule == "index":
+            return b
+        return a if pos[a][2] > pos[b][2] else b
+
+    def control(self, t_s: float, i: int, n: int, pos, vel) -> tuple[float, float, float]:
+        """eq 33 = eq 29 + eq 32: (0, 0, f_z) [m/s^2]."""
+        a_s = self.model.a_s_m_s2(t_s)
+        x, y, z = pos[i][0], pos[i][1], pos[i][2]
+        vz = vel[i][2]
+        # asteroid_gravity(mu_a, r).z = -mu_a / (|r|^2 |r|) * z
+        rsq = x * x + y * y + z * z
+        gz = -self.model.mu_a_m3_s2 / (rsq * math.sqrt(rsq)) * z
+        lz = self.lambda_z
+        fz = -gz - a_s - 2.0 * lz * vz - lz * lz * (z - self.z0_m)
+        # eq 32: sum over the pairs in which sail i is the lifted one.
+        f = 0.0
+        for j in range(n):
+            if j == i:
+                continue
+            dx, dy, dz = x - pos[j][0], y - pos[j][1], z - pos[j][2]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if d < self.l_m and self.lifted(i, j, pos) == i:
+                f += self.w * (self.l_m - d)
+        return (0.0, 0.0, fz + f)
+
+
+# ---------------------------------------------------------------------------
+# The sail loop (src/node/sail.rs)
+# ---------------------------------------------------------------------------
+
+POLL = iox2.Duration.from_millis(10)
+
+
+class SailExit(Exception):
+    def __init__(self, code: int, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def monotonic_ns() -> int:
+    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+
+
+def open_services(node, run_id: str, sail: int, timeout_s: float):
+    st_name = f"sailtow/{run_id}/state"
+    ctl_name = f"sailtow/{run_id}/control/{sail}"
+    ev_name = f"sailtow/{run_id}/control"
+    st, ctl, ev = (iox2.ServiceName.new(n) for n in (st_name, ctl_name, ev_name))
+    t0 = monotonic_ns()
+    while True:
+        errors = []
+        opened = []
+        for what, build in (
+            (st_name, lambda: node.service_builder(st).publish_subscribe(PlantState).open()),
+            (f"{st_name} (event)", lambda: node.service_builder(st).event().open()),
+            (ctl_name, lambda: node.service_builder(ctl).publish_subscribe(SailControl).open()),
+            (f"{ev_name} (event)", lambda: node.service_builder(ev).event().open()),
+        ):
+            try:
+                opened.append(build())
+            except (iox2.PublishSubscribeOpenError, iox2.EventOpenError) as e:
+                if "IncompatibleTypes" in repr(e):
+                    raise SailExit(2, f"sail {sail}: {what}: {e!r}: the plant speaks another message layout")
+                errors.append(f"{what}: {e!r}")
+        if not errors:
+            return opened
+        if monotonic_ns() - t0 > timeout_s * 1e9:
+            raise SailExit(
+                4, f"sail {sail}: the plant's services did not appear within {timeout_s} s ({'; '.join(errors)})"
+            )
+        time.sleep(0.02)
+
+
+def run_sail(run_id: str, sail: int, law: Loose, connect_timeout_s: float, peer_timeout_s: float) -> int:
+    cfg = iox2.config.default()  # the built-in defaults: no iceoryx2.toml is read
+    node = (
+        iox2.NodeBuilder.new()
+        .name(iox2.NodeName.new(f"sailtow-pysail-{sail}-{run_id}"))
+        .config(cfg)
+        .create(iox2.ServiceType.Ipc)
+    )
+    state, state_ev, ctl, ctl_ev = open_services(node, run_id, sail, connect_timeout_s)
+    sub = state.subscriber_builder().create()
+    listener = state_ev.listener_builder().create()
+    try:
+        publisher = ctl.publisher_builder().create()
+    except iox2.PublisherCreateError as e:
+        raise SailExit(1, f"sail {sail}: publisher: {e!r} (is another process already playing sail {sail}?)")
+    notifier = ctl_ev.notifier_builder().create()
+    ws = iox2.WaitSetBuilder.new().create(iox2.ServiceType.Ipc)
+    guard = ws.attach_deadline(listener, POLL)
+    try:
+        return sail_loop(sail, law, peer_timeout_s, sub, listener, publisher, notifier, ws)
+    finally:
+        # Release the ports before the node (and its shared memory) goes.
+        for o in (guard, ws, notifier, publisher, listener, sub):
+            o.delete()
+
+
+def sail_loop(sail, law, peer_timeout_s, sub, listener, publisher, notifier, ws) -> int:
+    last_seq = None
+    last_rx_ns = monotonic_ns()
+    seq = 0
+    newest = PlantState()
+    while True:
+        _, result = ws.wait_and_process_with_timeout(POLL)
+        if result in (iox2.WaitSetRunResult.Interrupt, iox2.WaitSetRunResult.TerminationRequest):
+            print(f"sail {sail}: interrupted after {seq} controls", file=sys.stderr)
+            return 130
+        # Drain the wakeups, then poll the subscriber whatever woke us (or
+        # the deadline): a lost wakeup costs one poll period, never a stall.
+        listener.try_wait()
+        got = False
+        while True:
+            sample = sub.receive()
+            if sample is None:
+                break
+            ctypes.memmove(ctypes.addressof(newest), sample.payload_ptr, ctypes.sizeof(PlantState))
+            sample.delete()
+            got = True
+        now = monotonic_ns()
+        if not got or newest.seq == last_seq:
+            if now - last_rx_ns > peer_timeout_s * 1e9:
+                raise SailExit(3, f"sail {sail}: no new state for {peer_timeout_s} s: the plant is gone")
+            continue
+        last_seq = newest.seq
+        last_rx_ns = now
+        if newest.version != WIRE_VERSION:
+            raise SailExit(
+                2,
+                f"sail {sail}: the plant speaks message version {newest.version}, "
+                f"this sail speaks version {WIRE_VERSION}: refusing",
+            )
+        if newest.flags & FLAG_STOP:
+            return 0
+        n = min(newest.n_sails, MAX_SAILS)
+        if sail >= n:
+            raise SailExit(2, f"sail {sail} does not exist: the plant has {n} sails")
+        t_recv_ns = monotonic_ns()
+        u = law.control(newest.t_sim_s, sail, n, newest.pos_m, newest.vel_m_s)
+        t_send_ns = monotonic_ns()
+        msg = SailControl(
+            version=WIRE_VERSION,
+            sail=sail,
+            tick=newest.tick,
+            seq=seq,
+            t_recv_ns=t_recv_ns,
+            t_send_ns=t_send_ns,
+            compute_ns=t_send_ns - t_recv_ns,
+        )
+        msg.accel_m_s2[0], msg.accel_m_s2[1], msg.accel_m_s2[2] = u
+        seq += 1
+        publisher.loan_uninit().write_payload(msg).send()
+        notifier.notify()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="A sailtow sail controller (loose law) over iceoryx2 (docs/ICD.md).")
+    p.add_argument("--run-id", required=True, help="run id: services are under sailtow/<run id>/")
+    p.add_argument("--sail", required=True, type=int, help="which sail this process plays (0-based)")
+    p.add_argument("--scenario", help="scenario TOML (default: the embedded loose example, config/loose.toml)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
+    a = p.parse_args(argv)
+    check_layout()
+    run_id = a.run_id
+    if not (1 <= len(run_id) <= 48 and all(c.isascii() and (c.isalnum() or c in "-_") for c in run_id)):
+        print(f"error: run id '{run_id}' must be 1 to 48 characters of A-Z a-z 0-9 - _", file=sys.stderr)
+        return 2
+    try:
+        s = load_scenario(a.scenario, a.set)
+    except BadScenario as e:
+        print(f"sail_controller: error: {e}", file=sys.stderr)
+        return 2
+    count = s["sail"]["count"]
+    if not 0 <= a.sail < count:
+        print(f"error: --sail {a.sail}: the scenario has {count} sails (0 to {count - 1})", file=sys.stderr)
+        return 2
+    law = Loose.from_scenario(s)
+    try:
+        return run_sail(run_id, a.sail, law, s["loop"]["connect_timeout_s"], s["loop"]["peer_timeout_s"])
+    except SailExit as e:
+        print(f"sail_controller {a.sail}: error: {e}", file=sys.stderr)
+        return e.code
+    except KeyboardInterrupt:
+        return 130
+    except Exception as e:  # an iceoryx2 failure: name it
+        print(f"sail_controller {a.sail}: error: {type(e).__name__}: {e!r}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
