@@ -226,7 +226,10 @@ pub const SECTIONS: &[SectionSpec] = &[
     SectionSpec { path: "controller.tight", doc: "tight formation, Section 6: shaping + sliding mode (eqs 35–51)" },
     SectionSpec { path: "initial", doc: "where the sails start, relative to their reference points" },
     SectionSpec { path: "run", doc: "how long to run, output spacing, reporting thresholds" },
-    SectionSpec { path: "loop", doc: "the real-time loop of `sailtow run`: plant and sail processes over shared memory" },
+    SectionSpec {
+        path: "loop",
+        doc: "the real-time loop of `sailtow run`: plant and sail processes over shared memory",
+    },
 ];
 
 const GT0: KeyKind = KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Unbounded };

@@ -7,6 +7,7 @@
 //! - `scenario`: scenario files, good and bad, through `sailtow scenario check`.
 
 mod cli;
+mod python;
 mod run_loop;
 mod scenario;
 

@@ -1,0 +1,246 @@
+//! A foreign-language sail: `examples/python/sail_controller.py` (the
+//! iceoryx2 Python package from PyPI) plays sail 3 in a lockstep run with
+//! the Rust plant and five Rust sails, and the run matches `sailtow sim`.
+//!
+//! The test installs what it needs: a venv under `target/pyvenv` with
+//! `iceoryx2==0.10.0` from PyPI. Without python3 or without PyPI it fails
+//! with a message saying so; it never skips.
+
+use super::{ipc_lock, scratch, shm_leftovers};
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+const IOX2_PY: &str = "iceoryx2==0.10.0";
+const SETS: [&str; 2] = ["loop.mode=lockstep", "run.duration_s=600"];
+const TICKS: u64 = 600;
+const PY_SAIL: usize = 3;
+const N_SAILS: usize = 6;
+const RUN_TIMEOUT: Duration = Duration::from_secs(120);
+
+fn manifest_dir() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn output_text(o: &std::process::Output) -> String {
+    format!("stdout:\n{}\nstderr:\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+/// `python -c` in the venv: is iceoryx2 0.10.0 importable?
+fn iceoryx2_importable(python: &Path) -> bool {
+    Command::new(python)
+        .args(["-c", "import importlib.metadata as m, iceoryx2; v = m.version('iceoryx2'); assert v == '0.10.0', v"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// The venv's python, with iceoryx2 0.10.0 installed (made on first use).
+fn python_with_iceoryx2() -> PathBuf {
+    let venv = manifest_dir().join("target").join("pyvenv");
+    let python = venv.join("bin").join("python");
+    if !python.exists() {
+        let _ = std::fs::remove_dir_all(&venv);
+        let o = Command::new("python3").arg("-m").arg("venv").arg(&venv).output().unwrap_or_else(|e| {
+            panic!("this test needs python3 (>= 3.11) on PATH to make a venv at {}: {e}", venv.display())
+        });
+        assert!(o.status.success(), "python3 -m venv {} failed\n{}", venv.display(), output_text(&o));
+    }
+    if !iceoryx2_importable(&python) {
+        let o = Command::new(&python)
+            .args(["-m", "pip", "install", "--disable-pip-version-check", "--timeout", "30", IOX2_PY])
+            .output()
+            .expect("the venv's pip runs");
+        assert!(
+            o.status.success(),
+            "could not pip install {IOX2_PY} into {} (is PyPI reachable from here?)\n{}",
+            venv.display(),
+            output_text(&o)
+        );
+        assert!(iceoryx2_importable(&python), "{IOX2_PY} was installed into {} but does not import", venv.display());
+    }
+    python
+}
+
+/// Child processes that are killed if the test panics.
+struct Procs {
+    dir: PathBuf,
+    procs: Vec<(String, Child, Option<ExitStatus>)>,
+}
+
+impl Procs {
+    fn spawn(&mut self, name: &str, cmd: &mut Command) {
+        let log = File::create(self.dir.join(format!("{name}.log"))).expect("log file");
+        let err = log.try_clone().expect("log file");
+        let child = cmd
+            .stdin(Stdio::null())
+            .stdout(log)
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name} ({cmd:?}): {e}"));
+        self.procs.push((name.to_string(), child, None));
+    }
+
+    fn logs(&self) -> String {
+        self.procs
+            .iter()
+            .map(|(name, _, st)| {
+                let log = std::fs::read_to_string(self.dir.join(format!("{name}.log"))).unwrap_or_default();
+                format!("--- {name} ({st:?}):\n{log}")
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    /// Wait for every process; kill them all and fail after `timeout`.
+    fn wait_all(&mut self, timeout: Duration) -> Duration {
+        let t0 = Instant::now();
+        loop {
+            for (name, child, st) in &mut self.procs {
+                if st.is_none() {
+                    *st = child.try_wait().unwrap_or_else(|e| panic!("wait for {name}: {e}"));
+                }
+            }
+            if self.procs.iter().all(|(_, _, st)| st.is_some()) {
+                return t0.elapsed();
+            }
+            if t0.elapsed() > timeout {
+                self.kill_all();
+                panic!("the run did not finish within {timeout:?}; every process was killed\n{}", self.logs());
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    fn kill_all(&mut self) {
+        for (_, child, st) in &mut self.procs {
+            if st.is_none() {
+                let _ = child.kill();
+                *st = child.wait().ok();
+            }
+        }
+    }
+
+    fn status(&self, name: &str) -> ExitStatus {
+        self.procs.iter().find(|(n, _, _)| n == name).and_then(|(_, _, st)| *st).expect("process waited for")
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        self.kill_all();
+    }
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    let t = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
+    serde_json::from_str(&t).expect("summary.json parses")
+}
+
+/// trajectory.csv as (t_s, sail, [x, y, z]) rows.
+fn positions(dir: &Path) -> Vec<(String, String, [f64; 3])> {
+    let t = std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory.csv written");
+    let mut lines = t.lines();
+    assert!(lines.next().expect("a header").starts_with("t_s,sail,x_m,y_m,z_m,"), "{}", dir.display());
+    lines
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            let num = |k: usize| c[k].parse::<f64>().unwrap_or_else(|e| panic!("{l}: column {k}: {e}"));
+            (c[0].to_string(), c[1].to_string(), [num(2), num(3), num(4)])
+        })
+        .collect()
+}
+
+#[test]
+fn python_sail_plays_sail_3_in_lockstep_and_matches_sim() {
+    let python = python_with_iceoryx2();
+    let script = manifest_dir().join("examples/python/sail_controller.py");
+    assert!(script.exists(), "{} is missing", script.display());
+    let _g = ipc_lock();
+    let d = scratch("python");
+    let (run_dir, sim_dir) = (d.join("run"), d.join("sim"));
+    // The Python sail runs in a folder with an iceoryx2 config file that
+    // would hide every service: it must use the built-in defaults.
+    let py_cwd = d.join("pycwd");
+    std::fs::create_dir_all(py_cwd.join("config")).unwrap();
+    std::fs::write(py_cwd.join("config/iceoryx2.toml"), "[global]\nprefix = \"poison_\"\n").unwrap();
+
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+    let run_id = format!("py-{}-{nanos}", std::process::id());
+    let bin = Path::new(env!("CARGO_BIN_EXE_sailtow"));
+    let with_sets = |c: &mut Command| {
+        for s in SETS {
+            c.args(["--set", s]);
+        }
+        c.args(["--run-id", &run_id]);
+    };
+    let mut procs = Procs { dir: d.clone(), procs: Vec::new() };
+    let mut plant = Command::new(bin.with_file_name("sailtow-plant"));
+    with_sets(&mut plant);
+    procs.spawn("plant", plant.arg("--out").arg(&run_dir));
+    for i in (0..N_SAILS).filter(|&i| i != PY_SAIL) {
+        let mut sail = Command::new(bin.with_file_name("sailtow-sail"));
+        with_sets(&mut sail);
+        procs.spawn(&format!("sail{i}"), sail.args(["--sail", &i.to_string()]));
+    }
+    let mut py = Command::new(&python);
+    py.current_dir(&py_cwd).arg(&script).args(["--run-id", &run_id, "--sail", &PY_SAIL.to_string()]);
+    procs.spawn("python", &mut py);
+    let took = procs.wait_all(RUN_TIMEOUT);
+    eprintln!("lockstep run with a Python sail: {TICKS} ticks in {took:?}");
+
+    assert!(procs.status("plant").success(), "the plant failed\n{}", procs.logs());
+    assert!(procs.status("python").success(), "the Python sail failed\n{}", procs.logs());
+    for i in (0..N_SAILS).filter(|&i| i != PY_SAIL) {
+        assert!(procs.status(&format!("sail{i}")).success(), "sail {i} failed\n{}", procs.logs());
+    }
+    let s = summary(&run_dir);
+    assert_eq!(s["counts"]["ticks"], TICKS, "{s}");
+    assert_eq!(s["counts"]["complete"], TICKS, "{s}");
+    assert_eq!(s["round_trip_per_sail"][PY_SAIL]["count"], TICKS, "{s}");
+
+    let o = Command::new(bin)
+        .args(["sim", "--set", SETS[1], "--set", SETS[0], "--out"])
+        .arg(&sim_dir)
+        .arg("--quiet")
+        .output()
+        .expect("sailtow sim runs");
+    assert!(o.status.success(), "sailtow sim failed\n{}", output_text(&o));
+    // The Python law is written in the Rust code's order and both use
+    // glibc's libm: the trajectory hashes were bit-identical when this test
+    // was written (printed below). Closeness is what is asserted.
+    let (h_run, h_sim) = (&s["trajectory_hash"], &summary(&sim_dir)["trajectory_hash"]);
+    eprintln!("trajectory hash: run {h_run}, sim {h_sim}, bit-identical: {}", h_run == h_sim);
+    let (a, b) = (positions(&run_dir), positions(&sim_dir));
+    assert_eq!(a.len(), b.len(), "trajectory.csv rows: run {} sim {}", a.len(), b.len());
+    assert!(a.len() >= N_SAILS * 2, "too few rows: {}", a.len());
+    let mut worst = 0.0f64;
+    for (ra, rb) in a.iter().zip(&b) {
+        assert_eq!((&ra.0, &ra.1), (&rb.0, &rb.1), "rows out of step");
+        for k in 0..3 {
+            let e = (ra.2[k] - rb.2[k]).abs();
+            worst = worst.max(e);
+            assert!(
+                e <= 1e-6,
+                "t = {} s, sail {}, axis {k}: run {} sim {} (|Δ| = {e} m)",
+                ra.0,
+                ra.1,
+                ra.2[k],
+                rb.2[k]
+            );
+        }
+    }
+    eprintln!("largest position difference run vs sim: {worst} m over {} rows", a.len());
+
+    let left = shm_leftovers();
+    assert!(left.is_empty(), "iceoryx2 left shared memory behind: {left:?}");
+    let poisoned: Vec<String> = std::fs::read_dir("/dev/shm")
+        .map(|r| r.filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    let poisoned: Vec<&String> = poisoned.iter().filter(|n| n.starts_with("poison_")).collect();
+    assert!(poisoned.is_empty(), "the Python sail read the config file in its working directory: {poisoned:?}");
+    drop(procs);
+    std::fs::remove_dir_all(d).unwrap();
+}
