@@ -50,6 +50,41 @@ fn rk4_step(c: &mut Criterion) {
     g.finish();
 }
 
+fn controllers(c: &mut Criterion) {
+    use sailtow::control::Controller;
+    use sailtow::scenario::{DEFAULT_SCENARIO_TOML, parse, parse_with_overrides};
+    use sailtow::sim::Setup;
+    let loose = Setup::from_scenario(&parse(DEFAULT_SCENARIO_TOML, "loose").unwrap());
+    let tight_text = include_str!("../config/tight.toml");
+    let tight = Setup::from_scenario(&parse(tight_text, "tight").unwrap());
+    let mut g = c.benchmark_group("control_all_6_sails");
+    for (name, s) in [("loose", &loose), ("tight", &tight)] {
+        let mut out = vec![Vector3::zeros(); s.initial.len()];
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                s.controller.control_all(black_box(1234.0), black_box(&s.initial), &mut out);
+                black_box(&out);
+            });
+        });
+    }
+    g.finish();
+    if let sailtow::control::FormationController::Tight(t) = &tight.controller {
+        let r: Vec<_> = tight.initial.iter().map(|s| s.r_m).collect();
+        let v: Vec<_> = tight.initial.iter().map(|s| s.v_m_s + Vector3::new(0.01, 0.0, 0.0)).collect();
+        c.bench_function("tight_field_jacobian_vector_product", |b| {
+            b.iter(|| black_box(t.gains.field_rate(&t.targets, black_box(2), &r, &v)));
+        });
+    }
+    // The 2-day loose example in one process (what `sailtow sim` runs).
+    let two_days = Setup::from_scenario(&parse_with_overrides(DEFAULT_SCENARIO_TOML, "loose", &[]).unwrap());
+    let mut g = c.benchmark_group("sim");
+    g.sample_size(10);
+    g.bench_function("loose_2_days_6_sails_full", |b| {
+        b.iter(|| black_box(sailtow::sim::run(&two_days, &mut sailtow::sim::Quiet)));
+    });
+    g.finish();
+}
+
 fn deflection(c: &mut Criterion) {
     let p = paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, 0.0);
     let daily = sailtow::analysis::deflection::DeflectParams { output_step_s: 86_400.0, ..p };
@@ -59,6 +94,6 @@ fn deflection(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(3));
-    targets = rk4_step, deflection
+    targets = rk4_step, controllers, deflection
 }
 criterion_main!(benches);
