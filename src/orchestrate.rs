@@ -2,11 +2,11 @@
 //! `sailtow-plant` and one `sailtow-sail` per sail, found beside the
 //! running executable.
 
-use crate::node::{cleanup_dead_nodes, create_node};
+use crate::node::{catch_termination, cleanup_dead_nodes, create_node, termination_requested};
+use crate::scenario::OnSailExit;
 use anyhow::{Context, bail};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// How a run is started.
@@ -28,6 +28,25 @@ pub struct RunOptions {
     pub exe_dir: PathBuf,
     /// Extra arguments for one sail's process (tests: `--wire-version 2`).
     pub sail_extra_args: Vec<(usize, Vec<String>)>,
+    /// What to do when a sail dies.
+    pub on_sail_exit: OnSailExit,
+    /// Restarts allowed per sail.
+    pub max_restarts: u64,
+    /// How long sails may take to notice a dead plant [s].
+    pub peer_timeout_s: f64,
+}
+
+/// One supervision event (also a row of supervision.csv).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SupervisionEvent {
+    /// Seconds since the run started.
+    pub t_wall_s: f64,
+    /// Which process: "plant" or "sail <i>".
+    pub process: String,
+    /// "exit", "restart", "killed".
+    pub event: &'static str,
+    /// Exit status or reason.
+    pub detail: String,
 }
 
 /// How the processes ended.
@@ -43,12 +62,10 @@ pub struct RunOutcome {
     pub cleanups: u64,
     /// SIGINT/SIGTERM reached the orchestrator.
     pub interrupted: bool,
-}
-
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, Ordering::SeqCst);
+    /// Restarts per sail.
+    pub restarts: Vec<u64>,
+    /// What happened to the processes.
+    pub events: Vec<SupervisionEvent>,
 }
 
 /// A fresh run id: `<pid>-<ns since boot, base 36>`.
@@ -95,11 +112,7 @@ fn terminate(c: &mut Child) {
 /// # Errors
 /// When a process cannot be started.
 pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
-    // SAFETY: installing a handler that only stores an atomic flag.
-    unsafe {
-        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
-    }
+    catch_termination();
     let node = create_node(&format!("sailtow-orchestrator-{}", o.run_id))?;
     let mut cleanups = cleanup_dead_nodes(&node);
     let mut common: Vec<String> = Vec::new();
@@ -121,9 +134,9 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
     if !sail_exe.exists() {
         bail!("cannot find {} (build it with `cargo build --release --bins`)", sail_exe.display());
     }
+    let start = Instant::now();
     let mut plant = spawn(&plant_exe, &plant_args)?;
-    let mut sails: Vec<Option<Child>> = Vec::with_capacity(o.sails);
-    for i in 0..o.sails {
+    let sail_args = |i: usize| {
         let mut a = common.clone();
         a.extend(["--sail".into(), i.to_string()]);
         for (k, extra) in &o.sail_extra_args {
@@ -131,15 +144,27 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
                 a.extend(extra.iter().cloned());
             }
         }
-        sails.push(Some(spawn(&sail_exe, &a)?));
+        a
+    };
+    let mut sails: Vec<Option<Child>> = Vec::with_capacity(o.sails);
+    for i in 0..o.sails {
+        sails.push(Some(spawn(&sail_exe, &sail_args(i))?));
     }
     let mut sail_status: Vec<Option<ExitStatus>> = vec![None; o.sails];
     let mut failures = Vec::new();
     let mut interrupted = false;
     let mut plant_status = None;
+    let mut restarts = vec![0u64; o.sails];
+    let mut events: Vec<SupervisionEvent> = Vec::new();
+    let ev = |process: String, event: &'static str, detail: String| SupervisionEvent {
+        t_wall_s: start.elapsed().as_secs_f64(),
+        process,
+        event,
+        detail,
+    };
     // Supervise: poll every 20 ms (a wait with a deadline, never a spin).
     while plant_status.is_none() {
-        if STOP.load(Ordering::SeqCst) && !interrupted {
+        if termination_requested() && !interrupted {
             interrupted = true;
             terminate(&mut plant);
         }
@@ -153,11 +178,28 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
             {
                 sail_status[i] = Some(st);
                 *slot = None;
+                // Its publisher slot is free again only once its node is cleaned.
                 cleanups += cleanup_dead_nodes(&node);
-                if !st.success() {
-                    failures.push(format!("sail {i} exited with {st} before the plant finished"));
-                    // The plant cannot complete a lockstep run without it:
-                    // stop it so it writes what it measured.
+                events.push(ev(format!("sail {i}"), "exit", st.to_string()));
+                // Exit 0 is a sail that got STOP (the plant is finishing).
+                if interrupted || st.success() {
+                    continue;
+                }
+                if o.on_sail_exit == OnSailExit::Restart && restarts[i] < o.max_restarts {
+                    restarts[i] += 1;
+                    *slot = Some(spawn(&sail_exe, &sail_args(i))?);
+                    sail_status[i] = None;
+                    events.push(ev(
+                        format!("sail {i}"),
+                        "restart",
+                        format!("restart {} of {}", restarts[i], o.max_restarts),
+                    ));
+                } else {
+                    failures.push(format!(
+                        "sail {i} exited with {st} before the plant finished ({} restarts of {} allowed)",
+                        restarts[i], o.max_restarts
+                    ));
+                    // Stop the plant so it writes what it measured.
                     terminate(&mut plant);
                 }
             }
@@ -166,21 +208,26 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
     }
     let plant_st = plant_status.unwrap_or_else(|| plant.wait().expect("plant exit status"));
     cleanups += cleanup_dead_nodes(&node);
-    // The sails got STOP; give them a moment, then end stragglers.
+    events.push(ev("plant".into(), "exit", plant_st.to_string()));
+    // The sails got STOP, or notice a dead plant within peer_timeout_s;
+    // give them that long, then end stragglers.
+    let grace = Duration::from_secs_f64(if plant_st.success() { 3.0 } else { o.peer_timeout_s + 2.0 });
     let t = Instant::now();
     for (i, slot) in sails.iter_mut().enumerate() {
         if let Some(c) = slot {
             loop {
                 if let Some(st) = c.try_wait().context("waiting for a sail")? {
                     sail_status[i] = Some(st);
-                    if !st.success() && !interrupted {
+                    events.push(ev(format!("sail {i}"), "exit", st.to_string()));
+                    if !st.success() && !interrupted && plant_st.success() {
                         failures.push(format!("sail {i} exited with {st}"));
                     }
                     break;
                 }
-                if t.elapsed() > Duration::from_secs(3) {
+                if t.elapsed() > grace {
                     let _ = c.kill();
                     let _ = c.wait();
+                    events.push(ev(format!("sail {i}"), "killed", "did not stop after the plant ended".into()));
                     failures.push(format!("sail {i} did not stop after the plant ended: killed"));
                     break;
                 }
@@ -192,5 +239,5 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
     if !plant_st.success() && !interrupted {
         failures.push(format!("the plant exited with {plant_st}"));
     }
-    Ok(RunOutcome { plant: plant_st, sails: sail_status, failures, cleanups, interrupted })
+    Ok(RunOutcome { plant: plant_st, sails: sail_status, failures, cleanups, interrupted, restarts, events })
 }

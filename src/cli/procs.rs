@@ -58,6 +58,9 @@ pub struct SailCli {
     /// Exit when the parent process dies (set by `sailtow run`).
     #[arg(long, hide = true)]
     pub die_with_parent: bool,
+    /// Send a bad message before each good one (tests of the plant's checks).
+    #[arg(long, hide = true)]
+    pub misbehave: Option<crate::node::sail::Misbehave>,
 }
 
 fn parse<T: Parser>() -> Result<T, ExitCode> {
@@ -145,6 +148,7 @@ pub fn sail_main() -> ExitCode {
         connect_timeout_s: s.run_loop.connect_timeout_s,
         peer_timeout_s: s.run_loop.peer_timeout_s,
         wire_version: a.wire_version,
+        misbehave: a.misbehave,
     };
     match run_sail(&o, &setup.controller) {
         Ok(_) => ExitCode::SUCCESS,

@@ -148,6 +148,16 @@ pub fn print_table(s: &Value) {
     println!("  trajectory hash {}", s["trajectory_hash"].as_str().unwrap_or("?"));
 }
 
+/// supervision.csv: every process exit and restart.
+fn write_supervision(dir: &Path, out: &crate::orchestrate::RunOutcome) -> anyhow::Result<()> {
+    let mut t = String::from("t_wall_s,process,event,detail\n");
+    for e in &out.events {
+        t.push_str(&format!("{:.3},{},{},\"{}\"\n", e.t_wall_s, e.process, e.event, e.detail.replace('"', "'")));
+    }
+    let p = dir.join("supervision.csv");
+    std::fs::write(&p, t).with_context(|| format!("cannot write {}", p.display()))
+}
+
 /// Run `sailtow run`; returns the process exit code.
 ///
 /// # Errors
@@ -171,11 +181,24 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
         status_line: !a.quiet,
         exe_dir: exe_dir()?,
         sail_extra_args: Vec::new(),
+        on_sail_exit: s.supervision.on_sail_exit,
+        max_restarts: s.supervision.max_restarts,
+        peer_timeout_s: s.run_loop.peer_timeout_s,
     };
     let out = orchestrate(&o)?;
+    write_supervision(&dir, &out)?;
     let summary_path = dir.join("summary.json");
-    let summary: Option<Value> =
+    let mut summary: Option<Value> =
         std::fs::read_to_string(&summary_path).ok().and_then(|t| serde_json::from_str(&t).ok());
+    // The plant cannot see process deaths: add what the orchestrator saw.
+    if let Some(Value::Object(m)) = &mut summary {
+        m.insert("restarts".into(), serde_json::json!(out.restarts));
+        m.insert("supervision_events".into(), serde_json::to_value(&out.events)?);
+        m.insert("dead_nodes_cleaned".into(), serde_json::json!(out.cleanups));
+        m.insert("process_failures".into(), serde_json::json!(out.failures));
+        std::fs::write(&summary_path, serde_json::to_string_pretty(&Value::Object(m.clone()))? + "\n")
+            .with_context(|| format!("cannot write {}", summary_path.display()))?;
+    }
     if let Some(sum) = &summary {
         if let Ok(rows) = read_rows(&dir.join("trajectory.csv"), s.sail.count) {
             let targets = crate::control::tight::ring(s.sail.count, s.orbit.rho0_m, s.orbit.z0_m);
@@ -194,6 +217,9 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     }
     if summary.is_none() {
         bail!("the plant wrote no summary ({})", summary_path.display());
+    }
+    if out.restarts.iter().any(|r| *r > 0) && !a.quiet {
+        println!("  restarts per sail {:?} (supervision.csv)", out.restarts);
     }
     if out.interrupted {
         bail!("interrupted: what was measured so far is in {}", dir.display());

@@ -102,3 +102,28 @@ pub fn service_name(name: &str) -> Result<ServiceName, LoopError> {
 pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> u64 {
     node.try_cleanup_dead_nodes().cleanups
 }
+
+static TERMINATION: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_termination(_: libc::c_int) {
+    TERMINATION.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Catch SIGINT and SIGTERM from the first instruction on, so a signal
+/// that arrives before iceoryx2 installs its own handler (at the first
+/// WaitSet wait) still ends the process cleanly. Later signals reach
+/// iceoryx2's handler and come back as `TerminationRequest`.
+pub fn catch_termination() {
+    // SAFETY: the handler only stores to an atomic.
+    unsafe {
+        libc::signal(libc::SIGINT, on_termination as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_termination as *const () as libc::sighandler_t);
+    }
+}
+
+/// Whether SIGINT or SIGTERM arrived while [`catch_termination`]'s handler
+/// was in place.
+#[must_use]
+pub fn termination_requested() -> bool {
+    TERMINATION.load(std::sync::atomic::Ordering::SeqCst)
+}

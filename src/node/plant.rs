@@ -1,7 +1,9 @@
 //! The plant process: integrates the sails, publishes each tick's state,
 //! collects the controls, measures the loop, writes the run folder.
 
-use super::{LoopError, cleanup_dead_nodes, create_node, io, ipc, service_name};
+use super::{
+    LoopError, catch_termination, cleanup_dead_nodes, create_node, io, ipc, service_name, termination_requested,
+};
 use crate::clock::{TimerFd, monotonic_ns};
 use crate::measure::{HlogWriter, Percentiles, Recorder, hgrm};
 use crate::metrics::{Event, FormationMetrics, FormationSummary};
@@ -65,6 +67,11 @@ pub struct Counts {
     pub rejected: u64,
     /// Lockstep waits that outlasted one poll period without progress.
     pub stalls: u64,
+    /// Longest wait without progress in lockstep [µs].
+    pub max_stall_us: u64,
+    /// States published again in lockstep because a sail went silent
+    /// (e.g. restarted) and may have missed it.
+    pub republished: u64,
 }
 
 /// Facts about the host that shape the figures.
@@ -191,6 +198,7 @@ impl Meas {
 /// Sails that do not connect, a protocol mismatch, iceoryx2 or file errors.
 #[allow(clippy::too_many_lines)]
 pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
+    catch_termination();
     let s = &o.scenario;
     let lc = &o.loop_cfg;
     let setup = Setup::from_scenario(s);
@@ -251,7 +259,8 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         let missing: Vec<usize> =
             (0..n).filter(|i| ctl_services[*i].1.dynamic_config().number_of_publishers() == 0).collect();
         let subs_ok = state.dynamic_config().number_of_subscribers() >= n;
-        if missing.is_empty() && subs_ok {
+        // Interrupted while waiting: go on to write an (empty) run folder.
+        if (missing.is_empty() && subs_ok) || termination_requested() {
             break;
         }
         if (monotonic_ns() - t_conn) as f64 > lc.connect_timeout_s * 1e9 {
@@ -383,6 +392,10 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
 
     let mut k: u64 = 0;
     while k < ticks_planned {
+        if termination_requested() {
+            interrupted = true;
+            break;
+        }
         // 1. Wait for the tick (realtime) — late controls arriving now are stale.
         let mut scheduled_ns = 0;
         if realtime {
@@ -430,6 +443,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         }
         // 3. Collect the controls until all are in (or the deadline).
         let mut last_progress = monotonic_ns();
+        let mut republished_at: (u64, u64) = (k, 0);
         loop {
             drain(k, t_pub_ns, &mut got, &mut ctrl, &mut counts, &mut meas)?;
             if got.iter().all(|g| *g) {
@@ -440,7 +454,10 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
                 break;
             }
             let r = ipc(
-                ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::from_millis(100)),
+                ws.wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    if realtime { Duration::from_millis(100) } else { POLL },
+                ),
                 || "wait".into(),
             )?;
             let _ = listener.try_wait(|_| {});
@@ -453,10 +470,17 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             let after = got.iter().filter(|g| **g).count();
             let now = monotonic_ns();
             if after > before {
+                if !realtime && now - last_progress > STALL_NS {
+                    counts.stalls += 1;
+                }
+                counts.max_stall_us = counts.max_stall_us.max((now - last_progress) / 1000);
                 last_progress = now;
-            } else if !realtime && now - last_progress > 10_000_000 {
-                counts.stalls += 1;
-                last_progress = now;
+            } else if !realtime && now - last_progress > REPUBLISH_NS * (1 + counts_since(&republished_at, k)) {
+                // A restarted sail subscribed after the state went out:
+                // publish it again (sails answer each tick once).
+                let _ = publish(k, t, plant.states(), 0, 0)?;
+                counts.republished += 1;
+                republished_at = (k, counts_since(&republished_at, k) + 1);
             }
             if !realtime && (now - t_pub_ns) as f64 > lc.peer_timeout_s * 1e9 {
                 let missing: Vec<usize> = (0..n).filter(|i| !got[*i]).collect();
@@ -601,6 +625,18 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     let text = serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n";
     io(std::fs::write(&p, text), || format!("cannot write {}", p.display()))?;
     Ok(summary)
+}
+
+/// Every lockstep wait ends after this, and the subscribers are polled:
+/// a lost wakeup costs at most one poll period.
+const POLL: Duration = Duration::from_millis(10);
+/// A lockstep wait longer than this without progress is a stall.
+const STALL_NS: u64 = 10_000_000;
+/// In lockstep, publish the state again after this long without progress.
+const REPUBLISH_NS: u64 = 100_000_000;
+
+fn counts_since(at: &(u64, u64), k: u64) -> u64 {
+    if at.0 == k { at.1 } else { 0 }
 }
 
 fn write_rows(

@@ -25,6 +25,40 @@ pub struct SailOptions {
     /// The wire version this process speaks (tests set another to check
     /// that a mismatch is refused).
     pub wire_version: u32,
+    /// Send a bad message before every good one (tests of the plant's
+    /// message checks).
+    pub misbehave: Option<Misbehave>,
+}
+
+/// Bad messages a test sail can send before each good one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Misbehave {
+    /// A control with NaN.
+    Nan,
+    /// A control with a magnitude of 1e3 m/s².
+    Huge,
+    /// A control for tick + 1000.
+    WrongTick,
+    /// A control naming another sail.
+    WrongSail,
+    /// The good control twice.
+    Duplicate,
+}
+
+impl std::str::FromStr for Misbehave {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "nan" => Ok(Self::Nan),
+            "huge" => Ok(Self::Huge),
+            "wrong-tick" => Ok(Self::WrongTick),
+            "wrong-sail" => Ok(Self::WrongSail),
+            "duplicate" => Ok(Self::Duplicate),
+            _ => {
+                Err(format!("'{s}' is not allowed; expected one of: nan | huge | wrong-tick | wrong-sail | duplicate"))
+            }
+        }
+    }
 }
 
 /// What a sail did.
@@ -90,6 +124,9 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
 
     let mut states: Vec<SailState> = Vec::with_capacity(crate::msg::MAX_SAILS);
     let mut last_seq = u64::MAX;
+    // The plant may republish a state (lockstep, after a restart): answer
+    // each (tick, flags) once.
+    let mut answered: Option<(u64, u32)> = None;
     let mut last_rx_ns = monotonic_ns();
     let mut seq = 0u64;
     let mut report = SailReport { controls: 0 };
@@ -124,6 +161,10 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
         if st.flags & FLAG_STOP != 0 {
             return Ok(report);
         }
+        if answered == Some((st.tick, st.flags)) {
+            continue;
+        }
+        answered = Some((st.tick, st.flags));
         let n = (st.n_sails as usize).min(crate::msg::MAX_SAILS);
         if o.sail >= n {
             return Err(LoopError::Protocol(format!("sail {} does not exist: the plant has {n} sails", o.sail)));
@@ -147,6 +188,18 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
             accel_m_s2: [u.x, u.y, u.z],
         };
         seq += 1;
+        if let Some(m) = o.misbehave {
+            let mut bad = msg;
+            match m {
+                Misbehave::Nan => bad.accel_m_s2[1] = f64::NAN,
+                Misbehave::Huge => bad.accel_m_s2 = [1e3, 0.0, 0.0],
+                Misbehave::WrongTick => bad.tick += 1000,
+                Misbehave::WrongSail => bad.sail += 1,
+                Misbehave::Duplicate => {}
+            }
+            let sample = ipc(publisher.loan_uninit(), || format!("loan on {ctl_name}"))?;
+            ipc(sample.write_payload(bad).send(), || format!("send on {ctl_name}"))?;
+        }
         let sample = ipc(publisher.loan_uninit(), || format!("loan on {ctl_name}"))?;
         ipc(sample.write_payload(msg).send(), || format!("send on {ctl_name}"))?;
         ipc(notifier.notify(), || format!("notify {ev_name}"))?;

@@ -273,6 +273,25 @@ pub struct LoopSection {
     pub max_control_m_s2: f64,
 }
 
+/// `[supervision] on_sail_exit`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnSailExit {
+    /// Start the sail again (up to `max_restarts` times per sail).
+    Restart,
+    /// Stop the run.
+    Abort,
+}
+
+/// `[supervision]`: what `sailtow run` does when a sail process dies.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SupervisionSection {
+    /// Restart or abort.
+    pub on_sail_exit: OnSailExit,
+    /// Restarts allowed per sail.
+    pub max_restarts: u64,
+}
+
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Scenario {
@@ -295,4 +314,6 @@ pub struct Scenario {
     /// `[loop]`.
     #[serde(rename = "loop")]
     pub run_loop: LoopSection,
+    /// `[supervision]`.
+    pub supervision: SupervisionSection,
 }

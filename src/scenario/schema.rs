@@ -230,6 +230,7 @@ pub const SECTIONS: &[SectionSpec] = &[
         path: "loop",
         doc: "the real-time loop of `sailtow run`: plant and sail processes over shared memory",
     },
+    SectionSpec { path: "supervision", doc: "what `sailtow run` does when a sail process dies" },
 ];
 
 const GT0: KeyKind = KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Unbounded };
@@ -411,6 +412,15 @@ pub const SCHEMA: &[KeySpec] = &[
         "no state (sail) or no control in lockstep (plant) for this long: the peer is gone",
     ),
     key("loop.max_control_m_s2", GT0, F(1.0), "m/s²", "controls of a larger magnitude are rejected and counted"),
+    // [supervision]
+    key(
+        "supervision.on_sail_exit",
+        KeyKind::Enum(&["restart", "abort"]),
+        W("restart"),
+        "",
+        "start a dead sail again, or stop the run",
+    ),
+    key("supervision.max_restarts", KeyKind::Int { min: 0, max: 1_000_000 }, I(10), "", "restarts allowed per sail"),
 ];
 
 /// The key at `path`, if there is one.

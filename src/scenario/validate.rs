@@ -23,8 +23,8 @@ use toml::{Table, Value};
 use super::schema::{self, KeyDefault, KeyKind, KeySpec, SCHEMA, fmt_num};
 use super::{
     AvoidGain, AvoidRule, ControlMode, ControllerKind, ControllerSection, DynamicsSection, InitialOffsets,
-    InitialSection, InitialVelocity, LoopMode, LoopSection, LooseSection, Mission, ModelKind, OnLate, OrbitSection,
-    RandomShape, RunSection, SailSection, Scenario, TightSection,
+    InitialSection, InitialVelocity, LoopMode, LoopSection, LooseSection, Mission, ModelKind, OnLate, OnSailExit,
+    OrbitSection, RandomShape, RunSection, SailSection, Scenario, SupervisionSection, TightSection,
 };
 
 /// One thing wrong with a scenario.
@@ -323,6 +323,18 @@ fn written(v: &Value) -> String {
 /// Walk `table` (at dotted `prefix`) against the schema.
 fn walk(table: &Table, prefix: &str, out: &mut Checked, problems: &mut Vec<Problem>) {
     for (k, v) in table {
+        // A quoted name with a dot (`"sail.count" = 3`) is one key, not a
+        // path: it must not pass for (or silently override) `count` in [sail].
+        if k.contains('.') {
+            let path = if prefix.is_empty() { format!("\"{k}\"") } else { format!("{prefix}.\"{k}\"") };
+            let what = if prefix.is_empty() { "unknown top-level key" } else { "unknown key" };
+            problems.push(Problem::new(
+                &path,
+                written(v),
+                format!("{what}; a quoted name is one key, not a dotted path: write {k} without quotes"),
+            ));
+            continue;
+        }
         let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
         if let Some(spec) = schema::find(&path) {
             out.given.insert(spec.path);
@@ -572,6 +584,14 @@ fn build(c: &Checked, name: &str) -> Scenario {
         peer_timeout_s: c.float("loop.peer_timeout_s"),
         max_control_m_s2: c.float("loop.max_control_m_s2"),
     };
+    let supervision = SupervisionSection {
+        on_sail_exit: match word("supervision.on_sail_exit") {
+            "restart" => OnSailExit::Restart,
+            "abort" => OnSailExit::Abort,
+            w => unknown("supervision.on_sail_exit", w),
+        },
+        max_restarts: c.int("supervision.max_restarts") as u64,
+    };
     Scenario {
         name: name.to_owned(),
         mission,
@@ -582,8 +602,11 @@ fn build(c: &Checked, name: &str) -> Scenario {
         initial: InitialSection { offsets, velocity },
         run,
         run_loop,
+        supervision,
     }
 }
 
+#[cfg(test)]
+mod fuzz;
 #[cfg(test)]
 mod tests;

@@ -8,8 +8,10 @@
 
 mod cli;
 mod python;
+mod reliability;
 mod run_loop;
 mod scenario;
+mod security;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

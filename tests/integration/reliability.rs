@@ -1,0 +1,263 @@
+//! Reliability with real processes: dead peers, restarts, bad messages,
+//! stalls, interruption. Each test holds the IPC lock.
+
+use super::{ipc_lock, scratch, shm_leftovers};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn exe(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_sailtow")).with_file_name(name)
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    let t = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
+    serde_json::from_str(&t).expect("summary.json parses")
+}
+
+fn u(v: &serde_json::Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not a count: {v}"))
+}
+
+/// Pids of live processes whose command line contains every needle.
+fn pids_with(needles: &[&str]) -> Vec<i32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else { continue };
+        let cmd = String::from_utf8_lossy(&raw).replace('\0', " ");
+        let zombie = std::fs::read_to_string(e.path().join("stat")).is_ok_and(|s| s.contains(") Z "));
+        if !zombie && needles.iter().all(|n| cmd.contains(n)) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+fn kill(pid: i32, sig: i32) {
+    // SAFETY: kill(2) on a pid this test found; a vanished pid is harmless.
+    unsafe {
+        libc::kill(pid, sig);
+    }
+}
+
+fn start_run(dir: &Path, run_id: &str, sets: &[&str]) -> Child {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_sailtow"));
+    c.args(["run", "--quiet", "--out", dir.to_str().unwrap(), "--run-id", run_id]);
+    for s in sets {
+        c.args(["--set", s]);
+    }
+    c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().expect("sailtow run starts")
+}
+
+fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
+    let t = Instant::now();
+    while !ok() {
+        assert!(t.elapsed() < limit, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn cleanup_dead_nodes() {
+    let node = sailtow::node::create_node(&format!("test-cleanup-{}", std::process::id())).unwrap();
+    let _ = sailtow::node::cleanup_dead_nodes(&node);
+}
+
+#[test]
+fn killed_sails_are_restarted_and_the_plant_keeps_every_tick() {
+    let _g = ipc_lock();
+    let d = scratch("kills");
+    let id = format!("kill-{}", std::process::id());
+    let ticks = 6000;
+    let tick_set = format!("loop.ticks={ticks}");
+    let mut run = start_run(&d, &id, &[&tick_set, "supervision.max_restarts=20"]);
+    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow-sail", &id]).len() == 6);
+    // Kill a seeded-random sail every 150 ms, 20 times.
+    let mut rng = sailtow::rng::Rng::new(2024);
+    let mut kills = 0;
+    while kills < 20 {
+        std::thread::sleep(Duration::from_millis(150));
+        let i = (rng.next_u64() % 6) as usize;
+        let pids = pids_with(&["sailtow-sail", &id, &format!("--sail {i} ")]);
+        if let Some(p) = pids.first() {
+            kill(*p, libc::SIGKILL);
+            kills += 1;
+            // Let it be restarted before the next one.
+            wait_for("the restart", Duration::from_secs(10), || {
+                pids_with(&["sailtow-sail", &id, &format!("--sail {i} ")]).iter().any(|q| q != p)
+            });
+        }
+        assert!(run.try_wait().unwrap().is_none(), "the run ended early after {kills} kills");
+    }
+    let out = run.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s = summary(&d);
+    assert_eq!(u(&s["counts"]["ticks"]), ticks, "the schedule kept every tick");
+    let restarts: u64 = s["restarts"].as_array().unwrap().iter().map(u).sum();
+    assert_eq!(restarts, 20);
+    let late: u64 = s["counts"]["late_per_sail"].as_array().unwrap().iter().map(u).sum();
+    assert!(late > 0, "killed sails were late");
+    // Every output row of every sail is there: one per 60 ticks, plus the last.
+    let rows = std::fs::read_to_string(d.join("trajectory.csv")).unwrap().lines().count() - 1;
+    assert_eq!(rows as u64, (ticks / 60 + 1) * 6);
+    let sup = std::fs::read_to_string(d.join("supervision.csv")).unwrap();
+    assert_eq!(sup.lines().filter(|l| l.contains(",restart,")).count(), 20);
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_killed_plant_is_noticed_by_every_sail_and_reported() {
+    let _g = ipc_lock();
+    let d = scratch("plantkill");
+    let id = format!("pk-{}", std::process::id());
+    let run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000", "loop.peer_timeout_s=1"]);
+    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow-sail", &id]).len() == 6);
+    std::thread::sleep(Duration::from_millis(500));
+    let plant = pids_with(&["sailtow-plant", &id]);
+    assert_eq!(plant.len(), 1);
+    kill(plant[0], libc::SIGKILL);
+    let out = run.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("the plant exited with signal: 9"), "{err}");
+    assert!(err.contains("the plant is gone"), "sails report the dead plant: {err}");
+    let sup = std::fs::read_to_string(d.join("supervision.csv")).unwrap();
+    assert_eq!(
+        sup.lines()
+            .filter(|l| l.starts_with(|c: char| c.is_ascii_digit())
+                && l.contains("sail")
+                && l.contains("exit status: 3"))
+            .count(),
+        6,
+        "{sup}"
+    );
+    assert!(pids_with(&[&id]).is_empty());
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_killed_orchestrator_takes_its_children_with_it() {
+    let _g = ipc_lock();
+    let d = scratch("orchkill");
+    let id = format!("ok-{}", std::process::id());
+    let mut run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000"]);
+    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow-sail", &id]).len() == 6);
+    kill(run.id() as i32, libc::SIGKILL);
+    let _ = run.wait();
+    wait_for("the children to exit", Duration::from_secs(10), || pids_with(&[&id]).is_empty());
+    // The plant saw SIGTERM (parent-death signal) and wrote what it had.
+    wait_for("summary.json", Duration::from_secs(5), || d.join("summary.json").exists());
+    assert_eq!(summary(&d)["interrupted"], true);
+    cleanup_dead_nodes();
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn sigint_flushes_everything_and_marks_the_summary_interrupted() {
+    let _g = ipc_lock();
+    let d = scratch("sigint");
+    let id = format!("int-{}", std::process::id());
+    let run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000"]);
+    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow-sail", &id]).len() == 6);
+    std::thread::sleep(Duration::from_millis(2500));
+    kill(run.id() as i32, libc::SIGINT);
+    let out = run.wait_with_output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("interrupted"));
+    let s = summary(&d);
+    assert_eq!(s["interrupted"], true);
+    let ticks = u(&s["counts"]["ticks"]);
+    assert!(ticks > 1000, "{ticks} ticks before the interrupt");
+    let rows = std::fs::read_to_string(d.join("trajectory.csv")).unwrap().lines().count() as u64 - 1;
+    assert!(rows >= (ticks / 60) * 6, "{rows} rows for {ticks} ticks");
+    let hlog = std::fs::read_to_string(d.join("latency.hlog")).unwrap();
+    assert!(hlog.matches("Tag=round_trip,").count() >= 2, "one interval per second");
+    assert!(pids_with(&[&id]).is_empty());
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn bad_controls_are_discarded_counted_and_never_integrated() {
+    let _g = ipc_lock();
+    let d = scratch("badmsg");
+    let id = format!("bad-{}", std::process::id());
+    let ticks = 1200u64;
+    let dur = format!("run.duration_s={ticks}");
+    let sets = ["--set", "loop.mode=lockstep", "--set", &dur];
+    let sim = d.join("sim");
+    let o = Command::new(env!("CARGO_BIN_EXE_sailtow"))
+        .args(["sim", "--quiet", "--out", sim.to_str().unwrap()])
+        .args(sets)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let plant = Command::new(exe("sailtow-plant"))
+        .args(sets)
+        .args(["--run-id", &id, "--out", d.join("run").to_str().unwrap()])
+        .spawn()
+        .unwrap();
+    let modes = [None, Some("nan"), Some("huge"), Some("wrong-tick"), Some("wrong-sail"), Some("duplicate")];
+    let sails: Vec<Child> = modes
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let mut c = Command::new(exe("sailtow-sail"));
+            c.args(sets).args(["--run-id", &id, "--sail", &i.to_string()]);
+            if let Some(m) = m {
+                c.args(["--misbehave", m]);
+            }
+            c.spawn().unwrap()
+        })
+        .collect();
+    let mut plant = plant;
+    assert!(plant.wait().unwrap().success());
+    for mut s in sails {
+        assert!(s.wait().unwrap().success());
+    }
+    let s = summary(&d.join("run"));
+    let c = &s["counts"];
+    assert_eq!(u(&c["ticks"]), ticks);
+    assert_eq!(u(&c["complete"]), ticks);
+    // Each bad control comes before its good one, in the same tick; the
+    // final state's answers are counted too (one more each).
+    assert!((2 * ticks..=2 * ticks + 2).contains(&u(&c["rejected"])), "rejected {}", c["rejected"]);
+    assert!((ticks..=ticks + 1).contains(&u(&c["wrong_tick"])), "wrong_tick {}", c["wrong_tick"]);
+    assert!((ticks..=ticks + 1).contains(&u(&c["wrong_sail"])), "wrong_sail {}", c["wrong_sail"]);
+    // A second copy is a duplicate if it is in before the tick ends, stale after.
+    let dup_or_stale = u(&c["duplicate"]) + u(&c["stale_per_sail"][5]);
+    assert!((ticks - 1..=ticks + 1).contains(&dup_or_stale), "duplicate + stale {dup_or_stale}");
+    // None of them reached the dynamics.
+    assert_eq!(s["trajectory_hash"], summary(&sim)["trajectory_hash"]);
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_million_lockstep_ticks_without_a_long_stall() {
+    let _g = ipc_lock();
+    let d = scratch("million");
+    let o = Command::new(env!("CARGO_BIN_EXE_sailtow"))
+        .args(["run", "--quiet", "--out", d.to_str().unwrap()])
+        .args(["--set", "loop.mode=lockstep", "--set", "sail.count=2", "--set", "loop.ticks=1000000"])
+        .args(["--set", "run.duration_s=1000000", "--set", "run.output_every_s=100000"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&d);
+    let c = &s["counts"];
+    assert_eq!(u(&c["ticks"]), 1_000_000);
+    assert_eq!(u(&c["complete"]), 1_000_000);
+    // Every stall (a wait > 10 ms without progress) is counted and the
+    // longest is reported; the deadline poll bounds each one far below the
+    // peer timeout (no stall ever needed rescue by a timeout).
+    let stalls = u(&c["stalls"]);
+    let max_stall_us = u(&c["max_stall_us"]);
+    eprintln!("1e6 lockstep ticks: {stalls} stalls, longest {max_stall_us} µs, {} republished", c["republished"]);
+    assert!(max_stall_us < 1_000_000, "a stall of {max_stall_us} µs");
+    assert_eq!(u(&c["republished"]), 0);
+    std::fs::remove_dir_all(d).unwrap();
+}
