@@ -60,6 +60,13 @@ impl TimerFd {
         if rc < 0 { Err(std::io::Error::last_os_error()) } else { Ok(()) }
     }
 
+    /// The raw descriptor, for poll(2).
+    #[must_use]
+    pub fn raw_fd(&self) -> i32 {
+        // SAFETY: reading the number of a descriptor we own.
+        unsafe { self.fd.native_handle() }
+    }
+
     /// Periods elapsed since the last call (0 if none).
     pub fn expirations(&self) -> u64 {
         let mut buf = [0u8; 8];

@@ -28,6 +28,8 @@ pub struct RunOptions {
     pub exe_dir: PathBuf,
     /// Extra arguments for one sail's process (tests: `--wire-version 2`).
     pub sail_extra_args: Vec<(usize, Vec<String>)>,
+    /// Extra arguments for every process (bench: `--trivial`).
+    pub extra_args: Vec<String>,
     /// What to do when a sail dies.
     pub on_sail_exit: OnSailExit,
     /// Restarts allowed per sail.
@@ -124,6 +126,7 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
         common.push(s.clone());
     }
     common.extend(["--run-id".into(), o.run_id.clone(), "--die-with-parent".into()]);
+    common.extend(o.extra_args.iter().cloned());
     let mut plant_args = common.clone();
     plant_args.extend(["--out".into(), o.out_dir.display().to_string()]);
     if o.status_line {

@@ -1,6 +1,7 @@
 //! The `sailtow` command line (clap). `bins/sailtow.rs` only calls [`main`].
 
 mod args;
+pub mod bench;
 mod deflect;
 mod design;
 mod paper;
@@ -37,6 +38,8 @@ pub enum Command {
     Sim(sim::SimArgs),
     /// The real-time loop: plant and per-sail processes over iceoryx2 shared memory.
     Run(run::RunArgs),
+    /// The loop against its floors (timer, IPC, threads), interleaved in one run.
+    Bench(bench::BenchArgs),
     /// Scenario files.
     #[command(subcommand)]
     Scenario(scenario::ScenarioCmd),
@@ -138,6 +141,7 @@ pub fn main() -> ExitCode {
         Some(Command::Paper(a)) => paper::run(&a),
         Some(Command::Sim(a)) => sim::run_sim(&a),
         Some(Command::Run(a)) => run::run_loop(&a),
+        Some(Command::Bench(a)) => bench::run_bench(&a),
         Some(Command::Scenario(c)) => match scenario::run(&c) {
             Ok(code) => return code,
             Err(e) => Err(e),

@@ -35,6 +35,9 @@ pub struct PlantCli {
     /// Exit when the parent process dies (set by `sailtow run`).
     #[arg(long, hide = true)]
     pub die_with_parent: bool,
+    /// IPC floor: publish and collect only (sailtow bench).
+    #[arg(long, hide = true)]
+    pub trivial: bool,
 }
 
 /// One sail's controller process.
@@ -61,6 +64,9 @@ pub struct SailCli {
     /// Send a bad message before each good one (tests of the plant's checks).
     #[arg(long, hide = true)]
     pub misbehave: Option<crate::node::sail::Misbehave>,
+    /// IPC floor: answer zero without computing the law (sailtow bench).
+    #[arg(long, hide = true)]
+    pub trivial: bool,
 }
 
 fn parse<T: Parser>() -> Result<T, ExitCode> {
@@ -106,6 +112,7 @@ pub fn plant_main() -> ExitCode {
         loop_cfg: s.run_loop.clone(),
         scenario: s,
         status_line: a.status,
+        trivial: a.trivial,
     };
     match run_plant(&o) {
         Ok(sum) if sum.interrupted => ExitCode::from(130),
@@ -149,6 +156,7 @@ pub fn sail_main() -> ExitCode {
         peer_timeout_s: s.run_loop.peer_timeout_s,
         wire_version: a.wire_version,
         misbehave: a.misbehave,
+        trivial: a.trivial,
     };
     match run_sail(&o, &setup.controller) {
         Ok(_) => ExitCode::SUCCESS,

@@ -181,6 +181,7 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
         status_line: !a.quiet,
         exe_dir: exe_dir()?,
         sail_extra_args: Vec::new(),
+        extra_args: Vec::new(),
         on_sail_exit: s.supervision.on_sail_exit,
         max_restarts: s.supervision.max_restarts,
         peer_timeout_s: s.run_loop.peer_timeout_s,

@@ -171,6 +171,50 @@ pub fn hgrm(h: &Histogram<u64>) -> String {
     s
 }
 
+/// Standard base64 (as in interval logs) to bytes.
+#[must_use]
+pub fn base64_decode(s: &str) -> Vec<u8> {
+    let table = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        _ => 63,
+    };
+    let bytes: Vec<u8> = s.bytes().filter(|c| *c != b'=').collect();
+    let mut out = Vec::new();
+    for chunk in bytes.chunks(4) {
+        let mut acc = 0u32;
+        for (k, c) in chunk.iter().enumerate() {
+            acc |= u32::from(table(*c)) << (18 - 6 * k);
+        }
+        for k in 0..chunk.len().saturating_sub(1) {
+            out.push((acc >> (16 - 8 * k)) as u8);
+        }
+    }
+    out
+}
+
+/// The sum of every interval tagged `tag` in an interval log.
+#[must_use]
+pub fn histogram_from_hlog(log: &[u8], tag: &str) -> Histogram<u64> {
+    use hdrhistogram::serialization::Deserializer;
+    use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+    let mut total = new_histogram();
+    let mut de = Deserializer::new();
+    for e in IntervalLogIterator::new(log) {
+        if let Ok(LogEntry::Interval(h)) = e
+            && h.tag().is_some_and(|t| t.as_str() == tag)
+        {
+            let raw = base64_decode(h.encoded_histogram());
+            if let Ok(hist) = de.deserialize::<u64, _>(&mut raw.as_slice()) {
+                let _ = total.add(&hist);
+            }
+        }
+    }
+    total
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -218,28 +262,8 @@ mod tests {
         assert_eq!(tags, vec!["round_trip", "tick_lateness", "round_trip", "tick_lateness"]);
         assert_eq!(counts, vec![1, 1, 1, 0]);
         assert_eq!(a.total.len(), 2);
-    }
-
-    fn base64_decode(s: &str) -> Vec<u8> {
-        let table = |c: u8| match c {
-            b'A'..=b'Z' => c - b'A',
-            b'a'..=b'z' => c - b'a' + 26,
-            b'0'..=b'9' => c - b'0' + 52,
-            b'+' => 62,
-            _ => 63,
-        };
-        let bytes: Vec<u8> = s.bytes().filter(|c| *c != b'=').collect();
-        let mut out = Vec::new();
-        for chunk in bytes.chunks(4) {
-            let mut acc = 0u32;
-            for (k, c) in chunk.iter().enumerate() {
-                acc |= u32::from(table(*c)) << (18 - 6 * k);
-            }
-            for k in 0..chunk.len().saturating_sub(1) {
-                out.push((acc >> (16 - 8 * k)) as u8);
-            }
-        }
-        out
+        assert_eq!(histogram_from_hlog(&bytes, "round_trip").len(), 2);
+        assert_eq!(histogram_from_hlog(&bytes, "tick_lateness").len(), 1);
     }
 
     #[test]

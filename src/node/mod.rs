@@ -7,6 +7,7 @@
 
 pub mod plant;
 pub mod sail;
+pub mod threads;
 
 use iceoryx2::prelude::*;
 use std::fmt::Debug;

@@ -35,6 +35,9 @@ pub struct PlantOptions {
     pub loop_cfg: LoopSection,
     /// Print a live status line on standard error.
     pub status_line: bool,
+    /// The IPC floor of `sailtow bench`: publish and collect only, no
+    /// dynamics, scoring or recording.
+    pub trivial: bool,
 }
 
 /// Counts of the loop. They add up: `complete + incomplete = ticks`;
@@ -519,6 +522,11 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             counts.incomplete += 1;
         }
         // 5. Score, record, step (exactly as sim does).
+        if o.trivial {
+            counts.ticks += 1;
+            k += 1;
+            continue;
+        }
         events_buf.clear();
         metrics.observe(t, setup.dt_s, plant.states(), &ctrl, |e| events_buf.push(*e));
         for e in &events_buf {

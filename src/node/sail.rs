@@ -28,6 +28,8 @@ pub struct SailOptions {
     /// Send a bad message before every good one (tests of the plant's
     /// message checks).
     pub misbehave: Option<Misbehave>,
+    /// The IPC floor of `sailtow bench`: answer with zero control, no law.
+    pub trivial: bool,
 }
 
 /// Bad messages a test sail can send before each good one.
@@ -174,8 +176,12 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
             states.push(SailState { r_m: Vector3::from(st.pos_m[k]), v_m_s: Vector3::from(st.vel_m_s[k]) });
         }
         let t_recv_ns = monotonic_ns();
-        let ctx = controller.context(st.t_sim_s);
-        let u = controller.control(&ctx, o.sail, &states);
+        let u = if o.trivial {
+            Vector3::zeros()
+        } else {
+            let ctx = controller.context(st.t_sim_s);
+            controller.control(&ctx, o.sail, &states)
+        };
         let t_send_ns = monotonic_ns();
         let msg = SailControl {
             version: o.wire_version,

@@ -338,10 +338,10 @@ fn leaf_paths(t: &Table, prefix: &str, out: &mut Vec<String>) {
 }
 
 /// An accepted text gives every key once, and only keys of the schema.
-fn check_accepted_text(text: &str) -> Result<(), String> {
-    let t = text.parse::<Table>().map_err(|e| format!("accepted text that is not TOML: {e}"))?;
+fn check_accepted_text(table: &Result<Table, toml::de::Error>) -> Result<(), String> {
+    let t = table.as_ref().map_err(|e| format!("accepted text that is not TOML: {e}"))?;
     let mut leaves = Vec::new();
-    leaf_paths(&t, "", &mut leaves);
+    leaf_paths(t, "", &mut leaves);
     let mut seen = BTreeSet::new();
     for p in leaves {
         if schema::find(&p).is_none() {
@@ -355,7 +355,7 @@ fn check_accepted_text(text: &str) -> Result<(), String> {
 }
 
 /// The checks on a rejected input.
-fn check_error(text: &str, sets: &[String], e: &ScenarioError) -> Result<(), String> {
+fn check_error(table: &Result<Table, toml::de::Error>, sets: &[String], e: &ScenarioError) -> Result<(), String> {
     if e.problems.is_empty() {
         return Err("an error with no problem".into());
     }
@@ -363,9 +363,8 @@ fn check_error(text: &str, sets: &[String], e: &ScenarioError) -> Result<(), Str
     if !e.to_string().starts_with(&head) {
         return Err(format!("the error text does not start with {head:?}"));
     }
-    let table = text.parse::<Table>();
     let mut known = BTreeSet::new();
-    if let Ok(t) = &table {
+    if let Ok(t) = table {
         paths(t, "", &mut known);
     }
     let set_keys: BTreeSet<&str> = sets.iter().filter_map(|s| s.split_once('=')).map(|(k, _)| k.trim()).collect();
@@ -381,7 +380,7 @@ fn check_error(text: &str, sets: &[String], e: &ScenarioError) -> Result<(), Str
                 if table.is_ok() {
                     return bad("a syntax problem for text that parses");
                 }
-            } else if !(p.message.starts_with("--set needs KEY=VALUE") && !sets.is_empty()) {
+            } else if !p.message.starts_with("--set needs KEY=VALUE") || sets.is_empty() {
                 return bad("a problem with no key that is neither a TOML syntax nor a --set problem");
             }
             continue;
@@ -413,7 +412,7 @@ fn check_error(text: &str, sets: &[String], e: &ScenarioError) -> Result<(), Str
             return bad("an unknown key that is neither in the file nor in a --set");
         }
     }
-    match (&table, syntax) {
+    match (table, syntax) {
         (Err(_), 1) | (Ok(_), 0) => Ok(()),
         _ => Err(format!("{syntax} syntax problems, TOML parse {:?}", table.as_ref().map(|_| ()))),
     }
@@ -428,7 +427,7 @@ fn check_scenario(s: &Scenario) -> Result<(), String> {
     if !(dt.is_finite() && dt > 0.0 && dt <= 600.0) {
         return Err(format!("dynamics.dt_s = {dt}"));
     }
-    if !(s.run.output_every_s >= dt) {
+    if s.run.output_every_s.partial_cmp(&dt).is_none_or(std::cmp::Ordering::is_lt) {
         return Err(format!("run.output_every_s = {} < dt_s", s.run.output_every_s));
     }
     match &s.initial.offsets {
@@ -476,7 +475,7 @@ fn check_scenario(s: &Scenario) -> Result<(), String> {
 
 /// One input through one entry point (whether it was accepted); a panic,
 /// or a failed check, is an error naming the input.
-fn run_case(text: &str, sets: &[String]) -> Result<bool, String> {
+fn run_case(text: &str, table: &Result<Table, toml::de::Error>, sets: &[String]) -> Result<bool, String> {
     let r = catch_unwind(AssertUnwindSafe(|| {
         if sets.is_empty() { parse(text, "fuzz") } else { parse_with_overrides(text, "fuzz", sets) }
     }));
@@ -490,11 +489,13 @@ fn run_case(text: &str, sets: &[String]) -> Result<bool, String> {
                 .unwrap_or_default();
             Err(describe(format!("panicked: {msg}")))
         }
-        Ok(Ok(s)) => check_accepted_text(text)
+        Ok(Ok(s)) => check_accepted_text(table)
             .and_then(|()| check_scenario(&s))
             .map(|()| true)
             .map_err(|w| describe(format!("accepted an invalid scenario: {w}"))),
-        Ok(Err(e)) => check_error(text, sets, &e).map(|()| false).map_err(|w| describe(format!("{w}\n--- error: {e}"))),
+        Ok(Err(e)) => {
+            check_error(table, sets, &e).map(|()| false).map_err(|w| describe(format!("{w}\n--- error: {e}")))
+        }
     }
 }
 
@@ -509,8 +510,10 @@ fn fuzz(base: &str, stream: u64) -> (usize, usize) {
             text = mutate(&mut g, &text);
         }
         let sets: Vec<String> = (0..1 + g.below(3)).map(|_| g.set()).collect();
+        // The text as TOML, once: what the checks compare the problems with.
+        let table = text.parse::<Table>();
         for s in [&[][..], &sets[..]] {
-            match run_case(&text, s) {
+            match run_case(&text, &table, s) {
                 Ok(true) => ok += 1,
                 Ok(false) => err += 1,
                 Err(w) => panic!("case {case} (seed {seed:#x}, stream {stream}): {w}"),
@@ -540,7 +543,7 @@ fn random_overrides_alone_never_panic() {
     for case in 0..2000 {
         let sets: Vec<String> = (0..1 + g.below(4)).map(|_| g.set()).collect();
         let text = if g.chance(0.5) { "" } else { "[sail]\ncount = 3\n" };
-        if let Err(w) = run_case(text, &sets) {
+        if let Err(w) = run_case(text, &text.parse::<Table>(), &sets) {
             panic!("case {case}: {w}");
         }
     }
