@@ -520,7 +520,6 @@ fn fuzz(base: &str, stream: u64) -> (usize, usize) {
             }
         }
     }
-    eprintln!("stream {stream}: accepted {ok}, rejected {err}");
     (ok, err)
 }
 
