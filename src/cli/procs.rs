@@ -113,6 +113,7 @@ pub fn plant_main() -> ExitCode {
         scenario: s,
         status_line: a.status,
         trivial: a.trivial,
+        on_tick: None,
     };
     match run_plant(&o) {
         Ok(sum) if sum.interrupted => ExitCode::from(130),
@@ -157,6 +158,7 @@ pub fn sail_main() -> ExitCode {
         wire_version: a.wire_version,
         misbehave: a.misbehave,
         trivial: a.trivial,
+        on_tick: None,
     };
     match run_sail(&o, &setup.controller) {
         Ok(_) => ExitCode::SUCCESS,

@@ -137,6 +137,29 @@ impl<W: Write> HlogWriter<W> {
         self.out.flush()
     }
 
+    /// Write one interval per (tag, histogram) for the interval that
+    /// started at `from` and lasted `len`, then reset the histograms.
+    ///
+    /// # Errors
+    /// IO or serialization errors.
+    pub fn interval_hists(
+        &mut self,
+        tags: &[String],
+        hists: &mut [Histogram<u64>],
+        from: SystemTime,
+        len: Duration,
+    ) -> std::io::Result<()> {
+        let start = from.duration_since(self.start).unwrap_or_default();
+        for (tag, h) in tags.iter().zip(hists.iter_mut()) {
+            let mut w = IntervalLogWriterBuilder::new()
+                .begin_log_with(&mut self.out, &mut self.serializer)
+                .map_err(std::io::Error::other)?;
+            w.write_histogram(h, start, len, Tag::new(tag)).map_err(|e| std::io::Error::other(format!("{e:?}")))?;
+            h.reset();
+        }
+        self.out.flush()
+    }
+
     /// The writer back.
     pub fn into_inner(self) -> W {
         self.out

@@ -5,7 +5,7 @@ use super::{
     LoopError, catch_termination, cleanup_dead_nodes, create_node, io, ipc, service_name, termination_requested,
 };
 use crate::clock::{TimerFd, monotonic_ns};
-use crate::measure::{HlogWriter, Percentiles, Recorder, hgrm};
+use crate::measure::{HlogWriter, Percentiles, Recorder, hgrm, new_histogram};
 use crate::metrics::{Event, FormationMetrics, FormationSummary};
 use crate::msg::{
     FLAG_FINAL, FLAG_STOP, MAX_SAILS, PlantState, SailControl, WIRE_VERSION, control_event, control_service,
@@ -13,6 +13,7 @@ use crate::msg::{
 };
 use crate::scenario::{LoopMode, LoopSection, OnLate, Scenario};
 use crate::sim::{Plant, Setup};
+use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use nalgebra::Vector3;
@@ -38,6 +39,8 @@ pub struct PlantOptions {
     /// The IPC floor of `sailtow bench`: publish and collect only, no
     /// dynamics, scoring or recording.
     pub trivial: bool,
+    /// Called with k at the start of every tick (the allocation test).
+    pub on_tick: Option<fn(u64)>,
 }
 
 /// Counts of the loop. They add up: `complete + incomplete = ticks`;
@@ -159,7 +162,13 @@ pub fn host_facts() -> HostFacts {
 struct Files {
     traj: BufWriter<File>,
     events: BufWriter<File>,
-    hlog: HlogWriter<BufWriter<File>>,
+}
+
+/// One second of interval histograms on its way to the hlog writer thread.
+struct Snapshot {
+    hists: Vec<Histogram<u64>>,
+    from: SystemTime,
+    len: Duration,
 }
 
 fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, LoopError> {
@@ -185,6 +194,31 @@ impl Meas {
             compute: Recorder::new("sail_compute"),
             lateness: Recorder::new("tick_lateness"),
         }
+    }
+
+    /// Copy every interval histogram into `dst` (same order as [`Self::all`])
+    /// and reset the intervals. Allocates nothing: same bounds, same sizes.
+    fn snapshot_into(&mut self, dst: &mut [Histogram<u64>]) {
+        let mut k = 0;
+        let mut put = |r: &mut Recorder| {
+            if let Some(d) = dst.get_mut(k) {
+                d.reset();
+                let _ = d.add(&r.interval);
+                r.interval.reset();
+            }
+            k += 1;
+        };
+        put(&mut self.round_trip);
+        put(&mut self.one_way);
+        put(&mut self.compute);
+        put(&mut self.lateness);
+        for r in &mut self.per_sail {
+            put(r);
+        }
+    }
+
+    fn tags(&mut self) -> Vec<String> {
+        self.all().iter().map(|r| r.tag.clone()).collect()
     }
 
     fn all(&mut self) -> Vec<&mut Recorder> {
@@ -277,13 +311,11 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
 
     let dir = &o.out_dir;
     let start_wall = SystemTime::now();
-    let mut files = Files {
-        traj: create(dir, "trajectory.csv")?,
-        events: create(dir, "events.csv")?,
-        hlog: io(HlogWriter::new(create(dir, "latency.hlog")?, start_wall, &format!("sailtow run {run}")), || {
+    let mut files = Files { traj: create(dir, "trajectory.csv")?, events: create(dir, "events.csv")? };
+    let mut hlog =
+        io(HlogWriter::new(create(dir, "latency.hlog")?, start_wall, &format!("sailtow run {run}")), || {
             "cannot write latency.hlog".into()
-        })?,
-    };
+        })?;
     io(writeln!(files.traj, "{}", crate::cli::sim::TRAJECTORY_HEADER), || "trajectory.csv".into())?;
     io(writeln!(files.events, "t_s,kind,i,j,distance_m"), || "events.csv".into())?;
 
@@ -302,6 +334,28 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     let mut plant = Plant::new(setup.dynamics, &setup.initial, setup.dt_s);
     let mut metrics = FormationMetrics::new(n, setup.metrics.clone());
     let mut meas = Meas::new(n);
+    // The interval log is written by its own thread from a pool of
+    // preallocated snapshots, so a tick never allocates (nor compresses).
+    let tags = meas.tags();
+    let (full_tx, full_rx) = crossbeam_channel::bounded::<Snapshot>(4);
+    let (free_tx, free_rx) = crossbeam_channel::bounded::<Snapshot>(4);
+    for _ in 0..4 {
+        let _ = free_tx.send(Snapshot {
+            hists: (0..tags.len()).map(|_| new_histogram()).collect(),
+            from: start_wall,
+            len: Duration::ZERO,
+        });
+    }
+    let hlog_thread = std::thread::spawn(move || -> std::io::Result<()> {
+        let mut result = Ok(());
+        for mut snap in full_rx {
+            if result.is_ok() {
+                result = hlog.interval_hists(&tags, &mut snap.hists, snap.from, snap.len);
+            }
+            let _ = free_tx.send(snap);
+        }
+        result
+    });
     let mut counts = Counts {
         late_per_sail: vec![0; n],
         stale_per_sail: vec![0; n],
@@ -395,6 +449,9 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
 
     let mut k: u64 = 0;
     while k < ticks_planned {
+        if let Some(f) = o.on_tick {
+            f(k);
+        }
         if termination_requested() {
             interrupted = true;
             break;
@@ -456,18 +513,28 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             if realtime && now >= deadline_ns {
                 break;
             }
-            let r = ipc(
-                ws.wait_and_process_once_with_timeout(
-                    |_| CallbackProgression::Continue,
-                    if realtime { Duration::from_millis(100) } else { POLL },
-                ),
-                || "wait".into(),
-            )?;
-            let _ = listener.try_wait(|_| {});
-            if matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
-                interrupted = true;
-                break;
+            if realtime {
+                let r = ipc(
+                    ws.wait_and_process_once_with_timeout(
+                        |_| CallbackProgression::Continue,
+                        Duration::from_millis(100),
+                    ),
+                    || "wait".into(),
+                )?;
+                if matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+                    interrupted = true;
+                    break;
+                }
+            } else {
+                // Lockstep waits on the listener alone (µs timeout, and no
+                // allocation: the WaitSet allocates two Vecs per wait).
+                let _ = listener.timed_wait(|_| {}, POLL);
+                if termination_requested() {
+                    interrupted = true;
+                    break;
+                }
             }
+            let _ = listener.try_wait(|_| {});
             let before = got.iter().filter(|g| **g).count();
             drain(k, t_pub_ns, &mut got, &mut ctrl, &mut counts, &mut meas)?;
             let after = got.iter().filter(|g| **g).count();
@@ -546,7 +613,13 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         if now - last_interval_ns >= 1_000_000_000 {
             let wall = SystemTime::now();
             let len = Duration::from_nanos(now - last_interval_ns);
-            io(files.hlog.interval(&mut meas.all(), last_interval_wall, len), || "latency.hlog".into())?;
+            // If the writer is behind, the intervals keep accumulating.
+            if let Ok(mut snap) = free_rx.try_recv() {
+                meas.snapshot_into(&mut snap.hists);
+                snap.from = last_interval_wall;
+                snap.len = len;
+                let _ = full_tx.send(snap);
+            }
             io(files.traj.flush(), || "trajectory.csv".into())?;
             io(files.events.flush(), || "events.csv".into())?;
             last_interval_ns = now;
@@ -598,7 +671,22 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     }
     let wall_now = SystemTime::now();
     let len = Duration::from_nanos(monotonic_ns() - last_interval_ns);
-    io(files.hlog.interval(&mut meas.all(), last_interval_wall, len), || "latency.hlog".into())?;
+    if let Ok(mut snap) = free_rx.recv_timeout(Duration::from_secs(10)) {
+        meas.snapshot_into(&mut snap.hists);
+        snap.from = last_interval_wall;
+        snap.len = len;
+        let _ = full_tx.send(snap);
+    }
+    drop(full_tx);
+    match hlog_thread.join() {
+        Ok(r) => io(r, || "latency.hlog".into())?,
+        Err(_) => {
+            return Err(LoopError::Io {
+                what: "latency.hlog".into(),
+                source: std::io::Error::other("writer thread panicked"),
+            });
+        }
+    }
     io(files.traj.flush(), || "trajectory.csv".into())?;
     io(files.events.flush(), || "events.csv".into())?;
     let _ = wall_now;

@@ -1,13 +1,12 @@
 //! One sail's controller process: subscribes to the plant's state,
 //! computes its control with the formation law, publishes it back.
 
-use super::{LoopError, create_node, ipc, service_name};
+use super::{LoopError, catch_termination, create_node, ipc, service_name, termination_requested};
 use crate::clock::monotonic_ns;
 use crate::control::Controller;
 use crate::model::SailState;
 use crate::msg::{FLAG_STOP, PlantState, SailControl, WIRE_VERSION, control_event, control_service, state_service};
-use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
+
 use nalgebra::Vector3;
 use std::time::Duration;
 
@@ -30,6 +29,8 @@ pub struct SailOptions {
     pub misbehave: Option<Misbehave>,
     /// The IPC floor of `sailtow bench`: answer with zero control, no law.
     pub trivial: bool,
+    /// Called with the tick after every control sent (the allocation test).
+    pub on_tick: Option<fn(u64)>,
 }
 
 /// Bad messages a test sail can send before each good one.
@@ -79,6 +80,7 @@ const POLL: Duration = Duration::from_millis(10);
 /// # Errors
 /// A protocol mismatch, a missing or dead plant, an iceoryx2 failure.
 pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailReport, LoopError> {
+    catch_termination();
     let node = create_node(&format!("sailtow-sail-{}-{}", o.sail, o.run_id))?;
     let st_name = service_name(&state_service(&o.run_id))?;
     let ctl_name = service_name(&control_service(&o.run_id, o.sail))?;
@@ -121,8 +123,6 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
         format!("publisher on {ctl_name} (is another process already playing sail {}?)", o.sail)
     })?;
     let notifier = ipc(ctl_ev.notifier_builder().create(), || format!("notifier on {ev_name}"))?;
-    let ws = ipc(WaitSetBuilder::new().create::<ipc::Service>(), || "waitset".into())?;
-    let _guard = ipc(ws.attach_deadline(&listener, POLL), || "attach the state listener".into())?;
 
     let mut states: Vec<SailState> = Vec::with_capacity(crate::msg::MAX_SAILS);
     let mut last_seq = u64::MAX;
@@ -133,13 +133,13 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
     let mut seq = 0u64;
     let mut report = SailReport { controls: 0 };
     loop {
-        let r = ipc(ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, POLL), || {
-            "wait for the state".into()
-        })?;
-        if matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+        // The listener's own timed wait (µs timeout, no allocation; the
+        // WaitSet allocates a Vec per wait), then drain the wakeups and
+        // poll the subscriber whatever woke us.
+        let _ = listener.timed_wait(|_| {}, POLL);
+        if termination_requested() {
             return Ok(report);
         }
-        // Drain the wakeups, then poll the subscriber whatever woke us.
         let _ = listener.try_wait(|_| {});
         let mut newest: Option<PlantState> = None;
         while let Some(s) = ipc(sub.receive(), || format!("receive on {st_name}"))? {
@@ -210,6 +210,9 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
         ipc(sample.write_payload(msg).send(), || format!("send on {ctl_name}"))?;
         ipc(notifier.notify(), || format!("notify {ev_name}"))?;
         report.controls += 1;
+        if let Some(f) = o.on_tick {
+            f(st.tick);
+        }
     }
 }
 
