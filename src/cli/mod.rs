@@ -4,6 +4,7 @@ mod args;
 pub mod bench;
 mod deflect;
 mod design;
+mod host_check;
 mod paper;
 pub mod procs;
 pub mod progress;
@@ -40,6 +41,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// The loop against its floors (timer, IPC, threads), interleaved in one run.
     Bench(bench::BenchArgs),
+    /// What this machine offers a real-time loop, and what it means for the figures.
+    HostCheck(host_check::HostCheckArgs),
     /// Scenario files.
     #[command(subcommand)]
     Scenario(scenario::ScenarioCmd),
@@ -142,6 +145,7 @@ pub fn main() -> ExitCode {
         Some(Command::Sim(a)) => sim::run_sim(&a),
         Some(Command::Run(a)) => run::run_loop(&a),
         Some(Command::Bench(a)) => bench::run_bench(&a),
+        Some(Command::HostCheck(a)) => host_check::run(&a),
         Some(Command::Scenario(c)) => match scenario::run(&c) {
             Ok(code) => return code,
             Err(e) => Err(e),

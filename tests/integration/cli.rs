@@ -257,3 +257,12 @@ fn design_tight_reports_the_consistent_b() {
     assert!((v["ring_radius_for_b_m"].as_f64().unwrap() - 226.57).abs() < 0.01);
     assert!(v["consistent_b_max_real_eig_per_s"].as_f64().unwrap() < 0.0);
 }
+
+#[test]
+fn host_check_reports_the_machine() {
+    let v = json(&sailtow(&["host-check", "--json"]));
+    assert!(v["kernel"].as_str().is_some_and(|k| !k.is_empty()));
+    assert!(v["cpus_usable"].as_u64().unwrap() >= 1);
+    assert!(v["timer_slack_ns"].is_number());
+    assert!(!v["notes"].as_array().unwrap().is_empty());
+}

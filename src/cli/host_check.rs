@@ -1,0 +1,169 @@
+//! `sailtow host-check`: what this machine offers a real-time loop, and what
+//! it means for the figures.
+
+use clap::Args;
+use serde::Serialize;
+
+/// Flags of `sailtow host-check`.
+#[derive(Debug, Clone, Args)]
+pub struct HostCheckArgs {
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct HostCheck {
+    kernel: String,
+    kernel_version: String,
+    preempt_model: String,
+    cpus_online: usize,
+    cpus_usable: usize,
+    isolated_cpus: String,
+    frequency_governor: Option<String>,
+    clocksource: String,
+    timer_slack_ns: u64,
+    rtprio_limit_soft: Option<u64>,
+    rtprio_limit_hard: Option<u64>,
+    sched_rt_runtime_us: Option<i64>,
+    memlock_limit_bytes: Option<u64>,
+    dev_shm_size_bytes: Option<u64>,
+    dev_shm_free_bytes: Option<u64>,
+    notes: Vec<String>,
+}
+
+fn read(p: &str) -> Option<String> {
+    std::fs::read_to_string(p).ok().map(|s| s.trim().to_string())
+}
+
+fn rlimit(res: libc::__rlimit_resource_t) -> (Option<u64>, Option<u64>) {
+    let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: getrlimit fills the struct.
+    if unsafe { libc::getrlimit(res, &mut r) } != 0 {
+        return (None, None);
+    }
+    let f = |v: libc::rlim_t| if v == libc::RLIM_INFINITY { u64::MAX } else { v };
+    (Some(f(r.rlim_cur)), Some(f(r.rlim_max)))
+}
+
+fn statvfs(path: &str) -> (Option<u64>, Option<u64>) {
+    let c = std::ffi::CString::new(path).expect("no NUL");
+    let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: valid C string and struct.
+    if unsafe { libc::statvfs(c.as_ptr(), &mut s) } != 0 {
+        return (None, None);
+    }
+    (Some(s.f_blocks * s.f_frsize), Some(s.f_bavail * s.f_frsize))
+}
+
+/// Run `sailtow host-check`.
+///
+/// # Errors
+/// When JSON cannot be written.
+pub fn run(a: &HostCheckArgs) -> anyhow::Result<()> {
+    let version = read("/proc/sys/kernel/version").unwrap_or_default();
+    let preempt = read("/sys/kernel/realtime")
+        .filter(|v| v == "1")
+        .map(|_| "PREEMPT_RT".to_string())
+        .or_else(|| {
+            ["PREEMPT_RT", "PREEMPT_DYNAMIC", "PREEMPT"].iter().find(|m| version.contains(*m)).map(|m| (*m).to_string())
+        })
+        .unwrap_or_else(|| "none (voluntary)".into());
+    let online = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let (rt_soft, rt_hard) = rlimit(libc::RLIMIT_RTPRIO);
+    let (_, memlock) = rlimit(libc::RLIMIT_MEMLOCK);
+    let (shm_size, shm_free) = statvfs("/dev/shm");
+    let mut h = HostCheck {
+        kernel: read("/proc/sys/kernel/osrelease").unwrap_or_default(),
+        kernel_version: version,
+        preempt_model: preempt,
+        cpus_online: read("/sys/devices/system/cpu/online").map_or(online, |s| count_cpus(&s)),
+        cpus_usable: online,
+        isolated_cpus: read("/sys/devices/system/cpu/isolated").unwrap_or_default(),
+        frequency_governor: read("/sys/devices/system/cpu/cpu0/cpufreq/scaling_governor"),
+        clocksource: read("/sys/devices/system/clocksource/clocksource0/current_clocksource").unwrap_or_default(),
+        // SAFETY: PR_GET_TIMERSLACK takes no pointer.
+        timer_slack_ns: unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) } as u64,
+        rtprio_limit_soft: rt_soft,
+        rtprio_limit_hard: rt_hard,
+        sched_rt_runtime_us: read("/proc/sys/kernel/sched_rt_runtime_us").and_then(|s| s.parse().ok()),
+        memlock_limit_bytes: memlock,
+        dev_shm_size_bytes: shm_size,
+        dev_shm_free_bytes: shm_free,
+        notes: Vec::new(),
+    };
+    let n = &mut h.notes;
+    if h.preempt_model != "PREEMPT_RT" {
+        n.push(format!("kernel preemption {}: expect wake-up tails of hundreds of µs to ms (cyclictest on these machines: p99.9 ≈ 84 µs, max ≈ 5 ms under SCHED_OTHER)", h.preempt_model));
+    }
+    if h.cpus_usable <= 2 {
+        n.push(format!("{} CPUs for 1 plant + N sail processes: wake-ups serialize (≈ 8 µs each); 10 kHz is marginal, lockstep and 1 kHz are comfortable", h.cpus_usable));
+    }
+    if h.isolated_cpus.is_empty() {
+        n.push(
+            "no isolated CPUs: other load shares the cores; compare figures only within one `sailtow bench` run".into(),
+        );
+    }
+    match h.frequency_governor.as_deref() {
+        None => n.push("frequency governor not visible (a VM?): clock speed may vary under you".into()),
+        Some("performance") => {}
+        Some(g) => n.push(format!("frequency governor '{g}': set 'performance' for steady latencies")),
+    }
+    if h.clocksource != "tsc" && !h.clocksource.is_empty() {
+        n.push(format!("clocksource '{}': CLOCK_MONOTONIC reads may cost µs; 'tsc' is best", h.clocksource));
+    }
+    if h.timer_slack_ns > 1000 {
+        n.push(format!("timer slack {} ns: sailtow's processes set 1 ns for themselves", h.timer_slack_ns));
+    }
+    // SAFETY: geteuid has no arguments.
+    if unsafe { libc::geteuid() } == 0 {
+        n.push("running as root: SCHED_FIFO and mlockall are allowed (CAP_SYS_NICE, CAP_IPC_LOCK)".into());
+    } else if h.rtprio_limit_hard.unwrap_or(0) == 0 {
+        n.push("RLIMIT_RTPRIO is 0: SCHED_FIFO needs root or a limits.conf entry".into());
+    }
+    if h.dev_shm_free_bytes.is_some_and(|f| f < 16 << 20) {
+        n.push("less than 16 MiB free in /dev/shm: iceoryx2 services may fail to be created".into());
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&h)?);
+        return Ok(());
+    }
+    println!("host-check");
+    println!("  kernel               {} ({})", h.kernel, h.preempt_model);
+    println!(
+        "  CPUs                 {} online, {} usable, isolated: {}",
+        h.cpus_online,
+        h.cpus_usable,
+        if h.isolated_cpus.is_empty() { "none" } else { &h.isolated_cpus }
+    );
+    println!("  frequency governor   {}", h.frequency_governor.as_deref().unwrap_or("not visible"));
+    println!("  clocksource          {}", h.clocksource);
+    println!("  timer slack          {} ns", h.timer_slack_ns);
+    let lim = |v: Option<u64>| v.map_or("?".into(), |x| if x == u64::MAX { "unlimited".into() } else { x.to_string() });
+    println!(
+        "  RT priority limit    soft {} hard {}; sched_rt_runtime_us {}",
+        lim(h.rtprio_limit_soft),
+        lim(h.rtprio_limit_hard),
+        h.sched_rt_runtime_us.map_or("?".into(), |v| v.to_string())
+    );
+    println!("  memlock limit        {}", lim(h.memlock_limit_bytes));
+    println!(
+        "  /dev/shm             {} MiB, {} MiB free",
+        h.dev_shm_size_bytes.unwrap_or(0) >> 20,
+        h.dev_shm_free_bytes.unwrap_or(0) >> 20
+    );
+    println!("what it means:");
+    for note in &h.notes {
+        println!("  - {note}");
+    }
+    Ok(())
+}
+
+fn count_cpus(list: &str) -> usize {
+    list.split(',')
+        .map(|r| match r.split_once('-') {
+            Some((a, b)) => b.parse::<usize>().unwrap_or(0).saturating_sub(a.parse().unwrap_or(0)) + 1,
+            None => usize::from(!r.is_empty()),
+        })
+        .sum()
+}
