@@ -95,13 +95,21 @@ pub fn set_timer_slack_ns(ns: u64) -> u64 {
     }
 }
 
+/// The environment variable in which `sailtow run` tells its children its pid.
+pub const PARENT_PID_ENV: &str = "SAILTOW_PARENT_PID";
+
 /// Ask the kernel to send SIGTERM to this process when its parent dies
-/// (the orchestrator killed: children do not run on forever).
-pub fn die_with_parent() {
-    // SAFETY: prctl(PR_SET_PDEATHSIG) takes a signal number.
-    unsafe {
+/// (the orchestrator killed: children do not run on forever). Returns
+/// false if the parent named in `SAILTOW_PARENT_PID` is already gone (it
+/// died before the request took effect).
+#[must_use]
+pub fn die_with_parent() -> bool {
+    // SAFETY: prctl(PR_SET_PDEATHSIG) takes a signal number; getppid has no arguments.
+    let ppid = unsafe {
         libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
-    }
+        libc::getppid()
+    };
+    std::env::var(PARENT_PID_ENV).ok().and_then(|v| v.parse::<i32>().ok()).is_none_or(|p| p == ppid)
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 
 use crate::node::{catch_termination, cleanup_dead_nodes, create_node, termination_requested};
 use crate::scenario::OnSailExit;
-use anyhow::{Context, bail};
+use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -24,8 +24,9 @@ pub struct RunOptions {
     pub run_id: String,
     /// Plant prints a live status line.
     pub status_line: bool,
-    /// Folder holding `sailtow-plant` and `sailtow-sail`.
-    pub exe_dir: PathBuf,
+    /// The `sailtow` executable: it plays the plant (`sailtow plant`) and the
+    /// sails (`sailtow sail`), so one `cargo run` builds everything a run needs.
+    pub exe: PathBuf,
     /// Extra arguments for one sail's process (tests: `--wire-version 2`).
     pub sail_extra_args: Vec<(usize, Vec<String>)>,
     /// Extra arguments for every process (bench: `--trivial`).
@@ -83,23 +84,24 @@ pub fn new_run_id() -> String {
     format!("r{}-{s}", std::process::id())
 }
 
-/// The folder of the running executable (where cargo puts the siblings).
+/// The running `sailtow` executable.
 ///
 /// # Errors
 /// When the executable's path cannot be found.
-pub fn exe_dir() -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe().context("cannot find the running executable")?;
-    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+pub fn this_exe() -> anyhow::Result<PathBuf> {
+    std::env::current_exe().context("cannot find the running executable")
 }
 
-fn spawn(exe: &Path, args: &[String]) -> anyhow::Result<Child> {
+fn spawn(exe: &Path, role: &str, args: &[String]) -> anyhow::Result<Child> {
     Command::new(exe)
+        .arg(role)
         .args(args)
+        .env(crate::clock::PARENT_PID_ENV, std::process::id().to_string())
         .stdin(Stdio::null())
         .stdout(Stdio::inherit())
         .stderr(Stdio::inherit())
         .spawn()
-        .with_context(|| format!("cannot start {} (build it with `cargo build --release --bins`)", exe.display()))
+        .with_context(|| format!("cannot start {} {role}", exe.display()))
 }
 
 fn terminate(c: &mut Child) {
@@ -132,13 +134,8 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
     if o.status_line {
         plant_args.push("--status".into());
     }
-    let plant_exe = o.exe_dir.join("sailtow-plant");
-    let sail_exe = o.exe_dir.join("sailtow-sail");
-    if !sail_exe.exists() {
-        bail!("cannot find {} (build it with `cargo build --release --bins`)", sail_exe.display());
-    }
     let start = Instant::now();
-    let mut plant = spawn(&plant_exe, &plant_args)?;
+    let mut plant = spawn(&o.exe, "plant", &plant_args)?;
     let sail_args = |i: usize| {
         let mut a = common.clone();
         a.extend(["--sail".into(), i.to_string()]);
@@ -151,7 +148,7 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
     };
     let mut sails: Vec<Option<Child>> = Vec::with_capacity(o.sails);
     for i in 0..o.sails {
-        sails.push(Some(spawn(&sail_exe, &sail_args(i))?));
+        sails.push(Some(spawn(&o.exe, "sail", &sail_args(i))?));
     }
     let mut sail_status: Vec<Option<ExitStatus>> = vec![None; o.sails];
     let mut failures = Vec::new();
@@ -190,7 +187,7 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
                 }
                 if o.on_sail_exit == OnSailExit::Restart && restarts[i] < o.max_restarts {
                     restarts[i] += 1;
-                    *slot = Some(spawn(&sail_exe, &sail_args(i))?);
+                    *slot = Some(spawn(&o.exe, "sail", &sail_args(i))?);
                     sail_status[i] = None;
                     events.push(ev(
                         format!("sail {i}"),

@@ -7,7 +7,7 @@ use super::sim::{load_scenario, run_dir};
 use crate::clock::{TimerFd, monotonic_ns};
 use crate::measure::{Percentiles, Recorder, histogram_from_hlog, new_histogram};
 use crate::node::threads::run_threads;
-use crate::orchestrate::{RunOptions, exe_dir, new_run_id, orchestrate};
+use crate::orchestrate::{RunOptions, new_run_id, orchestrate, this_exe};
 use crate::plot::{LinePlot, Series};
 use crate::sim::Setup;
 use anyhow::{Context, bail};
@@ -218,7 +218,7 @@ fn process_run(
         out_dir: dir.to_path_buf(),
         run_id: new_run_id(),
         status_line: false,
-        exe_dir: exe_dir()?,
+        exe: this_exe()?,
         sail_extra_args: Vec::new(),
         extra_args: if trivial { vec!["--trivial".into()] } else { Vec::new() },
         on_sail_exit: crate::scenario::OnSailExit::Abort,

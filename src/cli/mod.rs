@@ -5,6 +5,7 @@ pub mod bench;
 mod deflect;
 mod design;
 mod host_check;
+mod montecarlo;
 mod paper;
 pub mod procs;
 pub mod progress;
@@ -43,6 +44,14 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// What this machine offers a real-time loop, and what it means for the figures.
     HostCheck(host_check::HostCheckArgs),
+    /// Many seeds of the in-process simulation, aggregated.
+    Montecarlo(montecarlo::MonteCarloArgs),
+    /// The plant process of a run (what `sailtow run` starts; also `sailtow-plant`).
+    #[command(hide = true)]
+    Plant(procs::PlantCli),
+    /// A sail process of a run (what `sailtow run` starts; also `sailtow-sail`).
+    #[command(hide = true)]
+    Sail(procs::SailCli),
     /// Scenario files.
     #[command(subcommand)]
     Scenario(scenario::ScenarioCmd),
@@ -146,6 +155,9 @@ pub fn main() -> ExitCode {
         Some(Command::Run(a)) => run::run_loop(&a),
         Some(Command::Bench(a)) => bench::run_bench(&a),
         Some(Command::HostCheck(a)) => host_check::run(&a),
+        Some(Command::Montecarlo(a)) => montecarlo::run_mc(&a),
+        Some(Command::Plant(a)) => return procs::plant(a),
+        Some(Command::Sail(a)) => return procs::sail(a),
         Some(Command::Scenario(c)) => match scenario::run(&c) {
             Ok(code) => return code,
             Err(e) => Err(e),

@@ -90,12 +90,18 @@ fn scenario_or_exit(
 /// `sailtow-plant`.
 #[must_use]
 pub fn plant_main() -> ExitCode {
-    let a: PlantCli = match parse() {
-        Ok(a) => a,
-        Err(c) => return c,
-    };
-    if a.die_with_parent {
-        die_with_parent();
+    match parse::<PlantCli>() {
+        Ok(a) => plant(a),
+        Err(c) => c,
+    }
+}
+
+/// The plant process (`sailtow-plant`, or `sailtow plant`, which `sailtow run` starts).
+#[must_use]
+pub fn plant(a: PlantCli) -> ExitCode {
+    if a.die_with_parent && !die_with_parent() {
+        eprintln!("error: the parent process is gone before this process started: exiting");
+        return ExitCode::from(1);
     }
     let s = match scenario_or_exit(a.scenario.as_deref(), &a.set, "sailtow-plant") {
         Ok(s) => s,
@@ -128,12 +134,18 @@ pub fn plant_main() -> ExitCode {
 /// `sailtow-sail`.
 #[must_use]
 pub fn sail_main() -> ExitCode {
-    let a: SailCli = match parse() {
-        Ok(a) => a,
-        Err(c) => return c,
-    };
-    if a.die_with_parent {
-        die_with_parent();
+    match parse::<SailCli>() {
+        Ok(a) => sail(a),
+        Err(c) => c,
+    }
+}
+
+/// A sail process (`sailtow-sail`, or `sailtow sail`, which `sailtow run` starts).
+#[must_use]
+pub fn sail(a: SailCli) -> ExitCode {
+    if a.die_with_parent && !die_with_parent() {
+        eprintln!("error: the parent process is gone before this process started: exiting");
+        return ExitCode::from(1);
     }
     let s = match scenario_or_exit(a.scenario.as_deref(), &a.set, "sailtow-sail") {
         Ok(s) => s,

@@ -3,7 +3,7 @@
 
 use super::sim::{Row, load_scenario, run_dir, write_plots};
 use crate::model::SailState;
-use crate::orchestrate::{RunOptions, exe_dir, new_run_id, orchestrate};
+use crate::orchestrate::{RunOptions, new_run_id, orchestrate, this_exe};
 use crate::plot::{LinePlot, Series};
 use anyhow::{Context, bail};
 use clap::Args;
@@ -179,7 +179,7 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
         out_dir: dir.clone(),
         run_id,
         status_line: !a.quiet,
-        exe_dir: exe_dir()?,
+        exe: this_exe()?,
         sail_extra_args: Vec::new(),
         extra_args: Vec::new(),
         on_sail_exit: s.supervision.on_sail_exit,

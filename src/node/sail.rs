@@ -98,6 +98,9 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
         match r {
             (Ok(a), Ok(b), Ok(c), Ok(d)) => break (a, b, c, d),
             (a, b, c, d) => {
+                if termination_requested() {
+                    return Ok(SailReport { controls: 0 });
+                }
                 if monotonic_ns() - t0 > timeout_ns {
                     let why = [
                         a.err().map(|e| format!("{st_name}: {e:?}")),

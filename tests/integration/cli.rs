@@ -266,3 +266,46 @@ fn host_check_reports_the_machine() {
     assert!(v["timer_slack_ns"].is_number());
     assert!(!v["notes"].as_array().unwrap().is_empty());
 }
+
+#[test]
+fn montecarlo_aggregates_seeds_and_any_one_can_be_rerun() {
+    let d = scratch("mc");
+    let o = sailtow(&[
+        "montecarlo",
+        "--seeds",
+        "4",
+        "--first-seed",
+        "10",
+        "--out",
+        d.to_str().unwrap(),
+        "--set",
+        "run.duration_s=1200",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["runs"], 4);
+    let csv = std::fs::read_to_string(d.join("montecarlo.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 4);
+    assert_eq!(rows.iter().map(|r| r[0]).collect::<Vec<_>>(), vec!["10", "11", "12", "13"]);
+    let hashes: std::collections::BTreeSet<&str> = rows.iter().map(|r| *r.last().unwrap()).collect();
+    assert_eq!(hashes.len(), 4, "each seed gives its own trajectory");
+    // Seed 12 re-run alone gives the same bits.
+    let one = d.join("one");
+    let o = sailtow(&[
+        "sim",
+        "--quiet",
+        "--out",
+        one.to_str().unwrap(),
+        "--set",
+        "run.duration_s=1200",
+        "--set",
+        "initial.seed=12",
+    ]);
+    assert!(o.status.success());
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(one.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(v["trajectory_hash"].as_str().unwrap(), *rows[2].last().unwrap());
+    assert!(d.join("min_pair_distance.svg").exists());
+    std::fs::remove_dir_all(d).unwrap();
+}

@@ -71,20 +71,20 @@ fn killed_sails_are_restarted_and_the_plant_keeps_every_tick() {
     let ticks = 6000;
     let tick_set = format!("loop.ticks={ticks}");
     let mut run = start_run(&d, &id, &[&tick_set, "supervision.max_restarts=20"]);
-    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow-sail", &id]).len() == 6);
+    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
     // Kill a seeded-random sail every 150 ms, 20 times.
     let mut rng = sailtow::rng::Rng::new(2024);
     let mut kills = 0;
     while kills < 20 {
         std::thread::sleep(Duration::from_millis(150));
         let i = (rng.next_u64() % 6) as usize;
-        let pids = pids_with(&["sailtow-sail", &id, &format!("--sail {i} ")]);
+        let pids = pids_with(&["sailtow sail ", &id, &format!("--sail {i} ")]);
         if let Some(p) = pids.first() {
             kill(*p, libc::SIGKILL);
             kills += 1;
             // Let it be restarted before the next one.
             wait_for("the restart", Duration::from_secs(10), || {
-                pids_with(&["sailtow-sail", &id, &format!("--sail {i} ")]).iter().any(|q| q != p)
+                pids_with(&["sailtow sail ", &id, &format!("--sail {i} ")]).iter().any(|q| q != p)
             });
         }
         assert!(run.try_wait().unwrap().is_none(), "the run ended early after {kills} kills");
@@ -112,9 +112,9 @@ fn a_killed_plant_is_noticed_by_every_sail_and_reported() {
     let d = scratch("plantkill");
     let id = format!("pk-{}", std::process::id());
     let run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000", "loop.peer_timeout_s=1"]);
-    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow-sail", &id]).len() == 6);
+    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
     std::thread::sleep(Duration::from_millis(500));
-    let plant = pids_with(&["sailtow-plant", &id]);
+    let plant = pids_with(&["sailtow plant ", &id]);
     assert_eq!(plant.len(), 1);
     kill(plant[0], libc::SIGKILL);
     let out = run.wait_with_output().unwrap();
@@ -143,7 +143,7 @@ fn a_killed_orchestrator_takes_its_children_with_it() {
     let d = scratch("orchkill");
     let id = format!("ok-{}", std::process::id());
     let mut run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000"]);
-    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow-sail", &id]).len() == 6);
+    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
     kill(run.id() as i32, libc::SIGKILL);
     let _ = run.wait();
     wait_for("the children to exit", Duration::from_secs(10), || pids_with(&[&id]).is_empty());
@@ -161,7 +161,7 @@ fn sigint_flushes_everything_and_marks_the_summary_interrupted() {
     let d = scratch("sigint");
     let id = format!("int-{}", std::process::id());
     let run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000"]);
-    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow-sail", &id]).len() == 6);
+    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
     std::thread::sleep(Duration::from_millis(2500));
     kill(run.id() as i32, libc::SIGINT);
     let out = run.wait_with_output().unwrap();
