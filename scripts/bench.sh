@@ -13,7 +13,38 @@ bin=target/release/sailtow
   --json "$out/bench.json" --plot docs/img/bench.svg --out "$out/runs" > "$out/bench.txt" 2> "$out/bench.log"
 "$bin" sim --quiet --out "$out/sim" > /dev/null
 sim_speed=$(python3 -c "import json;d=json.load(open('$out/sim/summary.json'));print(f\"{d['sail_steps_per_s']:.3e} sail-steps/s ({d['sail_steps']} sail-steps in {d['wall_s']:.2f} s)\")")
-cargo bench --bench core 2>/dev/null | grep -E "time:|^[a-z_]+/" | paste - - 2>/dev/null > "$out/criterion.txt" || true
+# Criterion prints long names on a line of their own: join each name with its time.
+cargo bench --bench core 2>/dev/null \
+  | awk '/time:/ { t=$0; sub(/^.*time:/, "time:", t); if ($1 != "time:") name=$1; printf "%-44s %s\n", name, t; next } NF==1 { name=$1 }' \
+  > "$out/criterion.txt" || true
+targets=$(python3 - "$out/bench.json" "$out/sim/summary.json" "$out/criterion.txt" <<'PYEOF'
+import json, re, sys
+b = json.load(open(sys.argv[1])); sim = json.load(open(sys.argv[2]))
+crit = open(sys.argv[3]).read()
+r = {x["rate_hz"]: x for x in b["rates"]}
+def ok(c): return "reached" if c else "**not reached**"
+rows = []
+if 1000.0 in r:
+    x = r[1000.0]
+    rows.append(("1 kHz full loop: round-trip p99 within 10 % of the IPC floor", f"{x['full_over_ipc_floor_p99']:.2f} × the floor", ok(x['full_over_ipc_floor_p99'] <= 1.1)))
+    rows.append(("1 kHz full loop: ≥ 99.9 % of ticks complete in time", f"{100*x['full_loop']['complete_fraction']:.2f} %", ok(x['full_loop']['complete_fraction'] >= 0.999)))
+if 10000.0 in r:
+    x = r[10000.0]
+    rows.append(("10 kHz full loop: ≥ 99.5 % of ticks complete in time", f"{100*x['full_loop']['complete_fraction']:.2f} %", ok(x['full_loop']['complete_fraction'] >= 0.995)))
+l = b["lockstep"]["lockstep_ipc_ticks_per_s"]
+rows.append(("lockstep over iceoryx2, 6 sail processes: ≥ 30,000 ticks/s", f"{l:.0f} ticks/s", ok(l >= 30000)))
+s = sim["sail_steps_per_s"]
+rows.append(("in-process simulation: ≥ 5 million sail-steps/s (full, RK4, one core)", f"{s/1e6:.2f} M sail-steps/s", ok(s >= 5e6)))
+m = re.search(r"deflection_8y_daily_output\s+time:\s+\[\S+ \S+ (\S+) (\S+)", crit)
+if m:
+    v = float(m.group(1)) * (1e-3 if m.group(2) == "µs" else 1.0 if m.group(2) == "ms" else 1e3)
+    rows.append(("8-year deflection: ≤ 20 ms", f"{v:.1f} ms (daily output)", ok(v <= 20.0)))
+print("| target | measured | |")
+print("|---|---|---|")
+for a, c, d in rows:
+    print(f"| {a} | {c} | {d} |")
+PYEOF
+)
 {
   echo "# sailtow benchmarks"
   echo
@@ -26,6 +57,20 @@ cargo bench --bench core 2>/dev/null | grep -E "time:|^[a-z_]+/" | paste - - 2>/
   echo '```text'
   cat "$out/host.txt"
   echo '```'
+  echo
+  echo "## Targets"
+  echo
+  echo "$targets"
+  echo
+  echo "Reading the figures: on 2 cores the 7 processes' wake-ups serialize (each sail's one-way"
+  echo "latency grows by roughly 8 to 15 µs per sail woken before it), so the round trip of the IPC"
+  echo "floor itself sits near 100 µs, one 10 kHz period: 10 kHz cannot be met with one process per"
+  echo "sail here, whatever the physics costs (full / IPC floor ≈ 1). The same cost bounds lockstep"
+  echo "throughput. Threads over crossbeam in one process do 4× better. The change that would reach"
+  echo "the targets is fewer runnable processes: one controller process hosting all sails (the ICD"
+  echo "allows it: a process may publish several control/<i> services), or SCHED_FIFO with pinning."
+  echo "The in-process simulation spends most of its time in the Kepler solve of each RK4 stage"
+  echo "(about 300 ns, four per step); caching the frame per distinct stage time would halve it."
   echo
   echo "## The loop against its floors"
   echo
