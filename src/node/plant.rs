@@ -447,6 +447,15 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         Ok(())
     };
 
+    // One realtime wait: the tick timer, the deadline timer or a control
+    // wakes it (100 ms at most); true on SIGINT/SIGTERM.
+    let wait_realtime = || -> Result<bool, LoopError> {
+        let r = ipc(
+            ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::from_millis(100)),
+            || "wait".into(),
+        )?;
+        Ok(matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt))
+    };
     let mut k: u64 = 0;
     while k < ticks_planned {
         if let Some(f) = o.on_tick {
@@ -460,17 +469,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         let mut scheduled_ns = 0;
         if realtime {
             loop {
-                let mut term = false;
-                let r = ipc(
-                    ws.wait_and_process_once_with_timeout(
-                        |_| CallbackProgression::Continue,
-                        Duration::from_millis(100),
-                    ),
-                    || "wait".into(),
-                )?;
-                if matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
-                    term = true;
-                }
+                let term = wait_realtime()?;
                 let _ = listener.try_wait(|_| {});
                 got.iter_mut().for_each(|g| *g = true); // everything now is for an earlier tick
                 drain(k, 0, &mut got, &mut ctrl, &mut counts, &mut meas)?;
@@ -514,14 +513,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
                 break;
             }
             if realtime {
-                let r = ipc(
-                    ws.wait_and_process_once_with_timeout(
-                        |_| CallbackProgression::Continue,
-                        Duration::from_millis(100),
-                    ),
-                    || "wait".into(),
-                )?;
-                if matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+                if wait_realtime()? {
                     interrupted = true;
                     break;
                 }
