@@ -180,6 +180,7 @@ pub struct Plant {
     buf: Vec<Vector3<f64>>,
     k: u64,
     dt_s: f64,
+    cache: crate::model::dynamics::EnvCache,
 }
 
 impl Plant {
@@ -187,7 +188,15 @@ impl Plant {
     #[must_use]
     pub fn new(dynamics: Dynamics, initial: &[SailState], dt_s: f64) -> Self {
         let n = initial.len();
-        Self { dynamics, rk: Rk4::new(n), x: initial.to_vec(), buf: vec![Vector3::zeros(); n], k: 0, dt_s }
+        Self {
+            dynamics,
+            rk: Rk4::new(n),
+            x: initial.to_vec(),
+            buf: vec![Vector3::zeros(); n],
+            k: 0,
+            dt_s,
+            cache: crate::model::dynamics::EnvCache::default(),
+        }
     }
 
     /// Current time k·dt [s].
@@ -212,7 +221,8 @@ impl Plant {
     pub fn step_held(&mut self, ctrl: &[Vector3<f64>]) {
         let t = self.t_s();
         let d = &self.dynamics;
-        self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| d.derivs(tt, s, ctrl, out));
+        let cache = &mut self.cache;
+        self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| d.derivs_env(&cache.get(d, tt), s, ctrl, out));
         self.k += 1;
     }
 
@@ -221,9 +231,10 @@ impl Plant {
         let t = self.t_s();
         let d = &self.dynamics;
         let buf = &mut self.buf;
+        let cache = &mut self.cache;
         self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| {
             controller.control_all(tt, s, buf);
-            d.derivs(tt, s, buf, out);
+            d.derivs_env(&cache.get(d, tt), s, buf, out);
         });
         self.k += 1;
     }

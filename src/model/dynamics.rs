@@ -136,11 +136,40 @@ impl Dynamics {
     /// Derivatives of all sails: ẋ = (ṙ, natural + control). `ctrl` holds
     /// the control acceleration of each sail (fci + fpi) [m/s²].
     pub fn derivs(&self, t_s: f64, x: &[SailState], ctrl: &[Vector3<f64>], out: &mut [SailState]) {
-        let env = self.env(t_s);
+        self.derivs_env(&self.env(t_s), x, ctrl, out);
+    }
+
+    /// [`Dynamics::derivs`] with the environment already evaluated.
+    pub fn derivs_env(&self, env: &Env, x: &[SailState], ctrl: &[Vector3<f64>], out: &mut [SailState]) {
         for ((s, u), d) in x.iter().zip(ctrl).zip(out.iter_mut()) {
             d.r_m = s.v_m_s;
-            d.v_m_s = self.natural_accel(&env, &s.r_m, &s.v_m_s) + u;
+            d.v_m_s = self.natural_accel(env, &s.r_m, &s.v_m_s) + u;
         }
+    }
+}
+
+/// The environment at the last two instants asked for. RK4 asks for t,
+/// t + h/2 twice and t + h, and the next step starts at t + h: with the
+/// cache that is two Kepler solves per step instead of four. `env(t)` is a
+/// pure function of t, so the bits do not change.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EnvCache {
+    slots: [Option<Env>; 2],
+    next: usize,
+}
+
+impl EnvCache {
+    /// The environment at `t_s`, computed once.
+    pub fn get(&mut self, d: &Dynamics, t_s: f64) -> Env {
+        for e in self.slots.iter().flatten() {
+            if e.t_s.to_bits() == t_s.to_bits() {
+                return *e;
+            }
+        }
+        let e = d.env(t_s);
+        self.slots[self.next] = Some(e);
+        self.next ^= 1;
+        e
     }
 }
 
