@@ -3,7 +3,7 @@
 //! trivial compute), the full loop, the same loop on threads over
 //! crossbeam channels, and lockstep throughput.
 
-use super::sim::{load_scenario, run_dir};
+use super::sim::{ScenarioArgs, run_dir};
 use crate::clock::{TimerFd, monotonic_ns};
 use crate::measure::{Percentiles, Recorder, histogram_from_hlog, new_histogram};
 use crate::node::threads::run_threads;
@@ -19,8 +19,8 @@ use std::path::{Path, PathBuf};
 /// Flags of `sailtow bench`.
 #[derive(Debug, Clone, Args)]
 pub struct BenchArgs {
-    /// Scenario (default: the embedded loose example).
-    pub scenario: Option<PathBuf>,
+    #[command(flatten)]
+    pub input: ScenarioArgs,
     /// Tick rates to measure [Hz], comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "1000,10000")]
     pub rate_hz: Vec<f64>,
@@ -47,9 +47,6 @@ pub struct BenchArgs {
     /// Folder for the runs' own folders (default: runs/bench-<unix time>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Override a scenario key (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
 }
 
 /// One measured configuration.
@@ -209,10 +206,10 @@ fn process_run(
     trivial: bool,
     acc: &mut Acc,
 ) -> anyhow::Result<serde_json::Value> {
-    let mut set = a.set.clone();
+    let mut set = a.input.set.clone();
     set.extend(sets.iter().cloned());
     let o = RunOptions {
-        scenario: a.scenario.clone(),
+        scenario: a.input.scenario.clone(),
         set,
         sails,
         out_dir: dir.to_path_buf(),
@@ -296,7 +293,7 @@ fn row(name: &str, m: &Measured) {
 /// # Errors
 /// Scenario problems, failed runs, file errors.
 pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
-    let s = load_scenario(a.scenario.as_deref(), &a.set)?;
+    let s = a.input.load()?;
     let setup = Setup::from_scenario(&s);
     let sails = s.sail.count;
     let dir = run_dir(a.out.as_deref(), "bench")?;

@@ -3,7 +3,7 @@
 //! `sailtow sim --set initial.seed=S`.
 
 use super::default_jobs;
-use super::sim::{load_scenario, run_dir};
+use super::sim::{ScenarioArgs, run_dir};
 use crate::metrics::FormationSummary;
 use crate::plot::{LinePlot, Series};
 use crate::scenario::InitialOffsets;
@@ -17,8 +17,8 @@ use std::path::PathBuf;
 /// Flags of `sailtow montecarlo`.
 #[derive(Debug, Clone, Args)]
 pub struct MonteCarloArgs {
-    /// Scenario (default: the embedded loose example).
-    pub scenario: Option<PathBuf>,
+    #[command(flatten)]
+    pub input: ScenarioArgs,
     /// Number of seeds (runs).
     #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub seeds: u64,
@@ -31,9 +31,6 @@ pub struct MonteCarloArgs {
     /// Run folder (default: runs/montecarlo-<unix time>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Override a scenario key (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
     /// Run the full iceoryx2 loop for each seed instead (not yet supported).
     #[arg(long = "loop")]
     pub full_loop: bool,
@@ -86,7 +83,7 @@ pub fn run_mc(a: &MonteCarloArgs) -> anyhow::Result<()> {
             "--loop: Monte Carlo over the full iceoryx2 loop is not implemented yet; drop --loop for the in-process simulation".into()
         ));
     }
-    let base = load_scenario(a.scenario.as_deref(), &a.set)?;
+    let base = a.input.load()?;
     if !matches!(base.initial.offsets, InitialOffsets::Random { .. }) {
         bail!(super::sim::BadScenario(
             "initial: Monte Carlo varies initial.seed, so the scenario needs initial.random_radius_m (it gives initial.offsets_m)".into()

@@ -1,6 +1,6 @@
 //! Command lines of the loop processes `sailtow-plant` and `sailtow-sail`.
 
-use super::sim::{BadScenario, load_scenario};
+use super::sim::{BadScenario, ScenarioArgs};
 use crate::clock::{die_with_parent, set_timer_slack_ns};
 use crate::msg::check_run_id;
 use crate::node::plant::{PlantOptions, run_plant};
@@ -18,11 +18,8 @@ fn run_id(s: &str) -> Result<String, String> {
 #[derive(Debug, Parser)]
 #[command(name = "sailtow-plant", version, about)]
 pub struct PlantCli {
-    /// Scenario file (default: the embedded loose example).
-    pub scenario: Option<PathBuf>,
-    /// Override a scenario key (repeatable), as for `sailtow sim`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    #[command(flatten)]
+    pub input: ScenarioArgs,
     /// Run id: service names are under sailtow/<run id>/.
     #[arg(long, value_parser = run_id)]
     pub run_id: String,
@@ -44,11 +41,8 @@ pub struct PlantCli {
 #[derive(Debug, Parser)]
 #[command(name = "sailtow-sail", version, about)]
 pub struct SailCli {
-    /// Scenario file (default: the embedded loose example).
-    pub scenario: Option<PathBuf>,
-    /// Override a scenario key (repeatable), as for `sailtow sim`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    #[command(flatten)]
+    pub input: ScenarioArgs,
     /// Run id: service names are under sailtow/<run id>/.
     #[arg(long, value_parser = run_id)]
     pub run_id: String,
@@ -76,12 +70,8 @@ fn parse<T: Parser>() -> Result<T, ExitCode> {
     })
 }
 
-fn scenario_or_exit(
-    path: Option<&std::path::Path>,
-    set: &[String],
-    who: &str,
-) -> Result<crate::scenario::Scenario, ExitCode> {
-    load_scenario(path, set).map_err(|e| {
+fn scenario_or_exit(input: &ScenarioArgs, who: &str) -> Result<crate::scenario::Scenario, ExitCode> {
+    input.load().map_err(|e| {
         eprintln!("{who}: error: {e:#}");
         ExitCode::from(if e.downcast_ref::<BadScenario>().is_some() { 2 } else { 1 })
     })
@@ -103,7 +93,7 @@ pub fn plant(a: PlantCli) -> ExitCode {
         eprintln!("error: the parent process is gone before this process started: exiting");
         return ExitCode::from(1);
     }
-    let s = match scenario_or_exit(a.scenario.as_deref(), &a.set, "sailtow-plant") {
+    let s = match scenario_or_exit(&a.input, "sailtow-plant") {
         Ok(s) => s,
         Err(c) => return c,
     };
@@ -147,7 +137,7 @@ pub fn sail(a: SailCli) -> ExitCode {
         eprintln!("error: the parent process is gone before this process started: exiting");
         return ExitCode::from(1);
     }
-    let s = match scenario_or_exit(a.scenario.as_deref(), &a.set, "sailtow-sail") {
+    let s = match scenario_or_exit(&a.input, "sailtow-sail") {
         Ok(s) => s,
         Err(c) => return c,
     };

@@ -1,7 +1,7 @@
 //! `sailtow run`: the real-time loop — plant and per-sail controller
 //! processes over iceoryx2 — and its run folder.
 
-use super::sim::{Row, load_scenario, run_dir, write_plots};
+use super::sim::{Row, ScenarioArgs, run_dir, write_plots};
 use crate::model::SailState;
 use crate::orchestrate::{RunOptions, new_run_id, orchestrate, this_exe};
 use crate::plot::{LinePlot, Series};
@@ -14,14 +14,11 @@ use std::path::{Path, PathBuf};
 /// Flags of `sailtow run`.
 #[derive(Debug, Clone, Args, Default)]
 pub struct RunArgs {
-    /// Scenario file (default: the paper's loose example, embedded).
-    pub scenario: Option<PathBuf>,
+    #[command(flatten)]
+    pub input: ScenarioArgs,
     /// Run folder (default: runs/run-<unix time>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Override a scenario key, e.g. --set loop.mode=lockstep (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
     /// Run id (default: a fresh one); service names are sailtow/<run id>/…
     #[arg(long)]
     pub run_id: Option<String>,
@@ -163,7 +160,7 @@ fn write_supervision(dir: &Path, out: &crate::orchestrate::RunOutcome) -> anyhow
 /// # Errors
 /// Scenario problems (status 2), failed processes, file errors.
 pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
-    let s = load_scenario(a.scenario.as_deref(), &a.set)?;
+    let s = a.input.load()?;
     let dir = run_dir(a.out.as_deref(), "run")?;
     let run_id = match &a.run_id {
         Some(id) => {
@@ -173,8 +170,8 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
         None => new_run_id(),
     };
     let o = RunOptions {
-        scenario: a.scenario.clone(),
-        set: a.set.clone(),
+        scenario: a.input.scenario.clone(),
+        set: a.input.set.clone(),
         sails: s.sail.count,
         out_dir: dir.clone(),
         run_id,

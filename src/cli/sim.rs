@@ -14,17 +14,35 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-/// Flags of `sailtow sim`.
-#[derive(Debug, Clone, Args)]
-pub struct SimArgs {
+/// The scenario a command runs: a file (or the embedded default) and
+/// `--set` overrides.
+#[derive(Debug, Clone, Args, Default)]
+pub struct ScenarioArgs {
     /// Scenario file (default: the paper's loose example, embedded).
     pub scenario: Option<PathBuf>,
-    /// Run folder (default: runs/sim-<unix time>).
-    #[arg(long, value_name = "DIR")]
-    pub out: Option<PathBuf>,
     /// Override a scenario key, e.g. --set dynamics.model=simplified (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+}
+
+impl ScenarioArgs {
+    /// Read and validate it.
+    ///
+    /// # Errors
+    /// [`BadScenario`] for unreadable or invalid files.
+    pub fn load(&self) -> anyhow::Result<Scenario> {
+        load_scenario(self.scenario.as_deref(), &self.set)
+    }
+}
+
+/// Flags of `sailtow sim`.
+#[derive(Debug, Clone, Args)]
+pub struct SimArgs {
+    #[command(flatten)]
+    pub input: ScenarioArgs,
+    /// Run folder (default: runs/sim-<unix time>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
     /// Print only the run folder.
     #[arg(long)]
     pub quiet: bool,
@@ -275,7 +293,7 @@ pub fn print_summary(f: &FormationSummary) {
 /// # Errors
 /// Scenario problems ([`BadScenario`]) and file errors.
 pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
-    let s = load_scenario(a.scenario.as_deref(), &a.set)?;
+    let s = a.input.load()?;
     let dir = run_dir(a.out.as_deref(), "sim")?;
     let setup = Setup::from_scenario(&s);
     let mut rec = Recorder::new(&dir, "sim")?;

@@ -114,29 +114,6 @@ impl<W: Write> HlogWriter<W> {
         Ok(Self { out, serializer, start })
     }
 
-    /// Write each recorder's interval histogram (tagged) for the interval
-    /// that started at `from` and lasted `len`, then reset the intervals.
-    ///
-    /// # Errors
-    /// IO or serialization errors.
-    pub fn interval(
-        &mut self,
-        recorders: &mut [&mut Recorder],
-        from: SystemTime,
-        len: Duration,
-    ) -> std::io::Result<()> {
-        let start = from.duration_since(self.start).unwrap_or_default();
-        for r in recorders.iter_mut() {
-            let mut w = IntervalLogWriterBuilder::new()
-                .begin_log_with(&mut self.out, &mut self.serializer)
-                .map_err(std::io::Error::other)?;
-            let tag = Tag::new(&r.tag);
-            w.write_histogram(&r.interval, start, len, tag).map_err(|e| std::io::Error::other(format!("{e:?}")))?;
-            r.interval.reset();
-        }
-        self.out.flush()
-    }
-
     /// Write one interval per (tag, histogram) for the interval that
     /// started at `from` and lasted `len`, then reset the histograms.
     ///
@@ -266,9 +243,13 @@ mod tests {
         b.record(30_000);
         let t0 = SystemTime::UNIX_EPOCH + Duration::from_secs(1_700_000_000);
         let mut w = HlogWriter::new(Vec::new(), t0, "test").unwrap();
-        w.interval(&mut [&mut a, &mut b], t0, Duration::from_secs(1)).unwrap();
+        let tags = [a.tag.clone(), b.tag.clone()];
+        w.interval_hists(&tags, &mut [a.interval.clone(), b.interval.clone()], t0, Duration::from_secs(1)).unwrap();
+        a.interval.reset();
+        b.interval.reset();
         a.record(130_000);
-        w.interval(&mut [&mut a, &mut b], t0 + Duration::from_secs(1), Duration::from_secs(1)).unwrap();
+        let next = t0 + Duration::from_secs(1);
+        w.interval_hists(&tags, &mut [a.interval.clone(), b.interval.clone()], next, Duration::from_secs(1)).unwrap();
         let bytes = w.into_inner();
         let text = String::from_utf8(bytes.clone()).unwrap();
         assert!(text.contains("#[Histogram log format version 1.3]"));

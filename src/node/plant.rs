@@ -498,7 +498,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         let t_pub_ns = publish(k, t, plant.states(), 0, deadline_ns)?;
         if realtime {
             let _ = deadline_timer.expirations();
-            io(deadline_timer_arm(&deadline_timer, deadline_ns), || "arm deadline timer".into())?;
+            io(deadline_timer.arm_once(deadline_ns), || "arm deadline timer".into())?;
         }
         // 3. Collect the controls until all are in (or the deadline).
         let mut last_progress = monotonic_ns();
@@ -661,7 +661,6 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     for i in 0..n {
         counts.lost_per_sail[i] = counts.late_per_sail[i].saturating_sub(counts.stale_per_sail[i]);
     }
-    let wall_now = SystemTime::now();
     let len = Duration::from_nanos(monotonic_ns() - last_interval_ns);
     if let Ok(mut snap) = free_rx.recv_timeout(Duration::from_secs(10)) {
         meas.snapshot_into(&mut snap.hists);
@@ -681,7 +680,6 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     }
     io(files.traj.flush(), || "trajectory.csv".into())?;
     io(files.events.flush(), || "events.csv".into())?;
-    let _ = wall_now;
     if let Some(e) = event_err {
         return Err(LoopError::Io { what: "events.csv".into(), source: e });
     }
@@ -741,8 +739,4 @@ fn write_rows(
         )?;
     }
     Ok(())
-}
-
-fn deadline_timer_arm(t: &TimerFd, at_ns: u64) -> std::io::Result<()> {
-    t.arm_once(at_ns)
 }

@@ -5,7 +5,7 @@ use super::{LoopError, catch_termination, create_node, ipc, service_name, termin
 use crate::clock::monotonic_ns;
 use crate::control::Controller;
 use crate::model::SailState;
-use crate::msg::{FLAG_STOP, PlantState, SailControl, WIRE_VERSION, control_event, control_service, state_service};
+use crate::msg::{FLAG_STOP, PlantState, SailControl, control_event, control_service, state_service};
 
 use nalgebra::Vector3;
 use std::time::Duration;
@@ -218,6 +218,3 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
         }
     }
 }
-
-/// The wire version a sail speaks by default.
-pub const DEFAULT_WIRE_VERSION: u32 = WIRE_VERSION;
