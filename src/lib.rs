@@ -13,6 +13,7 @@ pub mod cli;
 pub mod clock;
 pub mod control;
 pub mod design;
+pub mod inject;
 pub mod measure;
 pub mod metrics;
 pub mod model;

@@ -31,6 +31,8 @@ pub struct RunOptions {
     pub sail_extra_args: Vec<(usize, Vec<String>)>,
     /// Extra arguments for every process (bench: `--trivial`).
     pub extra_args: Vec<String>,
+    /// Extra arguments for the plant (replay: `--replay-late FILE`).
+    pub plant_extra_args: Vec<String>,
     /// What to do when a sail dies.
     pub on_sail_exit: OnSailExit,
     /// Restarts allowed per sail.
@@ -92,11 +94,16 @@ pub fn this_exe() -> anyhow::Result<PathBuf> {
     std::env::current_exe().context("cannot find the running executable")
 }
 
-fn spawn(exe: &Path, role: &str, args: &[String]) -> anyhow::Result<Child> {
+/// Environment variable that tells a sail process how many times it was
+/// restarted (an injected crash happens in the first process only).
+pub const INCARNATION_ENV: &str = "SAILTOW_SAIL_INCARNATION";
+
+fn spawn(exe: &Path, role: &str, args: &[String], incarnation: u64) -> anyhow::Result<Child> {
     Command::new(exe)
         .arg(role)
         .args(args)
         .env(crate::clock::PARENT_PID_ENV, std::process::id().to_string())
+        .env(INCARNATION_ENV, incarnation.to_string())
         .stdin(Stdio::null())
         .stdout(Stdio::inherit())
         .stderr(Stdio::inherit())
@@ -131,11 +138,12 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
     common.extend(o.extra_args.iter().cloned());
     let mut plant_args = common.clone();
     plant_args.extend(["--out".into(), o.out_dir.display().to_string()]);
+    plant_args.extend(o.plant_extra_args.iter().cloned());
     if o.status_line {
         plant_args.push("--status".into());
     }
     let start = Instant::now();
-    let mut plant = spawn(&o.exe, "plant", &plant_args)?;
+    let mut plant = spawn(&o.exe, "plant", &plant_args, 0)?;
     let sail_args = |i: usize| {
         let mut a = common.clone();
         a.extend(["--sail".into(), i.to_string()]);
@@ -148,7 +156,7 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
     };
     let mut sails: Vec<Option<Child>> = Vec::with_capacity(o.sails);
     for i in 0..o.sails {
-        sails.push(Some(spawn(&o.exe, "sail", &sail_args(i))?));
+        sails.push(Some(spawn(&o.exe, "sail", &sail_args(i), 0)?));
     }
     let mut sail_status: Vec<Option<ExitStatus>> = vec![None; o.sails];
     let mut failures = Vec::new();
@@ -187,7 +195,7 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
                 }
                 if o.on_sail_exit == OnSailExit::Restart && restarts[i] < o.max_restarts {
                     restarts[i] += 1;
-                    *slot = Some(spawn(&o.exe, "sail", &sail_args(i))?);
+                    *slot = Some(spawn(&o.exe, "sail", &sail_args(i), restarts[i])?);
                     sail_status[i] = None;
                     events.push(ev(
                         format!("sail {i}"),

@@ -5,11 +5,14 @@
 use crate::control::tight::{FieldGains, consistent_b, ring};
 use crate::control::{ControlModel, Controller, FormationController, Loose, Tight};
 use crate::design::DisplacedOrbit;
+use crate::inject::Injector;
 use crate::metrics::{Event, FormationMetrics, FormationSummary, MetricsConfig};
 use crate::model::constants::{AU_M, MU_SUN_M3_S2};
 use crate::model::{Asteroid, Dynamics, Elements, Geometry, KeplerOrbit, Rk4, Sail, SailState};
 use crate::rng::Rng;
-use crate::scenario::{AvoidGain, ControlMode, ControllerKind, InitialOffsets, InitialVelocity, RandomShape, Scenario};
+use crate::scenario::{
+    AvoidGain, ControlMode, ControllerKind, InitialOffsets, InitialVelocity, OnLate, RandomShape, Scenario,
+};
 use nalgebra::Vector3;
 
 /// Everything a run needs, built from a validated scenario.
@@ -35,6 +38,10 @@ pub struct Setup {
     pub metrics: MetricsConfig,
     /// The avoidance gain b actually used (tight; eq 41 solved if asked).
     pub tight_b: Option<f64>,
+    /// Noise, actuator, perturbation and fault injectors.
+    pub injector: Injector,
+    /// What a sail that sends no control for a tick gets.
+    pub on_late: OnLate,
 }
 
 /// The asteroid described by a scenario.
@@ -104,11 +111,14 @@ impl Setup {
         let orbit = KeplerOrbit::from_true_anomaly(ast.elements, MU_SUN_M3_S2, s.mission.f0_deg.to_radians());
         let disp = DisplacedOrbit { rho0_m: s.orbit.rho0_m, z0_m: s.orbit.z0_m, mu_a_m3_s2: mu_a };
         let omega3 = disp.omega3_rad_s();
+        // The plant's truth differs from the controllers' model by the
+        // [perturbation] errors; the frame rate ω3 is the design's.
+        let p = &s.perturbation;
         let dynamics = Dynamics {
             kind: s.dynamics.model,
             geometry: Geometry { orbit, gamma_rad: sail.gamma_rad, omega3_rad_s: omega3 },
-            mu_a_m3_s2: mu_a,
-            beta: sail.beta(),
+            mu_a_m3_s2: mu_a * (1.0 + p.mass_error),
+            beta: sail.beta() * p.srp_efficiency * (1.0 + p.beta_error),
         };
         let model = ControlModel {
             mu_a_m3_s2: mu_a,
@@ -165,6 +175,8 @@ impl Setup {
             mode: s.controller.control,
             metrics,
             tight_b,
+            injector: Injector::new(s),
+            on_late: s.run_loop.on_late,
         }
     }
 }
@@ -181,6 +193,9 @@ pub struct Plant {
     k: u64,
     dt_s: f64,
     cache: crate::model::dynamics::EnvCache,
+    /// f_p of eq 5 over the next step (None: zero).
+    f_p: Option<Vec<Vector3<f64>>>,
+    sum: Vec<Vector3<f64>>,
 }
 
 impl Plant {
@@ -196,6 +211,17 @@ impl Plant {
             k: 0,
             dt_s,
             cache: crate::model::dynamics::EnvCache::default(),
+            f_p: None,
+            sum: vec![Vector3::zeros(); n],
+        }
+    }
+
+    /// The unknown perturbation f_p of eq 5 for the next step, per sail
+    /// (added to the control, held over the step).
+    pub fn set_perturbation(&mut self, f_p: &[Vector3<f64>]) {
+        match &mut self.f_p {
+            Some(v) => v.copy_from_slice(f_p),
+            None => self.f_p = Some(f_p.to_vec()),
         }
     }
 
@@ -222,7 +248,16 @@ impl Plant {
         let t = self.t_s();
         let d = &self.dynamics;
         let cache = &mut self.cache;
-        self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| d.derivs_env(&cache.get(d, tt), s, ctrl, out));
+        let u: &[Vector3<f64>] = match &self.f_p {
+            Some(fp) => {
+                for ((s, c), p) in self.sum.iter_mut().zip(ctrl).zip(fp) {
+                    *s = c + p;
+                }
+                &self.sum
+            }
+            None => ctrl,
+        };
+        self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| d.derivs_env(&cache.get(d, tt), s, u, out));
         self.k += 1;
     }
 
@@ -232,8 +267,12 @@ impl Plant {
         let d = &self.dynamics;
         let buf = &mut self.buf;
         let cache = &mut self.cache;
+        let fp = &self.f_p;
         self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| {
             controller.control_all(tt, s, buf);
+            if let Some(fp) = fp {
+                buf.iter_mut().zip(fp).for_each(|(b, p)| *b += p);
+            }
             d.derivs_env(&cache.get(d, tt), s, buf, out);
         });
         self.k += 1;
@@ -255,19 +294,89 @@ pub trait SimObserver {
 pub struct Quiet;
 impl SimObserver for Quiet {}
 
+/// One tick of the sampled loop with injection, shared by `sim` and the
+/// plant: from the controls each sail sent (None: nothing came) to the
+/// accelerations applied, through the on-late policy and the actuator.
+/// `last` keeps each sail's last accepted command.
+#[derive(Debug, Clone)]
+pub struct Apply {
+    /// Last accepted command per sail.
+    pub last: Vec<Vector3<f64>>,
+    /// Saturations per sail.
+    pub saturated: Vec<u64>,
+}
+
+impl Apply {
+    /// For n sails.
+    #[must_use]
+    pub fn new(n: usize) -> Self {
+        Self { last: vec![Vector3::zeros(); n], saturated: vec![0; n] }
+    }
+
+    /// The command of sail i given what it sent (`Some`) or not.
+    pub fn command(&mut self, i: usize, sent: Option<Vector3<f64>>, on_late: OnLate) -> Vector3<f64> {
+        match sent {
+            Some(u) => {
+                self.last[i] = u;
+                u
+            }
+            None => match on_late {
+                OnLate::HoldLast => self.last[i],
+                OnLate::Zero => Vector3::zeros(),
+            },
+        }
+    }
+
+    /// The acceleration applied for command `u` of sail i at tick k
+    /// (`saturated` is true when the actuator limited it).
+    pub fn actuate(&mut self, inj: &Injector, k: u64, i: usize, u: Vector3<f64>) -> (Vector3<f64>, bool) {
+        let (a, sat) = inj.actuate(k, i, u);
+        if sat {
+            self.saturated[i] += 1;
+        }
+        (a, sat)
+    }
+}
+
 /// Run the whole simulation.
 pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
     let n = setup.initial.len();
     let mut plant = Plant::new(setup.dynamics, &setup.initial, setup.dt_s);
     let mut metrics = FormationMetrics::new(n, setup.metrics.clone());
+    let mut inj = setup.injector.clone();
     let mut ctrl = vec![Vector3::zeros(); n];
+    let mut cmd = vec![Vector3::zeros(); n];
+    let mut sensed = setup.initial.clone();
+    let mut fp = vec![Vector3::zeros(); n];
+    let mut apply = Apply::new(n);
     let progress_every = (setup.n_steps / 200).max(1);
     for k in 0..setup.n_steps {
         let t = plant.t_s();
-        setup.controller.control_all(t, plant.states(), &mut ctrl);
+        match setup.mode {
+            ControlMode::Sampled => {
+                // What the controllers see, what they send, what is applied.
+                let seen: &[SailState] = if inj.has_noise() {
+                    inj.sense(k, plant.states(), &mut sensed);
+                    &sensed
+                } else {
+                    plant.states()
+                };
+                setup.controller.control_all(t, seen, &mut cmd);
+                for i in 0..n {
+                    let sent = (!inj.sail_fault(k, i).silent()).then_some(cmd[i]);
+                    let u = apply.command(i, sent, setup.on_late);
+                    ctrl[i] = apply.actuate(&inj, k, i, u).0;
+                }
+            }
+            ControlMode::Continuous => setup.controller.control_all(t, plant.states(), &mut ctrl),
+        }
         metrics.observe(t, setup.dt_s, plant.states(), &ctrl, |e| obs.event(e));
         if k.is_multiple_of(setup.output_every_steps) {
             obs.output(t, plant.states(), &ctrl);
+        }
+        if inj.has_f_p() {
+            inj.f_p(k, &mut fp);
+            plant.set_perturbation(&fp);
         }
         match setup.mode {
             ControlMode::Sampled => plant.step_held(&ctrl),
@@ -278,7 +387,14 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
         }
     }
     let t = plant.t_s();
-    setup.controller.control_all(t, plant.states(), &mut ctrl);
+    // The last row: the commands at the final (sensed) state, not applied.
+    let seen: &[SailState] = if inj.has_noise() && setup.mode == ControlMode::Sampled {
+        inj.sense(setup.n_steps, plant.states(), &mut sensed);
+        &sensed
+    } else {
+        plant.states()
+    };
+    setup.controller.control_all(t, seen, &mut ctrl);
     obs.output(t, plant.states(), &ctrl);
     obs.progress(setup.n_steps, setup.n_steps);
     metrics.summary(t, setup.dt_s, plant.states())

@@ -90,6 +90,7 @@ fn the_steady_state_tick_allocates_nothing() {
         status_line: false,
         trivial: false,
         on_tick: Some(plant_hook),
+        replay_late: None,
     };
     let setup = sailtow::sim::Setup::from_scenario(&s);
     std::thread::scope(|sc| {
@@ -105,6 +106,8 @@ fn the_steady_state_tick_allocates_nothing() {
                     misbehave: None,
                     trivial: false,
                     on_tick: if i == 0 { Some(sail_hook) } else { None },
+                    injector: Some(setup.injector.clone()),
+                    incarnation: 0,
                 };
                 let c = &setup.controller;
                 sc.spawn(move || run_sail(&o, c).unwrap())

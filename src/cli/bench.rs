@@ -218,6 +218,7 @@ fn process_run(
         exe: this_exe()?,
         sail_extra_args: Vec::new(),
         extra_args: if trivial { vec!["--trivial".into()] } else { Vec::new() },
+        plant_extra_args: Vec::new(),
         on_sail_exit: crate::scenario::OnSailExit::Abort,
         max_restarts: 0,
         peer_timeout_s: 5.0,

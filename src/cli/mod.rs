@@ -9,6 +9,7 @@ mod montecarlo;
 mod paper;
 pub mod procs;
 pub mod progress;
+mod replay;
 pub mod run;
 mod scenario;
 pub mod sim;
@@ -46,6 +47,8 @@ pub enum Command {
     HostCheck(host_check::HostCheckArgs),
     /// Many seeds of the in-process simulation, aggregated.
     Montecarlo(montecarlo::MonteCarloArgs),
+    /// Re-run a recorded run in lockstep with the same injected sequence; check it bit for bit.
+    Replay(replay::ReplayArgs),
     /// The plant process of a run (what `sailtow run` starts; also `sailtow-plant`).
     #[command(hide = true)]
     Plant(procs::PlantCli),
@@ -156,6 +159,7 @@ pub fn main() -> ExitCode {
         Some(Command::Bench(a)) => bench::run_bench(&a),
         Some(Command::HostCheck(a)) => host_check::run(&a),
         Some(Command::Montecarlo(a)) => montecarlo::run_mc(&a),
+        Some(Command::Replay(a)) => replay::run(&a),
         Some(Command::Plant(a)) => return procs::plant(a),
         Some(Command::Sail(a)) => return procs::sail(a),
         Some(Command::Scenario(c)) => match scenario::run(&c) {

@@ -35,6 +35,10 @@ pub struct PlantCli {
     /// IPC floor: publish and collect only (sailtow bench).
     #[arg(long, hide = true)]
     pub trivial: bool,
+    /// `sailtow replay`: the recorded run's faults.csv; its late controls
+    /// are treated as not sent.
+    #[arg(long, hide = true, value_name = "FILE")]
+    pub replay_late: Option<PathBuf>,
 }
 
 /// One sail's controller process.
@@ -61,6 +65,53 @@ pub struct SailCli {
     /// IPC floor: answer zero without computing the law (sailtow bench).
     #[arg(long, hide = true)]
     pub trivial: bool,
+}
+
+/// input.json of a run folder: the scenario text as read and the
+/// overrides, so `sailtow replay` rebuilds exactly this scenario.
+pub const INPUT_FILE: &str = "input.json";
+
+fn write_input(dir: &std::path::Path, input: &ScenarioArgs) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let (text, name) = match &input.scenario {
+        Some(p) => (
+            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => {
+            (crate::scenario::DEFAULT_SCENARIO_TOML.to_string(), crate::scenario::DEFAULT_SCENARIO_NAME.to_string())
+        }
+    };
+    let j = serde_json::json!({ "scenario_name": name, "scenario_text": text, "set": input.set });
+    let p = dir.join(INPUT_FILE);
+    std::fs::write(&p, serde_json::to_string_pretty(&j)? + "\n")
+        .with_context(|| format!("cannot write {}", p.display()))
+}
+
+/// The (tick, sail) pairs of the `late` rows of a faults.csv, sorted.
+///
+/// # Errors
+/// An unreadable file or a malformed row, named with its line.
+pub fn read_late_rows(path: &std::path::Path) -> anyhow::Result<Vec<(u64, usize)>> {
+    use anyhow::{Context, bail};
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut lines = text.lines();
+    if lines.next() != Some(crate::node::plant::FAULTS_HEADER) {
+        bail!("{}: not a faults.csv (the first line must be {})", path.display(), crate::node::plant::FAULTS_HEADER);
+    }
+    let mut out = Vec::new();
+    for (no, l) in lines.enumerate() {
+        let c: Vec<&str> = l.split(',').collect();
+        if c.len() != 4 {
+            bail!("{}: line {}: {l:?} is not tick,sail,kind,value", path.display(), no + 2);
+        }
+        if c[2] == "late" {
+            let bad = || format!("{}: line {}: {l:?}: tick and sail must be integers", path.display(), no + 2);
+            out.push((c[0].parse().with_context(bad)?, c[1].parse().with_context(bad)?));
+        }
+    }
+    out.sort_unstable();
+    Ok(out)
 }
 
 fn parse<T: Parser>() -> Result<T, ExitCode> {
@@ -102,6 +153,17 @@ pub fn plant(a: PlantCli) -> ExitCode {
         eprintln!("sailtow-plant: error: cannot create run folder {}: {e}", a.out.display());
         return ExitCode::from(1);
     }
+    let replay_late = match a.replay_late.as_deref().map(read_late_rows).transpose() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("sailtow-plant: error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) = write_input(&a.out, &a.input) {
+        eprintln!("sailtow-plant: error: {e:#}");
+        return ExitCode::from(1);
+    }
     let o = PlantOptions {
         run_id: a.run_id,
         out_dir: a.out,
@@ -110,6 +172,7 @@ pub fn plant(a: PlantCli) -> ExitCode {
         status_line: a.status,
         trivial: a.trivial,
         on_tick: None,
+        replay_late,
     };
     match run_plant(&o) {
         Ok(sum) if sum.interrupted => ExitCode::from(130),
@@ -152,6 +215,7 @@ pub fn sail(a: SailCli) -> ExitCode {
     }
     let _ = set_timer_slack_ns(1);
     let setup = Setup::from_scenario(&s);
+    let incarnation = std::env::var(crate::orchestrate::INCARNATION_ENV).ok().and_then(|v| v.parse().ok()).unwrap_or(0);
     let o = SailOptions {
         run_id: a.run_id,
         sail: a.sail,
@@ -161,6 +225,8 @@ pub fn sail(a: SailCli) -> ExitCode {
         misbehave: a.misbehave,
         trivial: a.trivial,
         on_tick: None,
+        injector: Some(setup.injector.clone()),
+        incarnation,
     };
     match run_sail(&o, &setup.controller) {
         Ok(_) => ExitCode::SUCCESS,

@@ -162,29 +162,59 @@ fn write_supervision(dir: &Path, out: &crate::orchestrate::RunOutcome) -> anyhow
 pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     let s = a.input.load()?;
     let dir = run_dir(a.out.as_deref(), "run")?;
-    let run_id = match &a.run_id {
-        Some(id) => {
-            crate::msg::check_run_id(id).map_err(|e| super::sim::BadScenario(format!("--run-id: {e}")))?;
-            id.clone()
-        }
-        None => new_run_id(),
-    };
     let o = RunOptions {
         scenario: a.input.scenario.clone(),
         set: a.input.set.clone(),
+        ..options(&s, dir, a.run_id.as_deref(), !a.quiet)?
+    };
+    execute(&o, &s, a.quiet).map(|_| ())
+}
+
+/// The options of a loop run of `s` into `dir` (scenario file and
+/// overrides left empty for the caller).
+///
+/// # Errors
+/// A bad run id (status 2); no executable.
+pub fn options(
+    s: &crate::scenario::Scenario,
+    dir: PathBuf,
+    run_id: Option<&str>,
+    status_line: bool,
+) -> anyhow::Result<RunOptions> {
+    let run_id = match run_id {
+        Some(id) => {
+            crate::msg::check_run_id(id).map_err(|e| super::sim::BadScenario(format!("--run-id: {e}")))?;
+            id.to_string()
+        }
+        None => new_run_id(),
+    };
+    Ok(RunOptions {
+        scenario: None,
+        set: Vec::new(),
         sails: s.sail.count,
-        out_dir: dir.clone(),
+        out_dir: dir,
         run_id,
-        status_line: !a.quiet,
+        status_line,
         exe: this_exe()?,
         sail_extra_args: Vec::new(),
         extra_args: Vec::new(),
+        plant_extra_args: Vec::new(),
         on_sail_exit: s.supervision.on_sail_exit,
         max_restarts: s.supervision.max_restarts,
         peer_timeout_s: s.run_loop.peer_timeout_s,
-    };
-    let out = orchestrate(&o)?;
-    write_supervision(&dir, &out)?;
+    })
+}
+
+/// Run the processes, complete the run folder (supervision.csv, what the
+/// orchestrator saw, the baseline comparison, plots) and print the table.
+/// Returns summary.json as written.
+///
+/// # Errors
+/// Failed or interrupted processes (after writing everything), file errors.
+pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> anyhow::Result<Value> {
+    let dir = &o.out_dir;
+    let out = orchestrate(o)?;
+    write_supervision(dir, &out)?;
     let summary_path = dir.join("summary.json");
     let mut summary: Option<Value> =
         std::fs::read_to_string(&summary_path).ok().and_then(|t| serde_json::from_str(&t).ok());
@@ -194,16 +224,20 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
         m.insert("supervision_events".into(), serde_json::to_value(&out.events)?);
         m.insert("dead_nodes_cleaned".into(), serde_json::json!(out.cleanups));
         m.insert("process_failures".into(), serde_json::json!(out.failures));
+        let ticks = m.get("counts").and_then(|c| c.get("ticks")).and_then(Value::as_u64).unwrap_or(0);
+        if let Some(b) = baseline_comparison(s, ticks, m.get("formation")) {
+            m.insert("baseline".into(), b);
+        }
         std::fs::write(&summary_path, serde_json::to_string_pretty(&Value::Object(m.clone()))? + "\n")
             .with_context(|| format!("cannot write {}", summary_path.display()))?;
     }
     if let Some(sum) = &summary {
         if let Ok(rows) = read_rows(&dir.join("trajectory.csv"), s.sail.count) {
             let targets = crate::control::tight::ring(s.sail.count, s.orbit.rho0_m, s.orbit.z0_m);
-            write_plots(&dir, &s, &rows, &targets)?;
+            write_plots(dir, s, &rows, &targets)?;
         }
-        latency_plot(&dir, &["round_trip", "state_one_way", "sail_compute", "tick_lateness"])?;
-        if a.quiet {
+        latency_plot(dir, &["round_trip", "state_one_way", "sail_compute", "tick_lateness"])?;
+        if quiet {
             println!("{}", dir.display());
         } else {
             print_table(sum);
@@ -213,14 +247,46 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     if !out.failures.is_empty() {
         bail!("run {} failed: {}", o.run_id, out.failures.join("; "));
     }
-    if summary.is_none() {
+    let Some(summary) = summary else {
         bail!("the plant wrote no summary ({})", summary_path.display());
-    }
-    if out.restarts.iter().any(|r| *r > 0) && !a.quiet {
+    };
+    if out.restarts.iter().any(|r| *r > 0) && !quiet {
         println!("  restarts per sail {:?} (supervision.csv)", out.restarts);
     }
     if out.interrupted {
         bail!("interrupted: what was measured so far is in {}", dir.display());
     }
-    Ok(())
+    Ok(summary)
+}
+
+/// What timing and injection cost the formation: this run's figures
+/// against the lockstep, injection-free run of the same scenario and seed
+/// over the same ticks (the in-process simulation, which equals a lockstep
+/// run bit for bit). None for a lockstep run without injection (it is its
+/// own baseline) or one that ran no tick.
+fn baseline_comparison(s: &crate::scenario::Scenario, ticks: u64, run: Option<&Value>) -> Option<Value> {
+    if ticks == 0 || (s.run_loop.mode == crate::scenario::LoopMode::Lockstep && !s.has_injection()) {
+        return None;
+    }
+    let mut base = s.without_injection();
+    base.controller.control = crate::scenario::ControlMode::Sampled;
+    let mut setup = crate::sim::Setup::from_scenario(&base);
+    setup.n_steps = ticks;
+    let b = serde_json::to_value(crate::sim::run(&setup, &mut crate::sim::Quiet)).ok()?;
+    let run = run?;
+    let figure = |k: &str| -> Value {
+        let (x, y) = (f(run, k), f(&b, k));
+        serde_json::json!({ "run": x, "baseline": y, "delta": x - y })
+    };
+    let dv = |v: &Value| v["dv_ctrl_m_s"].as_array().map_or(f64::NAN, |a| a.iter().filter_map(Value::as_f64).sum());
+    let (dv_run, dv_base) = (dv(run), dv(&b));
+    Some(serde_json::json!({
+        "what": "this run against the lockstep run of the same scenario and seeds with every injector off, over the same ticks",
+        "baseline_trajectory_hash": b["trajectory_hash"],
+        "min_pair_distance_m": figure("min_pair_distance_m"),
+        "max_target_error_m": figure("max_target_error_m"),
+        "final_altitude_error_m": figure("final_altitude_error_m"),
+        "avoidance_triggers": { "run": run["avoidance_triggers"], "baseline": b["avoidance_triggers"] },
+        "dv_total_m_s": { "run": dv_run, "baseline": dv_base, "delta": dv_run - dv_base },
+    }))
 }

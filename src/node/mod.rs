@@ -32,6 +32,9 @@ pub enum LoopError {
     /// The plant stopped publishing.
     #[error("no state from the plant for {0} s: the plant is gone")]
     PlantGone(f64),
+    /// `[faults] crash_sails`: the injected crash at this tick.
+    #[error("injected crash at tick {0} ([faults] crash_sails)")]
+    InjectedCrash(u64),
     /// A file could not be written.
     #[error("{what}: {source}")]
     Io {
@@ -50,6 +53,7 @@ impl LoopError {
             Self::Protocol(_) => 2,
             Self::PlantGone(_) => 3,
             Self::Timeout(_) => 4,
+            Self::InjectedCrash(_) => crate::inject::CRASH_EXIT_CODE,
             Self::Ipc { .. } | Self::Io { .. } => 1,
         }
     }

@@ -5,13 +5,14 @@ use super::{
     LoopError, catch_termination, cleanup_dead_nodes, create_node, io, ipc, service_name, termination_requested,
 };
 use crate::clock::{TimerFd, monotonic_ns};
+use crate::inject::SailFault;
 use crate::measure::{HlogWriter, Percentiles, Recorder, hgrm, new_histogram};
 use crate::metrics::{Event, FormationMetrics, FormationSummary};
 use crate::msg::{
     FLAG_FINAL, FLAG_STOP, MAX_SAILS, PlantState, SailControl, WIRE_VERSION, control_event, control_service,
     state_service,
 };
-use crate::scenario::{LoopMode, LoopSection, OnLate, Scenario};
+use crate::scenario::{LoopMode, LoopSection, Scenario};
 use crate::sim::{Plant, Setup};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
@@ -41,6 +42,9 @@ pub struct PlantOptions {
     pub trivial: bool,
     /// Called with k at the start of every tick (the allocation test).
     pub on_tick: Option<fn(u64)>,
+    /// `sailtow replay`: the (tick, sail) pairs whose control was late in
+    /// the recorded run, sorted; the plant treats them as not sent.
+    pub replay_late: Option<Vec<(u64, usize)>>,
 }
 
 /// Counts of the loop. They add up: `complete + incomplete = ticks`;
@@ -78,6 +82,38 @@ pub struct Counts {
     /// States published again in lockstep because a sail went silent
     /// (e.g. restarted) and may have missed it.
     pub republished: u64,
+    /// Ticks on which a sail was scheduled by `[faults]`/`[noise]` to send
+    /// nothing (crash, freeze, dropout, dropped reply), per sail; the
+    /// plant did not wait for them and applied `on_late`.
+    pub injected_silent_per_sail: Vec<u64>,
+    /// Controls that came although the sail was scheduled to be silent
+    /// (0 unless a sail ignores its faults), discarded.
+    pub injected_but_answered: u64,
+    /// Replay: controls discarded because they were late in the recording.
+    pub replay_discarded: u64,
+    /// Controls the actuator saturated, per sail.
+    pub saturated_per_sail: Vec<u64>,
+}
+
+/// What the injectors did (the rows of faults.csv, by kind).
+#[derive(Debug, Clone, Default, Serialize, PartialEq, Eq)]
+pub struct InjectedCounts {
+    /// States not delivered.
+    pub dropout: u64,
+    /// Replies not sent.
+    pub drop_reply: u64,
+    /// Frozen sail-ticks.
+    pub freeze: u64,
+    /// Crashes.
+    pub crash: u64,
+    /// Delayed answers.
+    pub delay: u64,
+    /// Ticks with clock jitter.
+    pub clock_jitter: u64,
+    /// Saturated controls.
+    pub saturated: u64,
+    /// Late controls (timing, not injected; what a replay re-applies).
+    pub late: u64,
 }
 
 /// Facts about the host that shape the figures.
@@ -112,6 +148,8 @@ pub struct LoopSummary {
     pub interrupted: bool,
     /// The counts.
     pub counts: Counts,
+    /// What the injectors did (faults.csv by kind).
+    pub injected: InjectedCounts,
     /// State published → all controls in [µs].
     pub round_trip: Percentiles,
     /// State published → this sail's control in, per sail [µs].
@@ -162,6 +200,7 @@ pub fn host_facts() -> HostFacts {
 struct Files {
     traj: BufWriter<File>,
     events: BufWriter<File>,
+    faults: BufWriter<File>,
 }
 
 /// One second of interval histograms on its way to the hlog writer thread.
@@ -311,13 +350,18 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
 
     let dir = &o.out_dir;
     let start_wall = SystemTime::now();
-    let mut files = Files { traj: create(dir, "trajectory.csv")?, events: create(dir, "events.csv")? };
+    let mut files = Files {
+        traj: create(dir, "trajectory.csv")?,
+        events: create(dir, "events.csv")?,
+        faults: create(dir, "faults.csv")?,
+    };
     let mut hlog =
         io(HlogWriter::new(create(dir, "latency.hlog")?, start_wall, &format!("sailtow run {run}")), || {
             "cannot write latency.hlog".into()
         })?;
     io(writeln!(files.traj, "{}", crate::cli::sim::TRAJECTORY_HEADER), || "trajectory.csv".into())?;
     io(writeln!(files.events, "t_s,kind,i,j,distance_m"), || "events.csv".into())?;
+    io(writeln!(files.faults, "{FAULTS_HEADER}"), || "faults.csv".into())?;
 
     let ws = ipc(WaitSetBuilder::new().create::<ipc::Service>(), || "waitset".into())?;
     let period_ns = (1e9 / lc.rate_hz).round() as u64;
@@ -360,11 +404,22 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         late_per_sail: vec![0; n],
         stale_per_sail: vec![0; n],
         lost_per_sail: vec![0; n],
+        injected_silent_per_sail: vec![0; n],
+        saturated_per_sail: vec![0; n],
         ..Counts::default()
     };
+    let mut injected = InjectedCounts::default();
+    let mut inj = setup.injector.clone();
+    let mut apply = crate::sim::Apply::new(n);
+    let mut sensed = setup.initial.clone();
+    let mut fp = vec![Vector3::<f64>::zeros(); n];
+    let mut silent = vec![false; n];
+    let mut forced = vec![false; n];
+    let replay_late: &[(u64, usize)] = o.replay_late.as_deref().unwrap_or(&[]);
+    let mut replay_at = 0usize;
+    let mut fault_err: Option<std::io::Error> = None;
     let ticks_planned = lc.ticks.unwrap_or(setup.n_steps).min(setup.n_steps).max(1);
     let mut ctrl = vec![Vector3::<f64>::zeros(); n];
-    let mut last = vec![Vector3::<f64>::zeros(); n];
     let mut got = vec![false; n];
     let mut seq = 0u64;
     let mut interrupted = false;
@@ -400,6 +455,8 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     // Take every control waiting in the subscribers for tick k.
     let drain = |k: u64,
                  t_pub_ns: u64,
+                 silent: &[bool],
+                 forced: &[bool],
                  got: &mut [bool],
                  ctrl: &mut [Vector3<f64>],
                  counts: &mut Counts,
@@ -431,6 +488,14 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
                 }
                 if c.tick > k {
                     counts.wrong_tick += 1;
+                    continue;
+                }
+                if silent[i] {
+                    if forced[i] {
+                        counts.replay_discarded += 1;
+                    } else {
+                        counts.injected_but_answered += 1;
+                    }
                     continue;
                 }
                 if got[i] {
@@ -472,7 +537,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
                 let term = wait_realtime()?;
                 let _ = listener.try_wait(|_| {});
                 got.iter_mut().for_each(|g| *g = true); // everything now is for an earlier tick
-                drain(k, 0, &mut got, &mut ctrl, &mut counts, &mut meas)?;
+                drain(k, 0, &silent, &forced, &mut got, &mut ctrl, &mut counts, &mut meas)?;
                 if term {
                     interrupted = true;
                     break;
@@ -490,12 +555,58 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             }
             let wake = monotonic_ns();
             meas.lateness.record_correct(wake.saturating_sub(scheduled_ns), period_ns);
+            let jitter_ns = inj.clock_jitter_ns(k);
+            if jitter_ns > 0 {
+                // The injected plant clock jitter: publish this much later.
+                std::thread::sleep(Duration::from_nanos(jitter_ns));
+                injected.clock_jitter += 1;
+                log_fault(&mut files.faults, &mut fault_err, k, None, "clock_jitter", jitter_ns as f64 / 1e3);
+            }
+        }
+        // Who will send nothing this tick: injected faults, and in a replay
+        // the controls that were late in the recording.
+        while replay_at < replay_late.len() && replay_late[replay_at].0 < k {
+            replay_at += 1;
+        }
+        forced.iter_mut().for_each(|f| *f = false);
+        while replay_at < replay_late.len() && replay_late[replay_at].0 == k {
+            if let Some(f) = forced.get_mut(replay_late[replay_at].1) {
+                *f = true;
+            }
+            replay_at += 1;
+        }
+        for i in 0..n {
+            let fault = inj.sail_fault(k, i);
+            silent[i] = fault.silent() || forced[i];
+            match fault {
+                SailFault::Answer { delay_ns: 0 } => {}
+                SailFault::Answer { delay_ns } => {
+                    injected.delay += 1;
+                    log_fault(&mut files.faults, &mut fault_err, k, Some(i), "delay", delay_ns as f64 / 1e3);
+                }
+                f => {
+                    match f {
+                        SailFault::Dropout => injected.dropout += 1,
+                        SailFault::DropReply => injected.drop_reply += 1,
+                        SailFault::Freeze => injected.freeze += 1,
+                        _ => injected.crash += 1,
+                    }
+                    counts.injected_silent_per_sail[i] += 1;
+                    log_fault(&mut files.faults, &mut fault_err, k, Some(i), f.kind(), 0.0);
+                }
+            }
         }
         // 2. Publish the state of tick k.
         let t = plant.t_s();
         let deadline_ns = if realtime { scheduled_ns + (lc.deadline_fraction * period_ns as f64) as u64 } else { 0 };
-        got.iter_mut().for_each(|g| *g = false);
-        let t_pub_ns = publish(k, t, plant.states(), 0, deadline_ns)?;
+        got.copy_from_slice(&silent);
+        let seen: &[crate::model::SailState] = if inj.has_noise() {
+            inj.sense(k, plant.states(), &mut sensed);
+            &sensed
+        } else {
+            plant.states()
+        };
+        let t_pub_ns = publish(k, t, seen, 0, deadline_ns)?;
         if realtime {
             let _ = deadline_timer.expirations();
             io(deadline_timer.arm_once(deadline_ns), || "arm deadline timer".into())?;
@@ -504,7 +615,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         let mut last_progress = monotonic_ns();
         let mut republished_at: (u64, u64) = (k, 0);
         loop {
-            drain(k, t_pub_ns, &mut got, &mut ctrl, &mut counts, &mut meas)?;
+            drain(k, t_pub_ns, &silent, &forced, &mut got, &mut ctrl, &mut counts, &mut meas)?;
             if got.iter().all(|g| *g) {
                 break;
             }
@@ -528,7 +639,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             }
             let _ = listener.try_wait(|_| {});
             let before = got.iter().filter(|g| **g).count();
-            drain(k, t_pub_ns, &mut got, &mut ctrl, &mut counts, &mut meas)?;
+            drain(k, t_pub_ns, &silent, &forced, &mut got, &mut ctrl, &mut counts, &mut meas)?;
             let after = got.iter().filter(|g| **g).count();
             let now = monotonic_ns();
             if after > before {
@@ -540,12 +651,13 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             } else if !realtime && now - last_progress > REPUBLISH_NS * (1 + counts_since(&republished_at, k)) {
                 // A restarted sail subscribed after the state went out:
                 // publish it again (sails answer each tick once).
-                let _ = publish(k, t, plant.states(), 0, 0)?;
+                let _ = publish(k, t, seen, 0, 0)?;
                 counts.republished += 1;
                 republished_at = (k, counts_since(&republished_at, k) + 1);
             }
             if !realtime && (now - t_pub_ns) as f64 > lc.peer_timeout_s * 1e9 {
                 let missing: Vec<usize> = (0..n).filter(|i| !got[*i]).collect();
+                let _ = files.faults.flush();
                 return Err(LoopError::Timeout(format!(
                     "lockstep: sails {missing:?} sent no control for tick {k} within {} s",
                     lc.peer_timeout_s
@@ -556,19 +668,25 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             break;
         }
         let t_in = monotonic_ns();
-        // 4. Late sails get the on_late policy.
+        // 4. Silent and late sails get the on_late policy; the actuator
+        //    turns each command into the applied acceleration.
         let mut complete = true;
         for i in 0..n {
-            if got[i] {
-                last[i] = ctrl[i];
-            } else {
+            let sent = (got[i] && !silent[i]).then_some(ctrl[i]);
+            if !got[i] {
                 complete = false;
                 counts.late_per_sail[i] += 1;
-                ctrl[i] = match lc.on_late {
-                    OnLate::HoldLast => last[i],
-                    OnLate::Zero => Vector3::zeros(),
-                };
+                injected.late += 1;
+                log_fault(&mut files.faults, &mut fault_err, k, Some(i), "late", 0.0);
             }
+            let u = apply.command(i, sent, lc.on_late);
+            let (a, sat) = apply.actuate(&inj, k, i, u);
+            if sat {
+                injected.saturated += 1;
+                counts.saturated_per_sail[i] += 1;
+                log_fault(&mut files.faults, &mut fault_err, k, Some(i), "saturated", u.norm());
+            }
+            ctrl[i] = a;
         }
         if complete {
             counts.complete += 1;
@@ -597,6 +715,10 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             write_rows(&mut files.traj, t, plant.states(), &ctrl)
                 .map_err(|e| LoopError::Io { what: "trajectory.csv".into(), source: e })?;
         }
+        if inj.has_f_p() {
+            inj.f_p(k, &mut fp);
+            plant.set_perturbation(&fp);
+        }
         plant.step_held(&ctrl);
         counts.ticks += 1;
         k += 1;
@@ -614,6 +736,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             }
             io(files.traj.flush(), || "trajectory.csv".into())?;
             io(files.events.flush(), || "events.csv".into())?;
+            io(files.faults.flush(), || "faults.csv".into())?;
             last_interval_ns = now;
             last_interval_wall = wall;
             if status_line {
@@ -641,17 +764,25 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     let t = plant.t_s();
     if !interrupted {
         got.iter_mut().for_each(|g| *g = false);
-        let t_pub_ns = publish(k, t, plant.states(), FLAG_FINAL, 0)?;
+        silent.iter_mut().for_each(|g| *g = false);
+        forced.iter_mut().for_each(|g| *g = false);
+        let seen: &[crate::model::SailState] = if inj.has_noise() {
+            inj.sense(k, plant.states(), &mut sensed);
+            &sensed
+        } else {
+            plant.states()
+        };
+        let t_pub_ns = publish(k, t, seen, FLAG_FINAL, 0)?;
         let t_end = monotonic_ns() + (lc.peer_timeout_s.min(2.0) * 1e9) as u64;
         let mut scratch = counts.clone();
         let mut m2 = Meas::new(n);
         while !got.iter().all(|g| *g) && monotonic_ns() < t_end {
             let _ = listener.timed_wait(|_| {}, Duration::from_millis(5));
-            drain(k, t_pub_ns, &mut got, &mut ctrl, &mut scratch, &mut m2)?;
+            drain(k, t_pub_ns, &silent, &forced, &mut got, &mut ctrl, &mut scratch, &mut m2)?;
         }
         for i in 0..n {
             if !got[i] {
-                ctrl[i] = last[i];
+                ctrl[i] = apply.last[i];
             }
         }
     }
@@ -680,6 +811,10 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     }
     io(files.traj.flush(), || "trajectory.csv".into())?;
     io(files.events.flush(), || "events.csv".into())?;
+    io(files.faults.flush(), || "faults.csv".into())?;
+    if let Some(e) = fault_err {
+        return Err(LoopError::Io { what: "faults.csv".into(), source: e });
+    }
     if let Some(e) = event_err {
         return Err(LoopError::Io { what: "events.csv".into(), source: e });
     }
@@ -699,6 +834,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         sail_compute: Percentiles::of(&meas.compute.total),
         tick_lateness: Percentiles::of(&meas.lateness.total),
         counts,
+        injected,
         formation,
         host: host_facts(),
         scenario: s.clone(),
@@ -711,6 +847,27 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     let text = serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n";
     io(std::fs::write(&p, text), || format!("cannot write {}", p.display()))?;
     Ok(summary)
+}
+
+/// The header of faults.csv.
+pub const FAULTS_HEADER: &str = "tick,sail,kind,value";
+
+/// One row of faults.csv (sail None: the plant). Keeps the first error.
+fn log_fault(
+    w: &mut impl Write,
+    err: &mut Option<std::io::Error>,
+    k: u64,
+    sail: Option<usize>,
+    kind: &str,
+    value: f64,
+) {
+    let r = match sail {
+        Some(i) => writeln!(w, "{k},{i},{kind},{value}"),
+        None => writeln!(w, "{k},plant,{kind},{value}"),
+    };
+    if let Err(e) = r {
+        err.get_or_insert(e);
+    }
 }
 
 /// Every lockstep wait ends after this, and the subscribers are polled:

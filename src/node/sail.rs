@@ -4,8 +4,9 @@
 use super::{LoopError, catch_termination, create_node, ipc, service_name, termination_requested};
 use crate::clock::monotonic_ns;
 use crate::control::Controller;
+use crate::inject::{Injector, SailFault};
 use crate::model::SailState;
-use crate::msg::{FLAG_STOP, PlantState, SailControl, control_event, control_service, state_service};
+use crate::msg::{FLAG_FINAL, FLAG_STOP, PlantState, SailControl, control_event, control_service, state_service};
 
 use nalgebra::Vector3;
 use std::time::Duration;
@@ -31,6 +32,12 @@ pub struct SailOptions {
     pub trivial: bool,
     /// Called with the tick after every control sent (the allocation test).
     pub on_tick: Option<fn(u64)>,
+    /// The scenario's `[faults]` and dropouts, which this process applies
+    /// to itself (None: none).
+    pub injector: Option<Injector>,
+    /// 0 for the first process of this sail, n after n restarts (an
+    /// injected crash happens in the first only).
+    pub incarnation: u64,
 }
 
 /// Bad messages a test sail can send before each good one.
@@ -170,6 +177,20 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
             continue;
         }
         answered = Some((st.tick, st.flags));
+        // Injected faults (never on the final state, which is not applied).
+        let fault = match &o.injector {
+            Some(inj) if st.flags & FLAG_FINAL == 0 => inj.sail_fault(st.tick, o.sail),
+            _ => SailFault::Answer { delay_ns: 0 },
+        };
+        if o.incarnation == 0
+            && st.flags & FLAG_FINAL == 0
+            && o.injector.as_ref().is_some_and(|inj| inj.crash_due(st.tick, o.sail))
+        {
+            return Err(LoopError::InjectedCrash(st.tick));
+        }
+        if matches!(fault, SailFault::Crash | SailFault::Freeze | SailFault::Dropout) {
+            continue;
+        }
         let n = (st.n_sails as usize).min(crate::msg::MAX_SAILS);
         if o.sail >= n {
             return Err(LoopError::Protocol(format!("sail {} does not exist: the plant has {n} sails", o.sail)));
@@ -185,6 +206,15 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
             let ctx = controller.context(st.t_sim_s);
             controller.control(&ctx, o.sail, &states)
         };
+        if let SailFault::Answer { delay_ns } = fault
+            && delay_ns > 0
+        {
+            // The injected extra compute time.
+            std::thread::sleep(Duration::from_nanos(delay_ns));
+        }
+        if fault == SailFault::DropReply {
+            continue;
+        }
         let t_send_ns = monotonic_ns();
         let msg = SailControl {
             version: o.wire_version,

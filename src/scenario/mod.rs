@@ -292,6 +292,222 @@ pub struct SupervisionSection {
     pub max_restarts: u64,
 }
 
+/// `[noise]`: what each sail is sent is the true state plus this (eq 5's
+/// sensing, which the paper takes as perfect).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct NoiseSection {
+    /// Seed of the generator.
+    pub seed: u64,
+    /// Position σ per component [m].
+    pub position_sigma_m: f64,
+    /// Velocity σ per component [m/s].
+    pub velocity_sigma_m_s: f64,
+    /// Constant position bias [m].
+    pub position_bias_m: [f64; 3],
+    /// Constant velocity bias [m/s].
+    pub velocity_bias_m_s: [f64; 3],
+    /// Position quantization step (0: none) [m].
+    pub position_quantum_m: f64,
+    /// Velocity quantization step (0: none) [m/s].
+    pub velocity_quantum_m_s: f64,
+    /// Probability that a tick's state is not delivered to a sail.
+    pub dropout: f64,
+    /// Per-sail position σ [m].
+    pub position_sigma_per_sail_m: Option<Vec<f64>>,
+    /// Per-sail velocity σ [m/s].
+    pub velocity_sigma_per_sail_m_s: Option<Vec<f64>>,
+    /// Per-sail dropout probability.
+    pub dropout_per_sail: Option<Vec<f64>>,
+}
+
+fn per_sail(v: Option<&Vec<f64>>, all: f64, i: usize) -> f64 {
+    v.and_then(|v| v.get(i).copied()).unwrap_or(all)
+}
+
+impl NoiseSection {
+    /// Position σ of sail i [m].
+    #[must_use]
+    pub fn position_sigma_of(&self, i: usize) -> f64 {
+        per_sail(self.position_sigma_per_sail_m.as_ref(), self.position_sigma_m, i)
+    }
+    /// Velocity σ of sail i [m/s].
+    #[must_use]
+    pub fn velocity_sigma_of(&self, i: usize) -> f64 {
+        per_sail(self.velocity_sigma_per_sail_m_s.as_ref(), self.velocity_sigma_m_s, i)
+    }
+    /// Dropout probability of sail i.
+    #[must_use]
+    pub fn dropout_of(&self, i: usize) -> f64 {
+        per_sail(self.dropout_per_sail.as_ref(), self.dropout, i)
+    }
+    /// Whether it changes anything.
+    #[must_use]
+    pub fn is_active(&self, n: usize) -> bool {
+        self.position_bias_m != [0.0; 3]
+            || self.velocity_bias_m_s != [0.0; 3]
+            || self.position_quantum_m > 0.0
+            || self.velocity_quantum_m_s > 0.0
+            || (0..n).any(|i| self.position_sigma_of(i) > 0.0 || self.velocity_sigma_of(i) > 0.0)
+            || self.has_dropout(n)
+    }
+    /// Whether any sail may lose a state.
+    #[must_use]
+    pub fn has_dropout(&self, n: usize) -> bool {
+        (0..n).any(|i| self.dropout_of(i) > 0.0)
+    }
+}
+
+/// `[actuator]`: what the plant applies is the control with these errors.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ActuatorSection {
+    /// Seed of the generator.
+    pub seed: u64,
+    /// σ of the multiplicative error per component.
+    pub scale_sigma: f64,
+    /// σ of the additive error per component [m/s²].
+    pub additive_sigma_m_s2: f64,
+    /// Saturation magnitude [m/s²].
+    pub max_accel_m_s2: Option<f64>,
+}
+
+impl ActuatorSection {
+    /// Whether it changes anything.
+    #[must_use]
+    pub fn is_active(&self) -> bool {
+        self.scale_sigma > 0.0 || self.additive_sigma_m_s2 > 0.0 || self.max_accel_m_s2.is_some()
+    }
+}
+
+/// `[perturbation] kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PerturbationKind {
+    /// f_p = 0.
+    None,
+    /// f_p = f_pm · direction.
+    Constant,
+    /// f_p = f_pm · direction · sin(2π t / period).
+    Sinusoid,
+    /// A random walk per sail, clipped to |f_p| ≤ f_pm.
+    RandomWalk,
+}
+
+/// `[perturbation]`: the plant differs from the controllers' model.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PerturbationSection {
+    /// Seed of the random walk.
+    pub seed: u64,
+    /// Shape of f_p.
+    pub kind: PerturbationKind,
+    /// Bound f_pm [m/s²].
+    pub f_pm_m_s2: f64,
+    /// Direction (normalized when used).
+    pub direction: [f64; 3],
+    /// Sinusoid period [s].
+    pub period_s: f64,
+    /// Random-walk σ per √s [m/s²].
+    pub walk_sigma_m_s2: f64,
+    /// Plant SRP / model SRP.
+    pub srp_efficiency: f64,
+    /// Plant β = (1 + beta_error) β.
+    pub beta_error: f64,
+    /// Plant μa = (1 + mass_error) μa.
+    pub mass_error: f64,
+}
+
+impl PerturbationSection {
+    /// Whether f_p is nonzero.
+    #[must_use]
+    pub fn has_f_p(&self) -> bool {
+        self.kind != PerturbationKind::None && self.f_pm_m_s2 > 0.0
+    }
+    /// Whether it changes anything.
+    #[must_use]
+    pub fn is_active(&self) -> bool {
+        self.has_f_p() || self.srp_efficiency != 1.0 || self.beta_error != 0.0 || self.mass_error != 0.0
+    }
+}
+
+/// `[faults] delay`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DelayKind {
+    /// No extra delay.
+    None,
+    /// `delay_us` every tick.
+    Fixed,
+    /// Uniform in [`delay_us`, `delay_max_us`].
+    Uniform,
+    /// Lognormal with median `delay_us` and σ `delay_log_sigma`.
+    Lognormal,
+}
+
+/// `[faults]`: timing faults, applied at tick boundaries.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FaultsSection {
+    /// Seed of the generator.
+    pub seed: u64,
+    /// Delay distribution.
+    pub delay: DelayKind,
+    /// Fixed / lower end / median [µs].
+    pub delay_us: f64,
+    /// Upper end (uniform) [µs].
+    pub delay_max_us: f64,
+    /// σ of ln(delay) (lognormal).
+    pub delay_log_sigma: f64,
+    /// Sails with the delay (None: all).
+    pub delay_sails: Option<Vec<usize>>,
+    /// Probability that a reply is dropped.
+    pub drop_probability: f64,
+    /// Sails whose replies may be dropped (None: all).
+    pub drop_sails: Option<Vec<usize>>,
+    /// Sails that freeze.
+    pub freeze_sails: Option<Vec<usize>>,
+    /// First frozen tick.
+    pub freeze_at_tick: u64,
+    /// Frozen ticks.
+    pub freeze_ticks: u64,
+    /// Sails that crash.
+    pub crash_sails: Option<Vec<usize>>,
+    /// The crash tick.
+    pub crash_at_tick: u64,
+    /// Plant clock jitter [µs].
+    pub clock_jitter_us: f64,
+}
+
+fn listed(v: Option<&Vec<usize>>, i: usize, default: bool) -> bool {
+    v.map_or(default, |v| v.contains(&i))
+}
+
+impl FaultsSection {
+    /// Whether sail i gets the delay.
+    #[must_use]
+    pub fn delays(&self, i: usize) -> bool {
+        self.delay != DelayKind::None && listed(self.delay_sails.as_ref(), i, true)
+    }
+    /// Whether sail i's replies may be dropped.
+    #[must_use]
+    pub fn drops(&self, i: usize) -> bool {
+        self.drop_probability > 0.0 && listed(self.drop_sails.as_ref(), i, true)
+    }
+    /// Whether sail i freezes.
+    #[must_use]
+    pub fn freezes(&self, i: usize) -> bool {
+        self.freeze_ticks > 0 && listed(self.freeze_sails.as_ref(), i, false)
+    }
+    /// Whether sail i crashes.
+    #[must_use]
+    pub fn crashes(&self, i: usize) -> bool {
+        listed(self.crash_sails.as_ref(), i, false)
+    }
+    /// Whether it changes anything.
+    #[must_use]
+    pub fn is_active(&self, n: usize) -> bool {
+        self.clock_jitter_us > 0.0
+            || (0..n).any(|i| self.delays(i) || self.drops(i) || self.freezes(i) || self.crashes(i))
+    }
+}
+
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Scenario {
@@ -316,4 +532,60 @@ pub struct Scenario {
     pub run_loop: LoopSection,
     /// `[supervision]`.
     pub supervision: SupervisionSection,
+    /// `[noise]`.
+    pub noise: NoiseSection,
+    /// `[actuator]`.
+    pub actuator: ActuatorSection,
+    /// `[perturbation]`.
+    pub perturbation: PerturbationSection,
+    /// `[faults]`.
+    pub faults: FaultsSection,
+}
+
+impl Scenario {
+    /// Whether any injector is on.
+    #[must_use]
+    pub fn has_injection(&self) -> bool {
+        let n = self.sail.count;
+        self.noise.is_active(n)
+            || self.actuator.is_active()
+            || self.perturbation.is_active()
+            || self.faults.is_active(n)
+    }
+
+    /// The same scenario with every injector off (the baseline of a run).
+    #[must_use]
+    pub fn without_injection(&self) -> Self {
+        let mut s = self.clone();
+        s.noise = NoiseSection {
+            position_sigma_m: 0.0,
+            velocity_sigma_m_s: 0.0,
+            position_bias_m: [0.0; 3],
+            velocity_bias_m_s: [0.0; 3],
+            position_quantum_m: 0.0,
+            velocity_quantum_m_s: 0.0,
+            dropout: 0.0,
+            position_sigma_per_sail_m: None,
+            velocity_sigma_per_sail_m_s: None,
+            dropout_per_sail: None,
+            ..s.noise
+        };
+        s.actuator = ActuatorSection { scale_sigma: 0.0, additive_sigma_m_s2: 0.0, max_accel_m_s2: None, ..s.actuator };
+        s.perturbation = PerturbationSection {
+            kind: PerturbationKind::None,
+            srp_efficiency: 1.0,
+            beta_error: 0.0,
+            mass_error: 0.0,
+            ..s.perturbation.clone()
+        };
+        s.faults = FaultsSection {
+            delay: DelayKind::None,
+            drop_probability: 0.0,
+            freeze_sails: None,
+            crash_sails: None,
+            clock_jitter_us: 0.0,
+            ..s.faults.clone()
+        };
+        s
+    }
 }

@@ -78,6 +78,22 @@ pub enum KeyKind {
     },
     /// An array of `[x, y, z]` arrays of finite numbers.
     Vec3List,
+    /// One `[x, y, z]` array of finite numbers.
+    Vec3,
+    /// An array of finite numbers within `lo` .. `hi` (one per sail).
+    FloatList {
+        /// Lower end.
+        lo: Bound,
+        /// Upper end.
+        hi: Bound,
+    },
+    /// An array of TOML integers in `min ..= max` (sail indices).
+    IntList {
+        /// Smallest allowed.
+        min: i64,
+        /// Largest allowed.
+        max: i64,
+    },
     /// A generator seed: a TOML integer ≥ 0 (TOML integers stop at 2^63 − 1).
     Seed,
 }
@@ -94,6 +110,9 @@ impl KeyKind {
             Self::Bool => "true or false".to_owned(),
             Self::FloatOrWord { lo, hi, word } => format!("a finite number{} or \"{word}\"", range_text(lo, hi)),
             Self::Vec3List => "an array of [x, y, z] arrays of finite numbers".to_owned(),
+            Self::Vec3 => "[x, y, z]: 3 finite numbers".to_owned(),
+            Self::FloatList { lo, hi } => format!("an array of finite numbers{}", range_text(lo, hi)),
+            Self::IntList { min, max } => format!("an array of integers from {min} to {max}"),
             Self::Seed => "an integer ≥ 0".to_owned(),
         }
     }
@@ -103,7 +122,7 @@ impl KeyKind {
     #[must_use]
     pub fn admits(&self, x: f64) -> bool {
         match *self {
-            Self::Float { lo, hi } | Self::FloatOrWord { lo, hi, .. } => {
+            Self::Float { lo, hi } | Self::FloatOrWord { lo, hi, .. } | Self::FloatList { lo, hi } => {
                 x.is_finite() && lo.admits_from_below(x) && hi.admits_from_above(x)
             }
             _ => false,
@@ -159,6 +178,8 @@ pub enum KeyDefault {
     Bool(bool),
     /// A seed (for `Seed`).
     Seed(u64),
+    /// A vector (for `Vec3`).
+    Vec3([f64; 3]),
 }
 
 impl KeyDefault {
@@ -173,6 +194,7 @@ impl KeyDefault {
             Self::Word(w) => format!("\"{w}\""),
             Self::Bool(b) => b.to_string(),
             Self::Seed(s) => s.to_string(),
+            Self::Vec3([x, y, z]) => format!("[{}, {}, {}]", fmt_num(x), fmt_num(y), fmt_num(z)),
         }
     }
 }
@@ -231,17 +253,28 @@ pub const SECTIONS: &[SectionSpec] = &[
         doc: "the real-time loop of `sailtow run`: plant and sail processes over shared memory",
     },
     SectionSpec { path: "supervision", doc: "what `sailtow run` does when a sail process dies" },
+    SectionSpec { path: "noise", doc: "sensor noise on the state each sail is sent (seeded; sim and run alike)" },
+    SectionSpec { path: "actuator", doc: "thrust errors and saturation between a control and the plant" },
+    SectionSpec {
+        path: "perturbation",
+        doc: "what the controllers' model does not know: f_p of eq 5, SRP and mass errors",
+    },
+    SectionSpec { path: "faults", doc: "timing faults of the sail processes and the plant clock, per sail" },
 ];
 
 const GT0: KeyKind = KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Unbounded };
 const GE0: KeyKind = KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Unbounded };
 const FINITE: KeyKind = KeyKind::Float { lo: Bound::Unbounded, hi: Bound::Unbounded };
+const PROB: KeyKind = KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(1.0) };
+const SAILS: KeyKind = KeyKind::IntList { min: 0, max: MAX_SAILS as i64 - 1 };
+const TICK: KeyKind = KeyKind::Int { min: 0, max: 1_000_000_000_000 };
 
 const fn key(path: &'static str, kind: KeyKind, default: KeyDefault, unit: &'static str, doc: &'static str) -> KeySpec {
     KeySpec { path, kind, default, unit, doc }
 }
 
 use KeyDefault::{Float as F, Int as I, Optional, Seed as S, Word as W};
+const ZERO3: KeyDefault = KeyDefault::Vec3([0.0, 0.0, 0.0]);
 
 /// Every key of a scenario file, grouped by section in [`SECTIONS`] order.
 pub const SCHEMA: &[KeySpec] = &[
@@ -421,6 +454,126 @@ pub const SCHEMA: &[KeySpec] = &[
         "start a dead sail again, or stop the run",
     ),
     key("supervision.max_restarts", KeyKind::Int { min: 0, max: 1_000_000 }, I(10), "", "restarts allowed per sail"),
+    // [noise]
+    key("noise.seed", KeyKind::Seed, S(1), "", "seed of the sensor-noise generator"),
+    key("noise.position_sigma_m", GE0, F(0.0), "m", "σ of the Gaussian noise on each position component"),
+    key("noise.velocity_sigma_m_s", GE0, F(0.0), "m/s", "σ of the Gaussian noise on each velocity component"),
+    key("noise.position_bias_m", KeyKind::Vec3, ZERO3, "m", "constant bias added to every sensed position (oxyz)"),
+    key("noise.velocity_bias_m_s", KeyKind::Vec3, ZERO3, "m/s", "constant bias added to every sensed velocity (oxyz)"),
+    key("noise.position_quantum_m", GE0, F(0.0), "m", "sensed positions are rounded to this step (0: not quantized)"),
+    key(
+        "noise.velocity_quantum_m_s",
+        GE0,
+        F(0.0),
+        "m/s",
+        "sensed velocities are rounded to this step (0: not quantized)",
+    ),
+    key("noise.dropout", PROB, F(0.0), "", "probability that a tick's state is not delivered to a sail"),
+    key(
+        "noise.position_sigma_per_sail_m",
+        KeyKind::FloatList { lo: Bound::Incl(0.0), hi: Bound::Unbounded },
+        Optional,
+        "m",
+        "per-sail position σ, one per sail (overrides position_sigma_m)",
+    ),
+    key(
+        "noise.velocity_sigma_per_sail_m_s",
+        KeyKind::FloatList { lo: Bound::Incl(0.0), hi: Bound::Unbounded },
+        Optional,
+        "m/s",
+        "per-sail velocity σ, one per sail (overrides velocity_sigma_m_s)",
+    ),
+    key(
+        "noise.dropout_per_sail",
+        KeyKind::FloatList { lo: Bound::Incl(0.0), hi: Bound::Incl(1.0) },
+        Optional,
+        "",
+        "per-sail dropout probability, one per sail (overrides dropout)",
+    ),
+    // [actuator]
+    key("actuator.seed", KeyKind::Seed, S(2), "", "seed of the thrust-noise generator"),
+    key("actuator.scale_sigma", GE0, F(0.0), "", "σ of the multiplicative error of each thrust component (u·(1+ε))"),
+    key("actuator.additive_sigma_m_s2", GE0, F(0.0), "m/s²", "σ of the additive error of each thrust component"),
+    key(
+        "actuator.max_accel_m_s2",
+        GT0,
+        Optional,
+        "m/s²",
+        "saturation: a larger control is scaled down to this magnitude (none: no limit)",
+    ),
+    // [perturbation]
+    key("perturbation.seed", KeyKind::Seed, S(3), "", "seed of the random-walk generator"),
+    key(
+        "perturbation.kind",
+        KeyKind::Enum(&["none", "constant", "sinusoid", "random_walk"]),
+        W("none"),
+        "",
+        "the unknown acceleration f_p of eq 5: none, constant, sinusoid or a random walk",
+    ),
+    key("perturbation.f_pm_m_s2", GE0, F(0.0), "m/s²", "bound f_pm of eq 5: the norm of f_p never exceeds it"),
+    key(
+        "perturbation.direction",
+        KeyKind::Vec3,
+        KeyDefault::Vec3([0.0, 0.0, 1.0]),
+        "",
+        "direction of a constant or sinusoidal f_p in oxyz (normalized; not all zero)",
+    ),
+    key("perturbation.period_s", GT0, F(86_400.0), "s", "period of a sinusoidal f_p"),
+    key(
+        "perturbation.walk_sigma_m_s2",
+        GE0,
+        F(0.0),
+        "m/s²",
+        "random walk: σ of each component's step per √s (clipped to the f_pm ball)",
+    ),
+    key(
+        "perturbation.srp_efficiency",
+        KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Incl(2.0) },
+        F(1.0),
+        "",
+        "the plant's SRP is this times the model's (sail reflectivity the controllers do not know)",
+    ),
+    key(
+        "perturbation.beta_error",
+        KeyKind::Float { lo: Bound::Excl(-1.0), hi: Bound::Incl(1.0) },
+        F(0.0),
+        "",
+        "relative error of the lightness number β: the plant's β = (1 + error)·β",
+    ),
+    key(
+        "perturbation.mass_error",
+        KeyKind::Float { lo: Bound::Excl(-1.0), hi: Bound::Incl(1.0) },
+        F(0.0),
+        "",
+        "relative error of the asteroid mass: the plant's μa = (1 + error)·μa",
+    ),
+    // [faults]
+    key("faults.seed", KeyKind::Seed, S(4), "", "seed of the fault generator"),
+    key(
+        "faults.delay",
+        KeyKind::Enum(&["none", "fixed", "uniform", "lognormal"]),
+        W("none"),
+        "",
+        "extra compute delay of a sail before it answers",
+    ),
+    key("faults.delay_us", GE0, F(0.0), "µs", "fixed delay; uniform: the lower end; lognormal: the median"),
+    key("faults.delay_max_us", GE0, F(0.0), "µs", "uniform delay: the upper end (≥ delay_us)"),
+    key("faults.delay_log_sigma", GE0, F(0.5), "", "lognormal delay: σ of ln(delay)"),
+    key("faults.delay_sails", SAILS, Optional, "", "sails that get the delay (none given: all)"),
+    key("faults.drop_probability", PROB, F(0.0), "", "probability that a sail's reply is not sent"),
+    key("faults.drop_sails", SAILS, Optional, "", "sails whose replies may be dropped (none given: all)"),
+    key("faults.freeze_sails", SAILS, Optional, "", "sails that freeze (answer nothing) for freeze_ticks"),
+    key("faults.freeze_at_tick", TICK, I(0), "", "first tick of the freeze"),
+    key("faults.freeze_ticks", TICK, I(0), "", "length of the freeze in ticks"),
+    key("faults.crash_sails", SAILS, Optional, "", "sails whose process exits (status 5) on crash_at_tick"),
+    key("faults.crash_at_tick", TICK, I(0), "", "the tick on which they exit, before answering"),
+    key(
+        "faults.clock_jitter_us",
+        GE0,
+        F(0.0),
+        "µs",
+        "realtime: each tick's state is published uniform [0, jitter] after the tick",
+    ),
 ];
 
 /// The key at `path`, if there is one.
@@ -528,7 +681,9 @@ mod tests {
                 (KeyKind::FloatOrWord { word, .. }, KeyDefault::Word(w)) => w == word,
                 (KeyKind::Int { min, max }, KeyDefault::Int(n)) => (min..=max).contains(&n),
                 (KeyKind::Enum(words), KeyDefault::Word(w)) => words.contains(&w),
-                (KeyKind::Bool, KeyDefault::Bool(_)) | (KeyKind::Seed, KeyDefault::Seed(_)) => true,
+                (KeyKind::Bool, KeyDefault::Bool(_))
+                | (KeyKind::Seed, KeyDefault::Seed(_))
+                | (KeyKind::Vec3, KeyDefault::Vec3(_)) => true,
                 _ => false,
             };
             assert!(ok, "{}: default {:?} does not fit {:?}", k.path, k.default, k.kind);

@@ -22,9 +22,10 @@ use toml::{Table, Value};
 
 use super::schema::{self, KeyDefault, KeyKind, KeySpec, SCHEMA, fmt_num};
 use super::{
-    AvoidGain, AvoidRule, ControlMode, ControllerKind, ControllerSection, DynamicsSection, InitialOffsets,
-    InitialSection, InitialVelocity, LoopMode, LoopSection, LooseSection, Mission, ModelKind, OnLate, OnSailExit,
-    OrbitSection, RandomShape, RunSection, SailSection, Scenario, SupervisionSection, TightSection,
+    ActuatorSection, AvoidGain, AvoidRule, ControlMode, ControllerKind, ControllerSection, DelayKind, DynamicsSection,
+    FaultsSection, InitialOffsets, InitialSection, InitialVelocity, LoopMode, LoopSection, LooseSection, Mission,
+    ModelKind, NoiseSection, OnLate, OnSailExit, OrbitSection, PerturbationKind, PerturbationSection, RandomShape,
+    RunSection, SailSection, Scenario, SupervisionSection, TightSection,
 };
 
 /// One thing wrong with a scenario.
@@ -205,6 +206,9 @@ enum Val {
     Bool(bool),
     Seed(u64),
     Vec3s(Vec<[f64; 3]>),
+    Vec3([f64; 3]),
+    Floats(Vec<f64>),
+    Ints(Vec<i64>),
 }
 
 /// The checked values, by key path: the valid ones given, then defaults.
@@ -234,6 +238,7 @@ impl Checked {
                 KeyDefault::Word(w) => Val::Word(w.to_owned()),
                 KeyDefault::Bool(b) => Val::Bool(b),
                 KeyDefault::Seed(s) => Val::Seed(s),
+                KeyDefault::Vec3(v) => Val::Vec3(v),
             };
             self.vals.insert(k.path, v);
         }
@@ -296,6 +301,33 @@ impl Checked {
             None => None,
             v => Self::bug(path, v),
         }
+    }
+
+    fn vec3(&self, path: &'static str) -> [f64; 3] {
+        match self.get(path) {
+            Some(Val::Vec3(v)) => *v,
+            v => Self::bug(path, v),
+        }
+    }
+
+    fn opt_floats(&self, path: &'static str) -> Option<Vec<f64>> {
+        match self.get(path) {
+            Some(Val::Floats(v)) => Some(v.clone()),
+            None => None,
+            v => Self::bug(path, v),
+        }
+    }
+
+    fn opt_sails(&self, path: &'static str) -> Option<Vec<usize>> {
+        match self.get(path) {
+            Some(Val::Ints(v)) => Some(v.iter().map(|n| usize::try_from(*n).unwrap_or(usize::MAX)).collect()),
+            None => None,
+            v => Self::bug(path, v),
+        }
+    }
+
+    fn tick(&self, path: &'static str) -> u64 {
+        u64::try_from(self.int(path)).unwrap_or_else(|_| Self::bug(path, None))
     }
 
     /// A float or its word (for `FloatOrWord` keys).
@@ -438,6 +470,45 @@ fn check_value(spec: &'static KeySpec, v: &Value, problems: &mut Vec<Problem>) -
             ok.then_some(Val::Vec3s(out))
         }
         (KeyKind::Vec3List, _) => fail(format!("must be {allowed}{}", got())),
+        (KeyKind::Vec3, Value::Array(a)) => {
+            let n: Vec<f64> = a.iter().filter_map(number).filter(|x| x.is_finite()).collect();
+            match <[f64; 3]>::try_from(n) {
+                Ok(p) if a.len() == 3 => Some(Val::Vec3(p)),
+                _ => fail(format!("must be {allowed}")),
+            }
+        }
+        (KeyKind::Vec3, _) => fail(format!("must be {allowed}{}", got())),
+        (KeyKind::FloatList { lo, hi }, Value::Array(items)) => {
+            let elem = KeyKind::Float { lo, hi };
+            let mut out = Vec::with_capacity(items.len());
+            for (i, item) in items.iter().enumerate() {
+                match number(item) {
+                    Some(x) if elem.admits(x) => out.push(x),
+                    _ => problems.push(Problem::new(
+                        format!("{path}[{i}]"),
+                        written(item),
+                        format!("must be {}", elem.allowed()),
+                    )),
+                }
+            }
+            (out.len() == items.len()).then_some(Val::Floats(out))
+        }
+        (KeyKind::FloatList { .. }, _) => fail(format!("must be {allowed}{}", got())),
+        (KeyKind::IntList { min, max }, Value::Array(items)) => {
+            let mut out = Vec::with_capacity(items.len());
+            for (i, item) in items.iter().enumerate() {
+                match item.as_integer() {
+                    Some(n) if (min..=max).contains(&n) => out.push(n),
+                    _ => problems.push(Problem::new(
+                        format!("{path}[{i}]"),
+                        written(item),
+                        format!("must be an integer from {min} to {max}"),
+                    )),
+                }
+            }
+            (out.len() == items.len()).then_some(Val::Ints(out))
+        }
+        (KeyKind::IntList { .. }, _) => fail(format!("must be {allowed}{}", got())),
     }
 }
 
@@ -460,6 +531,7 @@ fn cross_check(c: &Checked, problems: &mut Vec<Problem>) {
             ),
         ));
     }
+    cross_check_injection(c, problems);
     if let (Some(Val::Float(every)), Some(Val::Float(dt))) =
         (c.vals.get("run.output_every_s"), c.vals.get("dynamics.dt_s"))
         && every < dt
@@ -468,6 +540,78 @@ fn cross_check(c: &Checked, problems: &mut Vec<Problem>) {
             "run.output_every_s",
             fmt_num(*every),
             format!("must be ≥ dynamics.dt_s = {}", fmt_num(*dt)),
+        ));
+    }
+}
+
+/// Whether a key of this section other than its seed was given.
+fn injection_given(c: &Checked, prefix: &str) -> bool {
+    c.given.iter().any(|k| k.starts_with(prefix) && !k.ends_with(".seed"))
+}
+
+/// Injection keys that involve the sail count or another key.
+fn cross_check_injection(c: &Checked, problems: &mut Vec<Problem>) {
+    let Some(Val::Int(n)) = c.vals.get("sail.count") else { return };
+    let n = *n;
+    for path in ["noise.position_sigma_per_sail_m", "noise.velocity_sigma_per_sail_m_s", "noise.dropout_per_sail"] {
+        if let Some(Val::Floats(v)) = c.vals.get(path)
+            && i64::try_from(v.len()) != Ok(n)
+        {
+            problems.push(Problem::new(
+                path,
+                "",
+                format!("has {} entries but sail.count = {n}: give one per sail", v.len()),
+            ));
+        }
+    }
+    for path in ["faults.delay_sails", "faults.drop_sails", "faults.freeze_sails", "faults.crash_sails"] {
+        if let Some(Val::Ints(v)) = c.vals.get(path) {
+            for (i, s) in v.iter().enumerate() {
+                if *s >= n {
+                    problems.push(Problem::new(
+                        format!("{path}[{i}]"),
+                        s.to_string(),
+                        format!("names sail {s} but sail.count = {n}: sails are 0 to {}", n - 1),
+                    ));
+                }
+            }
+        }
+    }
+    if c.vals.get("controller.control") == Some(&Val::Word("continuous".into())) {
+        for (section, active) in [
+            ("noise", injection_given(c, "noise.")),
+            ("actuator", injection_given(c, "actuator.")),
+            ("faults", injection_given(c, "faults.")),
+        ] {
+            if active {
+                problems.push(Problem::new(
+                    section,
+                    "",
+                    "acts once per tick: it needs controller.control = \"sampled\" (the continuous law has no ticks)",
+                ));
+            }
+        }
+    }
+    if let (Some(Val::Word(d)), Some(Val::Float(lo)), Some(Val::Float(hi))) =
+        (c.vals.get("faults.delay"), c.vals.get("faults.delay_us"), c.vals.get("faults.delay_max_us"))
+        && d == "uniform"
+        && hi < lo
+    {
+        problems.push(Problem::new(
+            "faults.delay_max_us",
+            fmt_num(*hi),
+            format!("must be ≥ faults.delay_us = {} for a uniform delay", fmt_num(*lo)),
+        ));
+    }
+    if let (Some(Val::Word(k)), Some(Val::Vec3(d))) =
+        (c.vals.get("perturbation.kind"), c.vals.get("perturbation.direction"))
+        && (k == "constant" || k == "sinusoid")
+        && d.iter().all(|x| *x == 0.0)
+    {
+        problems.push(Problem::new(
+            "perturbation.direction",
+            "[0, 0, 0]",
+            format!("must not be all zero for a {k} perturbation"),
         ));
     }
 }
@@ -592,6 +736,64 @@ fn build(c: &Checked, name: &str) -> Scenario {
         },
         max_restarts: c.int("supervision.max_restarts") as u64,
     };
+    let noise = NoiseSection {
+        seed: c.seed("noise.seed"),
+        position_sigma_m: c.float("noise.position_sigma_m"),
+        velocity_sigma_m_s: c.float("noise.velocity_sigma_m_s"),
+        position_bias_m: c.vec3("noise.position_bias_m"),
+        velocity_bias_m_s: c.vec3("noise.velocity_bias_m_s"),
+        position_quantum_m: c.float("noise.position_quantum_m"),
+        velocity_quantum_m_s: c.float("noise.velocity_quantum_m_s"),
+        dropout: c.float("noise.dropout"),
+        position_sigma_per_sail_m: c.opt_floats("noise.position_sigma_per_sail_m"),
+        velocity_sigma_per_sail_m_s: c.opt_floats("noise.velocity_sigma_per_sail_m_s"),
+        dropout_per_sail: c.opt_floats("noise.dropout_per_sail"),
+    };
+    let actuator = ActuatorSection {
+        seed: c.seed("actuator.seed"),
+        scale_sigma: c.float("actuator.scale_sigma"),
+        additive_sigma_m_s2: c.float("actuator.additive_sigma_m_s2"),
+        max_accel_m_s2: c.opt_float("actuator.max_accel_m_s2"),
+    };
+    let perturbation = PerturbationSection {
+        seed: c.seed("perturbation.seed"),
+        kind: match word("perturbation.kind") {
+            "none" => PerturbationKind::None,
+            "constant" => PerturbationKind::Constant,
+            "sinusoid" => PerturbationKind::Sinusoid,
+            "random_walk" => PerturbationKind::RandomWalk,
+            w => unknown("perturbation.kind", w),
+        },
+        f_pm_m_s2: c.float("perturbation.f_pm_m_s2"),
+        direction: c.vec3("perturbation.direction"),
+        period_s: c.float("perturbation.period_s"),
+        walk_sigma_m_s2: c.float("perturbation.walk_sigma_m_s2"),
+        srp_efficiency: c.float("perturbation.srp_efficiency"),
+        beta_error: c.float("perturbation.beta_error"),
+        mass_error: c.float("perturbation.mass_error"),
+    };
+    let faults = FaultsSection {
+        seed: c.seed("faults.seed"),
+        delay: match word("faults.delay") {
+            "none" => DelayKind::None,
+            "fixed" => DelayKind::Fixed,
+            "uniform" => DelayKind::Uniform,
+            "lognormal" => DelayKind::Lognormal,
+            w => unknown("faults.delay", w),
+        },
+        delay_us: c.float("faults.delay_us"),
+        delay_max_us: c.float("faults.delay_max_us"),
+        delay_log_sigma: c.float("faults.delay_log_sigma"),
+        delay_sails: c.opt_sails("faults.delay_sails"),
+        drop_probability: c.float("faults.drop_probability"),
+        drop_sails: c.opt_sails("faults.drop_sails"),
+        freeze_sails: c.opt_sails("faults.freeze_sails"),
+        freeze_at_tick: c.tick("faults.freeze_at_tick"),
+        freeze_ticks: c.tick("faults.freeze_ticks"),
+        crash_sails: c.opt_sails("faults.crash_sails"),
+        crash_at_tick: c.tick("faults.crash_at_tick"),
+        clock_jitter_us: c.float("faults.clock_jitter_us"),
+    };
     Scenario {
         name: name.to_owned(),
         mission,
@@ -603,6 +805,10 @@ fn build(c: &Checked, name: &str) -> Scenario {
         run,
         run_loop,
         supervision,
+        noise,
+        actuator,
+        perturbation,
+        faults,
     }
 }
 

@@ -393,8 +393,9 @@ fn check_error(table: &Result<Table, toml::de::Error>, sets: &[String], e: &Scen
             None => (p.key.as_str(), None),
         };
         if let Some(rest) = index {
-            let ok = schema::find(base).is_some_and(|s| s.kind == KeyKind::Vec3List)
-                && rest.strip_suffix(']').is_some_and(|n| n.parse::<usize>().is_ok());
+            let ok = schema::find(base).is_some_and(|s| {
+                matches!(s.kind, KeyKind::Vec3List | KeyKind::FloatList { .. } | KeyKind::IntList { .. })
+            }) && rest.strip_suffix(']').is_some_and(|n| n.parse::<usize>().is_ok());
             if !ok {
                 return bad("an indexed key that is not an element of a list key");
             }

@@ -1,0 +1,97 @@
+//! `sailtow replay RUN_DIR`: re-run a recorded loop run in lockstep with
+//! the same injected sequence, and check that the trajectory is the same
+//! bit for bit.
+//!
+//! A run folder holds what that needs: input.json (the scenario text as
+//! read and the `--set` overrides), summary.json (how many ticks ran) and
+//! faults.csv. Noise, actuator errors, f_p and the sails' faults are drawn
+//! again from their seeds (they are functions of seed, sail and tick); the
+//! one thing a realtime run adds that no seed knows — which controls were
+//! late — is in faults.csv as `late` rows, and the replaying plant treats
+//! those controls as not sent.
+
+use super::procs::INPUT_FILE;
+use super::run::{execute, options};
+use super::sim::{BadScenario, run_dir};
+use anyhow::{Context, bail};
+use clap::Args;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+/// Flags of `sailtow replay`.
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// The run folder of a `sailtow run` (or soak) to replay.
+    #[arg(value_name = "RUN_DIR")]
+    pub run_dir: PathBuf,
+    /// Where the replay writes its own run folder (default: runs/replay-<unix time>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print only the run folder and the verdict.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn read_json(p: &Path) -> anyhow::Result<Value> {
+    let t = std::fs::read_to_string(p)
+        .map_err(|e| BadScenario(format!("cannot read {}: {e} (is it a run folder of sailtow run?)", p.display())))?;
+    serde_json::from_str(&t).map_err(|e| BadScenario(format!("{}: not valid JSON: {e}", p.display())).into())
+}
+
+/// Run `sailtow replay`.
+///
+/// # Errors
+/// A folder that is not a run folder (status 2); a replay whose trajectory
+/// differs (status 1); failed processes.
+pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
+    let src = &a.run_dir;
+    let input = read_json(&src.join(INPUT_FILE))?;
+    let summary = read_json(&src.join("summary.json"))?;
+    let faults = src.join("faults.csv");
+    if !faults.is_file() {
+        return Err(
+            BadScenario(format!("{}: no faults.csv (is it a run folder of sailtow run?)", src.display())).into()
+        );
+    }
+    let text = input["scenario_text"].as_str().ok_or_else(|| BadScenario(format!("{INPUT_FILE}: no scenario_text")))?;
+    let name = input["scenario_name"].as_str().unwrap_or("replayed scenario");
+    let mut set: Vec<String> = input["set"]
+        .as_array()
+        .map(|v| v.iter().filter_map(|x| x.as_str().map(str::to_string)).collect())
+        .unwrap_or_default();
+    let ticks = summary["counts"]["ticks"].as_u64().unwrap_or(0);
+    if ticks == 0 {
+        return Err(BadScenario(format!("{}: the recorded run ran no tick: nothing to replay", src.display())).into());
+    }
+    set.push("loop.mode=lockstep".into());
+    set.push(format!("loop.ticks={ticks}"));
+    let s = crate::scenario::parse_with_overrides(text, name, &set).map_err(|e| BadScenario(e.to_string()))?;
+    let dir = run_dir(a.out.as_deref(), "replay")?;
+    if dir.canonicalize().ok() == src.canonicalize().ok() {
+        return Err(BadScenario("--out must not be the recorded run folder itself".into()).into());
+    }
+    // The processes read the scenario from a file: the recorded text.
+    let scen = dir.join("replayed-scenario.toml");
+    std::fs::write(&scen, text).with_context(|| format!("cannot write {}", scen.display()))?;
+    let mut o = options(&s, dir.clone(), None, !a.quiet)?;
+    o.scenario = Some(scen);
+    o.set = set;
+    o.plant_extra_args = vec!["--replay-late".into(), faults.display().to_string()];
+    let replayed = execute(&o, &s, a.quiet)?;
+    let (h0, h1) =
+        (summary["trajectory_hash"].as_str().unwrap_or("?"), replayed["trajectory_hash"].as_str().unwrap_or("?"));
+    let t0 = std::fs::read(src.join("trajectory.csv")).with_context(|| format!("cannot read {}", src.display()))?;
+    let t1 = std::fs::read(dir.join("trajectory.csv")).context("cannot read the replay's trajectory.csv")?;
+    let same = t0 == t1 && h0 == h1;
+    println!(
+        "replay of {} ({} ticks, {} late controls re-applied): trajectory {} (hash {h0} → {h1})",
+        src.display(),
+        ticks,
+        summary["injected"]["late"].as_u64().unwrap_or(0),
+        if same { "bit-identical" } else { "DIFFERS" }
+    );
+    if !same {
+        bail!("the replay's trajectory.csv differs from the recording's ({} vs {})", dir.display(), src.display());
+    }
+    Ok(())
+}
