@@ -225,7 +225,11 @@ pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> an
         m.insert("dead_nodes_cleaned".into(), serde_json::json!(out.cleanups));
         m.insert("process_failures".into(), serde_json::json!(out.failures));
         let ticks = m.get("counts").and_then(|c| c.get("ticks")).and_then(Value::as_u64).unwrap_or(0);
-        if let Some(b) = baseline_comparison(s, ticks, m.get("formation")) {
+        let lockstep_clean = s.run_loop.mode == crate::scenario::LoopMode::Lockstep && !s.has_injection();
+        if !lockstep_clean
+            && let Some(b) =
+                super::sim::baseline_comparison(s, ticks, crate::scenario::ControlMode::Sampled, m.get("formation"))
+        {
             m.insert("baseline".into(), b);
         }
         std::fs::write(&summary_path, serde_json::to_string_pretty(&Value::Object(m.clone()))? + "\n")
@@ -241,6 +245,9 @@ pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> an
             println!("{}", dir.display());
         } else {
             print_table(sum);
+            if let Some(b) = summary.as_ref().and_then(|v| v.get("baseline")) {
+                super::sim::print_baseline(b);
+            }
             println!("run folder: {}", dir.display());
         }
     }
@@ -257,36 +264,4 @@ pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> an
         bail!("interrupted: what was measured so far is in {}", dir.display());
     }
     Ok(summary)
-}
-
-/// What timing and injection cost the formation: this run's figures
-/// against the lockstep, injection-free run of the same scenario and seed
-/// over the same ticks (the in-process simulation, which equals a lockstep
-/// run bit for bit). None for a lockstep run without injection (it is its
-/// own baseline) or one that ran no tick.
-fn baseline_comparison(s: &crate::scenario::Scenario, ticks: u64, run: Option<&Value>) -> Option<Value> {
-    if ticks == 0 || (s.run_loop.mode == crate::scenario::LoopMode::Lockstep && !s.has_injection()) {
-        return None;
-    }
-    let mut base = s.without_injection();
-    base.controller.control = crate::scenario::ControlMode::Sampled;
-    let mut setup = crate::sim::Setup::from_scenario(&base);
-    setup.n_steps = ticks;
-    let b = serde_json::to_value(crate::sim::run(&setup, &mut crate::sim::Quiet)).ok()?;
-    let run = run?;
-    let figure = |k: &str| -> Value {
-        let (x, y) = (f(run, k), f(&b, k));
-        serde_json::json!({ "run": x, "baseline": y, "delta": x - y })
-    };
-    let dv = |v: &Value| v["dv_ctrl_m_s"].as_array().map_or(f64::NAN, |a| a.iter().filter_map(Value::as_f64).sum());
-    let (dv_run, dv_base) = (dv(run), dv(&b));
-    Some(serde_json::json!({
-        "what": "this run against the lockstep run of the same scenario and seeds with every injector off, over the same ticks",
-        "baseline_trajectory_hash": b["trajectory_hash"],
-        "min_pair_distance_m": figure("min_pair_distance_m"),
-        "max_target_error_m": figure("max_target_error_m"),
-        "final_altitude_error_m": figure("final_altitude_error_m"),
-        "avoidance_triggers": { "run": run["avoidance_triggers"], "baseline": b["avoidance_triggers"] },
-        "dv_total_m_s": { "run": dv_run, "baseline": dv_base, "delta": dv_run - dv_base },
-    }))
 }

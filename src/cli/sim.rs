@@ -10,6 +10,7 @@ use anyhow::Context;
 use clap::Args;
 use nalgebra::Vector3;
 use serde::Serialize;
+use serde_json::Value;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -264,6 +265,9 @@ pub struct SimReport<'a> {
     pub formation: &'a FormationSummary,
     /// The validated scenario.
     pub scenario: &'a Scenario,
+    /// With injection: the same run without it (what injection cost).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub baseline: Option<Value>,
 }
 
 /// Print the formation figures as a table.
@@ -286,6 +290,59 @@ pub fn print_summary(f: &FormationSummary) {
         None => println!("  converged after        {:>12}", "not converged"),
     }
     println!("  trajectory hash        {:>12}", f.trajectory_hash);
+}
+
+/// What timing and injection cost the formation: a run's figures against
+/// the injection-free run of the same scenario and seeds over the same
+/// ticks (in-process; with `mode` sampled it equals a lockstep run bit for
+/// bit). None when no tick ran or `run` has no formation figures.
+#[must_use]
+pub fn baseline_comparison(
+    s: &Scenario,
+    ticks: u64,
+    mode: crate::scenario::ControlMode,
+    run: Option<&Value>,
+) -> Option<Value> {
+    let run = run?;
+    if ticks == 0 {
+        return None;
+    }
+    let mut base = s.without_injection();
+    base.controller.control = mode;
+    let mut setup = Setup::from_scenario(&base);
+    setup.n_steps = ticks;
+    let b = serde_json::to_value(crate::sim::run(&setup, &mut crate::sim::Quiet)).ok()?;
+    let num = |v: &Value, k: &str| v.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
+    let figure = |k: &str| -> Value {
+        let (x, y) = (num(run, k), num(&b, k));
+        serde_json::json!({ "run": x, "baseline": y, "delta": x - y })
+    };
+    let dv = |v: &Value| v["dv_ctrl_m_s"].as_array().map_or(f64::NAN, |a| a.iter().filter_map(Value::as_f64).sum());
+    let (dv_run, dv_base) = (dv(run), dv(&b));
+    Some(serde_json::json!({
+        "what": "this run against the run of the same scenario and seeds with every injector off, in lockstep (sampled control), over the same ticks",
+        "baseline_trajectory_hash": b["trajectory_hash"],
+        "min_pair_distance_m": figure("min_pair_distance_m"),
+        "max_target_error_m": figure("max_target_error_m"),
+        "final_altitude_error_m": figure("final_altitude_error_m"),
+        "avoidance_triggers": { "run": run["avoidance_triggers"], "baseline": b["avoidance_triggers"] },
+        "dv_total_m_s": { "run": dv_run, "baseline": dv_base, "delta": dv_run - dv_base },
+    }))
+}
+
+/// Print a baseline comparison (what timing and injection cost).
+pub fn print_baseline(b: &Value) {
+    let g = |k: &str, f: &str| b[k][f].as_f64().unwrap_or(f64::NAN);
+    println!("  cost against the injection-free lockstep baseline (same scenario, seeds, ticks):");
+    println!("  {:<24} {:>14} {:>14} {:>14}", "", "this run", "baseline", "delta");
+    for (k, label) in [
+        ("min_pair_distance_m", "min pair distance [m]"),
+        ("max_target_error_m", "max target error [m]"),
+        ("final_altitude_error_m", "final alt. error [m]"),
+        ("dv_total_m_s", "Δv, all sails [m/s]"),
+    ] {
+        println!("  {label:<24} {:>14.6e} {:>14.6e} {:>+14.6e}", g(k, "run"), g(k, "baseline"), g(k, "delta"));
+    }
 }
 
 /// Run `sailtow sim`.
@@ -311,6 +368,11 @@ pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
         tight_b: setup.tight_b,
         formation: &summary,
         scenario: &s,
+        baseline: if s.has_injection() {
+            baseline_comparison(&s, setup.n_steps, s.controller.control, serde_json::to_value(&summary).ok().as_ref())
+        } else {
+            None
+        },
     };
     let path = dir.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
@@ -328,6 +390,9 @@ pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
         println!("  avoid gain b           {b:>12.6}");
     }
     print_summary(&summary);
+    if let Some(b) = &report.baseline {
+        print_baseline(b);
+    }
     println!("  speed                  {:>12.3e} sail-steps/s ({:.2} s wall)", report.sail_steps_per_s, wall_s);
     println!("run folder: {}", dir.display());
     println!(

@@ -5,8 +5,10 @@
 //!   memory (serialized by [`ipc_lock`] so the /dev/shm checks see only
 //!   their own runs).
 //! - `scenario`: scenario files, good and bad, through `sailtow scenario check`.
+//! - `inject`: noise, actuator, perturbation and fault injection end to end, and replay.
 
 mod cli;
+mod inject;
 mod python;
 mod reliability;
 mod run_loop;
