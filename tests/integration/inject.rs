@@ -93,7 +93,7 @@ fn lockstep_with_every_injector_equals_sim_and_counts_what_it_logs() {
     assert_eq!(c["injected_but_answered"], 0, "{c}");
     assert_eq!(c["stale"], 0, "{c}");
     assert_eq!(c["complete"], 2500, "{c}");
-    assert!(k.get("late").is_none());
+    assert!(!k.contains_key("late"));
     // The crash was a real process exit (status 5) and a restart.
     assert_eq!(r["restarts"], serde_json::json!([0, 0, 1]));
     let sup = std::fs::read_to_string(run.join("supervision.csv")).unwrap();
