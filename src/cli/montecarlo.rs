@@ -1,10 +1,12 @@
-//! `sailtow montecarlo`: many seeds of the in-process simulation,
-//! aggregated. Each run's seed is recorded so any one can be re-run with
-//! `sailtow sim --set initial.seed=S`.
+//! `sailtow montecarlo`: many seeds of the in-process simulation (or of
+//! the full loop with `--loop`), aggregated. Run k uses seed S = first + k
+//! for every generator of the scenario (`initial.seed` for random offsets,
+//! and the seeds of `[noise]`, `[actuator]`, `[perturbation]`, `[faults]`);
+//! each run's seed is recorded so any one can be re-run with the `--set`
+//! line the table prints.
 
 use super::default_jobs;
 use super::sim::{ScenarioArgs, run_dir};
-use crate::metrics::FormationSummary;
 use crate::plot::{LinePlot, Series};
 use crate::scenario::InitialOffsets;
 use crate::sim::{Quiet, Setup, run};
@@ -31,9 +33,49 @@ pub struct MonteCarloArgs {
     /// Run folder (default: runs/montecarlo-<unix time>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Run the full iceoryx2 loop for each seed instead (not yet supported).
+    /// Run the full iceoryx2 loop (`sailtow run`, plant and sail processes)
+    /// for each seed, one after another, instead of the in-process simulation.
     #[arg(long = "loop")]
     pub full_loop: bool,
+}
+
+/// The seed keys a Monte Carlo run sets.
+const SEED_KEYS: [&str; 5] = ["initial.seed", "noise.seed", "actuator.seed", "perturbation.seed", "faults.seed"];
+
+/// The overrides of run seed `seed`.
+fn seed_sets(seed: u64) -> Vec<String> {
+    SEED_KEYS.iter().map(|k| format!("{k}={seed}")).collect()
+}
+
+/// The figures of one run that Monte Carlo aggregates.
+struct McRow {
+    seed: u64,
+    min_pair_distance_m: f64,
+    avoidance_triggers: u64,
+    close_approaches: u64,
+    dv_mean_m_s: f64,
+    converged_after_s: Option<f64>,
+    final_altitude_error_m: f64,
+    trajectory_hash: String,
+}
+
+impl McRow {
+    fn of(seed: u64, f: &serde_json::Value) -> Self {
+        let num = |k: &str| f[k].as_f64().unwrap_or(f64::NAN);
+        let dv: Vec<f64> = f["dv_ctrl_m_s"]
+            .as_array()
+            .map_or_else(Vec::new, |a| a.iter().filter_map(serde_json::Value::as_f64).collect());
+        Self {
+            seed,
+            min_pair_distance_m: num("min_pair_distance_m"),
+            avoidance_triggers: f["avoidance_triggers"].as_u64().unwrap_or(0),
+            close_approaches: f["close_approaches"].as_u64().unwrap_or(0),
+            dv_mean_m_s: dv.iter().sum::<f64>() / dv.len().max(1) as f64,
+            converged_after_s: f["converged_after_s"].as_f64(),
+            final_altitude_error_m: num("final_altitude_error_m"),
+            trajectory_hash: f["trajectory_hash"].as_str().unwrap_or("").to_string(),
+        }
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -63,6 +105,8 @@ fn stat(v: &mut [f64]) -> Stat {
 struct Aggregate {
     runs: u64,
     first_seed: u64,
+    full_loop: bool,
+    seed_keys: [&'static str; 5],
     collision_threshold_m: f64,
     collisions: u64,
     converged_runs: u64,
@@ -73,59 +117,102 @@ struct Aggregate {
     worst_seed: u64,
 }
 
+/// One `sailtow run` per seed into `dir/seed-<S>`, one after another.
+fn loop_runs(
+    a: &MonteCarloArgs,
+    base: &crate::scenario::Scenario,
+    dir: &std::path::Path,
+    seeds: &[u64],
+) -> anyhow::Result<Vec<McRow>> {
+    let mut rows = Vec::with_capacity(seeds.len());
+    for (k, seed) in seeds.iter().enumerate() {
+        let mut set = a.input.set.clone();
+        set.extend(seed_sets(*seed));
+        let s = super::sim::load_scenario(a.input.scenario.as_deref(), &set)?;
+        let sub = dir.join(format!("seed-{seed}"));
+        std::fs::create_dir_all(&sub).with_context(|| format!("cannot create {}", sub.display()))?;
+        let o = crate::orchestrate::RunOptions {
+            scenario: a.input.scenario.clone(),
+            set,
+            ..super::run::options(&s, sub.clone(), None, false)?
+        };
+        eprintln!(
+            "montecarlo: run {} of {} (seed {seed}, {:?} loop) → {}",
+            k + 1,
+            seeds.len(),
+            base.run_loop.mode,
+            sub.display()
+        );
+        let summary = super::run::execute(&o, &s, true).with_context(|| format!("seed {seed}"))?;
+        rows.push(McRow::of(*seed, &summary["formation"]));
+    }
+    Ok(rows)
+}
+
 /// Run `sailtow montecarlo`.
 ///
 /// # Errors
 /// Scenario problems and file errors.
 pub fn run_mc(a: &MonteCarloArgs) -> anyhow::Result<()> {
-    if a.full_loop {
+    let base = a.input.load()?;
+    if !matches!(base.initial.offsets, InitialOffsets::Random { .. }) && !base.has_injection() {
         bail!(super::sim::BadScenario(
-            "--loop: Monte Carlo over the full iceoryx2 loop is not implemented yet; drop --loop for the in-process simulation".into()
+            "initial: Monte Carlo varies the seeds, but this scenario draws nothing at random: give initial.random_radius_m (instead of initial.offsets_m) or turn on an injector ([noise], [actuator], [perturbation], [faults])".into()
         ));
     }
-    let base = a.input.load()?;
-    if !matches!(base.initial.offsets, InitialOffsets::Random { .. }) {
-        bail!(super::sim::BadScenario(
-            "initial: Monte Carlo varies initial.seed, so the scenario needs initial.random_radius_m (it gives initial.offsets_m)".into()
-        ));
+    if a.first_seed.checked_add(a.seeds).is_none_or(|e| e > i64::MAX as u64) {
+        bail!(super::sim::BadScenario(format!(
+            "--first-seed {}: seeds up to first + seeds − 1 must be ≤ 2^63 − 1",
+            a.first_seed
+        )));
     }
     let dir = run_dir(a.out.as_deref(), "montecarlo")?;
     let seeds: Vec<u64> = (0..a.seeds).map(|k| a.first_seed + k).collect();
-    let jobs = a.jobs.unwrap_or_else(default_jobs).clamp(1, seeds.len());
-    let chunk = seeds.len().div_ceil(jobs);
-    let mut results: Vec<(u64, FormationSummary)> = std::thread::scope(|sc| {
-        let hs: Vec<_> = seeds
-            .chunks(chunk)
-            .map(|c| {
-                let base = &base;
-                sc.spawn(move || {
-                    c.iter()
-                        .map(|seed| {
-                            let mut s = base.clone();
-                            if let InitialOffsets::Random { seed: sd, .. } = &mut s.initial.offsets {
-                                *sd = *seed;
-                            }
-                            (*seed, run(&Setup::from_scenario(&s), &mut Quiet))
-                        })
-                        .collect::<Vec<_>>()
+    let jobs = if a.full_loop { 1 } else { a.jobs.unwrap_or_else(default_jobs).clamp(1, seeds.len()) };
+    let mut results: Vec<McRow> = if a.full_loop {
+        loop_runs(a, &base, &dir, &seeds)?
+    } else {
+        let chunk = seeds.len().div_ceil(jobs);
+        std::thread::scope(|sc| {
+            let hs: Vec<_> = seeds
+                .chunks(chunk)
+                .map(|c| {
+                    let input = &a.input;
+                    sc.spawn(move || {
+                        c.iter()
+                            .map(|seed| {
+                                let mut set = input.set.clone();
+                                set.extend(seed_sets(*seed));
+                                let s = super::sim::load_scenario(input.scenario.as_deref(), &set)?;
+                                let f = run(&Setup::from_scenario(&s), &mut Quiet);
+                                Ok(McRow::of(*seed, &serde_json::to_value(&f)?))
+                            })
+                            .collect::<anyhow::Result<Vec<_>>>()
+                    })
                 })
-            })
-            .collect();
-        hs.into_iter().flat_map(|h| h.join().expect("Monte Carlo thread panicked")).collect()
-    });
-    results.sort_by_key(|r| r.0);
+                .collect();
+            hs.into_iter()
+                .map(|h| h.join().expect("Monte Carlo thread panicked"))
+                .collect::<anyhow::Result<Vec<Vec<McRow>>>>()
+        })?
+        .into_iter()
+        .flatten()
+        .collect()
+    };
+    results.sort_by_key(|r| r.seed);
     let threshold = base.sail.side_m;
     let mut csv = String::from(
         "seed,min_pair_distance_m,avoidance_triggers,close_approaches,dv_mean_m_s,converged_after_s,final_altitude_error_m,trajectory_hash\n",
     );
-    for (seed, f) in &results {
-        let dv = f.dv_ctrl_m_s.iter().sum::<f64>() / f.dv_ctrl_m_s.len() as f64;
+    for f in &results {
         let _ = writeln!(
             csv,
-            "{seed},{},{},{},{dv},{},{},{}",
+            "{},{},{},{},{},{},{},{}",
+            f.seed,
             f.min_pair_distance_m,
             f.avoidance_triggers,
             f.close_approaches,
+            f.dv_mean_m_s,
             f.converged_after_s.map_or(String::new(), |t| t.to_string()),
             f.final_altitude_error_m,
             f.trajectory_hash
@@ -133,16 +220,17 @@ pub fn run_mc(a: &MonteCarloArgs) -> anyhow::Result<()> {
     }
     let p = dir.join("montecarlo.csv");
     std::fs::write(&p, csv).with_context(|| format!("cannot write {}", p.display()))?;
-    let mut minp: Vec<f64> = results.iter().map(|r| r.1.min_pair_distance_m).collect();
-    let mut trig: Vec<f64> = results.iter().map(|r| r.1.avoidance_triggers as f64).collect();
-    let mut dv: Vec<f64> =
-        results.iter().map(|r| r.1.dv_ctrl_m_s.iter().sum::<f64>() / r.1.dv_ctrl_m_s.len() as f64).collect();
-    let mut conv: Vec<f64> = results.iter().filter_map(|r| r.1.converged_after_s).collect();
+    let mut minp: Vec<f64> = results.iter().map(|r| r.min_pair_distance_m).collect();
+    let mut trig: Vec<f64> = results.iter().map(|r| r.avoidance_triggers as f64).collect();
+    let mut dv: Vec<f64> = results.iter().map(|r| r.dv_mean_m_s).collect();
+    let mut conv: Vec<f64> = results.iter().filter_map(|r| r.converged_after_s).collect();
     let worst =
-        results.iter().min_by(|x, y| x.1.min_pair_distance_m.total_cmp(&y.1.min_pair_distance_m)).map_or(0, |r| r.0);
+        results.iter().min_by(|x, y| x.min_pair_distance_m.total_cmp(&y.min_pair_distance_m)).map_or(0, |r| r.seed);
     let agg = Aggregate {
         runs: results.len() as u64,
         first_seed: a.first_seed,
+        full_loop: a.full_loop,
+        seed_keys: SEED_KEYS,
         collision_threshold_m: threshold,
         collisions: minp.iter().filter(|d| **d < threshold).count() as u64,
         converged_runs: conv.len() as u64,
@@ -171,11 +259,16 @@ pub fn run_mc(a: &MonteCarloArgs) -> anyhow::Result<()> {
     }
     let s = &agg;
     println!(
-        "montecarlo: {} seeds ({}..{}) of {} on {jobs} threads",
+        "montecarlo: {} seeds ({}..{}) of {} {}",
         s.runs,
         a.first_seed,
         a.first_seed + a.seeds - 1,
-        base.name
+        base.name,
+        if a.full_loop {
+            "over the full loop, one run after another".to_string()
+        } else {
+            format!("on {jobs} threads")
+        }
     );
     println!("  {:<28} {:>10} {:>10} {:>10} {:>10} {:>10}", "", "min", "p10", "median", "p90", "max");
     for (k, st) in [
@@ -195,7 +288,13 @@ pub fn run_mc(a: &MonteCarloArgs) -> anyhow::Result<()> {
         "  collisions (pair closer than the sail side, {threshold} m): {} of {} runs; converged: {}",
         s.collisions, s.runs, s.converged_runs
     );
-    println!("  worst seed {worst}: re-run with `sailtow sim --set initial.seed={worst}`");
+    let mut again: Vec<String> = a.input.scenario.iter().map(|p| p.display().to_string()).collect();
+    again.extend(a.input.set.iter().chain(&seed_sets(worst)).map(|s| format!("--set {s}")));
+    println!(
+        "  worst seed {worst}: re-run with `sailtow {} {}`",
+        if a.full_loop { "run" } else { "sim" },
+        again.join(" ")
+    );
     println!("run folder: {}", dir.display());
     Ok(())
 }

@@ -177,3 +177,30 @@ fn bad_injection_input_is_refused_with_the_key_and_what_is_allowed() {
         assert!(e.contains(key) && e.contains(says), "{sets:?}: {e}");
     }
 }
+
+#[test]
+fn montecarlo_over_the_full_loop_equals_the_in_process_one_in_lockstep() {
+    let _g = ipc_lock();
+    let d = scratch("mc-loop");
+    let sets = ["loop.mode=lockstep", "sail.count=3", "run.duration_s=800", "noise.position_sigma_m=1"];
+    let mut csv = Vec::new();
+    for (name, extra) in [("loop", Some("--loop")), ("sim", None)] {
+        let out = d.join(name);
+        let mut args = vec!["montecarlo", "--seeds", "2", "--out", out.to_str().unwrap()];
+        args.extend(extra);
+        let o = sailtow(&with_sets(args, &sets));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = std::fs::read_to_string(out.join("montecarlo.csv")).unwrap();
+        assert_eq!(text.lines().count(), 3, "{text}");
+        csv.push(text);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(stdout.contains("--set noise.seed="), "the re-run line names every seed: {stdout}");
+    }
+    assert_eq!(csv[0], csv[1], "each seed's loop run equals its in-process run bit for bit");
+    assert!(d.join("loop/seed-1/summary.json").is_file() && d.join("loop/seed-2/faults.csv").is_file());
+    let hashes: std::collections::BTreeSet<&str> =
+        csv[0].lines().skip(1).map(|l| l.rsplit(',').next().unwrap()).collect();
+    assert_eq!(hashes.len(), 2, "the noise seed changes the run");
+    std::fs::remove_dir_all(d).unwrap();
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+}
