@@ -142,6 +142,12 @@ pub fn print_table(s: &Value) {
         f(fm, "final_altitude_error_m"),
         f(fm, "max_target_error_m")
     );
+    let inj = &s["injected"];
+    let kinds = ["dropout", "drop_reply", "freeze", "crash", "delay", "clock_jitter", "saturated"];
+    if kinds.iter().any(|k| inj[*k].as_u64().unwrap_or(0) > 0) {
+        let parts: Vec<String> = kinds.iter().map(|k| format!("{k} {}", inj[*k])).collect();
+        println!("  injected: {} (faults.csv)", parts.join("  "));
+    }
     println!("  trajectory hash {}", s["trajectory_hash"].as_str().unwrap_or("?"));
 }
 
