@@ -110,5 +110,21 @@ pub fn summary(s: &Scenario) -> String {
         r.duration_s,
         r.duration_s / 86400.0,
         r.output_every_s,
-    )
+    ) + &injection_text(s)
+}
+
+/// "; injection: noise, faults" (empty without injection).
+fn injection_text(s: &crate::scenario::Scenario) -> String {
+    let n = s.sail.count;
+    let on: Vec<&str> = [
+        ("noise", s.noise.is_active(n)),
+        ("actuator", s.actuator.is_active()),
+        ("perturbation", s.perturbation.is_active()),
+        ("faults", s.faults.is_active(n)),
+    ]
+    .iter()
+    .filter(|x| x.1)
+    .map(|x| x.0)
+    .collect();
+    if on.is_empty() { String::new() } else { format!("; injection: {}", on.join(", ")) }
 }
