@@ -82,12 +82,19 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         (summary["trajectory_hash"].as_str().unwrap_or("?"), replayed["trajectory_hash"].as_str().unwrap_or("?"));
     let t0 = std::fs::read(src.join("trajectory.csv")).with_context(|| format!("cannot read {}", src.display()))?;
     let t1 = std::fs::read(dir.join("trajectory.csv")).context("cannot read the replay's trajectory.csv")?;
+    let recorded_late = summary["injected"]["late"].as_u64().unwrap_or(0);
+    let applied = replayed["counts"]["replay_late_applied"].as_u64().unwrap_or(0);
+    if applied != recorded_late {
+        bail!(
+            "the replay re-applied {applied} late controls, the recording logged {recorded_late} (faults.csv and summary.json disagree)"
+        );
+    }
     let same = t0 == t1 && h0 == h1;
     println!(
         "replay of {} ({} ticks, {} late controls re-applied): trajectory {} (hash {h0} → {h1})",
         src.display(),
         ticks,
-        summary["injected"]["late"].as_u64().unwrap_or(0),
+        applied,
         if same { "bit-identical" } else { "DIFFERS" }
     );
     if !same {

@@ -89,7 +89,10 @@ pub struct Counts {
     /// Controls that came although the sail was scheduled to be silent
     /// (0 unless a sail ignores its faults), discarded.
     pub injected_but_answered: u64,
-    /// Replay: controls discarded because they were late in the recording.
+    /// Replay: controls treated as not sent because they were late in the
+    /// recording (equals the recording's `injected.late`).
+    pub replay_late_applied: u64,
+    /// Replay: of those, the ones that came anyway and were discarded.
     pub replay_discarded: u64,
     /// Controls the actuator saturated, per sail.
     pub saturated_per_sail: Vec<u64>,
@@ -570,8 +573,11 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         }
         forced.iter_mut().for_each(|f| *f = false);
         while replay_at < replay_late.len() && replay_late[replay_at].0 == k {
-            if let Some(f) = forced.get_mut(replay_late[replay_at].1) {
+            if let Some(f) = forced.get_mut(replay_late[replay_at].1)
+                && !*f
+            {
                 *f = true;
+                counts.replay_late_applied += 1;
             }
             replay_at += 1;
         }

@@ -142,6 +142,7 @@ fn a_realtime_run_with_timing_faults_replays_bit_for_bit() {
     assert_eq!(p["mode"], "lockstep");
     assert_eq!(p["trajectory_hash"], r["trajectory_hash"]);
     assert_eq!(p["counts"]["ticks"], 1500);
+    assert_eq!(p["counts"]["replay_late_applied"].as_u64().unwrap(), late);
     assert!(std::fs::read(run.join("trajectory.csv")).unwrap() == std::fs::read(rep.join("trajectory.csv")).unwrap());
     // A realtime run is compared with its lockstep baseline.
     assert!(r["baseline"]["dv_total_m_s"]["delta"].is_number());
