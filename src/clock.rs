@@ -85,13 +85,17 @@ impl FileDescriptorBased for TimerFd {
 impl SynchronousMultiplexing for TimerFd {}
 
 /// Set this thread's timer slack (prctl PR_SET_TIMERSLACK) [ns]; returns
-/// the value in force afterwards.
-#[must_use]
-pub fn set_timer_slack_ns(ns: u64) -> u64 {
+/// the value in force afterwards. Threads started later inherit it.
+///
+/// # Errors
+/// The OS error of prctl.
+pub fn set_timer_slack_ns(ns: u64) -> std::io::Result<u64> {
     // SAFETY: prctl with PR_SET_TIMERSLACK / PR_GET_TIMERSLACK takes plain integers.
     unsafe {
-        libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0);
-        libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) as u64
+        if libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) as u64)
     }
 }
 

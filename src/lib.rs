@@ -20,6 +20,8 @@ pub mod msg;
 pub mod node;
 pub mod orchestrate;
 pub mod plot;
+pub mod procfs;
 pub mod rng;
+pub mod rt;
 pub mod scenario;
 pub mod sim;

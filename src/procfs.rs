@@ -1,0 +1,190 @@
+//! What /proc says about a running process: memory, page faults, context
+//! switches and CPU time (`sailtow soak`), scheduling policy, priority,
+//! CPU affinity and locked memory (the real-time settings read back by the
+//! orchestrator). Linux only; a process that is gone reads as `None`.
+
+use serde::Serialize;
+
+/// One sample of a process's resource use.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Eq, Default)]
+pub struct ProcSample {
+    /// Resident set size [kB] (`VmRSS`).
+    pub rss_kb: u64,
+    /// Minor page faults, all threads (stat field 10).
+    pub minflt: u64,
+    /// Major page faults, all threads (stat field 12).
+    pub majflt: u64,
+    /// Voluntary context switches, summed over the threads.
+    pub voluntary_ctxt: u64,
+    /// Involuntary context switches, summed over the threads.
+    pub nonvoluntary_ctxt: u64,
+    /// User + system CPU time, all threads [ns] (stat fields 14 + 15, clock ticks).
+    pub cpu_ns: u64,
+}
+
+impl ProcSample {
+    /// CPU time [s].
+    #[must_use]
+    pub fn cpu_s(&self) -> f64 {
+        self.cpu_ns as f64 / 1e9
+    }
+}
+
+/// The real-time settings in force for a process, as /proc shows them
+/// (for its main thread, which runs the tick loop).
+#[derive(Debug, Clone, Serialize, PartialEq, Eq)]
+pub struct ProcRt {
+    /// Scheduling policy (stat field 41): `SCHED_OTHER`, `SCHED_FIFO`, …
+    pub policy: String,
+    /// Real-time priority (stat field 40; 0 for non-real-time policies).
+    pub rt_priority: u64,
+    /// CPUs it may run on (`Cpus_allowed_list`).
+    pub cpus_allowed_list: String,
+    /// Locked memory [kB] (`VmLck`).
+    pub vm_lck_kb: u64,
+    /// Timer slack of the main thread [ns] (`/proc/<pid>/timerslack_ns`;
+    /// None where it cannot be read).
+    pub timer_slack_ns: Option<u64>,
+}
+
+/// The name of a scheduling policy number.
+#[must_use]
+pub fn policy_name(p: i64) -> &'static str {
+    match p {
+        0 => "SCHED_OTHER",
+        1 => "SCHED_FIFO",
+        2 => "SCHED_RR",
+        3 => "SCHED_BATCH",
+        5 => "SCHED_IDLE",
+        6 => "SCHED_DEADLINE",
+        _ => "unknown",
+    }
+}
+
+/// The fields of /proc/<pid>/stat after the command name, so that
+/// `fields[n - 3]` is field n of proc(5) (the name may hold spaces and
+/// parentheses: everything up to the last `)` is skipped).
+fn stat_fields(text: &str) -> Option<Vec<&str>> {
+    let rest = &text[text.rfind(')')? + 1..];
+    Some(rest.split_whitespace().collect())
+}
+
+fn field(fields: &[&str], n: usize) -> Option<u64> {
+    fields.get(n.checked_sub(3)?)?.parse().ok()
+}
+
+/// The value of `key:` in a /proc status file, first word.
+fn status_value<'a>(text: &'a str, key: &str) -> Option<&'a str> {
+    text.lines().find_map(|l| l.strip_prefix(key)?.strip_prefix(':')).and_then(|v| v.split_whitespace().next())
+}
+
+fn status_u64(text: &str, key: &str) -> Option<u64> {
+    status_value(text, key)?.parse().ok()
+}
+
+fn clock_ticks_per_s() -> u64 {
+    // SAFETY: sysconf takes an integer and returns one.
+    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if t > 0 { t as u64 } else { 100 }
+}
+
+/// Sample a process; None if it is gone, a zombie, or not readable.
+#[must_use]
+pub fn sample(pid: u32) -> Option<ProcSample> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let f = stat_fields(&stat)?;
+    // A process that has exited and waits to be reaped has no memory left
+    // to report: it is gone.
+    if matches!(f.first(), Some(&("Z" | "X"))) {
+        return None;
+    }
+    let ticks = field(&f, 14)? + field(&f, 15)?;
+    // /proc/<pid>/status counts the context switches of the main thread
+    // alone; the threads' own status files give the whole process.
+    let (mut vol, mut nonvol) = (0, 0);
+    let mut threads = 0;
+    if let Ok(dir) = std::fs::read_dir(format!("/proc/{pid}/task")) {
+        for e in dir.flatten() {
+            if let Ok(t) = std::fs::read_to_string(e.path().join("status")) {
+                vol += status_u64(&t, "voluntary_ctxt_switches").unwrap_or(0);
+                nonvol += status_u64(&t, "nonvoluntary_ctxt_switches").unwrap_or(0);
+                threads += 1;
+            }
+        }
+    }
+    if threads == 0 {
+        vol = status_u64(&status, "voluntary_ctxt_switches").unwrap_or(0);
+        nonvol = status_u64(&status, "nonvoluntary_ctxt_switches").unwrap_or(0);
+    }
+    Some(ProcSample {
+        rss_kb: status_u64(&status, "VmRSS").unwrap_or(0),
+        minflt: field(&f, 10)?,
+        majflt: field(&f, 12)?,
+        voluntary_ctxt: vol,
+        nonvoluntary_ctxt: nonvol,
+        cpu_ns: ticks * (1_000_000_000 / clock_ticks_per_s()),
+    })
+}
+
+/// The real-time settings in force for a process; None if it is gone.
+#[must_use]
+pub fn realtime(pid: u32) -> Option<ProcRt> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let f = stat_fields(&stat)?;
+    let policy = field(&f, 41)?;
+    Some(ProcRt {
+        policy: policy_name(policy as i64).to_string(),
+        rt_priority: field(&f, 40)?,
+        cpus_allowed_list: status_value(&status, "Cpus_allowed_list").unwrap_or("").to_string(),
+        vm_lck_kb: status_u64(&status, "VmLck").unwrap_or(0),
+        timer_slack_ns: std::fs::read_to_string(format!("/proc/{pid}/timerslack_ns"))
+            .ok()
+            .and_then(|t| t.trim().parse().ok()),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stat_fields_skip_a_name_with_spaces_and_parentheses() {
+        // Fields 3 … 44 of proc(5); field n holds n, but for the ones checked.
+        let mut rest: Vec<String> = (3..=44).map(|n| n.to_string()).collect();
+        rest[0] = "S".into();
+        for (n, v) in [(10, "77"), (12, "3"), (14, "5"), (15, "6"), (40, "9"), (41, "1")] {
+            rest[n - 3] = v.into();
+        }
+        let line = format!("42 (a (b) c) {}", rest.join(" "));
+        let f = stat_fields(&line).unwrap();
+        assert_eq!(f[0], "S");
+        assert_eq!(field(&f, 10), Some(77));
+        assert_eq!(field(&f, 12), Some(3));
+        assert_eq!(field(&f, 14), Some(5));
+        assert_eq!(field(&f, 15), Some(6));
+        assert_eq!(field(&f, 40), Some(9));
+        assert_eq!(field(&f, 41), Some(1));
+    }
+
+    #[test]
+    fn this_process_reads_back() {
+        let pid = std::process::id();
+        let s = sample(pid).unwrap();
+        assert!(s.rss_kb > 0 && s.minflt > 0 && s.voluntary_ctxt + s.nonvoluntary_ctxt > 0);
+        let r = realtime(pid).unwrap();
+        assert!(!r.cpus_allowed_list.is_empty());
+        assert_ne!(r.policy, "unknown");
+        assert_eq!(sample(u32::MAX), None);
+    }
+
+    #[test]
+    fn status_values_are_found_by_key() {
+        let t = "Name:\tx\nVmLck:\t    12 kB\nCpus_allowed_list:\t0-1\nvoluntary_ctxt_switches:\t7\n";
+        assert_eq!(status_u64(t, "VmLck"), Some(12));
+        assert_eq!(status_value(t, "Cpus_allowed_list"), Some("0-1"));
+        assert_eq!(status_u64(t, "voluntary_ctxt_switches"), Some(7));
+        assert_eq!(status_u64(t, "nonvoluntary_ctxt_switches"), None);
+    }
+}

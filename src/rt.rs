@@ -1,0 +1,296 @@
+//! Real-time settings of the loop processes: SCHED_FIFO priority, CPU
+//! affinity, mlockall and timer slack. `sailtow run`, `soak` and `bench`
+//! take them as flags and the orchestrator passes them on; each plant and
+//! sail process applies them to itself at start, before it starts any
+//! thread (threads inherit them), and where the kernel refuses one it
+//! prints one warning line naming the setting and the errno and goes on.
+//! What was in force is read back from /proc by the orchestrator
+//! ([`crate::procfs::realtime`]) and recorded in summary.json.
+
+use clap::Args;
+use serde::{Serialize, Serializer};
+
+/// The timer slack every loop process sets when none is asked for [ns].
+pub const DEFAULT_TIMER_SLACK_NS: u64 = 1;
+
+/// The real-time settings asked for.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Args, Serialize)]
+pub struct RtSettings {
+    /// Run the plant and every sail process under SCHED_FIFO at this priority (1–99).
+    #[arg(long, value_name = "P", value_parser = rt_priority, allow_negative_numbers = true)]
+    pub rt_priority: Option<u8>,
+    /// Pin the plant and every sail process to these CPUs: a list such as 0, 0-1 or 1,3.
+    #[arg(long, value_name = "LIST", value_parser = cpu_list)]
+    pub cpu_affinity: Option<CpuList>,
+    /// Lock the memory of the plant and every sail process (mlockall MCL_CURRENT | MCL_FUTURE).
+    #[arg(long)]
+    pub mlockall: bool,
+    /// Timer slack of the plant and every sail process [ns] (default: 1).
+    #[arg(long, value_name = "N", value_parser = timer_slack_ns, allow_negative_numbers = true)]
+    pub timer_slack_ns: Option<u64>,
+}
+
+/// A set of CPUs, as given (`0-1,3`) and as numbers.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CpuList {
+    /// The CPUs, ascending, each once.
+    pub cpus: Vec<usize>,
+}
+
+impl CpuList {
+    /// The list in the kernel's notation (`0-1,3`).
+    #[must_use]
+    pub fn text(&self) -> String {
+        format_cpu_list(&self.cpus)
+    }
+}
+
+impl Serialize for CpuList {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.text())
+    }
+}
+
+/// CPU numbers as ranges: `[0, 1, 3]` → `0-1,3`.
+#[must_use]
+pub fn format_cpu_list(cpus: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut k = 0;
+    while k < cpus.len() {
+        let mut j = k;
+        while j + 1 < cpus.len() && cpus[j + 1] == cpus[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j == k { cpus[k].to_string() } else { format!("{}-{}", cpus[k], cpus[j]) });
+        k = j + 1;
+    }
+    parts.join(",")
+}
+
+/// Parse a CPU list (`0`, `0-1`, `1,3`, `0-1,3`) without checking the CPUs.
+///
+/// # Errors
+/// A message saying what is wrong and what is allowed.
+pub fn parse_cpu_list(s: &str) -> Result<Vec<usize>, String> {
+    let bad = || format!("'{s}' is not a CPU list; expected CPU numbers and ranges such as 0, 0-1 or 1,3");
+    let mut cpus = Vec::new();
+    for part in s.trim().split(',') {
+        let num = |x: &str| x.trim().parse::<usize>().map_err(|_| bad());
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (num(a)?, num(b)?);
+                if a > b {
+                    return Err(format!("'{s}': the range {a}-{b} runs backwards; write it as {b}-{a}"));
+                }
+                cpus.extend(a..=b);
+            }
+            None => cpus.push(num(part)?),
+        }
+    }
+    cpus.sort_unstable();
+    cpus.dedup();
+    Ok(cpus)
+}
+
+/// The CPUs this process may run on (its affinity mask).
+#[must_use]
+pub fn usable_cpus() -> Vec<usize> {
+    // SAFETY: an all-zero cpu_set_t is valid; sched_getaffinity fills it.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: set is a valid cpu_set_t of the size passed.
+    let rc = unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if rc != 0 {
+        return (0..std::thread::available_parallelism().map_or(1, std::num::NonZero::get)).collect();
+    }
+    // SAFETY: CPU_ISSET reads the set within its size.
+    (0..libc::CPU_SETSIZE as usize).filter(|c| unsafe { libc::CPU_ISSET(*c, &set) }).collect()
+}
+
+/// Value parser of `--cpu-affinity`: a CPU list whose CPUs this process
+/// may use.
+///
+/// # Errors
+/// A message naming the value and the CPUs allowed.
+pub fn cpu_list(s: &str) -> Result<CpuList, String> {
+    let cpus = parse_cpu_list(s)?;
+    let usable = usable_cpus();
+    if let Some(c) = cpus.iter().find(|c| !usable.contains(c)) {
+        return Err(format!(
+            "CPU {c} is not available; this machine lets sailtow use CPUs {}",
+            format_cpu_list(&usable)
+        ));
+    }
+    Ok(CpuList { cpus })
+}
+
+/// Value parser of `--rt-priority`: a SCHED_FIFO priority, 1 ..= 99.
+///
+/// # Errors
+/// A message naming the value and the range.
+pub fn rt_priority(s: &str) -> Result<u8, String> {
+    match s.trim().parse::<u8>() {
+        Ok(p) if (1..=99).contains(&p) => Ok(p),
+        _ => Err(format!("must be a SCHED_FIFO priority, a whole number from 1 to 99, got {s}")),
+    }
+}
+
+/// Value parser of `--timer-slack-ns`: 1 ns ..= 1 s.
+///
+/// # Errors
+/// A message naming the value and the range.
+pub fn timer_slack_ns(s: &str) -> Result<u64, String> {
+    match s.trim().parse::<u64>() {
+        Ok(n) if (1..=1_000_000_000).contains(&n) => Ok(n),
+        _ => Err(format!("must be a whole number of ns from 1 to 1000000000, got {s}")),
+    }
+}
+
+/// The symbolic name of an errno value.
+#[must_use]
+pub fn errno_name(e: i32) -> &'static str {
+    match e {
+        libc::EPERM => "EPERM",
+        libc::EINVAL => "EINVAL",
+        libc::ENOMEM => "ENOMEM",
+        libc::EAGAIN => "EAGAIN",
+        libc::ESRCH => "ESRCH",
+        libc::EFAULT => "EFAULT",
+        libc::EACCES => "EACCES",
+        _ => "errno",
+    }
+}
+
+fn os_error(call: &str) -> String {
+    describe(call, &std::io::Error::last_os_error())
+}
+
+fn describe(call: &str, e: &std::io::Error) -> String {
+    let code = e.raw_os_error().unwrap_or(0);
+    let text = e.to_string();
+    let desc = text.split(" (os error").next().unwrap_or(&text);
+    format!("{call} failed with {} (errno {code}: {desc})", errno_name(code))
+}
+
+impl RtSettings {
+    /// Whether any setting was asked for (the timer slack default aside).
+    #[must_use]
+    pub fn any(&self) -> bool {
+        self.rt_priority.is_some() || self.cpu_affinity.is_some() || self.mlockall || self.timer_slack_ns.is_some()
+    }
+
+    /// The flags that ask a plant or sail process for these settings.
+    #[must_use]
+    pub fn to_args(&self) -> Vec<String> {
+        let mut a = Vec::new();
+        if let Some(p) = self.rt_priority {
+            a.extend(["--rt-priority".to_string(), p.to_string()]);
+        }
+        if let Some(c) = &self.cpu_affinity {
+            a.extend(["--cpu-affinity".to_string(), c.text()]);
+        }
+        if self.mlockall {
+            a.push("--mlockall".into());
+        }
+        if let Some(n) = self.timer_slack_ns {
+            a.extend(["--timer-slack-ns".to_string(), n.to_string()]);
+        }
+        a
+    }
+
+    /// Apply the settings to the calling thread (the process's main thread
+    /// before it starts others: they inherit them): timer slack (1 ns when
+    /// none is asked for), CPU affinity, mlockall, SCHED_FIFO. Each one the
+    /// kernel refuses is printed as one warning line on standard error,
+    /// prefixed by `who`, and returned; the others still apply.
+    pub fn apply(&self, who: &str) -> Vec<String> {
+        let mut warnings = Vec::new();
+        let slack = self.timer_slack_ns.unwrap_or(DEFAULT_TIMER_SLACK_NS);
+        if let Err(e) = crate::clock::set_timer_slack_ns(slack) {
+            warnings
+                .push(format!("--timer-slack-ns {slack} not applied: {}", describe("prctl(PR_SET_TIMERSLACK)", &e)));
+        }
+        if let Some(c) = &self.cpu_affinity {
+            // SAFETY: an all-zero cpu_set_t is valid; CPU_SET writes within it.
+            let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+            for cpu in &c.cpus {
+                // SAFETY: the CPU numbers were checked against the usable set (< CPU_SETSIZE).
+                unsafe { libc::CPU_SET(*cpu, &mut set) };
+            }
+            // SAFETY: set is a valid cpu_set_t of the size passed.
+            if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0 {
+                warnings.push(format!("--cpu-affinity {} not applied: {}", c.text(), os_error("sched_setaffinity")));
+            }
+        }
+        // SAFETY: mlockall takes flags.
+        if self.mlockall && unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+            warnings.push(format!("--mlockall not applied: {}", os_error("mlockall(MCL_CURRENT | MCL_FUTURE)")));
+        }
+        if let Some(p) = self.rt_priority {
+            let param = libc::sched_param { sched_priority: i32::from(p) };
+            // SAFETY: param is a valid sched_param; pid 0 is the calling thread.
+            if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+                warnings.push(format!("--rt-priority {p} not applied: {}", os_error("sched_setscheduler(SCHED_FIFO)")));
+            }
+        }
+        for w in &warnings {
+            eprintln!("{who}: warning: {w}");
+        }
+        warnings
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpu_lists_parse_and_print_in_the_kernels_notation() {
+        assert_eq!(parse_cpu_list("0").unwrap(), vec![0]);
+        assert_eq!(parse_cpu_list("0-1").unwrap(), vec![0, 1]);
+        assert_eq!(parse_cpu_list("3,1").unwrap(), vec![1, 3]);
+        assert_eq!(parse_cpu_list("0-2,2,5").unwrap(), vec![0, 1, 2, 5]);
+        assert_eq!(format_cpu_list(&[0, 1, 2, 5, 7, 8]), "0-2,5,7-8");
+        for bad in ["", "x", "1-", "-1", "2-1", "1,,2", "1.5"] {
+            assert!(parse_cpu_list(bad).is_err(), "{bad:?}");
+        }
+        assert!(parse_cpu_list("2-1").unwrap_err().contains("backwards"));
+    }
+
+    #[test]
+    fn cpu_affinity_is_checked_against_the_usable_cpus() {
+        let usable = usable_cpus();
+        assert!(!usable.is_empty());
+        assert_eq!(cpu_list(&usable[0].to_string()).unwrap().cpus, vec![usable[0]]);
+        let e = cpu_list("99999").unwrap_err();
+        assert!(e.contains("CPU 99999 is not available") && e.contains(&format_cpu_list(&usable)), "{e}");
+    }
+
+    #[test]
+    fn priorities_and_slack_have_ranges() {
+        assert_eq!(rt_priority("1"), Ok(1));
+        assert_eq!(rt_priority("99"), Ok(99));
+        for bad in ["0", "100", "-1", "x"] {
+            assert!(rt_priority(bad).unwrap_err().contains("1 to 99"), "{bad}");
+        }
+        assert_eq!(timer_slack_ns("50000"), Ok(50_000));
+        assert!(timer_slack_ns("0").is_err());
+    }
+
+    #[test]
+    fn settings_become_the_processes_flags() {
+        let s = RtSettings {
+            rt_priority: Some(5),
+            cpu_affinity: Some(CpuList { cpus: vec![0, 1] }),
+            mlockall: true,
+            timer_slack_ns: Some(1000),
+        };
+        assert_eq!(
+            s.to_args(),
+            ["--rt-priority", "5", "--cpu-affinity", "0-1", "--mlockall", "--timer-slack-ns", "1000"]
+        );
+        assert!(RtSettings::default().to_args().is_empty());
+        assert!(!RtSettings::default().any() && s.any());
+        let j = serde_json::to_value(&s).unwrap();
+        assert_eq!(j["cpu_affinity"], "0-1");
+    }
+}
