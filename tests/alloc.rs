@@ -88,6 +88,7 @@ fn the_steady_state_tick_allocates_nothing() {
         loop_cfg: s.run_loop.clone(),
         scenario: s.clone(),
         status_line: false,
+        report_every_s: 1.0,
         trivial: false,
         on_tick: Some(plant_hook),
     };

@@ -1,7 +1,7 @@
 //! Command lines of the loop processes `sailtow-plant` and `sailtow-sail`.
 
 use super::sim::{BadScenario, ScenarioArgs};
-use crate::clock::{die_with_parent, set_timer_slack_ns};
+use crate::clock::die_with_parent;
 use crate::msg::check_run_id;
 use crate::node::plant::{PlantOptions, run_plant};
 use crate::node::sail::{SailOptions, run_sail};
@@ -35,6 +35,11 @@ pub struct PlantCli {
     /// IPC floor: publish and collect only (sailtow bench).
     #[arg(long, hide = true)]
     pub trivial: bool,
+    /// Length of one latency.hlog interval and one intervals.csv row [s] (set by `sailtow soak`).
+    #[arg(long, hide = true, default_value_t = 1.0, value_parser = super::args::positive)]
+    pub report_every_s: f64,
+    #[command(flatten)]
+    pub rt: crate::rt::RtSettings,
 }
 
 /// One sail's controller process.
@@ -61,6 +66,8 @@ pub struct SailCli {
     /// IPC floor: answer zero without computing the law (sailtow bench).
     #[arg(long, hide = true)]
     pub trivial: bool,
+    #[command(flatten)]
+    pub rt: crate::rt::RtSettings,
 }
 
 fn parse<T: Parser>() -> Result<T, ExitCode> {
@@ -97,7 +104,8 @@ pub fn plant(a: PlantCli) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
-    let _ = set_timer_slack_ns(1);
+    // Before any thread starts: threads inherit the settings.
+    let _ = a.rt.apply("sailtow-plant");
     if let Err(e) = std::fs::create_dir_all(&a.out) {
         eprintln!("sailtow-plant: error: cannot create run folder {}: {e}", a.out.display());
         return ExitCode::from(1);
@@ -108,6 +116,7 @@ pub fn plant(a: PlantCli) -> ExitCode {
         loop_cfg: s.run_loop.clone(),
         scenario: s,
         status_line: a.status,
+        report_every_s: a.report_every_s,
         trivial: a.trivial,
         on_tick: None,
     };
@@ -150,7 +159,7 @@ pub fn sail(a: SailCli) -> ExitCode {
         );
         return ExitCode::from(2);
     }
-    let _ = set_timer_slack_ns(1);
+    let _ = a.rt.apply(&format!("sailtow-sail {}", a.sail));
     let setup = Setup::from_scenario(&s);
     let o = SailOptions {
         run_id: a.run_id,

@@ -101,10 +101,10 @@ impl<W: Write> HlogWriter<W> {
     ///
     /// # Errors
     /// IO errors.
-    pub fn new(mut out: W, start: SystemTime, comment: &str) -> std::io::Result<Self> {
+    pub fn new(mut out: W, start: SystemTime, comment: &str, interval_s: f64) -> std::io::Result<Self> {
         writeln!(out, "#[{comment}]")?;
         writeln!(out, "#[Histogram log format version 1.3]")?;
-        writeln!(out, "#[Values in ns; one interval per histogram per second; tags name the histograms]")?;
+        writeln!(out, "#[Values in ns; one interval per histogram every {interval_s} s; tags name the histograms]")?;
         let mut serializer = V2DeflateSerializer::new();
         IntervalLogWriterBuilder::new()
             .with_start_time(start)
@@ -242,7 +242,7 @@ mod tests {
         a.record(120_000);
         b.record(30_000);
         let t0 = SystemTime::UNIX_EPOCH + Duration::from_secs(1_700_000_000);
-        let mut w = HlogWriter::new(Vec::new(), t0, "test").unwrap();
+        let mut w = HlogWriter::new(Vec::new(), t0, "test", 1.0).unwrap();
         let tags = [a.tag.clone(), b.tag.clone()];
         w.interval_hists(&tags, &mut [a.interval.clone(), b.interval.clone()], t0, Duration::from_secs(1)).unwrap();
         a.interval.reset();

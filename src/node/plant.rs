@@ -36,6 +36,9 @@ pub struct PlantOptions {
     pub loop_cfg: LoopSection,
     /// Print a live status line on standard error.
     pub status_line: bool,
+    /// Length of one latency.hlog interval and one row of intervals.csv
+    /// [s] (1 s by default; `sailtow soak --report-every`).
+    pub report_every_s: f64,
     /// The IPC floor of `sailtow bench`: publish and collect only, no
     /// dynamics, scoring or recording.
     pub trivial: bool,
@@ -164,11 +167,65 @@ struct Files {
     events: BufWriter<File>,
 }
 
-/// One second of interval histograms on its way to the hlog writer thread.
+/// One report period of interval histograms, and the counts at its end,
+/// on its way to the writer thread (latency.hlog, intervals.csv).
 struct Snapshot {
     hists: Vec<Histogram<u64>>,
     from: SystemTime,
     len: Duration,
+    /// Seconds since the tick loop started, at the end of the interval.
+    t_s: f64,
+    /// Cumulative counts at the end of the interval.
+    at: IntervalCounts,
+}
+
+/// The cumulative counts behind a row of intervals.csv.
+#[derive(Debug, Clone, Copy, Default)]
+struct IntervalCounts {
+    ticks: u64,
+    incomplete: u64,
+    missed: u64,
+    late: u64,
+}
+
+impl IntervalCounts {
+    fn of(c: &Counts) -> Self {
+        Self { ticks: c.ticks, incomplete: c.incomplete, missed: c.missed, late: c.late_per_sail.iter().sum() }
+    }
+}
+
+/// Header of intervals.csv: one row per report period; counts in the
+/// interval except `ticks` (so far); the round trip of the interval's
+/// complete ticks (empty when there were none).
+pub const INTERVALS_HEADER: &str = "t_s,interval_s,ticks,interval_ticks,interval_incomplete,interval_missed,interval_late,rtt_p50_us,rtt_p99_us,rtt_max_us";
+
+/// One row of intervals.csv (on the writer thread; `rtt` is the interval's
+/// round-trip histogram).
+fn write_interval(
+    w: &mut impl Write,
+    snap: &Snapshot,
+    prev: &IntervalCounts,
+    rtt: &Histogram<u64>,
+) -> std::io::Result<()> {
+    let (a, p) = (&snap.at, prev);
+    write!(
+        w,
+        "{:.6},{:.6},{},{},{},{},{},",
+        snap.t_s,
+        snap.len.as_secs_f64(),
+        a.ticks,
+        a.ticks - p.ticks,
+        a.incomplete - p.incomplete,
+        a.missed - p.missed,
+        a.late - p.late
+    )?;
+    if rtt.is_empty() {
+        writeln!(w, ",,")?;
+    } else {
+        let q = |x: f64| rtt.value_at_quantile(x) as f64 / 1e3;
+        writeln!(w, "{:.3},{:.3},{:.3}", q(0.5), q(0.99), rtt.max() as f64 / 1e3)?;
+    }
+    w.flush()
 }
 
 fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, LoopError> {
@@ -312,10 +369,13 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     let dir = &o.out_dir;
     let start_wall = SystemTime::now();
     let mut files = Files { traj: create(dir, "trajectory.csv")?, events: create(dir, "events.csv")? };
-    let mut hlog =
-        io(HlogWriter::new(create(dir, "latency.hlog")?, start_wall, &format!("sailtow run {run}")), || {
-            "cannot write latency.hlog".into()
-        })?;
+    let report_ns = ((o.report_every_s * 1e9).round() as u64).max(1);
+    let mut hlog = io(
+        HlogWriter::new(create(dir, "latency.hlog")?, start_wall, &format!("sailtow run {run}"), o.report_every_s),
+        || "cannot write latency.hlog".into(),
+    )?;
+    let mut intervals = create(dir, "intervals.csv")?;
+    io(writeln!(intervals, "{INTERVALS_HEADER}"), || "intervals.csv".into())?;
     io(writeln!(files.traj, "{}", crate::cli::sim::TRAJECTORY_HEADER), || "trajectory.csv".into())?;
     io(writeln!(files.events, "t_s,kind,i,j,distance_m"), || "events.csv".into())?;
 
@@ -344,11 +404,22 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             hists: (0..tags.len()).map(|_| new_histogram()).collect(),
             from: start_wall,
             len: Duration::ZERO,
+            t_s: 0.0,
+            at: IntervalCounts::default(),
         });
     }
+    // The round trip is the first histogram of a snapshot (Meas::snapshot_into).
     let hlog_thread = std::thread::spawn(move || -> std::io::Result<()> {
         let mut result = Ok(());
+        let mut prev = IntervalCounts::default();
         for mut snap in full_rx {
+            if result.is_ok()
+                && let Some(rtt) = snap.hists.first()
+            {
+                result = write_interval(&mut intervals, &snap, &prev, rtt)
+                    .map_err(|e| std::io::Error::other(format!("intervals.csv: {e}")));
+            }
+            prev = snap.at;
             if result.is_ok() {
                 result = hlog.interval_hists(&tags, &mut snap.hists, snap.from, snap.len);
             }
@@ -370,6 +441,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     let mut interrupted = false;
     let mut slot: u64 = 0; // timer periods elapsed
     let mut last_interval_ns = monotonic_ns();
+    let mut last_report_ns = last_interval_ns;
     let mut last_interval_wall = SystemTime::now();
     let loop_start_ns = monotonic_ns();
     let mut event_err: Option<std::io::Error> = None;
@@ -600,22 +672,24 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
         plant.step_held(&ctrl);
         counts.ticks += 1;
         k += 1;
-        // 6. Once a second: an hlog interval and the status line.
+        // 6. Once a report period (1 s by default): an hlog interval, a
+        // row of intervals.csv (both on the writer thread), the status line.
         let now = monotonic_ns();
-        if now - last_interval_ns >= 1_000_000_000 {
-            let wall = SystemTime::now();
-            let len = Duration::from_nanos(now - last_interval_ns);
-            // If the writer is behind, the intervals keep accumulating.
+        if now - last_report_ns >= report_ns {
+            last_report_ns = now;
+            // If the writer is behind, the interval goes on into the next period.
             if let Ok(mut snap) = free_rx.try_recv() {
                 meas.snapshot_into(&mut snap.hists);
                 snap.from = last_interval_wall;
-                snap.len = len;
+                snap.len = Duration::from_nanos(now - last_interval_ns);
+                snap.t_s = (now - loop_start_ns) as f64 / 1e9;
+                snap.at = IntervalCounts::of(&counts);
                 let _ = full_tx.send(snap);
+                last_interval_ns = now;
+                last_interval_wall = SystemTime::now();
             }
             io(files.traj.flush(), || "trajectory.csv".into())?;
             io(files.events.flush(), || "events.csv".into())?;
-            last_interval_ns = now;
-            last_interval_wall = wall;
             if status_line {
                 let el = (now - loop_start_ns) as f64 / 1e9;
                 let p = Percentiles::of(&meas.round_trip.total);
@@ -661,11 +735,13 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     for i in 0..n {
         counts.lost_per_sail[i] = counts.late_per_sail[i].saturating_sub(counts.stale_per_sail[i]);
     }
-    let len = Duration::from_nanos(monotonic_ns() - last_interval_ns);
+    let end_ns = monotonic_ns();
     if let Ok(mut snap) = free_rx.recv_timeout(Duration::from_secs(10)) {
         meas.snapshot_into(&mut snap.hists);
         snap.from = last_interval_wall;
-        snap.len = len;
+        snap.len = Duration::from_nanos(end_ns - last_interval_ns);
+        snap.t_s = (end_ns - loop_start_ns) as f64 / 1e9;
+        snap.at = IntervalCounts::of(&counts);
         let _ = full_tx.send(snap);
     }
     drop(full_tx);
