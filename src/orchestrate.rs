@@ -3,6 +3,8 @@
 //! running executable.
 
 use crate::node::{catch_termination, cleanup_dead_nodes, create_node, termination_requested};
+use crate::procfs::ProcRt;
+use crate::rt::RtSettings;
 use crate::scenario::OnSailExit;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
@@ -31,6 +33,10 @@ pub struct RunOptions {
     pub sail_extra_args: Vec<(usize, Vec<String>)>,
     /// Extra arguments for every process (bench: `--trivial`).
     pub extra_args: Vec<String>,
+    /// Extra arguments for the plant (soak: `--report-every-s`).
+    pub plant_extra_args: Vec<String>,
+    /// Real-time settings every process applies to itself.
+    pub rt: RtSettings,
     /// What to do when a sail dies.
     pub on_sail_exit: OnSailExit,
     /// Restarts allowed per sail.
@@ -52,6 +58,27 @@ pub struct SupervisionEvent {
     pub detail: String,
 }
 
+/// The real-time settings in force for one process, read from /proc while
+/// it ran: the last of the samples taken 0.1, 0.2 and 0.5 s after the run
+/// started, then once a second.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ProcessRt {
+    /// "plant" or "sail <i>".
+    pub process: String,
+    /// Its pid (of the last incarnation sampled, for a restarted sail).
+    pub pid: u32,
+    /// When it was read, seconds since the run started.
+    pub sampled_at_s: f64,
+    /// What /proc said.
+    #[serde(flatten)]
+    pub rt: ProcRt,
+}
+
+/// When the orchestrator reads back the settings: a few early samples so
+/// that short runs have one, then once a second [s since the start].
+const RT_EARLY_S: [f64; 3] = [0.1, 0.2, 0.5];
+const RT_EVERY_S: f64 = 1.0;
+
 /// How the processes ended.
 #[derive(Debug)]
 pub struct RunOutcome {
@@ -69,6 +96,9 @@ pub struct RunOutcome {
     pub restarts: Vec<u64>,
     /// What happened to the processes.
     pub events: Vec<SupervisionEvent>,
+    /// The real-time settings in force, per process that was sampled
+    /// (plant first, then the sails in order).
+    pub realtime: Vec<ProcessRt>,
 }
 
 /// A fresh run id: `<pid>-<ns since boot, base 36>`.
@@ -116,6 +146,19 @@ fn terminate(c: &mut Child) {
 /// # Errors
 /// When a process cannot be started.
 pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
+    orchestrate_with(o, &mut |_| {})
+}
+
+/// The live processes of a run: ("plant" | "sail <i>", pid).
+pub type LiveProcesses = [(String, u32)];
+
+/// Run the processes to completion, calling `on_poll` on every supervision
+/// poll (every 20 ms while the plant runs) with the live processes.
+///
+/// # Errors
+/// When a process cannot be started.
+#[allow(clippy::too_many_lines)]
+pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses)) -> anyhow::Result<RunOutcome> {
     catch_termination();
     let node = create_node(&format!("sailtow-orchestrator-{}", o.run_id))?;
     let mut cleanups = cleanup_dead_nodes(&node);
@@ -129,8 +172,10 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
     }
     common.extend(["--run-id".into(), o.run_id.clone(), "--die-with-parent".into()]);
     common.extend(o.extra_args.iter().cloned());
+    common.extend(o.rt.to_args());
     let mut plant_args = common.clone();
     plant_args.extend(["--out".into(), o.out_dir.display().to_string()]);
+    plant_args.extend(o.plant_extra_args.iter().cloned());
     if o.status_line {
         plant_args.push("--status".into());
     }
@@ -162,6 +207,10 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
         event,
         detail,
     };
+    let mut realtime: Vec<Option<ProcessRt>> = vec![None; o.sails + 1];
+    let mut rt_samples = 0usize;
+    let mut next_rt_s = RT_EARLY_S[0];
+    let mut live: Vec<(String, u32)> = Vec::with_capacity(o.sails + 1);
     // Supervise: poll every 20 ms (a wait with a deadline, never a spin).
     while plant_status.is_none() {
         if termination_requested() && !interrupted {
@@ -204,6 +253,27 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
                 }
             }
         }
+        // The live processes; slot k of `realtime` is the plant (0) or sail k − 1.
+        live.clear();
+        live.push(("plant".into(), plant.id()));
+        let mut slots = vec![0];
+        for (i, c) in sails.iter().enumerate() {
+            if let Some(c) = c {
+                live.push((format!("sail {i}"), c.id()));
+                slots.push(i + 1);
+            }
+        }
+        let now_s = start.elapsed().as_secs_f64();
+        if now_s >= next_rt_s {
+            rt_samples += 1;
+            next_rt_s = RT_EARLY_S.get(rt_samples).copied().unwrap_or(now_s + RT_EVERY_S);
+            for ((name, pid), k) in live.iter().zip(&slots) {
+                if let Some(rt) = crate::procfs::realtime(*pid) {
+                    realtime[*k] = Some(ProcessRt { process: name.clone(), pid: *pid, sampled_at_s: now_s, rt });
+                }
+            }
+        }
+        on_poll(&live);
         std::thread::sleep(Duration::from_millis(20));
     }
     let plant_st = plant_status.unwrap_or_else(|| plant.wait().expect("plant exit status"));
@@ -239,5 +309,14 @@ pub fn orchestrate(o: &RunOptions) -> anyhow::Result<RunOutcome> {
     if !plant_st.success() && !interrupted {
         failures.push(format!("the plant exited with {plant_st}"));
     }
-    Ok(RunOutcome { plant: plant_st, sails: sail_status, failures, cleanups, interrupted, restarts, events })
+    Ok(RunOutcome {
+        plant: plant_st,
+        sails: sail_status,
+        failures,
+        cleanups,
+        interrupted,
+        restarts,
+        events,
+        realtime: realtime.into_iter().flatten().collect(),
+    })
 }

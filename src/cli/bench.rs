@@ -47,6 +47,10 @@ pub struct BenchArgs {
     /// Folder for the runs' own folders (default: runs/bench-<unix time>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Real-time settings: for the plant and sail processes, and for this
+    /// process too (the timer floor and the threads loop run in it).
+    #[command(flatten)]
+    pub rt: crate::rt::RtSettings,
 }
 
 /// One measured configuration.
@@ -124,6 +128,10 @@ pub struct BenchReport {
     pub duration_s: f64,
     /// Interleaved rounds.
     pub rounds: u32,
+    /// The real-time settings asked for, what the kernel refused to this
+    /// process, and what /proc said for the processes of the first full
+    /// loop (each run's own summary.json has its own).
+    pub realtime_settings: serde_json::Value,
 }
 
 fn cpu_s(who: i32) -> f64 {
@@ -218,6 +226,8 @@ fn process_run(
         exe: this_exe()?,
         sail_extra_args: Vec::new(),
         extra_args: if trivial { vec!["--trivial".into()] } else { Vec::new() },
+        plant_extra_args: Vec::new(),
+        rt: a.rt.clone(),
         on_sail_exit: crate::scenario::OnSailExit::Abort,
         max_restarts: 0,
         peer_timeout_s: 5.0,
@@ -229,7 +239,9 @@ fn process_run(
         bail!("bench run in {} failed: {}", dir.display(), out.failures.join("; "));
     }
     let cpu = cpu_s(libc::RUSAGE_CHILDREN) - cpu0;
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)?;
+    let Some(s) = super::run::augment_summary(dir, &o, &out)? else {
+        bail!("bench run in {}: the plant wrote no summary", dir.display());
+    };
     let log = std::fs::read(dir.join("latency.hlog"))?;
     let c = &s["counts"];
     let g = |k: &str| c[k].as_u64().unwrap_or(0);
@@ -294,6 +306,9 @@ fn row(name: &str, m: &Measured) {
 /// Scenario problems, failed runs, file errors.
 pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
     let s = a.input.load()?;
+    // The in-process measurements (timer floor, threads) run here.
+    let refused = a.rt.apply("sailtow bench");
+    let mut first_full_rt: Option<serde_json::Value> = None;
     let setup = Setup::from_scenario(&s);
     let sails = s.sail.count;
     let dir = run_dir(a.out.as_deref(), "bench")?;
@@ -317,7 +332,10 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
             eprintln!("bench: {rate} Hz, round {}/{rounds}: timer floor, IPC floor, full loop, threads", round + 1);
             timer_floor(rate, per, &mut tf)?;
             process_run(a, &dir.join(format!("ipc-{rate}-{round}")), sails, &sets, true, &mut ipc)?;
-            process_run(a, &dir.join(format!("full-{rate}-{round}")), sails, &sets, false, &mut full)?;
+            let fs = process_run(a, &dir.join(format!("full-{rate}-{round}")), sails, &sets, false, &mut full)?;
+            if first_full_rt.is_none() {
+                first_full_rt = Some(fs["realtime_settings"]["processes"].clone());
+            }
             let cpu0 = cpu_s(libc::RUSAGE_SELF);
             let r = run_threads(&setup, Some(rate), a.deadline_fraction, ticks);
             let cpu = cpu_s(libc::RUSAGE_SELF) - cpu0;
@@ -362,6 +380,11 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
         duration_s: a.duration_s,
         rounds,
         rates: rates.clone(),
+        realtime_settings: serde_json::json!({
+            "requested": a.rt,
+            "refused_to_bench_process": refused,
+            "full_loop_processes": first_full_rt,
+        }),
     };
     let h = &report.host;
     println!(

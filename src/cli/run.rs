@@ -3,7 +3,7 @@
 
 use super::sim::{Row, ScenarioArgs, run_dir, write_plots};
 use crate::model::SailState;
-use crate::orchestrate::{RunOptions, new_run_id, orchestrate, this_exe};
+use crate::orchestrate::{RunOptions, RunOutcome, new_run_id, orchestrate, this_exe};
 use crate::plot::{LinePlot, Series};
 use anyhow::{Context, bail};
 use clap::Args;
@@ -25,6 +25,8 @@ pub struct RunArgs {
     /// No live status line; print only the run folder.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub rt: crate::rt::RtSettings,
 }
 
 /// Read trajectory.csv back into rows for the plots.
@@ -145,6 +147,29 @@ pub fn print_table(s: &Value) {
     println!("  trajectory hash {}", s["trajectory_hash"].as_str().unwrap_or("?"));
 }
 
+/// One line per process of what /proc said about its real-time settings,
+/// when any were asked for.
+pub fn print_realtime(rt: &crate::rt::RtSettings, out: &RunOutcome) {
+    if !rt.any() {
+        return;
+    }
+    let asked = rt.to_args().join(" ");
+    println!("  realtime settings asked for: {asked}; in force (/proc):");
+    for p in &out.realtime {
+        let r = &p.rt;
+        println!(
+            "    {:<8} pid {:<7} {} priority {}  CPUs {}  VmLck {} kB  timer slack {}",
+            p.process,
+            p.pid,
+            r.policy,
+            r.rt_priority,
+            r.cpus_allowed_list,
+            r.vm_lck_kb,
+            r.timer_slack_ns.map_or("?".into(), |n| format!("{n} ns"))
+        );
+    }
+}
+
 /// supervision.csv: every process exit and restart.
 fn write_supervision(dir: &Path, out: &crate::orchestrate::RunOutcome) -> anyhow::Result<()> {
     let mut t = String::from("t_wall_s,process,event,detail\n");
@@ -155,6 +180,105 @@ fn write_supervision(dir: &Path, out: &crate::orchestrate::RunOutcome) -> anyhow
     std::fs::write(&p, t).with_context(|| format!("cannot write {}", p.display()))
 }
 
+/// The run id of `--run-id`, checked, or a fresh one.
+///
+/// # Errors
+/// A bad run id (status 2).
+pub fn run_id_or_new(id: Option<&str>) -> anyhow::Result<String> {
+    match id {
+        Some(id) => {
+            crate::msg::check_run_id(id).map_err(|e| super::sim::BadScenario(format!("--run-id: {e}")))?;
+            Ok(id.to_string())
+        }
+        None => Ok(new_run_id()),
+    }
+}
+
+/// The loop options of a run of scenario `s` into `dir`.
+///
+/// # Errors
+/// When the running executable cannot be found.
+pub fn loop_options(
+    input: &ScenarioArgs,
+    s: &crate::scenario::Scenario,
+    dir: &Path,
+    run_id: String,
+    rt: &crate::rt::RtSettings,
+) -> anyhow::Result<RunOptions> {
+    Ok(RunOptions {
+        scenario: input.scenario.clone(),
+        set: input.set.clone(),
+        sails: s.sail.count,
+        out_dir: dir.to_path_buf(),
+        run_id,
+        status_line: false,
+        exe: this_exe()?,
+        sail_extra_args: Vec::new(),
+        extra_args: Vec::new(),
+        plant_extra_args: Vec::new(),
+        rt: rt.clone(),
+        on_sail_exit: s.supervision.on_sail_exit,
+        max_restarts: s.supervision.max_restarts,
+        peer_timeout_s: s.run_loop.peer_timeout_s,
+    })
+}
+
+/// Add what the orchestrator saw to the plant's summary.json (the plant
+/// cannot see process deaths, nor read back its own settings from
+/// outside): restarts, supervision events, dead nodes cleaned, failures,
+/// and `realtime_settings` (what was asked for and, per process, what
+/// /proc said while it ran). Returns the summary; None if the plant wrote
+/// none.
+///
+/// # Errors
+/// When summary.json cannot be written back.
+pub fn augment_summary(dir: &Path, o: &RunOptions, out: &RunOutcome) -> anyhow::Result<Option<Value>> {
+    let summary_path = dir.join("summary.json");
+    let mut summary: Option<Value> =
+        std::fs::read_to_string(&summary_path).ok().and_then(|t| serde_json::from_str(&t).ok());
+    if let Some(Value::Object(m)) = &mut summary {
+        m.insert("restarts".into(), serde_json::json!(out.restarts));
+        m.insert("supervision_events".into(), serde_json::to_value(&out.events)?);
+        m.insert("dead_nodes_cleaned".into(), serde_json::json!(out.cleanups));
+        m.insert("process_failures".into(), serde_json::json!(out.failures));
+        m.insert(
+            "realtime_settings".into(),
+            serde_json::json!({
+                "requested": o.rt,
+                "default_timer_slack_ns": crate::rt::DEFAULT_TIMER_SLACK_NS,
+                "processes": out.realtime,
+            }),
+        );
+        std::fs::write(&summary_path, serde_json::to_string_pretty(&Value::Object(m.clone()))? + "\n")
+            .with_context(|| format!("cannot write {}", summary_path.display()))?;
+    }
+    Ok(summary)
+}
+
+/// Everything a loop run writes after its processes ended:
+/// supervision.csv, the orchestrator's part of summary.json, the plots.
+/// Returns the summary; None if the plant wrote none.
+///
+/// # Errors
+/// File errors.
+pub fn finish_run(
+    dir: &Path,
+    s: &crate::scenario::Scenario,
+    o: &RunOptions,
+    out: &RunOutcome,
+) -> anyhow::Result<Option<Value>> {
+    write_supervision(dir, out)?;
+    let summary = augment_summary(dir, o, out)?;
+    if summary.is_some() {
+        if let Ok(rows) = read_rows(&dir.join("trajectory.csv"), s.sail.count) {
+            let targets = crate::control::tight::ring(s.sail.count, s.orbit.rho0_m, s.orbit.z0_m);
+            write_plots(dir, s, &rows, &targets)?;
+        }
+        latency_plot(dir, &["round_trip", "state_one_way", "sail_compute", "tick_lateness"])?;
+    }
+    Ok(summary)
+}
+
 /// Run `sailtow run`; returns the process exit code.
 ///
 /// # Errors
@@ -162,51 +286,18 @@ fn write_supervision(dir: &Path, out: &crate::orchestrate::RunOutcome) -> anyhow
 pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     let s = a.input.load()?;
     let dir = run_dir(a.out.as_deref(), "run")?;
-    let run_id = match &a.run_id {
-        Some(id) => {
-            crate::msg::check_run_id(id).map_err(|e| super::sim::BadScenario(format!("--run-id: {e}")))?;
-            id.clone()
-        }
-        None => new_run_id(),
-    };
-    let o = RunOptions {
-        scenario: a.input.scenario.clone(),
-        set: a.input.set.clone(),
-        sails: s.sail.count,
-        out_dir: dir.clone(),
-        run_id,
-        status_line: !a.quiet,
-        exe: this_exe()?,
-        sail_extra_args: Vec::new(),
-        extra_args: Vec::new(),
-        on_sail_exit: s.supervision.on_sail_exit,
-        max_restarts: s.supervision.max_restarts,
-        peer_timeout_s: s.run_loop.peer_timeout_s,
-    };
+    let run_id = run_id_or_new(a.run_id.as_deref())?;
+    let mut o = loop_options(&a.input, &s, &dir, run_id, &a.rt)?;
+    o.status_line = !a.quiet;
     let out = orchestrate(&o)?;
-    write_supervision(&dir, &out)?;
     let summary_path = dir.join("summary.json");
-    let mut summary: Option<Value> =
-        std::fs::read_to_string(&summary_path).ok().and_then(|t| serde_json::from_str(&t).ok());
-    // The plant cannot see process deaths: add what the orchestrator saw.
-    if let Some(Value::Object(m)) = &mut summary {
-        m.insert("restarts".into(), serde_json::json!(out.restarts));
-        m.insert("supervision_events".into(), serde_json::to_value(&out.events)?);
-        m.insert("dead_nodes_cleaned".into(), serde_json::json!(out.cleanups));
-        m.insert("process_failures".into(), serde_json::json!(out.failures));
-        std::fs::write(&summary_path, serde_json::to_string_pretty(&Value::Object(m.clone()))? + "\n")
-            .with_context(|| format!("cannot write {}", summary_path.display()))?;
-    }
+    let summary = finish_run(&dir, &s, &o, &out)?;
     if let Some(sum) = &summary {
-        if let Ok(rows) = read_rows(&dir.join("trajectory.csv"), s.sail.count) {
-            let targets = crate::control::tight::ring(s.sail.count, s.orbit.rho0_m, s.orbit.z0_m);
-            write_plots(&dir, &s, &rows, &targets)?;
-        }
-        latency_plot(&dir, &["round_trip", "state_one_way", "sail_compute", "tick_lateness"])?;
         if a.quiet {
             println!("{}", dir.display());
         } else {
             print_table(sum);
+            print_realtime(&o.rt, &out);
             println!("run folder: {}", dir.display());
         }
     }
