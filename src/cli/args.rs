@@ -68,3 +68,85 @@ pub fn jobs(s: &str) -> Result<usize, String> {
         _ => Err(format!("must be a whole number of threads from 1 to 256, got {s}")),
     }
 }
+
+/// A duration: `90s`, `10m`, `1h`, `1h30m`, `0.5s`, `250ms`, or plain
+/// seconds (`90`); returns seconds.
+///
+/// # Errors
+/// A message naming the value and the forms allowed.
+pub fn duration_s(s: &str) -> Result<f64, String> {
+    let bad = || format!("must be a duration such as 90s, 10m, 1h, 1h30m, 0.5s or plain seconds (90), got '{s}'");
+    let t = s.trim();
+    if let Ok(v) = t.parse::<f64>() {
+        return if v.is_finite() && v > 0.0 { Ok(v) } else { Err(bad()) };
+    }
+    let mut total = 0.0;
+    let mut rest = t;
+    if rest.is_empty() {
+        return Err(bad());
+    }
+    while !rest.is_empty() {
+        let num_len = rest.find(|c: char| !(c.is_ascii_digit() || c == '.')).ok_or_else(bad)?;
+        let unit_len = rest[num_len..].find(|c: char| !c.is_ascii_alphabetic()).unwrap_or(rest.len() - num_len);
+        let (num, unit) = (&rest[..num_len], &rest[num_len..num_len + unit_len]);
+        let v: f64 = num.parse().map_err(|_| bad())?;
+        total += v * match unit {
+            "h" => 3600.0,
+            "m" => 60.0,
+            "s" => 1.0,
+            "ms" => 1e-3,
+            _ => return Err(bad()),
+        };
+        rest = &rest[num_len + unit_len..];
+    }
+    if total.is_finite() && total > 0.0 { Ok(total) } else { Err(bad()) }
+}
+
+/// A report period: a [`duration_s`] of at least 0.1 s.
+///
+/// # Errors
+/// A message naming the value and what is allowed.
+pub fn report_every_s(s: &str) -> Result<f64, String> {
+    let v = duration_s(s)?;
+    if v >= 0.1 { Ok(v) } else { Err(format!("must be at least 0.1 s (100ms), got '{s}'")) }
+}
+
+/// A fraction in [0, 1].
+///
+/// # Errors
+/// A message naming the value and the range.
+pub fn fraction(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if (0.0..=1.0).contains(&v) { Ok(v) } else { Err(format!("must be a fraction from 0 to 1 (0.01 = 1 %), got {s}")) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_in_seconds_minutes_hours_and_plain_seconds() {
+        for (text, want) in [
+            ("90s", 90.0),
+            ("10m", 600.0),
+            ("1h", 3600.0),
+            ("1h30m", 5400.0),
+            ("1h0m30s", 3630.0),
+            ("0.5s", 0.5),
+            ("250ms", 0.25),
+            ("90", 90.0),
+            ("2.5", 2.5),
+            (" 2m ", 120.0),
+        ] {
+            assert_eq!(duration_s(text), Ok(want), "{text}");
+        }
+        for bad in ["", "xyz", "0", "0s", "-5", "1d", "h", "1 h", "1h30", "inf", "NaN", "1..5s", "s1"] {
+            let e = duration_s(bad).unwrap_err();
+            assert!(e.contains("90s, 10m, 1h, 1h30m") && e.contains(&format!("'{bad}'")), "{bad}: {e}");
+        }
+        assert!(report_every_s("0.05s").unwrap_err().contains("at least 0.1 s"));
+        assert_eq!(report_every_s("0.5s"), Ok(0.5));
+        assert_eq!(fraction("1"), Ok(1.0));
+        assert!(fraction("1.5").is_err() && fraction("-0.1").is_err());
+    }
+}

@@ -12,6 +12,7 @@ pub mod progress;
 pub mod run;
 mod scenario;
 pub mod sim;
+pub mod soak;
 
 use clap::{Args, Parser, Subcommand};
 use std::process::ExitCode;
@@ -40,6 +41,9 @@ pub enum Command {
     Sim(sim::SimArgs),
     /// The real-time loop: plant and per-sail processes over iceoryx2 shared memory.
     Run(run::RunArgs),
+    /// The real-time loop for a long time: a report per period, /proc samples, a verdict and its exit status.
+    #[command(after_help = soak::AFTER_HELP)]
+    Soak(soak::SoakArgs),
     /// The loop against its floors (timer, IPC, threads), interleaved in one run.
     Bench(bench::BenchArgs),
     /// What this machine offers a real-time loop, and what it means for the figures.
@@ -153,6 +157,10 @@ pub fn main() -> ExitCode {
         Some(Command::Paper(a)) => paper::run(&a),
         Some(Command::Sim(a)) => sim::run_sim(&a),
         Some(Command::Run(a)) => run::run_loop(&a),
+        Some(Command::Soak(a)) => match soak::run_soak(&a) {
+            Ok(code) => return code,
+            Err(e) => Err(e),
+        },
         Some(Command::Bench(a)) => bench::run_bench(&a),
         Some(Command::HostCheck(a)) => host_check::run(&a),
         Some(Command::Montecarlo(a)) => montecarlo::run_mc(&a),

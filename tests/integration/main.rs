@@ -5,13 +5,19 @@
 //!   memory (serialized by [`ipc_lock`] so the /dev/shm checks see only
 //!   their own runs).
 //! - `scenario`: scenario files, good and bad, through `sailtow scenario check`.
+//! - `soak`: `sailtow soak` (intervals.csv, procs.csv, soak.json, the
+//!   verdict's exit statuses, SIGTERM, bad durations).
+//! - `realtime`: `--rt-priority`, `--cpu-affinity`, `--mlockall`,
+//!   `--timer-slack-ns` on run, bench and soak, read back from /proc.
 
 mod cli;
 mod python;
+mod realtime;
 mod reliability;
 mod run_loop;
 mod scenario;
 mod security;
+mod soak;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

@@ -1,0 +1,154 @@
+//! Real-time settings (`--rt-priority`, `--cpu-affinity`, `--mlockall`,
+//! `--timer-slack-ns`): passed to every process, applied where the kernel
+//! allows, and recorded as /proc shows them. Harmless values: priority 1,
+//! short runs.
+
+use super::{ipc_lock, scratch, shm_leftovers};
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn read_json(p: &Path) -> Value {
+    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&t).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// (policy number, rt_priority, Cpus_allowed_list) of a live process, read
+/// here independently of sailtow's own /proc reader.
+fn live_settings(pid: i32) -> Option<(u64, u64, String)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let f: Vec<&str> = stat[stat.rfind(')')? + 2..].split(' ').collect();
+    // Fields 40 and 41 of proc(5); f[0] is field 3.
+    let (prio, policy) = (f.get(37)?.parse().ok()?, f.get(38)?.parse().ok()?);
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let cpus = status.lines().find_map(|l| l.strip_prefix("Cpus_allowed_list:"))?.trim().to_string();
+    Some((policy, prio, cpus))
+}
+
+fn plant_pid(id: &str) -> Option<i32> {
+    for e in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else { continue };
+        let cmd = String::from_utf8_lossy(&raw).replace('\0', " ");
+        if cmd.contains("sailtow plant ") && cmd.contains(id) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+#[test]
+fn realtime_settings_reach_every_process_and_summary_json_records_what_proc_says() {
+    let _g = ipc_lock();
+    let d = scratch("rt");
+    let id = format!("rt-{}", std::process::id());
+    let child = Command::new(env!("CARGO_BIN_EXE_sailtow"))
+        .args(["run", "--quiet", "--out", d.to_str().unwrap(), "--run-id", &id])
+        .args(["--set", "sail.count=2", "--set", "loop.ticks=3000"])
+        .args(["--rt-priority", "1", "--cpu-affinity", "0", "--mlockall", "--timer-slack-ns", "50000"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // What /proc says about the plant while it runs, read by this test.
+    let t = Instant::now();
+    let mut live = None;
+    while live.is_none() && t.elapsed() < Duration::from_secs(20) {
+        if let Some(pid) = plant_pid(&id) {
+            std::thread::sleep(Duration::from_millis(800));
+            live = live_settings(pid);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let (policy, prio, cpus) = live.expect("the plant was seen running");
+    let s = read_json(&d.join("summary.json"));
+    let rs = &s["realtime_settings"];
+    assert_eq!(rs["requested"]["rt_priority"], 1);
+    assert_eq!(rs["requested"]["cpu_affinity"], "0");
+    assert_eq!(rs["requested"]["mlockall"], true);
+    assert_eq!(rs["requested"]["timer_slack_ns"], 50000);
+    let procs = rs["processes"].as_array().unwrap();
+    assert_eq!(procs.iter().map(|p| p["process"].as_str().unwrap()).collect::<Vec<_>>(), ["plant", "sail 0", "sail 1"]);
+    // The recorded settings are what /proc showed this test.
+    let plant = &procs[0];
+    let policy_name = match policy {
+        0 => "SCHED_OTHER",
+        1 => "SCHED_FIFO",
+        _ => "other",
+    };
+    assert_eq!(plant["policy"], policy_name, "{plant}");
+    assert_eq!(plant["rt_priority"], prio);
+    assert_eq!(plant["cpus_allowed_list"], cpus.as_str());
+    // Applied where the kernel allows it; otherwise one warning per process and setting.
+    for p in procs {
+        if err.contains("--rt-priority 1 not applied") {
+            assert_eq!(p["policy"], "SCHED_OTHER", "{p}");
+        } else {
+            assert_eq!((&p["policy"], &p["rt_priority"]), (&Value::from("SCHED_FIFO"), &Value::from(1)), "{p}");
+        }
+        if err.contains("--cpu-affinity 0 not applied") {
+            assert_ne!(p["cpus_allowed_list"], "0");
+        } else {
+            assert_eq!(p["cpus_allowed_list"], "0", "{p}");
+        }
+        if !err.contains("--mlockall not applied") {
+            assert!(p["vm_lck_kb"].as_u64().unwrap() > 0, "{p}");
+        }
+    }
+    for w in err.lines().filter(|l| l.contains("warning:")) {
+        assert!(w.contains("not applied") && w.contains("failed with E"), "warning names the setting and errno: {w}");
+    }
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn bench_passes_realtime_settings_to_its_runs() {
+    let _g = ipc_lock();
+    let d = scratch("rt-bench");
+    let json = d.join("bench.json");
+    let o = Command::new(env!("CARGO_BIN_EXE_sailtow"))
+        .args(["bench", "--rate-hz", "1000", "--duration-s", "0.3", "--rounds", "1", "--lockstep-ticks", "300"])
+        .args(["--set", "sail.count=2", "--timer-slack-ns", "20000", "--cpu-affinity", "0-1"])
+        .args(["--out", d.join("runs").to_str().unwrap(), "--json", json.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j = read_json(&json);
+    let rs = &j["realtime_settings"];
+    assert_eq!(rs["requested"]["timer_slack_ns"], 20000);
+    let procs = rs["full_loop_processes"].as_array().unwrap();
+    assert_eq!(procs.len(), 3);
+    for p in procs {
+        // SCHED_OTHER: the slack asked for is in force.
+        assert_eq!(p["timer_slack_ns"], 20000, "{p}");
+    }
+    let run = read_json(&d.join("runs/full-1000-0/summary.json"));
+    assert_eq!(run["realtime_settings"]["requested"]["timer_slack_ns"], 20000);
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn bad_realtime_values_exit_2_naming_the_flag() {
+    for cmd in [&["run"][..], &["bench"], &["soak", "--duration", "1s"]] {
+        for (flag, value) in [
+            ("--rt-priority", "0"),
+            ("--rt-priority", "100"),
+            ("--rt-priority", "-1"),
+            ("--cpu-affinity", "99"),
+            ("--cpu-affinity", "1-0"),
+            ("--cpu-affinity", "x"),
+            ("--timer-slack-ns", "0"),
+        ] {
+            let o = Command::new(env!("CARGO_BIN_EXE_sailtow")).args(cmd).args([flag, value]).output().unwrap();
+            let e = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{cmd:?} {flag} {value}: {e}");
+            assert!(e.contains(flag) && e.contains(&format!("'{value}'")), "{cmd:?} {flag} {value}: {e}");
+        }
+    }
+}

@@ -1,0 +1,225 @@
+//! `sailtow soak` with real processes and shared memory: the report files,
+//! the verdict's exit statuses, interruption, bad durations.
+
+use super::{ipc_lock, scratch, shm_leftovers};
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn read_json(p: &Path) -> Value {
+    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&t).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn u(v: &Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not a count: {v}"))
+}
+
+fn soak(dir: &Path, id: &str, extra: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sailtow"))
+        .args(["soak", "--quiet", "--out", dir.to_str().unwrap(), "--run-id", id, "--set", "sail.count=2"])
+        .args(extra)
+        .output()
+        .expect("sailtow soak runs")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+/// Rows of a CSV file as columns by header name.
+fn csv(p: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let mut lines = t.lines();
+    let header = lines.next().expect("a header").split(',').map(String::from).collect();
+    (header, lines.map(|l| l.split(',').map(String::from).collect()).collect())
+}
+
+fn column(header: &[String], rows: &[Vec<String>], name: &str) -> Vec<String> {
+    let k = header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
+    rows.iter().map(|r| r[k].clone()).collect()
+}
+
+fn sum(header: &[String], rows: &[Vec<String>], name: &str) -> u64 {
+    column(header, rows, name).iter().map(|v| v.parse::<u64>().unwrap()).sum()
+}
+
+/// Pids of live processes whose command line contains `needle`.
+fn pids_with(needle: &str) -> Vec<i32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else { continue };
+        let zombie = std::fs::read_to_string(e.path().join("stat")).is_ok_and(|s| s.contains(") Z "));
+        if !zombie && String::from_utf8_lossy(&raw).replace('\0', " ").contains(needle) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+#[test]
+fn a_short_soak_writes_intervals_procs_and_a_passing_verdict() {
+    let _g = ipc_lock();
+    let d = scratch("soak-short");
+    let id = format!("soak-{}", std::process::id());
+    let o =
+        soak(&d, &id, &["--duration", "2s", "--report-every", "0.5s", "--max-miss-rate", "1", "--max-p99-us", "1e9"]);
+    let out = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{out}");
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("soak pass: "), "{out}");
+    let s = read_json(&d.join("summary.json"));
+    let c = &s["counts"];
+    assert_eq!(u(&c["ticks"]), 2000, "2 s at 1 kHz");
+    assert_eq!(s["mode"], "realtime");
+    // intervals.csv: one row per 0.5 s and the last partial one; the
+    // intervals add up to the run's counts.
+    let (h, rows) = csv(&d.join("intervals.csv"));
+    assert!((3..=6).contains(&rows.len()), "{} interval rows", rows.len());
+    assert_eq!(sum(&h, &rows, "interval_ticks"), 2000);
+    assert_eq!(column(&h, &rows, "ticks").last().unwrap(), "2000");
+    assert_eq!(sum(&h, &rows, "interval_incomplete"), u(&c["incomplete"]));
+    assert_eq!(sum(&h, &rows, "interval_missed"), u(&c["missed"]));
+    let late: u64 = c["late_per_sail"].as_array().unwrap().iter().map(u).sum();
+    assert_eq!(sum(&h, &rows, "interval_late"), late);
+    for col in ["t_s", "interval_s", "rtt_p50_us", "rtt_p99_us", "rtt_max_us"] {
+        assert!(column(&h, &rows, col).iter().all(|v| v.is_empty() || v.parse::<f64>().is_ok()), "{col}");
+    }
+    // latency.hlog has the same intervals, each 0.5 s long.
+    let hlog = std::fs::read_to_string(d.join("latency.hlog")).unwrap();
+    assert_eq!(hlog.matches("Tag=round_trip,").count(), rows.len());
+    assert!(hlog.contains("every 0.5 s"));
+    // procs.csv: the plant and each sail, sampled at the reports.
+    let (ph, prow) = csv(&d.join("procs.csv"));
+    assert_eq!(ph.join(","), "t_s,process,pid,rss_kb,minflt,majflt,voluntary_ctxt,nonvoluntary_ctxt,cpu_s");
+    let names = column(&ph, &prow, "process");
+    for p in ["plant", "sail 0", "sail 1"] {
+        assert!(names.iter().filter(|n| *n == p).count() >= 2, "{p} sampled at least twice: {names:?}");
+    }
+    assert!(column(&ph, &prow, "rss_kb").iter().all(|v| v.parse::<u64>().unwrap() > 0));
+    // soak.json: thresholds, measured values, one entry per process, verdict.
+    let j = read_json(&d.join("soak.json"));
+    assert_eq!(j["verdict"], "pass");
+    assert_eq!(j["exit_code"], 0);
+    assert_eq!(j["thresholds"]["max_miss_rate"], 1.0);
+    assert_eq!(j["thresholds"]["max_p99_us"], 1e9);
+    let m = &j["measured"];
+    assert_eq!(u(&m["ticks"]), 2000);
+    let want = (u(&c["incomplete"]) + u(&c["missed"])) as f64 / (2000 + u(&c["missed"])) as f64;
+    assert!((m["miss_rate"].as_f64().unwrap() - want).abs() < 1e-12);
+    assert_eq!(m["round_trip_p99_us"], s["round_trip"]["p99_us"]);
+    assert_eq!(u(&m["intervals"]), rows.len() as u64);
+    let procs = j["processes"].as_array().unwrap();
+    assert_eq!(procs.iter().map(|p| p["process"].as_str().unwrap()).collect::<Vec<_>>(), ["plant", "sail 0", "sail 1"]);
+    for p in procs {
+        assert!(u(&p["peak_rss_kb"]) >= u(&p["first_rss_kb"]) && u(&p["minflt"]) > 0, "{p}");
+        assert!(p["rss_growth_kb"].is_i64() && p["cpu_s"].is_number() && p["voluntary_ctxt"].is_u64(), "{p}");
+    }
+    // The orchestrator's readback names the same processes as procs.csv.
+    let rt = s["realtime_settings"]["processes"].as_array().unwrap();
+    let pids = column(&ph, &prow, "pid");
+    assert_eq!(rt.len(), 3);
+    for r in rt {
+        assert!(pids.contains(&r["pid"].to_string()), "{r}");
+    }
+    for f in ["trajectory.csv", "events.csv", "supervision.csv", "latency.svg", "round_trip.hgrm"] {
+        assert!(d.join(f).exists(), "{f}");
+    }
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_p99_above_the_threshold_exits_4() {
+    let _g = ipc_lock();
+    let d = scratch("soak-p99");
+    let id = format!("soakp99-{}", std::process::id());
+    let o =
+        soak(&d, &id, &["--duration", "1s", "--report-every", "0.5s", "--max-p99-us", "0.001", "--max-miss-rate", "1"]);
+    assert_eq!(o.status.code(), Some(4), "{}", text(&o));
+    let j = read_json(&d.join("soak.json"));
+    assert_eq!(j["verdict"], "p99_exceeded");
+    assert_eq!(j["exit_code"], 4);
+    assert!(j["measured"]["round_trip_p99_us"].as_f64().unwrap() > 0.001);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("soak p99_exceeded"));
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn sigterm_mid_soak_exits_130_with_everything_written() {
+    let _g = ipc_lock();
+    let d = scratch("soak-term");
+    let id = format!("soakterm-{}", std::process::id());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sailtow"))
+        .args(["soak", "--quiet", "--out", d.to_str().unwrap(), "--run-id", &id, "--set", "sail.count=2"])
+        .args(["--duration", "1h", "--report-every", "0.2s"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for a few report rows (with a deadline).
+    let t = Instant::now();
+    while std::fs::read_to_string(d.join("intervals.csv")).map_or(0, |t| t.lines().count()) < 4 {
+        assert!(t.elapsed() < Duration::from_secs(30), "no intervals.csv rows within 30 s");
+        assert!(child.try_wait().unwrap().is_none(), "the soak ended early");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SAFETY: kill(2) on our own child.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("interrupted"));
+    let j = read_json(&d.join("soak.json"));
+    assert_eq!(j["verdict"], "interrupted");
+    assert_eq!(j["exit_code"], 130);
+    assert_eq!(j["interrupted"], true);
+    let s = read_json(&d.join("summary.json"));
+    assert_eq!(s["interrupted"], true);
+    let ticks = u(&s["counts"]["ticks"]);
+    assert!(ticks > 0 && ticks < 3_600_000);
+    assert_eq!(u(&j["measured"]["ticks"]), ticks);
+    let (h, rows) = csv(&d.join("intervals.csv"));
+    assert_eq!(sum(&h, &rows, "interval_ticks"), ticks, "the last partial interval is written too");
+    let (_, prow) = csv(&d.join("procs.csv"));
+    assert!(prow.len() >= 3, "{} procs.csv rows", prow.len());
+    assert!(d.join("latency.hlog").exists() && d.join("trajectory.csv").exists());
+    assert!(pids_with(&id).is_empty(), "processes of {id} left");
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn bad_soak_flags_exit_2_naming_the_flag_and_value() {
+    let d = scratch("soak-bad");
+    let out = d.to_str().unwrap();
+    for (args, flag, value) in [
+        (vec!["--duration", "xyz"], "--duration", "xyz"),
+        (vec!["--duration", "0s"], "--duration", "0s"),
+        (vec!["--duration", "1h", "--report-every", "0.01s"], "--report-every", "0.01s"),
+        (vec!["--duration", "1h", "--max-miss-rate", "2"], "--max-miss-rate", "2"),
+        (vec!["--duration", "1h", "--max-p99-us", "-1"], "--max-p99-us", "-1"),
+        (vec!["--duration", "1h", "--rt-priority", "0"], "--rt-priority", "0"),
+        (vec!["--duration", "1h", "--cpu-affinity", "99"], "--cpu-affinity", "99"),
+        (vec!["--duration", "1h", "--run-id", "a/b"], "--run-id", "a/b"),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_sailtow")).args(["soak", "--out", out]).args(&args).output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains(flag) && e.contains(value), "{args:?}: {e}");
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_sailtow")).args(["soak"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--duration"));
+    // The exit statuses are in the help.
+    let o = Command::new(env!("CARGO_BIN_EXE_sailtow")).args(["soak", "--help"]).output().unwrap();
+    let h = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success());
+    for code in ["130", "miss rate above --max-miss-rate", "Miss rate = (incomplete ticks + missed timer periods)"] {
+        assert!(h.contains(code), "{code} in soak --help");
+    }
+    std::fs::remove_dir_all(d).unwrap();
+}
