@@ -131,11 +131,14 @@ fn loop_runs(
         let s = super::sim::load_scenario(a.input.scenario.as_deref(), &set)?;
         let sub = dir.join(format!("seed-{seed}"));
         std::fs::create_dir_all(&sub).with_context(|| format!("cannot create {}", sub.display()))?;
-        let o = crate::orchestrate::RunOptions {
-            scenario: a.input.scenario.clone(),
-            set,
-            ..super::run::options(&s, sub.clone(), None, false)?
-        };
+        let input = super::sim::ScenarioArgs { scenario: a.input.scenario.clone(), set };
+        let o = super::run::loop_options(
+            &input,
+            &s,
+            &sub,
+            super::run::run_id_or_new(None)?,
+            &crate::rt::RtSettings::default(),
+        )?;
         eprintln!(
             "montecarlo: run {} of {} (seed {seed}, {:?} loop) → {}",
             k + 1,

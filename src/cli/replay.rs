@@ -11,7 +11,7 @@
 //! those controls as not sent.
 
 use super::procs::INPUT_FILE;
-use super::run::{execute, options};
+use super::run::{execute, loop_options, run_id_or_new};
 use super::sim::{BadScenario, run_dir};
 use anyhow::{Context, bail};
 use clap::Args;
@@ -73,9 +73,9 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     // The processes read the scenario from a file: the recorded text.
     let scen = dir.join("replayed-scenario.toml");
     std::fs::write(&scen, text).with_context(|| format!("cannot write {}", scen.display()))?;
-    let mut o = options(&s, dir.clone(), None, !a.quiet)?;
-    o.scenario = Some(scen);
-    o.set = set;
+    let input = super::sim::ScenarioArgs { scenario: Some(scen), set };
+    let mut o = loop_options(&input, &s, &dir, run_id_or_new(None)?, &crate::rt::RtSettings::default())?;
+    o.status_line = !a.quiet;
     o.plant_extra_args = vec!["--replay-late".into(), faults.display().to_string()];
     let replayed = execute(&o, &s, a.quiet)?;
     let (h0, h1) =

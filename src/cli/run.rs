@@ -3,7 +3,7 @@
 
 use super::sim::{Row, ScenarioArgs, run_dir, write_plots};
 use crate::model::SailState;
-use crate::orchestrate::{RunOptions, new_run_id, orchestrate, this_exe};
+use crate::orchestrate::{RunOptions, RunOutcome, new_run_id, orchestrate, this_exe};
 use crate::plot::{LinePlot, Series};
 use anyhow::{Context, bail};
 use clap::Args;
@@ -25,6 +25,8 @@ pub struct RunArgs {
     /// No live status line; print only the run folder.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub rt: crate::rt::RtSettings,
 }
 
 /// Read trajectory.csv back into rows for the plots.
@@ -151,6 +153,29 @@ pub fn print_table(s: &Value) {
     println!("  trajectory hash {}", s["trajectory_hash"].as_str().unwrap_or("?"));
 }
 
+/// One line per process of what /proc said about its real-time settings,
+/// when any were asked for.
+pub fn print_realtime(rt: &crate::rt::RtSettings, out: &RunOutcome) {
+    if !rt.any() {
+        return;
+    }
+    let asked = rt.to_args().join(" ");
+    println!("  realtime settings asked for: {asked}; in force (/proc):");
+    for p in &out.realtime {
+        let r = &p.rt;
+        println!(
+            "    {:<8} pid {:<7} {} priority {}  CPUs {}  VmLck {} kB  timer slack {}",
+            p.process,
+            p.pid,
+            r.policy,
+            r.rt_priority,
+            r.cpus_allowed_list,
+            r.vm_lck_kb,
+            r.timer_slack_ns.map_or("?".into(), |n| format!("{n} ns"))
+        );
+    }
+}
+
 /// supervision.csv: every process exit and restart.
 fn write_supervision(dir: &Path, out: &crate::orchestrate::RunOutcome) -> anyhow::Result<()> {
     let mut t = String::from("t_wall_s,process,event,detail\n");
@@ -161,78 +186,87 @@ fn write_supervision(dir: &Path, out: &crate::orchestrate::RunOutcome) -> anyhow
     std::fs::write(&p, t).with_context(|| format!("cannot write {}", p.display()))
 }
 
-/// Run `sailtow run`; returns the process exit code.
+/// The run id of `--run-id`, checked, or a fresh one.
 ///
 /// # Errors
-/// Scenario problems (status 2), failed processes, file errors.
-pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
-    let s = a.input.load()?;
-    let dir = run_dir(a.out.as_deref(), "run")?;
-    let o = RunOptions {
-        scenario: a.input.scenario.clone(),
-        set: a.input.set.clone(),
-        ..options(&s, dir, a.run_id.as_deref(), !a.quiet)?
-    };
-    execute(&o, &s, a.quiet).map(|_| ())
-}
-
-/// The options of a loop run of `s` into `dir` (scenario file and
-/// overrides left empty for the caller).
-///
-/// # Errors
-/// A bad run id (status 2); no executable.
-pub fn options(
-    s: &crate::scenario::Scenario,
-    dir: PathBuf,
-    run_id: Option<&str>,
-    status_line: bool,
-) -> anyhow::Result<RunOptions> {
-    let run_id = match run_id {
+/// A bad run id (status 2).
+pub fn run_id_or_new(id: Option<&str>) -> anyhow::Result<String> {
+    match id {
         Some(id) => {
             crate::msg::check_run_id(id).map_err(|e| super::sim::BadScenario(format!("--run-id: {e}")))?;
-            id.to_string()
+            Ok(id.to_string())
         }
-        None => new_run_id(),
-    };
+        None => Ok(new_run_id()),
+    }
+}
+
+/// The loop options of a run of scenario `s` into `dir`.
+///
+/// # Errors
+/// When the running executable cannot be found.
+pub fn loop_options(
+    input: &ScenarioArgs,
+    s: &crate::scenario::Scenario,
+    dir: &Path,
+    run_id: String,
+    rt: &crate::rt::RtSettings,
+) -> anyhow::Result<RunOptions> {
     Ok(RunOptions {
-        scenario: None,
-        set: Vec::new(),
+        scenario: input.scenario.clone(),
+        set: input.set.clone(),
         sails: s.sail.count,
-        out_dir: dir,
+        out_dir: dir.to_path_buf(),
         run_id,
-        status_line,
+        status_line: false,
         exe: this_exe()?,
         sail_extra_args: Vec::new(),
         extra_args: Vec::new(),
         plant_extra_args: Vec::new(),
+        rt: rt.clone(),
         on_sail_exit: s.supervision.on_sail_exit,
         max_restarts: s.supervision.max_restarts,
         peer_timeout_s: s.run_loop.peer_timeout_s,
     })
 }
 
-/// Run the processes, complete the run folder (supervision.csv, what the
-/// orchestrator saw, the baseline comparison, plots) and print the table.
-/// Returns summary.json as written.
+/// Add what the orchestrator saw to the plant's summary.json (the plant
+/// cannot see process deaths, nor read back its own settings from
+/// outside): restarts, supervision events, dead nodes cleaned, failures,
+/// and `realtime_settings` (what was asked for and, per process, what
+/// /proc said while it ran); with `baseline_of`, the comparison with the
+/// injection-free lockstep baseline. Returns the summary; None if the
+/// plant wrote none.
 ///
 /// # Errors
-/// Failed or interrupted processes (after writing everything), file errors.
-pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> anyhow::Result<Value> {
-    let dir = &o.out_dir;
-    let out = orchestrate(o)?;
-    write_supervision(dir, &out)?;
+/// When summary.json cannot be written back.
+pub fn augment_summary(
+    dir: &Path,
+    baseline_of: Option<&crate::scenario::Scenario>,
+    o: &RunOptions,
+    out: &RunOutcome,
+) -> anyhow::Result<Option<Value>> {
     let summary_path = dir.join("summary.json");
     let mut summary: Option<Value> =
         std::fs::read_to_string(&summary_path).ok().and_then(|t| serde_json::from_str(&t).ok());
-    // The plant cannot see process deaths: add what the orchestrator saw.
     if let Some(Value::Object(m)) = &mut summary {
         m.insert("restarts".into(), serde_json::json!(out.restarts));
         m.insert("supervision_events".into(), serde_json::to_value(&out.events)?);
         m.insert("dead_nodes_cleaned".into(), serde_json::json!(out.cleanups));
         m.insert("process_failures".into(), serde_json::json!(out.failures));
+        m.insert(
+            "realtime_settings".into(),
+            serde_json::json!({
+                "requested": o.rt,
+                "default_timer_slack_ns": crate::rt::DEFAULT_TIMER_SLACK_NS,
+                "processes": out.realtime,
+            }),
+        );
+        // What timing and injection cost, against the lockstep,
+        // injection-free run of the same scenario (a clean lockstep run is
+        // its own baseline).
         let ticks = m.get("counts").and_then(|c| c.get("ticks")).and_then(Value::as_u64).unwrap_or(0);
-        let lockstep_clean = s.run_loop.mode == crate::scenario::LoopMode::Lockstep && !s.has_injection();
-        if !lockstep_clean
+        if let Some(s) = baseline_of
+            && !(s.run_loop.mode == crate::scenario::LoopMode::Lockstep && !s.has_injection())
             && let Some(b) =
                 super::sim::baseline_comparison(s, ticks, crate::scenario::ControlMode::Sampled, m.get("formation"))
         {
@@ -241,19 +275,64 @@ pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> an
         std::fs::write(&summary_path, serde_json::to_string_pretty(&Value::Object(m.clone()))? + "\n")
             .with_context(|| format!("cannot write {}", summary_path.display()))?;
     }
-    if let Some(sum) = &summary {
+    Ok(summary)
+}
+
+/// Everything a loop run writes after its processes ended:
+/// supervision.csv, the orchestrator's part of summary.json, the plots.
+/// Returns the summary; None if the plant wrote none.
+///
+/// # Errors
+/// File errors.
+pub fn finish_run(
+    dir: &Path,
+    s: &crate::scenario::Scenario,
+    o: &RunOptions,
+    out: &RunOutcome,
+) -> anyhow::Result<Option<Value>> {
+    write_supervision(dir, out)?;
+    let summary = augment_summary(dir, Some(s), o, out)?;
+    if summary.is_some() {
         if let Ok(rows) = read_rows(&dir.join("trajectory.csv"), s.sail.count) {
             let targets = crate::control::tight::ring(s.sail.count, s.orbit.rho0_m, s.orbit.z0_m);
             write_plots(dir, s, &rows, &targets)?;
         }
         latency_plot(dir, &["round_trip", "state_one_way", "sail_compute", "tick_lateness"])?;
+    }
+    Ok(summary)
+}
+
+/// Run `sailtow run`; returns the process exit code.
+///
+/// # Errors
+/// Scenario problems (status 2), failed processes, file errors.
+pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
+    let s = a.input.load()?;
+    let dir = run_dir(a.out.as_deref(), "run")?;
+    let run_id = run_id_or_new(a.run_id.as_deref())?;
+    let mut o = loop_options(&a.input, &s, &dir, run_id, &a.rt)?;
+    o.status_line = !a.quiet;
+    execute(&o, &s, a.quiet).map(|_| ())
+}
+
+/// Run the processes, complete the run folder ([`finish_run`]) and print
+/// the table (or, quiet, the folder). Returns summary.json as written.
+///
+/// # Errors
+/// Failed or interrupted processes (after writing everything), file errors.
+pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> anyhow::Result<Value> {
+    let dir = &o.out_dir;
+    let out = orchestrate(o)?;
+    let summary = finish_run(dir, s, o, &out)?;
+    if let Some(sum) = &summary {
         if quiet {
             println!("{}", dir.display());
         } else {
             print_table(sum);
-            if let Some(b) = summary.as_ref().and_then(|v| v.get("baseline")) {
+            if let Some(b) = sum.get("baseline") {
                 super::sim::print_baseline(b);
             }
+            print_realtime(&o.rt, &out);
             println!("run folder: {}", dir.display());
         }
     }
@@ -261,7 +340,7 @@ pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> an
         bail!("run {} failed: {}", o.run_id, out.failures.join("; "));
     }
     let Some(summary) = summary else {
-        bail!("the plant wrote no summary ({})", summary_path.display());
+        bail!("the plant wrote no summary ({})", dir.join("summary.json").display());
     };
     if out.restarts.iter().any(|r| *r > 0) && !quiet {
         println!("  restarts per sail {:?} (supervision.csv)", out.restarts);
