@@ -266,7 +266,7 @@ pub fn augment_summary(
         // its own baseline).
         let ticks = m.get("counts").and_then(|c| c.get("ticks")).and_then(Value::as_u64).unwrap_or(0);
         if let Some(s) = baseline_of
-            && !(s.run_loop.mode == crate::scenario::LoopMode::Lockstep && !s.has_injection())
+            && (s.run_loop.mode != crate::scenario::LoopMode::Lockstep || s.has_injection())
             && let Some(b) =
                 super::sim::baseline_comparison(s, ticks, crate::scenario::ControlMode::Sampled, m.get("formation"))
         {
