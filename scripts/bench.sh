@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # Regenerates BENCHMARKS.md: the machine, the exact commands, the results.
 # Usage: scripts/bench.sh [DURATION_S]   (default 20 s per measurement and rate)
+# The bench runs twice: with the default scheduling, and with the RT flags
+# in $BENCH_RT (default: --rt-priority 10 --mlockall; where they are not
+# permitted each process warns and the run goes on, as the summary records).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 dur="${1:-20}"
@@ -11,28 +14,34 @@ bin=target/release/sailtow
 "$bin" host-check > "$out/host.txt"
 "$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 2 --lockstep-ticks 50000 \
   --json "$out/bench.json" --plot docs/img/bench.svg --out "$out/runs" > "$out/bench.txt" 2> "$out/bench.log"
+rt="${BENCH_RT:---rt-priority 10 --mlockall}"
+# shellcheck disable=SC2086
+"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 2 --lockstep-ticks 50000 $rt \
+  --json "$out/bench-rt.json" --plot docs/img/bench-rt.svg --out "$out/runs-rt" > "$out/bench-rt.txt" 2> "$out/bench-rt.log"
 "$bin" sim --quiet --out "$out/sim" > /dev/null
 sim_speed=$(python3 -c "import json;d=json.load(open('$out/sim/summary.json'));print(f\"{d['sail_steps_per_s']:.3e} sail-steps/s ({d['sail_steps']} sail-steps in {d['wall_s']:.2f} s)\")")
 # Criterion prints long names on a line of their own: join each name with its time.
 cargo bench --bench core 2>/dev/null \
   | awk '/time:/ { t=$0; sub(/^.*time:/, "time:", t); if ($1 != "time:") name=$1; printf "%-44s %s\n", name, t; next } NF==1 { name=$1 }' \
   > "$out/criterion.txt" || true
-targets=$(python3 - "$out/bench.json" "$out/sim/summary.json" "$out/criterion.txt" <<'PYEOF'
+targets=$(python3 - "$out/bench.json" "$out/sim/summary.json" "$out/criterion.txt" "$out/bench-rt.json" <<'PYEOF'
 import json, re, sys
 b = json.load(open(sys.argv[1])); sim = json.load(open(sys.argv[2]))
 crit = open(sys.argv[3]).read()
-r = {x["rate_hz"]: x for x in b["rates"]}
+brt = json.load(open(sys.argv[4]))
 def ok(c): return "reached" if c else "**not reached**"
 rows = []
-if 1000.0 in r:
-    x = r[1000.0]
-    rows.append(("1 kHz full loop: round-trip p99 within 10 % of the IPC floor", f"{x['full_over_ipc_floor_p99']:.2f} × the floor", ok(x['full_over_ipc_floor_p99'] <= 1.1)))
-    rows.append(("1 kHz full loop: ≥ 99.9 % of ticks complete in time", f"{100*x['full_loop']['complete_fraction']:.2f} %", ok(x['full_loop']['complete_fraction'] >= 0.999)))
-if 10000.0 in r:
-    x = r[10000.0]
-    rows.append(("10 kHz full loop: ≥ 99.5 % of ticks complete in time", f"{100*x['full_loop']['complete_fraction']:.2f} %", ok(x['full_loop']['complete_fraction'] >= 0.995)))
-l = b["lockstep"]["lockstep_ipc_ticks_per_s"]
-rows.append(("lockstep over iceoryx2, 6 sail processes: ≥ 30,000 ticks/s", f"{l:.0f} ticks/s", ok(l >= 30000)))
+for label, bb in (("", b), (" — SCHED_FIFO", brt)):
+    r = {x["rate_hz"]: x for x in bb["rates"]}
+    if 1000.0 in r:
+        x = r[1000.0]
+        rows.append((f"1 kHz full loop: round-trip p99 within 10 % of the IPC floor{label}", f"{x['full_over_ipc_floor_p99']:.2f} × the floor", ok(x['full_over_ipc_floor_p99'] <= 1.1)))
+        rows.append((f"1 kHz full loop: ≥ 99.9 % of ticks complete in time{label}", f"{100*x['full_loop']['complete_fraction']:.2f} %", ok(x['full_loop']['complete_fraction'] >= 0.999)))
+    if 10000.0 in r:
+        x = r[10000.0]
+        rows.append((f"10 kHz full loop: ≥ 99.5 % of ticks complete in time{label}", f"{100*x['full_loop']['complete_fraction']:.2f} %", ok(x['full_loop']['complete_fraction'] >= 0.995)))
+    l = bb["lockstep"]["lockstep_ipc_ticks_per_s"]
+    rows.append((f"lockstep over iceoryx2, 6 sail processes: ≥ 30,000 ticks/s{label}", f"{l:.0f} ticks/s", ok(l >= 30000)))
 s = sim["sail_steps_per_s"]
 rows.append(("in-process simulation: ≥ 5 million sail-steps/s (full, RK4, one core)", f"{s/1e6:.2f} M sail-steps/s", ok(s >= 5e6)))
 m = re.search(r"deflection_8y_daily_output\s+time:\s+\[\S+ \S+ (\S+) (\S+)", crit)
@@ -68,9 +77,11 @@ PYEOF
   echo "sail here, whatever the physics costs (full / IPC floor ≈ 1). The same cost bounds lockstep"
   echo "throughput. Threads over crossbeam in one process do 4× better. The change that would reach"
   echo "the targets is fewer runnable processes: one controller process hosting all sails (the ICD"
-  echo "allows it: a process may publish several control/<i> services), or SCHED_FIFO with pinning."
-  echo "The in-process simulation spends most of its time in the Kepler solve of each RK4 stage"
-  echo "(about 300 ns, four per step); caching the frame per distinct stage time would halve it."
+  echo "allows it: a process may publish several control/<i> services). SCHED_FIFO (second run"
+  echo "below, \`--rt-priority 10 --mlockall\`) removes most preemption by other work on the machine: it"
+  echo "is what brings 1 kHz to its targets; 10 kHz and lockstep stay bound by the wake-up chain."
+  echo "The in-process simulation spends most of its time in the Kepler solves (two per RK4 step, the"
+  echo "environment cached per stage time) and the full-model frame terms."
   echo
   echo "## The loop against its floors"
   echo
@@ -81,6 +92,16 @@ PYEOF
   echo '```'
   echo
   echo "![round trip against its floors](docs/img/bench.svg)"
+  echo
+  echo "## The same under SCHED_FIFO"
+  echo
+  echo "\`target/release/sailtow bench --rate-hz 1000,10000 --duration-s $dur --rounds 2 --lockstep-ticks 50000 $rt --json target/bench/bench-rt.json --plot docs/img/bench-rt.svg\` (every process applies the flags to itself; summary.json of each run records what /proc said):"
+  echo
+  echo '```text'
+  cat "$out/bench-rt.txt"
+  echo '```'
+  echo
+  echo "![round trip against its floors under SCHED_FIFO](docs/img/bench-rt.svg)"
   echo
   echo "## In-process simulation"
   echo
