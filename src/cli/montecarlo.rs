@@ -117,6 +117,26 @@ struct Aggregate {
     worst_seed: u64,
 }
 
+/// A histogram of sorted `v` as the corners of its step outline: about
+/// √n bins (5 to 40) of equal width over [min, max].
+fn histogram_steps(v: &[f64]) -> Vec<(f64, f64)> {
+    let (lo, hi) = (v.first().copied().unwrap_or(0.0), v.last().copied().unwrap_or(0.0));
+    let bins = ((v.len() as f64).sqrt().round() as usize).clamp(5, 40);
+    let w = if hi > lo { (hi - lo) / bins as f64 } else { 1.0 };
+    let mut counts = vec![0u64; bins];
+    for x in v {
+        let k = (((x - lo) / w) as usize).min(bins - 1);
+        counts[k] += 1;
+    }
+    let mut pts = vec![(lo, 0.0)];
+    for (k, c) in counts.iter().enumerate() {
+        let (a, b) = (lo + k as f64 * w, lo + (k + 1) as f64 * w);
+        pts.extend([(a, *c as f64), (b, *c as f64)]);
+    }
+    pts.push((lo + bins as f64 * w, 0.0));
+    pts
+}
+
 /// One `sailtow run` per seed into `dir/seed-<S>`, one after another.
 fn loop_runs(
     a: &MonteCarloArgs,
@@ -259,6 +279,14 @@ pub fn run_mc(a: &MonteCarloArgs) -> anyhow::Result<()> {
         pl.add(Series::new(name, vals.iter().enumerate().map(|(k, v)| (*v, (k + 1) as f64 / n)).collect()));
         let path = dir.join(format!("{name}.svg"));
         std::fs::write(&path, pl.render()).with_context(|| format!("cannot write {}", path.display()))?;
+        let mut h = LinePlot::new(
+            format!("Monte Carlo over {} seeds: {name}", vals.len()),
+            format!("{name} [{unit}]"),
+            "runs per bin",
+        );
+        h.add(Series::new(name, histogram_steps(vals)));
+        let path = dir.join(format!("{name}_hist.svg"));
+        std::fs::write(&path, h.render()).with_context(|| format!("cannot write {}", path.display()))?;
     }
     let s = &agg;
     println!(

@@ -306,6 +306,6 @@ fn montecarlo_aggregates_seeds_and_any_one_can_be_rerun() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(one.join("summary.json")).unwrap()).unwrap();
     assert_eq!(v["trajectory_hash"].as_str().unwrap(), *rows[2].last().unwrap());
-    assert!(d.join("min_pair_distance.svg").exists());
+    assert!(d.join("min_pair_distance.svg").exists() && d.join("min_pair_distance_hist.svg").exists());
     std::fs::remove_dir_all(d).unwrap();
 }
