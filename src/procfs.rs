@@ -99,6 +99,9 @@ pub fn sample(pid: u32) -> Option<ProcSample> {
     if matches!(f.first(), Some(&("Z" | "X"))) {
         return None;
     }
+    // A live user process always reports VmRSS; without it the process
+    // is exiting (its memory already released) between the two reads.
+    let rss_kb = status_u64(&status, "VmRSS").filter(|r| *r > 0)?;
     let ticks = field(&f, 14)? + field(&f, 15)?;
     // /proc/<pid>/status counts the context switches of the main thread
     // alone; the threads' own status files give the whole process.
@@ -118,7 +121,7 @@ pub fn sample(pid: u32) -> Option<ProcSample> {
         nonvol = status_u64(&status, "nonvoluntary_ctxt_switches").unwrap_or(0);
     }
     Some(ProcSample {
-        rss_kb: status_u64(&status, "VmRSS").unwrap_or(0),
+        rss_kb,
         minflt: field(&f, 10)?,
         majflt: field(&f, 12)?,
         voluntary_ctxt: vol,
