@@ -118,7 +118,8 @@ pub struct InjectedCounts {
     pub clock_jitter: u64,
     /// Saturated controls.
     pub saturated: u64,
-    /// Late controls (timing, not injected; what a replay re-applies).
+    /// Late controls (timing, not injected; what a replay re-applies; in
+    /// a replay, the ones it re-applied).
     pub late: u64,
 }
 
@@ -754,6 +755,10 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             if !got[i] {
                 complete = false;
                 counts.late_per_sail[i] += 1;
+            }
+            // A late control, or in a replay one that was late in the
+            // recording: the row a (further) replay re-applies.
+            if !got[i] || forced[i] {
                 injected.late += 1;
                 log_fault(&mut files.faults, &mut fault_err, k, Some(i), "late", 0.0);
             }

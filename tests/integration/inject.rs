@@ -144,6 +144,13 @@ fn a_realtime_run_with_timing_faults_replays_bit_for_bit() {
     assert_eq!(p["counts"]["ticks"], 1500);
     assert_eq!(p["counts"]["replay_late_applied"].as_u64().unwrap(), late);
     assert!(std::fs::read(run.join("trajectory.csv")).unwrap() == std::fs::read(rep.join("trajectory.csv")).unwrap());
+    // The replay logs the late controls it re-applied: a replay of the
+    // replay gives the same bits again.
+    // (Clock jitter needs a clock: lockstep does not apply or log it.)
+    let rows = |d: &Path| -> Vec<(u64, String, String)> {
+        fault_rows(d).into_iter().filter(|r| r.2 != "clock_jitter").collect()
+    };
+    assert_eq!(rows(&run), rows(&rep));
     // A realtime run is compared with its lockstep baseline.
     assert!(r["baseline"]["dv_total_m_s"]["delta"].is_number());
     std::fs::remove_dir_all(d).unwrap();
