@@ -24,6 +24,25 @@ pub struct KeplerOrbit {
     fdot_k: f64,
     /// 2 n² e / (1 − e²)³, the factor of eq 4.
     fddot_k: f64,
+    /// √(μ/p), the speed scale of the perifocal velocity.
+    v_k: f64,
+}
+
+/// A Kepler solve at one instant (see [`KeplerOrbit::solve`]).
+#[derive(Debug, Clone, Copy)]
+struct Solved {
+    /// Eccentric anomaly E (unwrapped) [rad].
+    ea: f64,
+    /// sin E.
+    se: f64,
+    /// cos E.
+    ce: f64,
+    /// cos f.
+    cos_f: f64,
+    /// sin f.
+    sin_f: f64,
+    /// R [m].
+    r_m: f64,
 }
 
 /// Where the body is on its orbit at one instant.
@@ -119,6 +138,8 @@ impl KeplerOrbit {
             sqrt_1me2: one_me2.sqrt(),
             fdot_k: n_rad_s / (one_me2 * one_me2.sqrt()),
             fddot_k: 2.0 * n_rad_s * n_rad_s * e / (one_me2 * one_me2 * one_me2),
+            // The same expression as `(μ / p_m()).sqrt()`, so the same bits.
+            v_k: (mu_m3_s2 / (elements.a_m * (1.0 - e * e))).sqrt(),
         }
     }
 
@@ -163,15 +184,21 @@ impl KeplerOrbit {
     /// sin f = √(1−e²) sin E/(1 − e cos E), R = a(1 − e cos E)).
     #[must_use]
     pub fn anomaly_at(&self, t_s: f64) -> Anomaly {
+        let s = self.solve(t_s);
+        // f − E is periodic and small: add it to the unwrapped E.
+        let f_rad = s.ea + (s.sin_f * s.ce - s.cos_f * s.se).atan2(s.cos_f * s.ce + s.sin_f * s.se);
+        Anomaly { f_rad, sin_f: s.sin_f, cos_f: s.cos_f, r_m: s.r_m }
+    }
+
+    /// One Kepler solve at time t: E, sin E, cos E and from them
+    /// cos f = (cos E − e)/(1 − e cos E), sin f = √(1−e²) sin E/(1 − e cos E),
+    /// R = a(1 − e cos E); f itself (an atan2) is left to the caller.
+    fn solve(&self, t_s: f64) -> Solved {
         let e = self.elements.e;
         let ea = eccentric_from_mean(self.mean_anomaly(t_s), e);
         let (se, ce) = ea.sin_cos();
         let den = 1.0 - e * ce;
-        let cos_f = (ce - e) / den;
-        let sin_f = self.sqrt_1me2 * se / den;
-        // f − E is periodic and small: add it to the unwrapped E.
-        let f_rad = ea + (sin_f * ce - cos_f * se).atan2(cos_f * ce + sin_f * se);
-        Anomaly { f_rad, sin_f, cos_f, r_m: self.elements.a_m * den }
+        Solved { ea, se, ce, cos_f: (ce - e) / den, sin_f: self.sqrt_1me2 * se / den, r_m: self.elements.a_m * den }
     }
 
     /// eq 3 from an [`Anomaly`] [rad/s].
@@ -224,8 +251,9 @@ impl KeplerOrbit {
     /// Heliocentric ecliptic position and velocity at time t.
     #[must_use]
     pub fn state_at(&self, t_s: f64) -> (Vector3<f64>, Vector3<f64>) {
-        let an = self.anomaly_at(t_s);
-        let k = (self.mu_m3_s2 / self.p_m()).sqrt();
+        // The same figures as `anomaly_at` without its atan2 (f is not needed).
+        let an = self.solve(t_s);
+        let k = self.v_k;
         let r_pf = Vector3::new(an.r_m * an.cos_f, an.r_m * an.sin_f, 0.0);
         let v_pf = Vector3::new(-k * an.sin_f, k * (self.elements.e + an.cos_f), 0.0);
         (self.rot * r_pf, self.rot * v_pf)
@@ -319,6 +347,20 @@ mod tests {
             assert!((an.r_m - o.radius_m(f)).abs() < 1e-12 * an.r_m);
             assert!((o.fdot_at(&an) - o.fdot(f)).abs() < 1e-12 * o.fdot(f));
             assert!((o.fddot_at(&an) - o.fddot(f)).abs() < 1e-12 * o.fdot(0.0).powi(2));
+        }
+    }
+
+    #[test]
+    fn state_at_is_the_anomaly_at_route_bit_for_bit() {
+        // state_at skips anomaly_at's atan2 and caches √(μ/p): same bits.
+        let o = orbit();
+        for k in -20..20 {
+            let t = f64::from(k) * 2.1e6 + 0.37;
+            let an = o.anomaly_at(t);
+            let kv = (o.mu_m3_s2 / o.p_m()).sqrt();
+            let r = o.rot * Vector3::new(an.r_m * an.cos_f, an.r_m * an.sin_f, 0.0);
+            let v = o.rot * Vector3::new(-kv * an.sin_f, kv * (o.elements.e + an.cos_f), 0.0);
+            assert_eq!(o.state_at(t), (r, v), "t={t}");
         }
     }
 
