@@ -121,17 +121,47 @@ impl Tow {
     /// Acceleration of the asteroid at heliocentric state (r, v) [m/s²].
     #[must_use]
     pub fn accel(&self, asteroid_mass_kg: f64, r: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
-        let n = f64::from(self.n_sails);
-        let r0sq = self.rho0_m * self.rho0_m + self.z0_m * self.z0_m;
-        let mag = match self.magnitude {
-            TowMagnitude::Zgrav => n * G_M3_KG_S2 * self.sail.mass_kg * self.z0_m / (r0sq * r0sq.sqrt()),
-            TowMagnitude::Gravmag => n * G_M3_KG_S2 * self.sail.mass_kg / r0sq,
-            TowMagnitude::Srp => n * self.sail.srp_force_n(r.norm()) / asteroid_mass_kg,
-            TowMagnitude::Fixed(a) => a,
+        TowEval::new(self, asteroid_mass_kg).accel(r, v)
+    }
+}
+
+/// [`Tow::accel`] with what does not depend on the state worked out once:
+/// the magnitude (unless it varies with R) and sin γ, cos γ.
+#[derive(Debug, Clone, Copy)]
+struct TowEval {
+    /// The magnitude when it does not depend on R [m/s²].
+    mag_m_s2: Option<f64>,
+    /// Number of sails N (for the SRP reading).
+    n_sails: f64,
+    sail: Sail,
+    asteroid_mass_kg: f64,
+    direction: TowDirection,
+    sin_g: f64,
+    cos_g: f64,
+}
+
+impl TowEval {
+    fn new(tow: &Tow, asteroid_mass_kg: f64) -> Self {
+        let n = f64::from(tow.n_sails);
+        let r0sq = tow.rho0_m * tow.rho0_m + tow.z0_m * tow.z0_m;
+        let mag_m_s2 = match tow.magnitude {
+            TowMagnitude::Zgrav => Some(n * G_M3_KG_S2 * tow.sail.mass_kg * tow.z0_m / (r0sq * r0sq.sqrt())),
+            TowMagnitude::Gravmag => Some(n * G_M3_KG_S2 * tow.sail.mass_kg / r0sq),
+            TowMagnitude::Srp => None,
+            TowMagnitude::Fixed(a) => Some(a),
+        };
+        let (sin_g, cos_g) = tow.sail.gamma_rad.sin_cos();
+        Self { mag_m_s2, n_sails: n, sail: tow.sail, asteroid_mass_kg, direction: tow.direction, sin_g, cos_g }
+    }
+
+    fn accel(&self, r: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+        let mag = match self.mag_m_s2 {
+            Some(m) => m,
+            None => self.n_sails * self.sail.srp_force_n(r.norm()) / self.asteroid_mass_kg,
         };
         let rhat = r.normalize();
         let vhat = v.normalize();
-        let (sg, cg) = self.sail.gamma_rad.sin_cos();
+        let (sg, cg) = (self.sin_g, self.cos_g);
         match self.direction {
             TowDirection::Vector => {
                 let that = r.cross(v).normalize().cross(&rhat);
@@ -228,6 +258,63 @@ pub struct DeflectResult {
     pub stats: GbsStats,
 }
 
+/// The untowed reference orbit of [`deflect`] at one instant.
+#[derive(Debug, Clone, Copy)]
+struct RefPoint {
+    /// The instant [s] (NaN: an empty slot).
+    t_s: f64,
+    /// Heliocentric position on the Kepler orbit [m].
+    r_m: Vector3<f64>,
+    /// Heliocentric velocity on the Kepler orbit [m/s].
+    v_m_s: Vector3<f64>,
+    /// |f_c0 − a_s(R)|, the station-keeping acceleration of one sail [m/s²].
+    sk_m_s2: f64,
+}
+
+/// Kepler solves of the reference orbit, the last [`RefOrbit::SLOTS`]
+/// kept. The GBS substeps of one step fall on the same instants again and
+/// again (t + h/2 for n = 2, 4, 8; t + h/4 for n = 4, 8; the step end for
+/// every n), and a step's end is the next step's start and an output time:
+/// about half of the solves are repeats. A memo of a pure function of t,
+/// matched on the bits of t, so the figures are those of solving afresh.
+#[derive(Debug, Clone)]
+struct RefOrbit {
+    orbit: KeplerOrbit,
+    /// f_c0, the station-keeping acceleration at the nominal point [m/s²].
+    fc0_m_s2: f64,
+    /// β μs cos²γ, so that a_s(R) = this / R² (eq 18) [m³/s²].
+    srp_k_m3_s2: f64,
+    slots: [RefPoint; Self::SLOTS],
+    next: usize,
+}
+
+impl RefOrbit {
+    /// More than the distinct instants of one step that converges by n = 8.
+    const SLOTS: usize = 16;
+
+    fn new(orbit: KeplerOrbit, fc0_m_s2: f64, sail: &Sail) -> Self {
+        let c = sail.gamma_rad.cos();
+        // The product in the order of `Sail::srp_accel_m_s2`: the same bits.
+        let srp_k_m3_s2 = sail.beta() * MU_SUN_M3_S2 * c * c;
+        let empty = RefPoint { t_s: f64::NAN, r_m: Vector3::zeros(), v_m_s: Vector3::zeros(), sk_m_s2: 0.0 };
+        Self { orbit, fc0_m_s2, srp_k_m3_s2, slots: [empty; Self::SLOTS], next: 0 }
+    }
+
+    fn at(&mut self, t_s: f64) -> RefPoint {
+        // NaN is never a hit (empty slots hold NaN).
+        if let Some(hit) = self.slots.iter().find(|s| s.t_s.to_bits() == t_s.to_bits() && !t_s.is_nan()) {
+            return *hit;
+        }
+        let (r_m, v_m_s) = self.orbit.state_at(t_s);
+        let rn = r_m.norm();
+        let sk_m_s2 = (self.fc0_m_s2 - self.srp_k_m3_s2 / (rn * rn)).abs();
+        let point = RefPoint { t_s, r_m, v_m_s, sk_m_s2 };
+        self.slots[self.next] = point;
+        self.next = (self.next + 1) % Self::SLOTS;
+        point
+    }
+}
+
 /// State: δr (0..3), δv (3..6), ∫a·v̂ dt (6), ∫|f_c0 − a_s| dt (7).
 const NS: usize = 8;
 
@@ -247,33 +334,33 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
         p.asteroid.mu_m3_s2() * p.tow.z0_m / r0.powi(3)
     };
     let sail = p.tow.sail;
-    let rhs = |towing: bool| {
-        move |t: f64, x: &[f64; NS]| -> [f64; NS] {
-            let (rk, vk) = orbit.state_at(t);
-            let dr = Vector3::new(x[0], x[1], x[2]);
-            let dv = Vector3::new(x[3], x[4], x[5]);
-            let mut acc = tidal_accel(MU_SUN_M3_S2, &rk, &dr);
-            let mut at = 0.0;
-            let mut sk = 0.0;
-            if towing {
-                let (r, v) = (rk + dr, vk + dv);
-                let a = p.tow.accel(mass, &r, &v);
-                acc += a;
-                at = a.dot(&v.normalize());
-                sk = (fc0 - sail.srp_accel_m_s2(rk.norm())).abs();
-            }
-            [dv.x, dv.y, dv.z, acc.x, acc.y, acc.z, at, sk]
+    let tow = TowEval::new(&p.tow, mass);
+    let mut reference = RefOrbit::new(orbit, fc0, &sail);
+    let rhs = |reference: &mut RefOrbit, towing: bool, t: f64, x: &[f64; NS]| -> [f64; NS] {
+        let RefPoint { r_m: rk, v_m_s: vk, sk_m_s2, .. } = reference.at(t);
+        let dr = Vector3::new(x[0], x[1], x[2]);
+        let dv = Vector3::new(x[3], x[4], x[5]);
+        let mut acc = tidal_accel(MU_SUN_M3_S2, &rk, &dr);
+        let mut at = 0.0;
+        let mut sk = 0.0;
+        if towing {
+            let (r, v) = (rk + dr, vk + dv);
+            let a = tow.accel(&r, &v);
+            acc += a;
+            at = a.dot(&v.normalize());
+            sk = sk_m_s2;
         }
+        [dv.x, dv.y, dv.z, acc.x, acc.y, acc.z, at, sk]
     };
-    let sample = |t: f64, x: &[f64; NS], towing: bool| -> DeflectSample {
-        let (rk, vk) = orbit.state_at(t);
+    let sample = |reference: &mut RefOrbit, t: f64, x: &[f64; NS], towing: bool| -> DeflectSample {
+        let RefPoint { r_m: rk, v_m_s: vk, .. } = reference.at(t);
         let rhat = rk.normalize();
         let hhat = rk.cross(&vk).normalize();
         let that = hhat.cross(&rhat);
         let dr = Vector3::new(x[0], x[1], x[2]);
         let dv = Vector3::new(x[3], x[4], x[5]);
         let (r, v) = (rk + dr, vk + dv);
-        let a = if towing { p.tow.accel(mass, &r, &v) } else { Vector3::zeros() };
+        let a = if towing { tow.accel(&r, &v) } else { Vector3::zeros() };
         DeflectSample {
             t_s: t,
             dr_m: dr.norm(),
@@ -290,18 +377,17 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
     let mut gbs = Gbs::new(gbs_config(30.0 * 86_400.0), 3600.0);
     let mut x = [0.0; NS];
     let mut samples = Vec::with_capacity(((p.tow_s + p.coast_s) / step) as usize + 3);
-    samples.push(sample(0.0, &x, p.tow_s > 0.0));
+    samples.push(sample(&mut reference, 0.0, &x, p.tow_s > 0.0));
     let mut t = 0.0;
-    let mut tow_end = sample(0.0, &x, false);
+    let mut tow_end = sample(&mut reference, 0.0, &x, false);
     let mut sk_int = 0.0;
     let mut int_at = 0.0;
     for (towing, t_end) in [(true, p.tow_s), (false, p.tow_s + p.coast_s)] {
-        let f = rhs(towing);
         while t < t_end {
             let t_next = (t + step).min(t_end);
-            gbs.integrate(f, t, &mut x, t_next)?;
+            gbs.integrate(|tt, xx| rhs(&mut reference, towing, tt, xx), t, &mut x, t_next)?;
             t = t_next;
-            samples.push(sample(t, &x, towing));
+            samples.push(sample(&mut reference, t, &x, towing));
         }
         if towing {
             tow_end = *samples.last().unwrap_or(&tow_end);

@@ -114,3 +114,23 @@ fn sweep_covers_the_orbit_in_order() {
     let single = deflect(&DeflectParams { m0_rad: 90f64.to_radians(), output_step_s: 864_000.0, ..p }).unwrap();
     assert_eq!(single.summary.deflection_end_m.to_bits(), s[1].deflection_end_m.to_bits());
 }
+
+#[test]
+fn reference_memo_gives_the_bits_of_a_fresh_solve() {
+    let p = params(0.19104, TowMagnitude::Zgrav, TowDirection::Vector, 6);
+    let orbit = KeplerOrbit::new(p.asteroid.elements, MU_SUN_M3_S2, p.m0_rad);
+    let mut memo = RefOrbit::new(orbit, 1e-9, &p.tow.sail);
+    let h = 86_400.0;
+    // The instants of GBS substeps, many repeated, more than the slots.
+    for n in [2usize, 4, 6, 8, 10, 12, 14, 16, 2, 4] {
+        for m in 0..=n {
+            let t = 3.0e6 + m as f64 * (h / n as f64);
+            let got = memo.at(t);
+            let (r, v) = orbit.state_at(t);
+            assert_eq!((got.t_s, got.r_m, got.v_m_s), (t, r, v));
+            let rn = r.norm();
+            assert_eq!(got.sk_m_s2, (1e-9 - p.tow.sail.srp_accel_m_s2(rn)).abs());
+        }
+    }
+    assert!(memo.at(f64::NAN).r_m.x.is_nan());
+}
