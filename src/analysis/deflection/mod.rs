@@ -12,6 +12,7 @@ use crate::model::integrate::{Gbs, GbsConfig, GbsError, GbsStats};
 use crate::model::{Asteroid, KeplerOrbit, Sail};
 use nalgebra::Vector3;
 use serde::Serialize;
+use std::f64::consts::TAU;
 use std::fmt;
 use std::str::FromStr;
 
@@ -267,8 +268,6 @@ struct RefPoint {
     r_m: Vector3<f64>,
     /// Heliocentric velocity on the Kepler orbit [m/s].
     v_m_s: Vector3<f64>,
-    /// |f_c0 − a_s(R)|, the station-keeping acceleration of one sail [m/s²].
-    sk_m_s2: f64,
 }
 
 /// Kepler solves of the reference orbit, the last [`RefOrbit::SLOTS`]
@@ -280,10 +279,6 @@ struct RefPoint {
 #[derive(Debug, Clone)]
 struct RefOrbit {
     orbit: KeplerOrbit,
-    /// f_c0, the station-keeping acceleration at the nominal point [m/s²].
-    fc0_m_s2: f64,
-    /// β μs cos²γ, so that a_s(R) = this / R² (eq 18) [m³/s²].
-    srp_k_m3_s2: f64,
     slots: [RefPoint; Self::SLOTS],
     next: usize,
 }
@@ -292,12 +287,9 @@ impl RefOrbit {
     /// More than the distinct instants of one step that converges by n = 8.
     const SLOTS: usize = 16;
 
-    fn new(orbit: KeplerOrbit, fc0_m_s2: f64, sail: &Sail) -> Self {
-        let c = sail.gamma_rad.cos();
-        // The product in the order of `Sail::srp_accel_m_s2`: the same bits.
-        let srp_k_m3_s2 = sail.beta() * MU_SUN_M3_S2 * c * c;
-        let empty = RefPoint { t_s: f64::NAN, r_m: Vector3::zeros(), v_m_s: Vector3::zeros(), sk_m_s2: 0.0 };
-        Self { orbit, fc0_m_s2, srp_k_m3_s2, slots: [empty; Self::SLOTS], next: 0 }
+    fn new(orbit: KeplerOrbit) -> Self {
+        let empty = RefPoint { t_s: f64::NAN, r_m: Vector3::zeros(), v_m_s: Vector3::zeros() };
+        Self { orbit, slots: [empty; Self::SLOTS], next: 0 }
     }
 
     fn at(&mut self, t_s: f64) -> RefPoint {
@@ -306,20 +298,65 @@ impl RefOrbit {
             return *hit;
         }
         let (r_m, v_m_s) = self.orbit.state_at(t_s);
-        let rn = r_m.norm();
-        let sk_m_s2 = (self.fc0_m_s2 - self.srp_k_m3_s2 / (rn * rn)).abs();
-        let point = RefPoint { t_s, r_m, v_m_s, sk_m_s2 };
+        let point = RefPoint { t_s, r_m, v_m_s };
         self.slots[self.next] = point;
         self.next = (self.next + 1) % Self::SLOTS;
         point
     }
 }
 
-/// State: δr (0..3), δv (3..6), ∫a·v̂ dt (6), ∫|f_c0 − a_s| dt (7).
-const NS: usize = 8;
+/// ∫₀ᵀ |f_c0 − a_s(R(t))| dt in closed form (MODEL.md §8), with
+/// a_s = β μs cos²γ / R² (eq 18) [m/s²].
+///
+/// Between the instants where a_s = f_c0, i.e. R = R* = √(β μs cos²γ / f_c0),
+/// the sign is fixed, and ∫ dt/R² = Δf/h there because R² ḟ = h = √(μs p)
+/// (eq 3), so each piece gives |f_c0 Δt − β μs cos²γ Δf/h|. R = R* where
+/// cos E = (a − R*)/(a e); Kepler's equation gives the times. The integrand
+/// has a kink at each of those instants, which an extrapolation integrator
+/// steps over only to ~1e-8.
+fn station_keeping_integral(orbit: &KeplerOrbit, fc0_m_s2: f64, srp_k_m3_s2: f64, tow_s: f64) -> f64 {
+    if tow_s.is_nan() || tow_s <= 0.0 {
+        return 0.0;
+    }
+    let el = orbit.elements;
+    let (a, e, n) = (el.a_m, el.e, orbit.n_rad_s);
+    let mut cuts = vec![0.0, tow_s];
+    if e > 0.0 && fc0_m_s2 > 0.0 {
+        let r_star = (srp_k_m3_s2 / fc0_m_s2).sqrt();
+        let cos_e = (a - r_star) / (a * e);
+        if cos_e.abs() < 1.0 {
+            let e_star = cos_e.acos();
+            let m_end = orbit.mean_anomaly(tow_s);
+            let k0 = (orbit.m0_rad / TAU).floor() as i64 - 1;
+            let k1 = (m_end / TAU).floor() as i64 + 1;
+            for k in k0..=k1 {
+                for ea in [e_star, TAU - e_star] {
+                    let ea = ea + TAU * k as f64;
+                    let t = (ea - e * ea.sin() - orbit.m0_rad) / n;
+                    if t > 0.0 && t < tow_s {
+                        cuts.push(t);
+                    }
+                }
+            }
+        }
+    }
+    cuts.sort_by(f64::total_cmp);
+    let h = (orbit.mu_m3_s2 * orbit.p_m()).sqrt();
+    cuts.windows(2)
+        .map(|w| {
+            let df = orbit.true_anomaly(w[1]) - orbit.true_anomaly(w[0]);
+            (fc0_m_s2 * (w[1] - w[0]) - srp_k_m3_s2 * df / h).abs()
+        })
+        .sum()
+}
+
+/// State: δr (0..3), δv (3..6), ∫a·v̂ dt (6). The station-keeping
+/// integral ∫|f_c0 − a_s| dt depends on t alone and has a closed form
+/// ([`station_keeping_integral`]).
+const NS: usize = 7;
 
 fn gbs_config(h_max_s: f64) -> GbsConfig<NS> {
-    GbsConfig { rtol: 1e-12, atol: [1e-7, 1e-7, 1e-7, 1e-14, 1e-14, 1e-14, 1e-15, 1e-11], h_max_s, h_min_s: 1e-3 }
+    GbsConfig { rtol: 1e-12, atol: [1e-7, 1e-7, 1e-7, 1e-14, 1e-14, 1e-14, 1e-15], h_max_s, h_min_s: 1e-3 }
 }
 
 /// Run one deflection study.
@@ -335,22 +372,20 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
     };
     let sail = p.tow.sail;
     let tow = TowEval::new(&p.tow, mass);
-    let mut reference = RefOrbit::new(orbit, fc0, &sail);
+    let mut reference = RefOrbit::new(orbit);
     let rhs = |reference: &mut RefOrbit, towing: bool, t: f64, x: &[f64; NS]| -> [f64; NS] {
-        let RefPoint { r_m: rk, v_m_s: vk, sk_m_s2, .. } = reference.at(t);
+        let RefPoint { r_m: rk, v_m_s: vk, .. } = reference.at(t);
         let dr = Vector3::new(x[0], x[1], x[2]);
         let dv = Vector3::new(x[3], x[4], x[5]);
         let mut acc = tidal_accel(MU_SUN_M3_S2, &rk, &dr);
         let mut at = 0.0;
-        let mut sk = 0.0;
         if towing {
             let (r, v) = (rk + dr, vk + dv);
             let a = tow.accel(&r, &v);
             acc += a;
             at = a.dot(&v.normalize());
-            sk = sk_m_s2;
         }
-        [dv.x, dv.y, dv.z, acc.x, acc.y, acc.z, at, sk]
+        [dv.x, dv.y, dv.z, acc.x, acc.y, acc.z, at]
     };
     let sample = |reference: &mut RefOrbit, t: f64, x: &[f64; NS], towing: bool| -> DeflectSample {
         let RefPoint { r_m: rk, v_m_s: vk, .. } = reference.at(t);
@@ -380,7 +415,6 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
     samples.push(sample(&mut reference, 0.0, &x, p.tow_s > 0.0));
     let mut t = 0.0;
     let mut tow_end = sample(&mut reference, 0.0, &x, false);
-    let mut sk_int = 0.0;
     let mut int_at = 0.0;
     for (towing, t_end) in [(true, p.tow_s), (false, p.tow_s + p.coast_s)] {
         while t < t_end {
@@ -391,12 +425,16 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
         }
         if towing {
             tow_end = *samples.last().unwrap_or(&tow_end);
-            sk_int = x[7];
             int_at = x[6];
         }
     }
     let end = samples.last().copied().unwrap_or(tow_end);
-    let impulse = sail.mass_kg * sk_int;
+    let srp_k = {
+        let c = sail.gamma_rad.cos();
+        // β μs cos²γ in the order of `Sail::srp_accel_m_s2`.
+        sail.beta() * MU_SUN_M3_S2 * c * c
+    };
+    let impulse = sail.mass_kg * station_keeping_integral(&orbit, fc0, srp_k, p.tow_s);
     let summary = DeflectSummary {
         m0_deg: p.m0_rad.to_degrees(),
         deflection_tow_end_m: tow_end.dr_m,

@@ -119,7 +119,7 @@ fn sweep_covers_the_orbit_in_order() {
 fn reference_memo_gives_the_bits_of_a_fresh_solve() {
     let p = params(0.19104, TowMagnitude::Zgrav, TowDirection::Vector, 6);
     let orbit = KeplerOrbit::new(p.asteroid.elements, MU_SUN_M3_S2, p.m0_rad);
-    let mut memo = RefOrbit::new(orbit, 1e-9, &p.tow.sail);
+    let mut memo = RefOrbit::new(orbit);
     let h = 86_400.0;
     // The instants of GBS substeps, many repeated, more than the slots.
     for n in [2usize, 4, 6, 8, 10, 12, 14, 16, 2, 4] {
@@ -128,9 +128,36 @@ fn reference_memo_gives_the_bits_of_a_fresh_solve() {
             let got = memo.at(t);
             let (r, v) = orbit.state_at(t);
             assert_eq!((got.t_s, got.r_m, got.v_m_s), (t, r, v));
-            let rn = r.norm();
-            assert_eq!(got.sk_m_s2, (1e-9 - p.tow.sail.srp_accel_m_s2(rn)).abs());
         }
     }
     assert!(memo.at(f64::NAN).r_m.x.is_nan());
+}
+
+#[test]
+fn val_station_keeping_integral_closed_form_matches_quadrature() {
+    // Apophis, 5 years: a_s(R) crosses f_c0 twice an orbit (kinks in the
+    // integrand). Composite Simpson on a fine grid, accurate to ~1e-11.
+    let p = crate::analysis::paper::paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, 40.0);
+    let orbit = KeplerOrbit::new(p.asteroid.elements, MU_SUN_M3_S2, p.m0_rad);
+    let sail = p.tow.sail;
+    let r0 = p.tow.rho0_m.hypot(p.tow.z0_m);
+    let fc0 = p.asteroid.mu_m3_s2() * p.tow.z0_m / r0.powi(3);
+    let c = sail.gamma_rad.cos();
+    let got = station_keeping_integral(&orbit, fc0, sail.beta() * MU_SUN_M3_S2 * c * c, p.tow_s);
+    let f = |t: f64| (fc0 - sail.srp_accel_m_s2(orbit.state_at(t).0.norm())).abs();
+    let n = 400_000usize;
+    let h = p.tow_s / n as f64;
+    let mut sum = f(0.0) + f(p.tow_s);
+    let mut sign_changes = 0;
+    for i in 1..n {
+        let t = i as f64 * h;
+        sum += if i % 2 == 1 { 4.0 } else { 2.0 } * f(t);
+        let s = |t: f64| (fc0 - sail.srp_accel_m_s2(orbit.state_at(t).0.norm())).signum();
+        if i % 1000 == 0 && s(t) != s(t - 1000.0 * h) {
+            sign_changes += 1;
+        }
+    }
+    let quad = sum * h / 3.0;
+    assert!(sign_changes >= 8, "{sign_changes} kinks");
+    assert!((got - quad).abs() < 1e-10 * quad, "closed form {got:e} quadrature {quad:e}");
 }
