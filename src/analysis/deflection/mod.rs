@@ -12,6 +12,7 @@ use crate::model::integrate::{Gbs, GbsConfig, GbsError, GbsStats};
 use crate::model::{Asteroid, KeplerOrbit, Sail};
 use nalgebra::Vector3;
 use serde::Serialize;
+use std::f64::consts::TAU;
 use std::fmt;
 use std::str::FromStr;
 
@@ -121,17 +122,47 @@ impl Tow {
     /// Acceleration of the asteroid at heliocentric state (r, v) [m/s²].
     #[must_use]
     pub fn accel(&self, asteroid_mass_kg: f64, r: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
-        let n = f64::from(self.n_sails);
-        let r0sq = self.rho0_m * self.rho0_m + self.z0_m * self.z0_m;
-        let mag = match self.magnitude {
-            TowMagnitude::Zgrav => n * G_M3_KG_S2 * self.sail.mass_kg * self.z0_m / (r0sq * r0sq.sqrt()),
-            TowMagnitude::Gravmag => n * G_M3_KG_S2 * self.sail.mass_kg / r0sq,
-            TowMagnitude::Srp => n * self.sail.srp_force_n(r.norm()) / asteroid_mass_kg,
-            TowMagnitude::Fixed(a) => a,
+        TowEval::new(self, asteroid_mass_kg).accel(r, v)
+    }
+}
+
+/// [`Tow::accel`] with what does not depend on the state worked out once:
+/// the magnitude (unless it varies with R) and sin γ, cos γ.
+#[derive(Debug, Clone, Copy)]
+struct TowEval {
+    /// The magnitude when it does not depend on R [m/s²].
+    mag_m_s2: Option<f64>,
+    /// Number of sails N (for the SRP reading).
+    n_sails: f64,
+    sail: Sail,
+    asteroid_mass_kg: f64,
+    direction: TowDirection,
+    sin_g: f64,
+    cos_g: f64,
+}
+
+impl TowEval {
+    fn new(tow: &Tow, asteroid_mass_kg: f64) -> Self {
+        let n = f64::from(tow.n_sails);
+        let r0sq = tow.rho0_m * tow.rho0_m + tow.z0_m * tow.z0_m;
+        let mag_m_s2 = match tow.magnitude {
+            TowMagnitude::Zgrav => Some(n * G_M3_KG_S2 * tow.sail.mass_kg * tow.z0_m / (r0sq * r0sq.sqrt())),
+            TowMagnitude::Gravmag => Some(n * G_M3_KG_S2 * tow.sail.mass_kg / r0sq),
+            TowMagnitude::Srp => None,
+            TowMagnitude::Fixed(a) => Some(a),
+        };
+        let (sin_g, cos_g) = tow.sail.gamma_rad.sin_cos();
+        Self { mag_m_s2, n_sails: n, sail: tow.sail, asteroid_mass_kg, direction: tow.direction, sin_g, cos_g }
+    }
+
+    fn accel(&self, r: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+        let mag = match self.mag_m_s2 {
+            Some(m) => m,
+            None => self.n_sails * self.sail.srp_force_n(r.norm()) / self.asteroid_mass_kg,
         };
         let rhat = r.normalize();
         let vhat = v.normalize();
-        let (sg, cg) = self.sail.gamma_rad.sin_cos();
+        let (sg, cg) = (self.sin_g, self.cos_g);
         match self.direction {
             TowDirection::Vector => {
                 let that = r.cross(v).normalize().cross(&rhat);
@@ -228,11 +259,104 @@ pub struct DeflectResult {
     pub stats: GbsStats,
 }
 
-/// State: δr (0..3), δv (3..6), ∫a·v̂ dt (6), ∫|f_c0 − a_s| dt (7).
-const NS: usize = 8;
+/// The untowed reference orbit of [`deflect`] at one instant.
+#[derive(Debug, Clone, Copy)]
+struct RefPoint {
+    /// The instant [s] (NaN: an empty slot).
+    t_s: f64,
+    /// Heliocentric position on the Kepler orbit [m].
+    r_m: Vector3<f64>,
+    /// Heliocentric velocity on the Kepler orbit [m/s].
+    v_m_s: Vector3<f64>,
+}
+
+/// Kepler solves of the reference orbit, the last [`RefOrbit::SLOTS`]
+/// kept. The GBS substeps of one step fall on the same instants again and
+/// again (t + h/2 for n = 2, 4, 8; t + h/4 for n = 4, 8; the step end for
+/// every n), and a step's end is the next step's start and an output time:
+/// about half of the solves are repeats. A memo of a pure function of t,
+/// matched on the bits of t, so the figures are those of solving afresh.
+#[derive(Debug, Clone)]
+struct RefOrbit {
+    orbit: KeplerOrbit,
+    slots: [RefPoint; Self::SLOTS],
+    next: usize,
+}
+
+impl RefOrbit {
+    /// More than the distinct instants of one step that converges by n = 8.
+    const SLOTS: usize = 16;
+
+    fn new(orbit: KeplerOrbit) -> Self {
+        let empty = RefPoint { t_s: f64::NAN, r_m: Vector3::zeros(), v_m_s: Vector3::zeros() };
+        Self { orbit, slots: [empty; Self::SLOTS], next: 0 }
+    }
+
+    fn at(&mut self, t_s: f64) -> RefPoint {
+        // NaN is never a hit (empty slots hold NaN).
+        if let Some(hit) = self.slots.iter().find(|s| s.t_s.to_bits() == t_s.to_bits() && !t_s.is_nan()) {
+            return *hit;
+        }
+        let (r_m, v_m_s) = self.orbit.state_at(t_s);
+        let point = RefPoint { t_s, r_m, v_m_s };
+        self.slots[self.next] = point;
+        self.next = (self.next + 1) % Self::SLOTS;
+        point
+    }
+}
+
+/// ∫₀ᵀ |f_c0 − a_s(R(t))| dt in closed form (MODEL.md §8), with
+/// a_s = β μs cos²γ / R² (eq 18) [m/s²].
+///
+/// Between the instants where a_s = f_c0, i.e. R = R* = √(β μs cos²γ / f_c0),
+/// the sign is fixed, and ∫ dt/R² = Δf/h there because R² ḟ = h = √(μs p)
+/// (eq 3), so each piece gives |f_c0 Δt − β μs cos²γ Δf/h|. R = R* where
+/// cos E = (a − R*)/(a e); Kepler's equation gives the times. The integrand
+/// has a kink at each of those instants, which an extrapolation integrator
+/// steps over only to ~1e-8.
+fn station_keeping_integral(orbit: &KeplerOrbit, fc0_m_s2: f64, srp_k_m3_s2: f64, tow_s: f64) -> f64 {
+    if tow_s.is_nan() || tow_s <= 0.0 {
+        return 0.0;
+    }
+    let el = orbit.elements;
+    let (a, e, n) = (el.a_m, el.e, orbit.n_rad_s);
+    let mut cuts = vec![0.0, tow_s];
+    if e > 0.0 && fc0_m_s2 > 0.0 {
+        let r_star = (srp_k_m3_s2 / fc0_m_s2).sqrt();
+        let cos_e = (a - r_star) / (a * e);
+        if cos_e.abs() < 1.0 {
+            let e_star = cos_e.acos();
+            let m_end = orbit.mean_anomaly(tow_s);
+            let k0 = (orbit.m0_rad / TAU).floor() as i64 - 1;
+            let k1 = (m_end / TAU).floor() as i64 + 1;
+            for k in k0..=k1 {
+                for ea in [e_star, TAU - e_star] {
+                    let ea = ea + TAU * k as f64;
+                    let t = (ea - e * ea.sin() - orbit.m0_rad) / n;
+                    if t > 0.0 && t < tow_s {
+                        cuts.push(t);
+                    }
+                }
+            }
+        }
+    }
+    cuts.sort_by(f64::total_cmp);
+    let h = (orbit.mu_m3_s2 * orbit.p_m()).sqrt();
+    cuts.windows(2)
+        .map(|w| {
+            let df = orbit.true_anomaly(w[1]) - orbit.true_anomaly(w[0]);
+            (fc0_m_s2 * (w[1] - w[0]) - srp_k_m3_s2 * df / h).abs()
+        })
+        .sum()
+}
+
+/// State: δr (0..3), δv (3..6), ∫a·v̂ dt (6). The station-keeping
+/// integral ∫|f_c0 − a_s| dt depends on t alone and has a closed form
+/// ([`station_keeping_integral`]).
+const NS: usize = 7;
 
 fn gbs_config(h_max_s: f64) -> GbsConfig<NS> {
-    GbsConfig { rtol: 1e-12, atol: [1e-7, 1e-7, 1e-7, 1e-14, 1e-14, 1e-14, 1e-15, 1e-11], h_max_s, h_min_s: 1e-3 }
+    GbsConfig { rtol: 1e-12, atol: [1e-7, 1e-7, 1e-7, 1e-14, 1e-14, 1e-14, 1e-15], h_max_s, h_min_s: 1e-3 }
 }
 
 /// Run one deflection study.
@@ -247,33 +371,31 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
         p.asteroid.mu_m3_s2() * p.tow.z0_m / r0.powi(3)
     };
     let sail = p.tow.sail;
-    let rhs = |towing: bool| {
-        move |t: f64, x: &[f64; NS]| -> [f64; NS] {
-            let (rk, vk) = orbit.state_at(t);
-            let dr = Vector3::new(x[0], x[1], x[2]);
-            let dv = Vector3::new(x[3], x[4], x[5]);
-            let mut acc = tidal_accel(MU_SUN_M3_S2, &rk, &dr);
-            let mut at = 0.0;
-            let mut sk = 0.0;
-            if towing {
-                let (r, v) = (rk + dr, vk + dv);
-                let a = p.tow.accel(mass, &r, &v);
-                acc += a;
-                at = a.dot(&v.normalize());
-                sk = (fc0 - sail.srp_accel_m_s2(rk.norm())).abs();
-            }
-            [dv.x, dv.y, dv.z, acc.x, acc.y, acc.z, at, sk]
+    let tow = TowEval::new(&p.tow, mass);
+    let mut reference = RefOrbit::new(orbit);
+    let rhs = |reference: &mut RefOrbit, towing: bool, t: f64, x: &[f64; NS]| -> [f64; NS] {
+        let RefPoint { r_m: rk, v_m_s: vk, .. } = reference.at(t);
+        let dr = Vector3::new(x[0], x[1], x[2]);
+        let dv = Vector3::new(x[3], x[4], x[5]);
+        let mut acc = tidal_accel(MU_SUN_M3_S2, &rk, &dr);
+        let mut at = 0.0;
+        if towing {
+            let (r, v) = (rk + dr, vk + dv);
+            let a = tow.accel(&r, &v);
+            acc += a;
+            at = a.dot(&v.normalize());
         }
+        [dv.x, dv.y, dv.z, acc.x, acc.y, acc.z, at]
     };
-    let sample = |t: f64, x: &[f64; NS], towing: bool| -> DeflectSample {
-        let (rk, vk) = orbit.state_at(t);
+    let sample = |reference: &mut RefOrbit, t: f64, x: &[f64; NS], towing: bool| -> DeflectSample {
+        let RefPoint { r_m: rk, v_m_s: vk, .. } = reference.at(t);
         let rhat = rk.normalize();
         let hhat = rk.cross(&vk).normalize();
         let that = hhat.cross(&rhat);
         let dr = Vector3::new(x[0], x[1], x[2]);
         let dv = Vector3::new(x[3], x[4], x[5]);
         let (r, v) = (rk + dr, vk + dv);
-        let a = if towing { p.tow.accel(mass, &r, &v) } else { Vector3::zeros() };
+        let a = if towing { tow.accel(&r, &v) } else { Vector3::zeros() };
         DeflectSample {
             t_s: t,
             dr_m: dr.norm(),
@@ -290,27 +412,29 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
     let mut gbs = Gbs::new(gbs_config(30.0 * 86_400.0), 3600.0);
     let mut x = [0.0; NS];
     let mut samples = Vec::with_capacity(((p.tow_s + p.coast_s) / step) as usize + 3);
-    samples.push(sample(0.0, &x, p.tow_s > 0.0));
+    samples.push(sample(&mut reference, 0.0, &x, p.tow_s > 0.0));
     let mut t = 0.0;
-    let mut tow_end = sample(0.0, &x, false);
-    let mut sk_int = 0.0;
+    let mut tow_end = sample(&mut reference, 0.0, &x, false);
     let mut int_at = 0.0;
     for (towing, t_end) in [(true, p.tow_s), (false, p.tow_s + p.coast_s)] {
-        let f = rhs(towing);
         while t < t_end {
             let t_next = (t + step).min(t_end);
-            gbs.integrate(f, t, &mut x, t_next)?;
+            gbs.integrate(|tt, xx| rhs(&mut reference, towing, tt, xx), t, &mut x, t_next)?;
             t = t_next;
-            samples.push(sample(t, &x, towing));
+            samples.push(sample(&mut reference, t, &x, towing));
         }
         if towing {
             tow_end = *samples.last().unwrap_or(&tow_end);
-            sk_int = x[7];
             int_at = x[6];
         }
     }
     let end = samples.last().copied().unwrap_or(tow_end);
-    let impulse = sail.mass_kg * sk_int;
+    let srp_k = {
+        let c = sail.gamma_rad.cos();
+        // β μs cos²γ in the order of `Sail::srp_accel_m_s2`.
+        sail.beta() * MU_SUN_M3_S2 * c * c
+    };
+    let impulse = sail.mass_kg * station_keeping_integral(&orbit, fc0, srp_k, p.tow_s);
     let summary = DeflectSummary {
         m0_deg: p.m0_rad.to_degrees(),
         deflection_tow_end_m: tow_end.dr_m,
