@@ -222,6 +222,18 @@ struct Snapshot {
     at: IntervalCounts,
 }
 
+impl Snapshot {
+    /// Take the interval from `from_ns` (wall `from`) to `now_ns` out of
+    /// `meas` (which starts a new interval), with the counts so far.
+    fn fill(&mut self, meas: &mut Meas, from: SystemTime, from_ns: u64, now_ns: u64, start_ns: u64, c: &Counts) {
+        meas.snapshot_into(&mut self.hists);
+        self.from = from;
+        self.len = Duration::from_nanos(now_ns - from_ns);
+        self.t_s = (now_ns - start_ns) as f64 / 1e9;
+        self.at = IntervalCounts::of(c);
+    }
+}
+
 /// The cumulative counts behind a row of intervals.csv.
 #[derive(Debug, Clone, Copy, Default)]
 struct IntervalCounts {
@@ -812,11 +824,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             last_report_ns = now;
             // If the writer is behind, the interval goes on into the next period.
             if let Ok(mut snap) = free_rx.try_recv() {
-                meas.snapshot_into(&mut snap.hists);
-                snap.from = last_interval_wall;
-                snap.len = Duration::from_nanos(now - last_interval_ns);
-                snap.t_s = (now - loop_start_ns) as f64 / 1e9;
-                snap.at = IntervalCounts::of(&counts);
+                snap.fill(&mut meas, last_interval_wall, last_interval_ns, now, loop_start_ns, &counts);
                 let _ = full_tx.send(snap);
                 last_interval_ns = now;
                 last_interval_wall = SystemTime::now();
@@ -879,11 +887,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     }
     let end_ns = monotonic_ns();
     if let Ok(mut snap) = free_rx.recv_timeout(Duration::from_secs(10)) {
-        meas.snapshot_into(&mut snap.hists);
-        snap.from = last_interval_wall;
-        snap.len = Duration::from_nanos(end_ns - last_interval_ns);
-        snap.t_s = (end_ns - loop_start_ns) as f64 / 1e9;
-        snap.at = IntervalCounts::of(&counts);
+        snap.fill(&mut meas, last_interval_wall, last_interval_ns, end_ns, loop_start_ns, &counts);
         let _ = full_tx.send(snap);
     }
     drop(full_tx);
