@@ -183,6 +183,12 @@ impl Injector {
         self.faults.crashes(i) && k >= self.faults.crash_at_tick
     }
 
+    /// Whether the plant's clock jitters.
+    #[must_use]
+    pub fn has_clock_jitter(&self) -> bool {
+        self.faults.clock_jitter_us > 0.0
+    }
+
     /// The plant's clock jitter at tick k [ns]: uniform in [0, jitter].
     #[must_use]
     pub fn clock_jitter_ns(&self, k: u64) -> u64 {

@@ -643,10 +643,13 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             }
             let wake = monotonic_ns();
             meas.lateness.record_correct(wake.saturating_sub(scheduled_ns), period_ns);
-            let jitter_ns = inj.clock_jitter_ns(k);
-            if jitter_ns > 0 {
-                // The injected plant clock jitter: publish this much later.
-                std::thread::sleep(Duration::from_nanos(jitter_ns));
+            if inj.has_clock_jitter() {
+                // The injected plant clock jitter: publish this much later
+                // (a row per tick, also for a draw of 0 ns).
+                let jitter_ns = inj.clock_jitter_ns(k);
+                if jitter_ns > 0 {
+                    std::thread::sleep(Duration::from_nanos(jitter_ns));
+                }
                 injected.clock_jitter += 1;
                 log_fault(&mut files.faults, &mut fault_err, k, None, "clock_jitter", jitter_ns as f64 / 1e3);
             }
