@@ -18,11 +18,7 @@ fn dynamics(kind: ModelKind) -> Dynamics {
     let o = DisplacedOrbit { rho0_m: 206.0, z0_m: 146.0, mu_a_m3_s2: ast.mu_m3_s2() };
     Dynamics {
         kind,
-        geometry: Geometry {
-            orbit: KeplerOrbit::new(ast.elements, MU_SUN_M3_S2, 0.0),
-            gamma_rad: sail.gamma_rad,
-            omega3_rad_s: o.omega3_rad_s(),
-        },
+        geometry: Geometry::new(KeplerOrbit::new(ast.elements, MU_SUN_M3_S2, 0.0), sail.gamma_rad, o.omega3_rad_s()),
         mu_a_m3_s2: ast.mu_m3_s2(),
         beta: sail.beta(),
     }

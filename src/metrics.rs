@@ -192,7 +192,8 @@ impl FormationMetrics {
     }
 
     fn target_error_m(&self, r: &Vector3<f64>) -> f64 {
-        self.cfg.targets.iter().map(|x| (x - r).norm()).fold(f64::INFINITY, f64::min)
+        // √ is monotonic and correctly rounded: √(min d²) = min √(d²), bit for bit.
+        self.cfg.targets.iter().map(|x| (x - r).norm_squared()).fold(f64::INFINITY, f64::min).sqrt()
     }
 
     /// Observe one step: the state at its start and the control applied
@@ -209,13 +210,25 @@ impl FormationMetrics {
         self.hash.step(t_s, states, ctrl);
         let n = self.n;
         let mut worst = 0.0_f64;
+        let far = self.min_pair_m.max(self.cfg.l_m).max(self.cfg.close_approach_m) * (1.0 + 1e-9);
+        let far2 = far * far;
         for i in 0..n {
             self.dv_m_s[i] += ctrl[i].norm() * dt_s;
             let ri = states[i].r_m;
             self.min_asteroid_distance_m = self.min_asteroid_distance_m.min(ri.norm());
             worst = worst.max(self.target_error_m(&ri));
             for j in i + 1..n {
-                let d = (ri - states[j].r_m).norm();
+                let d2 = (ri - states[j].r_m).norm_squared();
+                if d2 > far2 {
+                    // Farther than the closest pair so far and both limits: no
+                    // minimum, no event, outside both (the margin keeps that
+                    // exact against the rounding of far2).
+                    let p = pair_index(n, i, j);
+                    self.in_avoid[p] = false;
+                    self.in_close[p] = false;
+                    continue;
+                }
+                let d = d2.sqrt();
                 if d < self.min_pair_m {
                     self.min_pair_m = d;
                     self.min_pair_t_s = t_s;
@@ -323,5 +336,59 @@ mod tests {
         let mut m3 = m2.clone();
         m3.hash = TrajectoryHash::default();
         assert_ne!(m2.summary(1.0, 1.0, &s2).trajectory_hash, m3.summary(1.0, 1.0, &s2).trajectory_hash);
+    }
+
+    #[test]
+    fn skipping_far_pairs_changes_nothing() {
+        // The square-root-free skip of observe() against the plain
+        // definition: every pair's distance by norm(), the minimum, and an
+        // event on each entry inside L and inside the close-approach limit.
+        // Sails on a line one step apart cross both limits, some exactly.
+        let (l, close) = (10.0, 5.0);
+        let cfg = MetricsConfig {
+            targets: vec![Vector3::zeros(); 4],
+            z0_m: 0.0,
+            l_m: l,
+            close_approach_m: close,
+            converged_tol_m: 1.0,
+            sail_mass_kg: 1.0,
+            isp_s: 1.0,
+        };
+        let n = 4;
+        let mut m = FormationMetrics::new(n, cfg);
+        let mut rng = crate::rng::Rng::new(7);
+        let u = vec![Vector3::zeros(); n];
+        let mut events = Vec::new();
+        let mut expected = Vec::new();
+        let mut inside = [[false; 2]; 6];
+        let mut min = f64::INFINITY;
+        for k in 0..4000 {
+            let s: Vec<SailState> = (0..n)
+                .map(|i| {
+                    let x = if k % 7 == 0 { [10.0, 5.0, 0.0, 20.0][i] } else { rng.uniform_in(0.0, 25.0) };
+                    SailState::new([x, rng.uniform_in(-1e-6, 1e-6), 0.0], [0.0; 3])
+                })
+                .collect();
+            let t = f64::from(k);
+            m.observe(t, 1.0, &s, &u, |e| events.push((e.t_s, e.kind, e.i, e.j, e.distance_m.to_bits())));
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = (s[i].r_m - s[j].r_m).norm();
+                    min = min.min(d);
+                    for (q, (lim, kind)) in
+                        [(l, EventKind::Avoidance), (close, EventKind::CloseApproach)].into_iter().enumerate()
+                    {
+                        let p = pair_index(n, i, j);
+                        if d < lim && !inside[p][q] {
+                            expected.push((t, kind, i, j, d.to_bits()));
+                        }
+                        inside[p][q] = d < lim;
+                    }
+                }
+            }
+        }
+        assert!(expected.len() > 1000, "the walk crossed the limits {} times", expected.len());
+        assert_eq!(events, expected);
+        assert_eq!(m.min_pair_m.to_bits(), min.to_bits());
     }
 }

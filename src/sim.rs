@@ -116,17 +116,11 @@ impl Setup {
         let p = &s.perturbation;
         let dynamics = Dynamics {
             kind: s.dynamics.model,
-            geometry: Geometry { orbit, gamma_rad: sail.gamma_rad, omega3_rad_s: omega3 },
+            geometry: Geometry::new(orbit, sail.gamma_rad, omega3),
             mu_a_m3_s2: mu_a * (1.0 + p.mass_error),
             beta: sail.beta() * p.srp_efficiency * (1.0 + p.beta_error),
         };
-        let model = ControlModel {
-            mu_a_m3_s2: mu_a,
-            omega3_rad_s: omega3,
-            beta: sail.beta(),
-            gamma_rad: sail.gamma_rad,
-            orbit,
-        };
+        let model = ControlModel::new(mu_a, omega3, sail.beta(), sail.gamma_rad, orbit);
         let n = s.sail.count;
         let targets = ring(n, s.orbit.rho0_m, s.orbit.z0_m);
         let mut tight_b = None;
@@ -257,7 +251,7 @@ impl Plant {
             }
             None => ctrl,
         };
-        self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| d.derivs_env(&cache.get(d, tt), s, u, out));
+        self.rk.step(t, self.dt_s, &mut self.x, |tt, s, out| d.derivs_env(cache.get(d, tt), s, u, out));
         self.k += 1;
     }
 
@@ -273,7 +267,7 @@ impl Plant {
             if let Some(fp) = fp {
                 buf.iter_mut().zip(fp).for_each(|(b, p)| *b += p);
             }
-            d.derivs_env(&cache.get(d, tt), s, buf, out);
+            d.derivs_env(cache.get(d, tt), s, buf, out);
         });
         self.k += 1;
     }
@@ -350,6 +344,9 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
     let mut fp = vec![Vector3::zeros(); n];
     let mut apply = Apply::new(n);
     let progress_every = (setup.n_steps / 200).max(1);
+    // Steps until the next output row and progress report (k % every == 0
+    // without a division per step).
+    let (mut output_in, mut progress_in) = (0_u64, 0_u64);
     for k in 0..setup.n_steps {
         let t = plant.t_s();
         match setup.mode {
@@ -371,9 +368,11 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
             ControlMode::Continuous => setup.controller.control_all(t, plant.states(), &mut ctrl),
         }
         metrics.observe(t, setup.dt_s, plant.states(), &ctrl, |e| obs.event(e));
-        if k.is_multiple_of(setup.output_every_steps) {
+        if output_in == 0 {
             obs.output(t, plant.states(), &ctrl);
+            output_in = setup.output_every_steps;
         }
+        output_in -= 1;
         if inj.has_f_p() {
             inj.f_p(k, &mut fp);
             plant.set_perturbation(&fp);
@@ -382,9 +381,11 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
             ControlMode::Sampled => plant.step_held(&ctrl),
             ControlMode::Continuous => plant.step_continuous(&setup.controller),
         }
-        if k.is_multiple_of(progress_every) {
+        if progress_in == 0 {
             obs.progress(k, setup.n_steps);
+            progress_in = progress_every;
         }
+        progress_in -= 1;
     }
     let t = plant.t_s();
     // The last row: the commands at the final (sensed) state, not applied.

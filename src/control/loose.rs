@@ -58,12 +58,20 @@ impl Loose {
     #[must_use]
     pub fn avoidance_m_s2(&self, i: usize, states: &[SailState]) -> f64 {
         let ri = states[i].r_m;
+        // d < L only where d² is below L² with a margin for its rounding:
+        // the √ is taken for the near pairs alone, with the same result.
+        let near = self.l_m * (1.0 + 1e-9);
+        let near2 = near * near;
         let mut f = 0.0;
         for (j, s) in states.iter().enumerate() {
             if j == i {
                 continue;
             }
-            let d = (ri - s.r_m).norm();
+            let d2 = (ri - s.r_m).norm_squared();
+            if d2 >= near2 {
+                continue;
+            }
+            let d = d2.sqrt();
             if d < self.l_m && lifted(self.rule, i, j, states) == i {
                 f += self.w * (self.l_m - d);
             }

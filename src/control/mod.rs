@@ -30,15 +30,24 @@ pub struct ControlModel {
     pub gamma_rad: f64,
     /// The asteroid's heliocentric orbit (for R(t)).
     pub orbit: KeplerOrbit,
+    /// β μs cos²γ, the numerator of eq 18 (from the fields above).
+    a_s_k_m3_s2: f64,
 }
 
 impl ControlModel {
+    /// A model from μa, ω3, β, γ and the orbit.
+    #[must_use]
+    pub fn new(mu_a_m3_s2: f64, omega3_rad_s: f64, beta: f64, gamma_rad: f64, orbit: KeplerOrbit) -> Self {
+        let c = gamma_rad.cos();
+        let a_s_k_m3_s2 = beta * MU_SUN_M3_S2 * c * c;
+        Self { mu_a_m3_s2, omega3_rad_s, beta, gamma_rad, orbit, a_s_k_m3_s2 }
+    }
+
     /// a_s(t) = β μs cos²γ / R(t)² (eq 18) [m/s²].
     #[must_use]
     pub fn a_s_m_s2(&self, t_s: f64) -> f64 {
-        let r = self.orbit.anomaly_at(t_s).r_m;
-        let c = self.gamma_rad.cos();
-        self.beta * MU_SUN_M3_S2 * c * c / (r * r)
+        let r = self.orbit.point_at(t_s).r_m;
+        self.a_s_k_m3_s2 / (r * r)
     }
 }
 

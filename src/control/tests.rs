@@ -11,10 +11,10 @@ fn model_and_dynamics(rho0: f64, z0: f64) -> (ControlModel, Dynamics) {
     let mu = ast.mu_m3_s2();
     let w3 = DisplacedOrbit { rho0_m: rho0, z0_m: z0, mu_a_m3_s2: mu }.omega3_rad_s();
     let orbit = KeplerOrbit::new(ast.elements, MU_SUN_M3_S2, 0.4);
-    let m = ControlModel { mu_a_m3_s2: mu, omega3_rad_s: w3, beta: sail.beta(), gamma_rad: sail.gamma_rad, orbit };
+    let m = ControlModel::new(mu, w3, sail.beta(), sail.gamma_rad, orbit);
     let d = Dynamics {
         kind: ModelKind::Simplified,
-        geometry: Geometry { orbit, gamma_rad: sail.gamma_rad, omega3_rad_s: w3 },
+        geometry: Geometry::new(orbit, sail.gamma_rad, w3),
         mu_a_m3_s2: mu,
         beta: sail.beta(),
     };

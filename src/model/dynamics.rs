@@ -3,7 +3,7 @@
 
 use super::constants::MU_SUN_M3_S2;
 use super::frames::{FrameAt, Geometry};
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 /// Position and velocity of one sail in oxyz; also used for its derivative.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -40,6 +40,13 @@ pub struct Env {
     pub frame: FrameAt,
     /// a_s(t) = β μs cos²γ / R(t)² (eq 18) [m/s²].
     pub a_s_m_s2: f64,
+    /// μs/|r0|³ of the tidal term [1/s²].
+    pub sun_k_s2: f64,
+    /// 1/|r0|² [1/m²].
+    pub inv_r0sq_m2: f64,
+    /// The position part of eq 10's frame terms as one matrix,
+    /// −([ω]×[ω]× + [ω̇]×): −ω×(ω×r) − ω̇×r = `frame_r_s2 · r` [1/s²].
+    pub frame_r_s2: Matrix3<f64>,
 }
 
 /// The sails' equations of motion.
@@ -55,16 +62,38 @@ pub struct Dynamics {
     pub beta: f64,
 }
 
+/// 1 − (1 + x)^{-3/2} without cancellation. For |x| < 1e-4 (a sail a few
+/// km from the asteroid has |x| ≈ 1e-8) the binomial series through x⁵,
+/// whose first omitted term is below 2e-20 of the result; otherwise
+/// −expm1(−1.5 log1p(x)) (MODEL.md §4, Encke's method of §8).
+#[must_use]
+#[inline]
+pub fn one_minus_inv_pow_3_2(x: f64) -> f64 {
+    if x.abs() < 1e-4 {
+        // 3/2 x − 15/8 x² + 35/16 x³ − 315/128 x⁴ + 693/256 x⁵
+        x * (1.5 - x * (1.875 - x * (2.1875 - x * (2.460_937_5 - x * 2.707_031_25))))
+    } else {
+        -(-1.5 * x.ln_1p()).exp_m1()
+    }
+}
+
 /// μ r0/|r0|³ − μ (r0+r)/|r0+r|³ without cancellation (MODEL.md §4, and
 /// Encke's method of §8): (μ/|r0|³)[−r + (1 − q)(r0 + r)],
-/// q = (1 + x)^{-3/2}, x = (2 r0·r + r²)/|r0|², 1 − q = −expm1(−1.5 log1p(x)).
+/// q = (1 + x)^{-3/2}, x = (2 r0·r + r²)/|r0|² ([`one_minus_inv_pow_3_2`]).
 #[must_use]
 pub fn tidal_accel(mu_m3_s2: f64, r0_m: &Vector3<f64>, r_m: &Vector3<f64>) -> Vector3<f64> {
     let r0sq = r0_m.norm_squared();
-    let x = (2.0 * r0_m.dot(r_m) + r_m.norm_squared()) / r0sq;
-    let one_minus_q = -(-1.5 * x.ln_1p()).exp_m1();
     let k = mu_m3_s2 / (r0sq * r0sq.sqrt());
-    k * (-r_m + one_minus_q * (r0_m + r_m))
+    tidal_accel_pre(k, 1.0 / r0sq, r0_m, r_m)
+}
+
+/// [`tidal_accel`] with k = μ/|r0|³ and 1/|r0|² already evaluated (once per
+/// instant for all sails).
+#[must_use]
+#[inline]
+fn tidal_accel_pre(k: f64, inv_r0sq: f64, r0_m: &Vector3<f64>, r_m: &Vector3<f64>) -> Vector3<f64> {
+    let x = (2.0 * r0_m.dot(r_m) + r_m.norm_squared()) * inv_r0sq;
+    k * (one_minus_inv_pow_3_2(x) * (r0_m + r_m) - r_m)
 }
 
 /// The Sun's tidal term of eq 10, μs r0/|r0|³ − μs (r0+r)/|r0+r|³.
@@ -74,13 +103,17 @@ pub fn sun_tidal_accel(r0_m: &Vector3<f64>, r_m: &Vector3<f64>) -> Vector3<f64> 
 }
 
 /// SRP on a sail with normal n = z at r (oxyz), Sun → asteroid r0:
-/// a = β μs/|r0+r|² (n·s)² n with n·s clipped at 0 (MODEL.md §4).
+/// a = β μs/|r0+r|² (n·s)² n with n·s clipped at 0 (MODEL.md §4), written
+/// β μs d_z²/|d|⁴ for d = r0 + r, d_z > 0 (no square root).
 #[must_use]
+#[inline]
 pub fn srp_accel(beta: f64, r0_m: &Vector3<f64>, r_m: &Vector3<f64>) -> Vector3<f64> {
     let d = r0_m + r_m;
+    if d.z <= 0.0 {
+        return Vector3::zeros();
+    }
     let dsq = d.norm_squared();
-    let ns = (d.z / dsq.sqrt()).max(0.0);
-    Vector3::new(0.0, 0.0, beta * MU_SUN_M3_S2 * ns * ns / dsq)
+    Vector3::new(0.0, 0.0, beta * MU_SUN_M3_S2 * (d.z * d.z) / (dsq * dsq))
 }
 
 /// Point-mass gravity of the asteroid −μa r/|r|³.
@@ -110,9 +143,13 @@ impl Dynamics {
     #[must_use]
     pub fn env(&self, t_s: f64) -> Env {
         let frame = self.geometry.frame_at(t_s);
-        let c = self.geometry.gamma_rad.cos();
+        let c = self.geometry.sin_cos_gamma().1;
         let a_s = self.beta * MU_SUN_M3_S2 * c * c / (frame.r_sun_m * frame.r_sun_m);
-        Env { t_s, frame, a_s_m_s2: a_s }
+        let r0sq = frame.r0_m.norm_squared();
+        let sun_k_s2 = MU_SUN_M3_S2 / (r0sq * r0sq.sqrt());
+        let w = frame.omega.cross_matrix();
+        let frame_r_s2 = -(w * w + frame.omega_dot.cross_matrix());
+        Env { t_s, frame, a_s_m_s2: a_s, sun_k_s2, inv_r0sq_m2: 1.0 / r0sq, frame_r_s2 }
     }
 
     /// Natural acceleration (no control, no perturbation) of a sail at (r, ṙ).
@@ -125,9 +162,9 @@ impl Dynamics {
             ModelKind::Full => {
                 let fr = &env.frame;
                 let w = &fr.omega;
-                -2.0 * w.cross(v_m_s) - w.cross(&w.cross(r_m)) - fr.omega_dot.cross(r_m)
+                env.frame_r_s2 * r_m - 2.0 * w.cross(v_m_s)
                     + asteroid_gravity(self.mu_a_m3_s2, r_m)
-                    + sun_tidal_accel(&fr.r0_m, r_m)
+                    + tidal_accel_pre(env.sun_k_s2, env.inv_r0sq_m2, &fr.r0_m, r_m)
                     + srp_accel(self.beta, &fr.r0_m, r_m)
             }
         }
@@ -160,16 +197,18 @@ pub struct EnvCache {
 
 impl EnvCache {
     /// The environment at `t_s`, computed once.
-    pub fn get(&mut self, d: &Dynamics, t_s: f64) -> Env {
-        for e in self.slots.iter().flatten() {
-            if e.t_s.to_bits() == t_s.to_bits() {
-                return *e;
+    pub fn get(&mut self, d: &Dynamics, t_s: f64) -> &Env {
+        let hit = self.slots.iter().position(|e| e.is_some_and(|e| e.t_s.to_bits() == t_s.to_bits()));
+        let i = match hit {
+            Some(i) => i,
+            None => {
+                let i = self.next;
+                self.slots[i] = Some(d.env(t_s));
+                self.next ^= 1;
+                i
             }
-        }
-        let e = d.env(t_s);
-        self.slots[self.next] = Some(e);
-        self.next ^= 1;
-        e
+        };
+        self.slots[i].as_ref().expect("the slot was just filled")
     }
 }
 
@@ -186,11 +225,11 @@ mod tests {
         let o = DisplacedOrbit { rho0_m: 206.0, z0_m: 146.0, mu_a_m3_s2: ast.mu_m3_s2() };
         Dynamics {
             kind,
-            geometry: Geometry {
-                orbit: KeplerOrbit::from_true_anomaly(ast.elements, MU_SUN_M3_S2, f0),
-                gamma_rad: sail.gamma_rad,
-                omega3_rad_s: o.omega3_rad_s(),
-            },
+            geometry: Geometry::new(
+                KeplerOrbit::from_true_anomaly(ast.elements, MU_SUN_M3_S2, f0),
+                sail.gamma_rad,
+                o.omega3_rad_s(),
+            ),
             mu_a_m3_s2: ast.mu_m3_s2(),
             beta: sail.beta(),
         }
@@ -217,6 +256,50 @@ mod tests {
     }
 
     #[test]
+    fn binomial_series_of_the_tidal_factor_matches_the_log_form() {
+        // 1 − (1 + x)^{-3/2}: the series (|x| < 1e-4) against
+        // −expm1(−1.5 log1p x), both free of cancellation, across the range
+        // and at the switch, where the two branches must join.
+        let log_form = |x: f64| -(-1.5 * x.ln_1p()).exp_m1();
+        let mut x = 1e-16;
+        while x < 1e-4 {
+            for x in [x, -x] {
+                let (a, b) = (one_minus_inv_pow_3_2(x), log_form(x));
+                assert!((a - b).abs() <= 4e-16 * b.abs(), "x={x:e}: {a:e} vs {b:e}");
+            }
+            x *= 1.37;
+        }
+        for x in [1e-4 * (1.0 - 1e-12), -1e-4 * (1.0 - 1e-12)] {
+            assert!((one_minus_inv_pow_3_2(x) - log_form(x)).abs() <= 4e-16 * log_form(x).abs(), "x={x:e}");
+        }
+        // Beyond the switch it is the log form itself.
+        assert_eq!(one_minus_inv_pow_3_2(0.3), log_form(0.3));
+        // The closed form at x = 3: 1 − 4^{-3/2} = 7/8.
+        assert!((one_minus_inv_pow_3_2(3.0) - 0.875).abs() < 1e-15);
+    }
+
+    #[test]
+    fn precomputed_environment_terms_match_their_definitions() {
+        // frame_r_s2 · r = −ω×(ω×r) − ω̇×r (eq 10), and SRP without its √ is
+        // β μs/|d|² (d_z/|d|)² (MODEL.md §4), to rounding.
+        let d = dynamics(ModelKind::Full, 0.7);
+        for k in 0..50 {
+            let t = f64::from(k) * 7.3e5;
+            let env = d.env(t);
+            let fr = &env.frame;
+            let r = Vector3::new(206.0 - f64::from(k), 3.0 * f64::from(k), 146.0);
+            let exp = -fr.omega.cross(&fr.omega.cross(&r)) - fr.omega_dot.cross(&r);
+            assert!((env.frame_r_s2 * r - exp).norm() <= 1e-14 * exp.norm(), "t={t}");
+            let r0sq = fr.r0_m.norm_squared();
+            assert!((env.sun_k_s2 - MU_SUN_M3_S2 / r0sq.powf(1.5)).abs() <= 1e-15 * env.sun_k_s2);
+            let dd = fr.r0_m + r;
+            let ns = dd.z / dd.norm();
+            let exp_srp = d.beta * MU_SUN_M3_S2 * ns * ns / dd.norm_squared();
+            assert!((srp_accel(d.beta, &fr.r0_m, &r).z - exp_srp).abs() <= 1e-15 * exp_srp, "t={t}");
+        }
+    }
+
+    #[test]
     fn srp_is_zero_on_the_dark_side() {
         let r0 = Vector3::new(0.0, 0.0, -1.0e11);
         assert_eq!(srp_accel(0.01, &r0, &Vector3::new(1.0, 2.0, 3.0)).z, 0.0);
@@ -240,7 +323,7 @@ mod tests {
         let mut rk = Rk4::new(1);
         let zero = [Vector3::zeros()];
         let mut t = 0.0;
-        let (sg, cg) = g.gamma_rad.sin_cos();
+        let (sg, cg) = g.gamma_rad().sin_cos();
         let mut worst = 0.0_f64;
         for k in 0..n {
             rk.step(t, dt, &mut rot, |tt, x, out| d.derivs(tt, x, &zero, out));

@@ -12,17 +12,17 @@ use nalgebra::{Matrix3, Vector3};
 pub struct Geometry {
     /// The asteroid's heliocentric orbit (t = 0 at its anomaly M0).
     pub orbit: KeplerOrbit,
-    /// Sun angle γ [rad].
-    pub gamma_rad: f64,
     /// Rotation rate of oxyz about e3, ω3 (eq 11) [rad/s].
     pub omega3_rad_s: f64,
+    /// Sun angle γ [rad], with its sine and cosine (constant: evaluated once).
+    gamma_rad: f64,
+    sin_gamma: f64,
+    cos_gamma: f64,
 }
 
 /// What the frame is doing at one instant, in oxyz components.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameAt {
-    /// True anomaly f [rad].
-    pub f_rad: f64,
     /// Heliocentric distance R [m].
     pub r_sun_m: f64,
     /// ḟ (eq 3) [rad/s].
@@ -42,20 +42,38 @@ pub struct FrameAt {
 }
 
 impl Geometry {
+    /// The geometry of an orbit, a Sun angle γ and a frame rate ω3.
+    #[must_use]
+    pub fn new(orbit: KeplerOrbit, gamma_rad: f64, omega3_rad_s: f64) -> Self {
+        let (sin_gamma, cos_gamma) = gamma_rad.sin_cos();
+        Self { orbit, omega3_rad_s, gamma_rad, sin_gamma, cos_gamma }
+    }
+
+    /// Sun angle γ [rad].
+    #[must_use]
+    pub fn gamma_rad(&self) -> f64 {
+        self.gamma_rad
+    }
+
+    /// (sin γ, cos γ), the same bits as `gamma_rad().sin_cos()`.
+    #[must_use]
+    pub fn sin_cos_gamma(&self) -> (f64, f64) {
+        (self.sin_gamma, self.cos_gamma)
+    }
+
     /// The frame at time t.
     #[must_use]
     pub fn frame_at(&self, t_s: f64) -> FrameAt {
-        let an = self.orbit.anomaly_at(t_s);
-        let (f, r_sun_m) = (an.f_rad, an.r_m);
+        let an = self.orbit.point_at(t_s);
+        let r_sun_m = an.r_m;
         let fdot = self.orbit.fdot_at(&an);
         let fddot = self.orbit.fddot_at(&an);
         let (s, c) = (self.omega3_rad_s * t_s).sin_cos();
         let e1 = Vector3::new(c, -s, 0.0);
         let e2 = Vector3::new(s, c, 0.0);
         let e3 = Vector3::z();
-        let (sg, cg) = self.gamma_rad.sin_cos();
+        let (sg, cg) = (self.sin_gamma, self.cos_gamma);
         FrameAt {
-            f_rad: f,
             r_sun_m,
             fdot_rad_s: fdot,
             fddot_rad_s2: fddot,
@@ -76,7 +94,7 @@ impl Geometry {
         let rhat = r.normalize();
         let hhat = r.cross(&v).normalize();
         let that = hhat.cross(&rhat);
-        let (sg, cg) = self.gamma_rad.sin_cos();
+        let (sg, cg) = (self.sin_gamma, self.cos_gamma);
         let e1 = hhat;
         let e3 = cg * rhat + sg * that;
         let e2 = e3.cross(&e1);

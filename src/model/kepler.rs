@@ -45,6 +45,18 @@ struct Solved {
     r_m: f64,
 }
 
+/// Where the body is on its orbit at one instant, without f itself
+/// (what eqs 3 and 4 and R need; see [`KeplerOrbit::point_at`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrbitPoint {
+    /// sin f.
+    pub sin_f: f64,
+    /// cos f.
+    pub cos_f: f64,
+    /// Distance from the central body R [m].
+    pub r_m: f64,
+}
+
 /// Where the body is on its orbit at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Anomaly {
@@ -62,6 +74,16 @@ pub struct Anomaly {
 /// M = E − e sin E), by Newton's method to machine precision.
 #[must_use]
 pub fn eccentric_from_mean(m_rad: f64, e: f64) -> f64 {
+    eccentric_sin_cos_from_mean(m_rad, e).0
+}
+
+/// [`eccentric_from_mean`] with sin E and cos E (evaluated on E reduced to
+/// [0, 2π), so free of the rounding of a large unwrapped E). Once a Newton correction d
+/// is below 1e-4 rad, sin and cos are carried through it by the angle
+/// difference formulas with sin d and 1 − cos d to fourth order (the first
+/// omitted terms are below 1e-20) instead of being evaluated again.
+#[must_use]
+pub fn eccentric_sin_cos_from_mean(m_rad: f64, e: f64) -> (f64, f64, f64) {
     let m = m_rad.rem_euclid(TAU);
     let mut ea = if e < 0.8 {
         // Second-order start: Newton then needs two or three steps.
@@ -70,16 +92,25 @@ pub fn eccentric_from_mean(m_rad: f64, e: f64) -> f64 {
     } else {
         std::f64::consts::PI
     };
+    let (mut s, mut c) = ea.sin_cos();
     for _ in 0..50 {
-        let (s, c) = ea.sin_cos();
         let d = (ea - e * s - m) / (1.0 - e * c);
         ea -= d;
+        if d.abs() < 1e-4 {
+            // E − d: sin(E − d) = s cos d − c sin d, cos(E − d) = c cos d + s sin d.
+            let d2 = d * d;
+            let sin_d = d * (1.0 - d2 / 6.0);
+            let one_m_cos_d = d2 * (0.5 - d2 / 24.0);
+            (s, c) = (s - (s * one_m_cos_d + c * sin_d), c - (c * one_m_cos_d - s * sin_d));
+        } else {
+            (s, c) = ea.sin_cos();
+        }
         if d.abs() < 1e-15 * (1.0 + ea.abs()) {
             break;
         }
     }
     // Keep the winding of the input: E and M differ by less than e.
-    ea + (m_rad - m)
+    (ea + (m_rad - m), s, c)
 }
 
 /// True anomaly f from the eccentric anomaly E.
@@ -190,27 +221,34 @@ impl KeplerOrbit {
         Anomaly { f_rad, sin_f: s.sin_f, cos_f: s.cos_f, r_m: s.r_m }
     }
 
+    /// [`KeplerOrbit::anomaly_at`] without f (its atan2): the same bits
+    /// for sin f, cos f and R.
+    #[must_use]
+    pub fn point_at(&self, t_s: f64) -> OrbitPoint {
+        let s = self.solve(t_s);
+        OrbitPoint { sin_f: s.sin_f, cos_f: s.cos_f, r_m: s.r_m }
+    }
+
     /// One Kepler solve at time t: E, sin E, cos E and from them
     /// cos f = (cos E − e)/(1 − e cos E), sin f = √(1−e²) sin E/(1 − e cos E),
     /// R = a(1 − e cos E); f itself (an atan2) is left to the caller.
     fn solve(&self, t_s: f64) -> Solved {
         let e = self.elements.e;
-        let ea = eccentric_from_mean(self.mean_anomaly(t_s), e);
-        let (se, ce) = ea.sin_cos();
+        let (ea, se, ce) = eccentric_sin_cos_from_mean(self.mean_anomaly(t_s), e);
         let den = 1.0 - e * ce;
         Solved { ea, se, ce, cos_f: (ce - e) / den, sin_f: self.sqrt_1me2 * se / den, r_m: self.elements.a_m * den }
     }
 
-    /// eq 3 from an [`Anomaly`] [rad/s].
+    /// eq 3 from an [`OrbitPoint`] [rad/s].
     #[must_use]
-    pub fn fdot_at(&self, an: &Anomaly) -> f64 {
+    pub fn fdot_at(&self, an: &OrbitPoint) -> f64 {
         let k = 1.0 + self.elements.e * an.cos_f;
         self.fdot_k * k * k
     }
 
-    /// eq 4 (power 3) from an [`Anomaly`] [rad/s²].
+    /// eq 4 (power 3) from an [`OrbitPoint`] [rad/s²].
     #[must_use]
-    pub fn fddot_at(&self, an: &Anomaly) -> f64 {
+    pub fn fddot_at(&self, an: &OrbitPoint) -> f64 {
         let k = 1.0 + self.elements.e * an.cos_f;
         -self.fddot_k * an.sin_f * k * k * k
     }
@@ -292,6 +330,23 @@ mod tests {
     }
 
     #[test]
+    fn sin_and_cos_carried_through_newton_match_a_fresh_evaluation() {
+        // The angle-difference update of eccentric_sin_cos_from_mean against
+        // sin_cos of the E it returns: within a few ulps of 1 on [0, 2π),
+        // within the rounding of the unwrapped argument elsewhere.
+        for e in [0.0, 0.01, 0.19104, 0.5, 0.7, 0.95] {
+            for k in 0..2000 {
+                let m = -40.0 + 0.0417 * f64::from(k);
+                let (ea, s, c) = eccentric_sin_cos_from_mean(m, e);
+                let (s0, c0) = ea.sin_cos();
+                let tol = if (0.0..TAU).contains(&m) { 1e-15 } else { 1e-15 * (1.0 + m.abs()) };
+                assert!((s - s0).abs() < tol && (c - c0).abs() < tol, "e={e} m={m}: {s} {c} vs {s0} {c0}");
+                assert!((ea - e * s0 - m).abs() < 1e-13 * (1.0 + m.abs()), "e={e} m={m}");
+            }
+        }
+    }
+
+    #[test]
     fn val_eq4_is_derivative_of_eq3() {
         let o = orbit();
         for k in 0..24 {
@@ -345,8 +400,10 @@ mod tests {
             let f = o.true_anomaly(t);
             assert!((an.f_rad - f).abs() < 1e-12 * (1.0 + f.abs()), "t={t}");
             assert!((an.r_m - o.radius_m(f)).abs() < 1e-12 * an.r_m);
-            assert!((o.fdot_at(&an) - o.fdot(f)).abs() < 1e-12 * o.fdot(f));
-            assert!((o.fddot_at(&an) - o.fddot(f)).abs() < 1e-12 * o.fdot(0.0).powi(2));
+            let p = o.point_at(t);
+            assert_eq!((p.sin_f, p.cos_f, p.r_m), (an.sin_f, an.cos_f, an.r_m), "t={t}");
+            assert!((o.fdot_at(&p) - o.fdot(f)).abs() < 1e-12 * o.fdot(f));
+            assert!((o.fddot_at(&p) - o.fddot(f)).abs() < 1e-12 * o.fdot(0.0).powi(2));
         }
     }
 
