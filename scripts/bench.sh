@@ -18,13 +18,22 @@ rt="${BENCH_RT:---rt-priority 10 --mlockall}"
 # shellcheck disable=SC2086
 "$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 2 --lockstep-ticks 50000 $rt \
   --json "$out/bench-rt.json" --plot docs/img/bench-rt.svg --out "$out/runs-rt" > "$out/bench-rt.txt" 2> "$out/bench-rt.log"
-"$bin" sim --quiet --out "$out/sim" > /dev/null
-sim_speed=$(python3 -c "import json;d=json.load(open('$out/sim/summary.json'));print(f\"{d['sail_steps_per_s']:.3e} sail-steps/s ({d['sail_steps']} sail-steps in {d['wall_s']:.2f} s)\")")
+# Where a tick's time goes: the same loop in four process layouts.
+python3 scripts/where-time-goes.py "$bin" "$out/layouts" 30000 30000 > "$out/layouts.md"
+# The simulation five times: the median is the figure (one run is noisy).
+for k in 1 2 3 4 5; do "$bin" sim --quiet --out "$out/sim-$k" > /dev/null; done
+python3 - "$out" > "$out/sim.json" <<'PYEOF'
+import json, statistics, sys
+runs = [json.load(open(f"{sys.argv[1]}/sim-{k}/summary.json")) for k in range(1, 6)]
+speeds = sorted(r["sail_steps_per_s"] for r in runs)
+print(json.dumps({"sail_steps_per_s": statistics.median(speeds), "runs": speeds, "sail_steps": runs[0]["sail_steps"]}))
+PYEOF
+sim_speed=$(python3 -c "import json;d=json.load(open('$out/sim.json'));r=d['runs'];print(f\"{d['sail_steps_per_s']:.3e} sail-steps/s, the median of 5 runs of {d['sail_steps']} sail-steps (all: {', '.join(f'{x:.3e}' for x in r)})\")")
 # Criterion prints long names on a line of their own: join each name with its time.
 cargo bench --bench core 2>/dev/null \
   | awk '/time:/ { t=$0; sub(/^.*time:/, "time:", t); if ($1 != "time:") name=$1; printf "%-44s %s\n", name, t; next } NF==1 { name=$1 }' \
   > "$out/criterion.txt" || true
-targets=$(python3 - "$out/bench.json" "$out/sim/summary.json" "$out/criterion.txt" "$out/bench-rt.json" <<'PYEOF'
+targets=$(python3 - "$out/bench.json" "$out/sim.json" "$out/criterion.txt" "$out/bench-rt.json" <<'PYEOF'
 import json, re, sys
 b = json.load(open(sys.argv[1])); sim = json.load(open(sys.argv[2]))
 crit = open(sys.argv[3]).read()
@@ -71,17 +80,30 @@ PYEOF
   echo
   echo "$targets"
   echo
-  echo "Reading the figures: on 2 cores the 7 processes' wake-ups serialize (each sail's one-way"
-  echo "latency grows by roughly 8 to 15 µs per sail woken before it), so the round trip of the IPC"
-  echo "floor itself sits near 100 µs, one 10 kHz period: 10 kHz cannot be met with one process per"
-  echo "sail here, whatever the physics costs (full / IPC floor ≈ 1). The same cost bounds lockstep"
-  echo "throughput. Threads over crossbeam in one process do 4× better. The change that would reach"
-  echo "the targets is fewer runnable processes: one controller process hosting all sails (the ICD"
-  echo "allows it: a process may publish several control/<i> services). SCHED_FIFO (second run"
-  echo "below, \`--rt-priority 10 --mlockall\`) removes most preemption by other work on the machine: it"
-  echo "is what brings 1 kHz to its targets; 10 kHz and lockstep stay bound by the wake-up chain."
-  echo "The in-process simulation spends most of its time in the Kepler solves (two per RK4 step, the"
-  echo "environment cached per stage time) and the full-model frame terms."
+  echo "Reading the figures. The loop's own code is a small part of a tick: the physics of six"
+  echo "sails takes about 1.5 µs, the controls well under 1 µs. What costs is waking processes. Each"
+  echo "tick wakes every sail once and the plant two or three times, and each wake-up is a round of"
+  echo "iceoryx2 event syscalls (on a unix datagram socket: fcntl, setsockopt, recvfrom, sendto), a"
+  echo "context switch between address spaces and, when the woken process is on the other CPU, an"
+  echo "inter-processor interrupt, which in this virtual machine is a VM exit. The section"
+  echo "[Where a tick's time goes](#where-a-ticks-time-goes) measures it:"
+  echo "- Two thirds of the CPU a lockstep tick uses is system time."
+  echo "- Two processes, plant and one sail, that wake each other across the two CPUs manage only"
+  echo "  about 15,000 ticks/s. Pinned to one CPU they do four times that."
+  echo "- Threads over crossbeam in one process do about 4× better than seven processes, because a"
+  echo "  switch within one address space is cheaper and crossbeam spins briefly before it parks."
+  echo
+  echo "So 10 kHz and 30,000 lockstep ticks/s cannot be reached with one process per sail on these"
+  echo "two cores, whatever the physics costs (full / IPC floor ≈ 1). The change that reaches them"
+  echo "is fewer processes to wake: one controller process hosting all sails, pinned with the plant"
+  echo "to one CPU. The ICD already allows it, since a process may publish several \`control/<i>\`"
+  echo "services. Its floor is the \"1 sail process, both on CPU 1\" row below."
+  echo
+  echo "SCHED_FIFO (the second run below, \`--rt-priority 10 --mlockall\`) removes most of the"
+  echo "preemption by other work on the machine. It is what brings 1 kHz to its targets."
+  echo
+  echo "The in-process simulation is bound by the per-sail accelerations, where the tidal term's"
+  echo "factor is a short series, and by two Kepler solves per RK4 step."
   echo
   echo "## The loop against its floors"
   echo
@@ -103,9 +125,22 @@ PYEOF
   echo
   echo "![round trip against its floors under SCHED_FIFO](docs/img/bench-rt.svg)"
   echo
+  echo "## Where a tick's time goes"
+  echo
+  echo "\`scripts/where-time-goes.py target/release/sailtow target/bench/layouts 30000 30000\`:"
+  echo "the default scenario in lockstep (30,000 ticks) and at 10 kHz (30,000 ticks, default"
+  echo "scheduling), in four process layouts. CPU and context switches are those of all the run's"
+  echo "processes, per tick, from getrusage(RUSAGE_CHILDREN). They include the start-up and the final"
+  echo "writes, a few µs per tick. A 1-sail run is the floor of one controller process for all sails:"
+  echo "it has the same wake-ups per tick and computes one control instead of six, a difference of"
+  echo "under 1 µs."
+  echo
+  cat "$out/layouts.md"
+  echo
   echo "## In-process simulation"
   echo
-  echo "\`target/release/sailtow sim\` (the 2-day loose example, full dynamics, RK4, 6 sails, one core): $sim_speed"
+  echo "\`target/release/sailtow sim\` (the 2-day loose example, full dynamics, RK4, 6 sails, one core, writing its"
+  echo "trajectory, events and plots): $sim_speed"
   echo
   echo "## Criterion benches of the pure core"
   echo

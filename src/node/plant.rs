@@ -725,13 +725,17 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             } else {
                 // Lockstep waits on the listener alone (µs timeout, and no
                 // allocation: the WaitSet allocates two Vecs per wait).
+                // timed_wait drains the wakeups itself.
                 let _ = listener.timed_wait(|_| {}, POLL);
                 if termination_requested() {
                     interrupted = true;
                     break;
                 }
             }
-            let _ = listener.try_wait(|_| {});
+            if realtime {
+                // The WaitSet does not drain the listener.
+                let _ = listener.try_wait(|_| {});
+            }
             let before = got.iter().filter(|g| **g).count();
             drain(k, t_pub_ns, &silent, &forced, &mut got, &mut ctrl, &mut counts, &mut meas)?;
             let after = got.iter().filter(|g| **g).count();

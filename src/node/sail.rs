@@ -144,13 +144,12 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
     let mut report = SailReport { controls: 0 };
     loop {
         // The listener's own timed wait (µs timeout, no allocation; the
-        // WaitSet allocates a Vec per wait), then drain the wakeups and
-        // poll the subscriber whatever woke us.
+        // WaitSet allocates a Vec per wait), which also drains the wakeups,
+        // then poll the subscriber whatever woke us.
         let _ = listener.timed_wait(|_| {}, POLL);
         if termination_requested() {
             return Ok(report);
         }
-        let _ = listener.try_wait(|_| {});
         let mut newest: Option<PlantState> = None;
         while let Some(s) = ipc(sub.receive(), || format!("receive on {st_name}"))? {
             newest = Some(*s);

@@ -3,7 +3,7 @@
 //! The towed heliocentric orbit is integrated as its difference δ from the
 //! untowed Kepler orbit through the same initial state (Encke's method):
 //! δ̈ = (μs/ρ³)[(1 − q)(ρ + δ) − δ] + a_tow, q = ρ³/|ρ + δ|³ evaluated with
-//! log1p/expm1 ([`crate::model::dynamics::tidal_accel`]), so the ~1e-6
+//! its binomial series or log1p/expm1 ([`crate::model::dynamics::tidal_accel`]), so the ~1e-6
 //! relative difference is not lost in round-off.
 
 use crate::model::constants::{G_M3_KG_S2, G0_M_S2, MU_SUN_M3_S2};
