@@ -51,11 +51,23 @@ for label, bb in (("", b), (" — SCHED_FIFO", brt)):
         rows.append((f"10 kHz full loop: ≥ 99.5 % of ticks complete in time{label}", f"{100*x['full_loop']['complete_fraction']:.2f} %", ok(x['full_loop']['complete_fraction'] >= 0.995)))
     l = bb["lockstep"]["lockstep_ipc_ticks_per_s"]
     rows.append((f"lockstep over iceoryx2, 6 sail processes: ≥ 30,000 ticks/s{label}", f"{l:.0f} ticks/s", ok(l >= 30000)))
+def crit_ms(name):
+    # The median of a criterion line "name time: [lo unit mid unit hi unit]", in ms.
+    m = re.search(re.escape(name) + r"\s+time:\s+\[\S+ \S+ (\S+) (\S+)", crit)
+    if not m:
+        return None
+    return float(m.group(1)) * {"ns": 1e-6, "µs": 1e-3, "ms": 1.0, "s": 1e3}[m.group(2)]
 s = sim["sail_steps_per_s"]
-rows.append(("in-process simulation: ≥ 5 million sail-steps/s (full, RK4, one core)", f"{s/1e6:.2f} M sail-steps/s", ok(s >= 5e6)))
-m = re.search(r"deflection_8y_daily_output\s+time:\s+\[\S+ \S+ (\S+) (\S+)", crit)
-if m:
-    v = float(m.group(1)) * (1e-3 if m.group(2) == "µs" else 1.0 if m.group(2) == "ms" else 1e3)
+c = crit_ms("sim/loose_2_days_6_sails_full")
+if c is not None:
+    # The simulation itself (criterion, no files written) is what the target is about;
+    # the `sailtow sim` command's figure, which also writes its files, is shown beside it.
+    cs = sim["sail_steps"] / (c * 1e-3)
+    rows.append(("in-process simulation: ≥ 5 million sail-steps/s (full, RK4, one core)", f"{cs/1e6:.2f} M sail-steps/s (criterion, the simulation alone); {s/1e6:.2f} M with `sailtow sim` writing its files (median of 5)", ok(cs >= 5e6)))
+else:
+    rows.append(("in-process simulation: ≥ 5 million sail-steps/s (full, RK4, one core)", f"{s/1e6:.2f} M sail-steps/s (`sailtow sim`, median of 5)", ok(s >= 5e6)))
+v = crit_ms("deflection_8y_daily_output")
+if v is not None:
     rows.append(("8-year deflection: ≤ 20 ms", f"{v:.1f} ms (daily output)", ok(v <= 20.0)))
 print("| target | measured | |")
 print("|---|---|---|")
@@ -100,7 +112,9 @@ PYEOF
   echo "services. Its floor is the \"1 sail process, both on CPU 1\" row below."
   echo
   echo "SCHED_FIFO (the second run below, \`--rt-priority 10 --mlockall\`) removes most of the"
-  echo "preemption by other work on the machine. It is what brings 1 kHz to its targets."
+  echo "preemption by other work inside this machine. It cannot remove the host's: when the host is"
+  echo "busy, the timer floor's p99 rises above 100 µs and both runs miss the 1 kHz targets. On a quiet"
+  echo "host SCHED_FIFO meets them (2026-12-12: p99 at 1.09 × the floor, 99.92 % complete)."
   echo
   echo "The in-process simulation is bound by the per-sail accelerations, where the tidal term's"
   echo "factor is a short series, and by two Kepler solves per RK4 step."

@@ -122,7 +122,9 @@ pub struct FormationMetrics {
     close_approaches: u64,
     dv_m_s: Vec<f64>,
     last_unconverged_t_s: Option<f64>,
-    min_asteroid_distance_m: f64,
+    /// The smallest |r|² so far (its √ is the minimum distance: √ is
+    /// monotonic and correctly rounded, so the bits are those of min |r|).
+    min_asteroid_distance2_m2: f64,
     steps: u64,
     hash: TrajectoryHash,
 }
@@ -185,15 +187,20 @@ impl FormationMetrics {
             close_approaches: 0,
             dv_m_s: vec![0.0; n],
             last_unconverged_t_s: None,
-            min_asteroid_distance_m: f64::INFINITY,
+            min_asteroid_distance2_m2: f64::INFINITY,
             steps: 0,
             hash: TrajectoryHash::default(),
         }
     }
 
     fn target_error_m(&self, r: &Vector3<f64>) -> f64 {
-        // √ is monotonic and correctly rounded: √(min d²) = min √(d²), bit for bit.
-        self.cfg.targets.iter().map(|x| (x - r).norm_squared()).fold(f64::INFINITY, f64::min).sqrt()
+        self.target_error2_m2(r).sqrt()
+    }
+
+    /// The square of [`Self::target_error_m`]: √ is monotonic and correctly
+    /// rounded, so √(min d²) = min √(d²) bit for bit.
+    fn target_error2_m2(&self, r: &Vector3<f64>) -> f64 {
+        self.cfg.targets.iter().map(|x| (x - r).norm_squared()).fold(f64::INFINITY, f64::min)
     }
 
     /// Observe one step: the state at its start and the control applied
@@ -209,14 +216,15 @@ impl FormationMetrics {
         self.steps += 1;
         self.hash.step(t_s, states, ctrl);
         let n = self.n;
-        let mut worst = 0.0_f64;
+        // The largest nearest-target error², its √ taken once (as above).
+        let mut worst2 = 0.0_f64;
         let far = self.min_pair_m.max(self.cfg.l_m).max(self.cfg.close_approach_m) * (1.0 + 1e-9);
         let far2 = far * far;
         for i in 0..n {
             self.dv_m_s[i] += ctrl[i].norm() * dt_s;
             let ri = states[i].r_m;
-            self.min_asteroid_distance_m = self.min_asteroid_distance_m.min(ri.norm());
-            worst = worst.max(self.target_error_m(&ri));
+            self.min_asteroid_distance2_m2 = self.min_asteroid_distance2_m2.min(ri.norm_squared());
+            worst2 = worst2.max(self.target_error2_m2(&ri));
             for j in i + 1..n {
                 let d2 = (ri - states[j].r_m).norm_squared();
                 if d2 > far2 {
@@ -251,7 +259,7 @@ impl FormationMetrics {
                 }
             }
         }
-        if worst > self.cfg.converged_tol_m {
+        if worst2.sqrt() > self.cfg.converged_tol_m {
             self.last_unconverged_t_s = Some(t_s);
         }
     }
@@ -281,7 +289,7 @@ impl FormationMetrics {
             final_radius_per_sail_m: radii,
             max_target_error_m: err,
             converged_after_s: converged,
-            min_asteroid_distance_m: self.min_asteroid_distance_m,
+            min_asteroid_distance_m: self.min_asteroid_distance2_m2.sqrt(),
             steps: self.steps,
             trajectory_hash: self.hash.hex(),
         }

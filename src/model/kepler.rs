@@ -105,7 +105,9 @@ pub fn eccentric_sin_cos_from_mean(m_rad: f64, e: f64) -> (f64, f64, f64) {
         } else {
             (s, c) = ea.sin_cos();
         }
-        if d.abs() < 1e-15 * (1.0 + ea.abs()) {
+        // Newton's next correction is at most e/(2(1 − e))·d² (|f''| ≤ e,
+        // |f'| ≥ 1 − e): stop once that is below 1e-17 of E, or d itself is.
+        if d.abs() < 1e-15 * (1.0 + ea.abs()) || d * d * e < 2e-17 * (1.0 - e) * (1.0 + ea.abs()) {
             break;
         }
     }
