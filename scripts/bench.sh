@@ -93,7 +93,7 @@ PYEOF
   echo "$targets"
   echo
   echo "Reading the figures. The loop's own code is a small part of a tick: the physics of six"
-  echo "sails takes about 1.5 µs, the controls well under 1 µs. What costs is waking processes. Each"
+  echo "sails takes about 1.5 µs, the loose law's controls 0.1 µs (the tight law's under 2 µs). What costs is waking processes. Each"
   echo "tick wakes every sail once and the plant two or three times, and each wake-up is a round of"
   echo "iceoryx2 event syscalls (on a unix datagram socket: fcntl, setsockopt, recvfrom, sendto), a"
   echo "context switch between address spaces and, when the woken process is on the other CPU, an"
@@ -113,7 +113,7 @@ PYEOF
   echo
   echo "SCHED_FIFO (the second run below, \`--rt-priority 10 --mlockall\`) removes most of the"
   echo "preemption by other work inside this machine. It cannot remove the host's: when the host is"
-  echo "busy, the timer floor's p99 rises above 100 µs and both runs miss the 1 kHz targets. On a quiet"
+  echo "busy, the timer floor's p99 rises above 100 µs and the 1 kHz completion target is missed under both policies. On a quiet"
   echo "host SCHED_FIFO meets them (2026-12-12: p99 at 1.09 × the floor, 99.92 % complete)."
   echo
   echo "The in-process simulation is bound by the per-sail accelerations, where the tidal term's"
