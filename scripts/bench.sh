@@ -18,6 +18,11 @@ rt="${BENCH_RT:---rt-priority 10 --mlockall}"
 # shellcheck disable=SC2086
 "$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 2 --lockstep-ticks 50000 $rt \
   --json "$out/bench-rt.json" --plot docs/img/bench-rt.svg --out "$out/runs-rt" > "$out/bench-rt.txt" 2> "$out/bench-rt.log"
+# Everything on one CPU under SCHED_FIFO: the layout the figures below point to.
+one="--cpu-affinity 1 --rt-priority 10 --mlockall"
+# shellcheck disable=SC2086
+"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 2 --lockstep-ticks 50000 $one \
+  --json "$out/bench-one-cpu.json" --plot docs/img/bench-one-cpu.svg --out "$out/runs-one-cpu" > "$out/bench-one-cpu.txt" 2> "$out/bench-one-cpu.log"
 # Where a tick's time goes: the same loop in four process layouts.
 python3 scripts/where-time-goes.py "$bin" "$out/layouts" 30000 30000 > "$out/layouts.md"
 # The simulation five times: the median is the figure (one run is noisy).
@@ -33,14 +38,15 @@ sim_speed=$(python3 -c "import json;d=json.load(open('$out/sim.json'));r=d['runs
 cargo bench --bench core 2>/dev/null \
   | awk '/time:/ { t=$0; sub(/^.*time:/, "time:", t); if ($1 != "time:") name=$1; printf "%-44s %s\n", name, t; next } NF==1 { name=$1 }' \
   > "$out/criterion.txt" || true
-targets=$(python3 - "$out/bench.json" "$out/sim.json" "$out/criterion.txt" "$out/bench-rt.json" <<'PYEOF'
+targets=$(python3 - "$out/bench.json" "$out/sim.json" "$out/criterion.txt" "$out/bench-rt.json" "$out/bench-one-cpu.json" <<'PYEOF'
 import json, re, sys
 b = json.load(open(sys.argv[1])); sim = json.load(open(sys.argv[2]))
 crit = open(sys.argv[3]).read()
 brt = json.load(open(sys.argv[4]))
+bone = json.load(open(sys.argv[5]))
 def ok(c): return "reached" if c else "**not reached**"
 rows = []
-for label, bb in (("", b), (" — SCHED_FIFO", brt)):
+for label, bb in (("", b), (" — SCHED_FIFO", brt), (" — SCHED_FIFO, all on CPU 1", bone)):
     r = {x["rate_hz"]: x for x in bb["rates"]}
     if 1000.0 in r:
         x = r[1000.0]
@@ -51,6 +57,13 @@ for label, bb in (("", b), (" — SCHED_FIFO", brt)):
         rows.append((f"10 kHz full loop: ≥ 99.5 % of ticks complete in time{label}", f"{100*x['full_loop']['complete_fraction']:.2f} %", ok(x['full_loop']['complete_fraction'] >= 0.995)))
     l = bb["lockstep"]["lockstep_ipc_ticks_per_s"]
     rows.append((f"lockstep over iceoryx2, 6 sail processes: ≥ 30,000 ticks/s{label}", f"{l:.0f} ticks/s", ok(l >= 30000)))
+    # The change proposed: one controller process for all sails (not the
+    # target's layout, so not a verdict on it).
+    if 10000.0 in r:
+        x = r[10000.0]["full_loop_one_process"]
+        rows.append((f"10 kHz, one process for the 6 sails instead: ≥ 99.5 % complete{label}", f"{100*x['complete_fraction']:.2f} %", "(" + ok(x['complete_fraction'] >= 0.995).strip("*") + " with one process)"))
+    l1 = bb["lockstep"]["lockstep_ipc_one_process_ticks_per_s"]
+    rows.append((f"lockstep, one process for the 6 sails instead: ≥ 30,000 ticks/s{label}", f"{l1:.0f} ticks/s", "(" + ok(l1 >= 30000).strip("*") + " with one process)"))
 def crit_ms(name):
     # The median of a criterion line "name time: [lo unit mid unit hi unit]", in ms.
     m = re.search(re.escape(name) + r"\s+time:\s+\[\S+ \S+ (\S+) (\S+)", crit)
@@ -92,24 +105,31 @@ PYEOF
   echo
   echo "$targets"
   echo
-  echo "Reading the figures. The loop's own code is a small part of a tick: the physics of six"
-  echo "sails takes about 1.5 µs, the loose law's controls 0.1 µs (the tight law's under 2 µs). What costs is waking processes. Each"
-  echo "tick wakes every sail once and the plant two or three times, and each wake-up is a round of"
-  echo "iceoryx2 event syscalls (on a unix datagram socket: fcntl, setsockopt, recvfrom, sendto), a"
-  echo "context switch between address spaces and, when the woken process is on the other CPU, an"
-  echo "inter-processor interrupt, which in this virtual machine is a VM exit. The section"
-  echo "[Where a tick's time goes](#where-a-ticks-time-goes) measures it:"
-  echo "- Two thirds of the CPU a lockstep tick uses is system time."
-  echo "- Two processes, plant and one sail, that wake each other across the two CPUs manage only"
-  echo "  about 15,000 ticks/s. Pinned to one CPU they do four times that."
-  echo "- Threads over crossbeam in one process do about 4× better than seven processes, because a"
-  echo "  switch within one address space is cheaper and crossbeam spins briefly before it parks."
+  echo "Reading the figures. The loop's own code is a small part of a tick. The physics of six"
+  echo "sails takes about 1.5 µs, the loose law's controls 0.1 µs and the tight law's under 2 µs."
+  echo "What costs is waking processes. With a process per sail, each tick wakes every sail once and"
+  echo "the plant two or three times. Each wake-up costs three things:"
+  echo "- a round of iceoryx2 event syscalls on a unix datagram socket (fcntl, setsockopt, recvfrom,"
+  echo "  sendto);"
+  echo "- a context switch between address spaces;"
+  echo "- when the woken process is on the other CPU, an inter-processor interrupt, which in this"
+  echo "  virtual machine is a VM exit."
   echo
-  echo "So 10 kHz and 30,000 lockstep ticks/s cannot be reached with one process per sail on these"
-  echo "two cores, whatever the physics costs (full / IPC floor ≈ 1). The change that reaches them"
-  echo "is fewer processes to wake: one controller process hosting all sails, pinned with the plant"
-  echo "to one CPU. The ICD already allows it, since a process may publish several \`control/<i>\`"
-  echo "services. Its floor is the \"1 sail process, both on CPU 1\" row below."
+  echo "[Where a tick's time goes](#where-a-ticks-time-goes) measures this. Most of the CPU a lockstep"
+  echo "tick uses is system time. Threads over crossbeam in one process do about 4× better than seven"
+  echo "processes: a switch within one address space is cheaper, and crossbeam spins briefly before it"
+  echo "parks."
+  echo
+  echo "So 10 kHz and 30,000 lockstep ticks/s are out of reach with a process per sail on these two"
+  echo "cores, whatever the physics costs (full / IPC floor ≈ 1). What reaches them is fewer processes"
+  echo "to wake, and no wake-ups across CPUs:"
+  echo "- \`loop.sail_processes = \"one\"\` runs one controller process for all sails. Each tick then"
+  echo "  wakes it once and the plant once."
+  echo "- \`--cpu-affinity 1\` keeps both processes on one CPU."
+  echo
+  echo "The \"one process\" rows (the tables and the section"
+  echo "[Everything on one CPU under SCHED_FIFO](#everything-on-one-cpu-under-sched_fifo)) show that layout. The"
+  echo "targets themselves name 6 sail processes, so they are judged on that layout alone."
   echo
   echo "SCHED_FIFO (the second run below, \`--rt-priority 10 --mlockall\`) removes most of the"
   echo "preemption by other work inside this machine. It cannot remove the host's: when the host is"
@@ -139,15 +159,23 @@ PYEOF
   echo
   echo "![round trip against its floors under SCHED_FIFO](docs/img/bench-rt.svg)"
   echo
+  echo "## Everything on one CPU under SCHED_FIFO"
+  echo
+  echo "\`target/release/sailtow bench --rate-hz 1000,10000 --duration-s $dur --rounds 2 --lockstep-ticks 50000 $one --json target/bench/bench-one-cpu.json --plot docs/img/bench-one-cpu.svg\` (the bench process, the plant and every sail process on CPU 1):"
+  echo
+  echo '```text'
+  cat "$out/bench-one-cpu.txt"
+  echo '```'
+  echo
+  echo "![round trip against its floors, everything on CPU 1](docs/img/bench-one-cpu.svg)"
+  echo
   echo "## Where a tick's time goes"
   echo
   echo "\`scripts/where-time-goes.py target/release/sailtow target/bench/layouts 30000 30000\`:"
   echo "the default scenario in lockstep (30,000 ticks) and at 10 kHz (30,000 ticks, default"
   echo "scheduling), in four process layouts. CPU and context switches are those of all the run's"
   echo "processes, per tick, from getrusage(RUSAGE_CHILDREN). They include the start-up and the final"
-  echo "writes, a few µs per tick. A 1-sail run is the floor of one controller process for all sails:"
-  echo "it has the same wake-ups per tick and computes one control instead of six, a difference of"
-  echo "under 1 µs."
+  echo "writes, a few µs per tick."
   echo
   cat "$out/layouts.md"
   echo

@@ -15,18 +15,18 @@ exe, out = sys.argv[1], sys.argv[2]
 lockstep_ticks = int(sys.argv[3]) if len(sys.argv) > 3 else 30000
 rt_ticks = int(sys.argv[4]) if len(sys.argv) > 4 else 30000
 
-# (label, sail count, extra flags)
+# (label, loop.sail_processes, extra flags); 6 sails each
 layouts = [
-    ("6 sail processes, any CPU", 6, []),
-    ("6 sail processes, all on CPU 1", 6, ["--cpu-affinity", "1"]),
-    ("1 sail process, any CPU", 1, []),
-    ("1 sail process, both on CPU 1", 1, ["--cpu-affinity", "1"]),
+    ("a process per sail (7 processes), any CPU", "per_sail", []),
+    ("a process per sail (7 processes), all on CPU 1", "per_sail", ["--cpu-affinity", "1"]),
+    ("one process for the 6 sails (2 processes), any CPU", "one", []),
+    ("one process for the 6 sails (2 processes), both on CPU 1", "one", ["--cpu-affinity", "1"]),
 ]
 
 
-def measure(name, sails, flags, sets):
+def measure(name, processes, flags, sets):
     folder = f"{out}/{name}"
-    args = [exe, "run", "--quiet", "--out", folder, "--set", f"sail.count={sails}"] + flags
+    args = [exe, "run", "--quiet", "--out", folder, "--set", f"loop.sail_processes={processes}"] + flags
     for s in sets:
         args += ["--set", s]
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -47,15 +47,15 @@ def measure(name, sails, flags, sets):
 
 
 rows = []
-for k, (label, sails, flags) in enumerate(layouts):
-    ls = measure(f"lockstep-{k}", sails, flags, ["loop.mode=lockstep", f"loop.ticks={lockstep_ticks}"])
+for k, (label, processes, flags) in enumerate(layouts):
+    ls = measure(f"lockstep-{k}", processes, flags, ["loop.mode=lockstep", f"loop.ticks={lockstep_ticks}"])
     rt = measure(
         f"rt10k-{k}",
-        sails,
+        processes,
         flags,
         ["loop.mode=realtime", "loop.rate_hz=10000", f"loop.ticks={rt_ticks}", f"run.duration_s={rt_ticks}"],
     )
-    rows.append({"layout": label, "sails": sails, "flags": flags, "lockstep": ls, "realtime_10khz": rt})
+    rows.append({"layout": label, "sail_processes": processes, "flags": flags, "lockstep": ls, "realtime_10khz": rt})
 json.dump(rows, open(f"{out}/where-time-goes.json", "w"), indent=1)
 
 print("| layout | lockstep ticks/s | CPU per lockstep tick: user + system [µs] | context switches per tick (voluntary + involuntary) | 10 kHz complete in time | 10 kHz round-trip p99 [µs] |")

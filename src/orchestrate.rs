@@ -18,8 +18,10 @@ pub struct RunOptions {
     pub scenario: Option<PathBuf>,
     /// `--set` overrides passed to every process.
     pub set: Vec<String>,
-    /// Number of sails (one process each).
+    /// Number of sails.
     pub sails: usize,
+    /// One process per sail, or one for all.
+    pub sail_processes: crate::scenario::SailProcesses,
     /// Run folder.
     pub out_dir: PathBuf,
     /// Run id.
@@ -187,25 +189,33 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
     }
     let start = Instant::now();
     let mut plant = spawn(&o.exe, "plant", &plant_args, 0)?;
-    let sail_args = |i: usize| {
+    // The sail processes: one per sail, or one playing them all.
+    let groups: Vec<Vec<usize>> = match o.sail_processes {
+        crate::scenario::SailProcesses::PerSail => (0..o.sails).map(|i| vec![i]).collect(),
+        crate::scenario::SailProcesses::One => vec![(0..o.sails).collect()],
+    };
+    let names: Vec<String> = groups.iter().map(|g| crate::node::sail::sails_label(g)).collect();
+    let sail_args = |g: &[usize]| {
         let mut a = common.clone();
-        a.extend(["--sail".into(), i.to_string()]);
+        a.extend(["--sail".into(), g.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")]);
         for (k, extra) in &o.sail_extra_args {
-            if *k == i {
+            if g.contains(k) {
                 a.extend(extra.iter().cloned());
             }
         }
         a
     };
-    let mut sails: Vec<Option<Child>> = Vec::with_capacity(o.sails);
-    for i in 0..o.sails {
-        sails.push(Some(spawn(&o.exe, "sail", &sail_args(i), 0)?));
+    let mut procs: Vec<Option<Child>> = Vec::with_capacity(groups.len());
+    for g in &groups {
+        procs.push(Some(spawn(&o.exe, "sail", &sail_args(g), 0)?));
     }
     let mut sail_status: Vec<Option<ExitStatus>> = vec![None; o.sails];
     let mut failures = Vec::new();
     let mut interrupted = false;
     let mut plant_status = None;
+    // Restarts per sail; a process playing several sails restarts them all.
     let mut restarts = vec![0u64; o.sails];
+    let mut group_restarts = vec![0u64; groups.len()];
     let mut events: Vec<SupervisionEvent> = Vec::new();
     let ev = |process: String, event: &'static str, detail: String| SupervisionEvent {
         t_wall_s: start.elapsed().as_secs_f64(),
@@ -213,10 +223,10 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
         event,
         detail,
     };
-    let mut realtime: Vec<Option<ProcessRt>> = vec![None; o.sails + 1];
+    let mut realtime: Vec<Option<ProcessRt>> = vec![None; groups.len() + 1];
     let mut rt_samples = 0usize;
     let mut next_rt_s = RT_EARLY_S[0];
-    let mut live: Vec<(String, u32)> = Vec::with_capacity(o.sails + 1);
+    let mut live: Vec<(String, u32)> = Vec::with_capacity(groups.len() + 1);
     // Supervise: poll every 20 ms (a wait with a deadline, never a spin).
     while plant_status.is_none() {
         if termination_requested() && !interrupted {
@@ -227,46 +237,51 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
             plant_status = Some(st);
             break;
         }
-        for (i, slot) in sails.iter_mut().enumerate() {
+        for (gi, slot) in procs.iter_mut().enumerate() {
             if let Some(c) = slot
                 && let Some(st) = c.try_wait().context("waiting for a sail")?
             {
-                sail_status[i] = Some(st);
+                for i in &groups[gi] {
+                    sail_status[*i] = Some(st);
+                }
                 *slot = None;
-                // Its publisher slot is free again only once its node is cleaned.
+                // Its publisher slots are free again only once its node is cleaned.
                 cleanups += cleanup_dead_nodes(&node);
-                events.push(ev(format!("sail {i}"), "exit", st.to_string()));
+                events.push(ev(names[gi].clone(), "exit", st.to_string()));
                 // Exit 0 is a sail that got STOP (the plant is finishing).
                 if interrupted || st.success() {
                     continue;
                 }
-                if o.on_sail_exit == OnSailExit::Restart && restarts[i] < o.max_restarts {
-                    restarts[i] += 1;
-                    *slot = Some(spawn(&o.exe, "sail", &sail_args(i), restarts[i])?);
-                    sail_status[i] = None;
+                if o.on_sail_exit == OnSailExit::Restart && group_restarts[gi] < o.max_restarts {
+                    group_restarts[gi] += 1;
+                    for i in &groups[gi] {
+                        restarts[*i] += 1;
+                        sail_status[*i] = None;
+                    }
+                    *slot = Some(spawn(&o.exe, "sail", &sail_args(&groups[gi]), group_restarts[gi])?);
                     events.push(ev(
-                        format!("sail {i}"),
+                        names[gi].clone(),
                         "restart",
-                        format!("restart {} of {}", restarts[i], o.max_restarts),
+                        format!("restart {} of {}", group_restarts[gi], o.max_restarts),
                     ));
                 } else {
                     failures.push(format!(
-                        "sail {i} exited with {st} before the plant finished ({} restarts of {} allowed)",
-                        restarts[i], o.max_restarts
+                        "{} exited with {st} before the plant finished ({} restarts of {} allowed)",
+                        names[gi], group_restarts[gi], o.max_restarts
                     ));
                     // Stop the plant so it writes what it measured.
                     terminate(&mut plant);
                 }
             }
         }
-        // The live processes; slot k of `realtime` is the plant (0) or sail k − 1.
+        // The live processes; slot k of `realtime` is the plant (0) or sail process k − 1.
         live.clear();
         live.push(("plant".into(), plant.id()));
         let mut slots = vec![0];
-        for (i, c) in sails.iter().enumerate() {
+        for (gi, c) in procs.iter().enumerate() {
             if let Some(c) = c {
-                live.push((format!("sail {i}"), c.id()));
-                slots.push(i + 1);
+                live.push((names[gi].clone(), c.id()));
+                slots.push(gi + 1);
             }
         }
         let now_s = start.elapsed().as_secs_f64();
@@ -289,22 +304,24 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
     // give them that long, then end stragglers.
     let grace = Duration::from_secs_f64(if plant_st.success() { 3.0 } else { o.peer_timeout_s + 2.0 });
     let t = Instant::now();
-    for (i, slot) in sails.iter_mut().enumerate() {
+    for (gi, slot) in procs.iter_mut().enumerate() {
         if let Some(c) = slot {
             loop {
                 if let Some(st) = c.try_wait().context("waiting for a sail")? {
-                    sail_status[i] = Some(st);
-                    events.push(ev(format!("sail {i}"), "exit", st.to_string()));
+                    for i in &groups[gi] {
+                        sail_status[*i] = Some(st);
+                    }
+                    events.push(ev(names[gi].clone(), "exit", st.to_string()));
                     if !st.success() && !interrupted && plant_st.success() {
-                        failures.push(format!("sail {i} exited with {st}"));
+                        failures.push(format!("{} exited with {st}", names[gi]));
                     }
                     break;
                 }
                 if t.elapsed() > grace {
                     let _ = c.kill();
                     let _ = c.wait();
-                    events.push(ev(format!("sail {i}"), "killed", "did not stop after the plant ended".into()));
-                    failures.push(format!("sail {i} did not stop after the plant ended: killed"));
+                    events.push(ev(names[gi].clone(), "killed", "did not stop after the plant ended".into()));
+                    failures.push(format!("{} did not stop after the plant ended: killed", names[gi]));
                     break;
                 }
                 std::thread::sleep(Duration::from_millis(10));

@@ -100,7 +100,7 @@ fn the_steady_state_tick_allocates_nothing() {
             .map(|i| {
                 let o = SailOptions {
                     run_id: run_id.clone(),
-                    sail: i,
+                    sails: vec![i],
                     connect_timeout_s: 20.0,
                     peer_timeout_s: 5.0,
                     wire_version: sailtow::msg::WIRE_VERSION,

@@ -1,7 +1,8 @@
 //! `sailtow bench`: the loop against its floors, interleaved in one run on
 //! the same machine: the timer floor, the IPC floor (same processes,
 //! trivial compute), the full loop, the same loop on threads over
-//! crossbeam channels, and lockstep throughput.
+//! crossbeam channels, the full loop with one controller process for every
+//! sail, and lockstep throughput.
 
 use super::sim::{ScenarioArgs, run_dir};
 use crate::clock::{TimerFd, monotonic_ns};
@@ -27,7 +28,7 @@ pub struct BenchArgs {
     /// Wall time of each measurement at each rate, split over the rounds [s].
     #[arg(long, default_value_t = 10.0)]
     pub duration_s: f64,
-    /// Rounds: the four measurements are interleaved this many times.
+    /// Rounds: the five measurements are interleaved this many times.
     #[arg(long, default_value_t = 2)]
     pub rounds: u32,
     /// Controls are due this fraction of a period after the state (overrides
@@ -82,6 +83,9 @@ pub struct RateResult {
     pub full_loop: Measured,
     /// The full loop on threads over crossbeam channels in one process.
     pub threads_loop: Measured,
+    /// The full loop with one controller process playing every sail
+    /// (`loop.sail_processes = "one"`): two processes to wake per tick.
+    pub full_loop_one_process: Measured,
     /// full_loop p99 / ipc_floor p99.
     pub full_over_ipc_floor_p99: f64,
     /// ipc_floor p99 / timer_floor p99.
@@ -95,6 +99,8 @@ pub struct Lockstep {
     pub lockstep_ipc_ticks_per_s: f64,
     /// Threads over crossbeam in one process [ticks/s].
     pub lockstep_inprocess_ticks_per_s: f64,
+    /// Over iceoryx2 with one controller process playing every sail [ticks/s].
+    pub lockstep_ipc_one_process_ticks_per_s: f64,
     /// Ticks per measurement.
     pub ticks: u64,
 }
@@ -206,20 +212,30 @@ fn timer_floor(rate_hz: f64, duration_s: f64, acc: &mut Acc) -> anyhow::Result<(
     Ok(())
 }
 
+/// One run of the loop's processes. `one_process`: one controller process
+/// plays every sail (else the scenario's `loop.sail_processes`).
+#[allow(clippy::too_many_arguments)]
 fn process_run(
     a: &BenchArgs,
+    s: &crate::scenario::Scenario,
     dir: &Path,
-    sails: usize,
     sets: &[String],
     trivial: bool,
+    one_process: bool,
     acc: &mut Acc,
 ) -> anyhow::Result<serde_json::Value> {
     let mut set = a.input.set.clone();
     set.extend(sets.iter().cloned());
+    let mut sail_processes = s.run_loop.sail_processes;
+    if one_process {
+        set.push("loop.sail_processes=one".into());
+        sail_processes = crate::scenario::SailProcesses::One;
+    }
     let o = RunOptions {
         scenario: a.input.scenario.clone(),
         set,
-        sails,
+        sails: s.sail.count,
+        sail_processes,
         out_dir: dir.to_path_buf(),
         run_id: new_run_id(),
         status_line: false,
@@ -270,6 +286,7 @@ fn plot(path: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
             ("IPC floor", &r.ipc_floor),
             ("full loop", &r.full_loop),
             ("threads", &r.threads_loop),
+            ("one process", &r.full_loop_one_process),
         ] {
             let pts: Vec<(f64, f64)> = if m.hist.is_empty() {
                 Vec::new()
@@ -327,12 +344,16 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
             format!("loop.ticks={ticks}"),
             format!("run.duration_s={}", ticks as f64 * s.dynamics.dt_s),
         ];
-        let (mut tf, mut ipc, mut full, mut thr) = (Acc::default(), Acc::default(), Acc::default(), Acc::default());
+        let (mut tf, mut ipc, mut full, mut thr, mut one) =
+            (Acc::default(), Acc::default(), Acc::default(), Acc::default(), Acc::default());
         for round in 0..rounds {
-            eprintln!("bench: {rate} Hz, round {}/{rounds}: timer floor, IPC floor, full loop, threads", round + 1);
+            eprintln!(
+                "bench: {rate} Hz, round {}/{rounds}: timer floor, IPC floor, full loop, threads, one process",
+                round + 1
+            );
             timer_floor(rate, per, &mut tf)?;
-            process_run(a, &dir.join(format!("ipc-{rate}-{round}")), sails, &sets, true, &mut ipc)?;
-            let fs = process_run(a, &dir.join(format!("full-{rate}-{round}")), sails, &sets, false, &mut full)?;
+            process_run(a, &s, &dir.join(format!("ipc-{rate}-{round}")), &sets, true, false, &mut ipc)?;
+            let fs = process_run(a, &s, &dir.join(format!("full-{rate}-{round}")), &sets, false, false, &mut full)?;
             if first_full_rt.is_none() {
                 first_full_rt = Some(fs["realtime_settings"]["processes"].clone());
             }
@@ -340,8 +361,9 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
             let r = run_threads(&setup, Some(rate), a.deadline_fraction, ticks);
             let cpu = cpu_s(libc::RUSAGE_SELF) - cpu0;
             thr.add(&r.round_trip.total, &r.lateness.total, r.complete, r.ticks + r.missed, cpu, r.wall_s);
+            process_run(a, &s, &dir.join(format!("one-{rate}-{round}")), &sets, false, true, &mut one)?;
         }
-        let (tf, ipc, full, thr) = (tf.done(), ipc.done(), full.done(), thr.done());
+        let (tf, ipc, full, thr, one) = (tf.done(), ipc.done(), full.done(), thr.done(), one.done());
         rates.push(RateResult {
             rate_hz: rate,
             full_over_ipc_floor_p99: full.latency.p99_us / ipc.latency.p99_us,
@@ -350,6 +372,7 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
             ipc_floor: ipc,
             full_loop: full,
             threads_loop: thr,
+            full_loop_one_process: one,
         });
     }
     eprintln!("bench: lockstep throughput, {} ticks each", a.lockstep_ticks);
@@ -358,11 +381,13 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
         format!("loop.ticks={}", a.lockstep_ticks),
         format!("run.duration_s={}", a.lockstep_ticks as f64 * s.dynamics.dt_s),
     ];
-    let ls = process_run(a, &dir.join("lockstep-ipc"), sails, &lock_sets, false, &mut Acc::default())?;
+    let ls = process_run(a, &s, &dir.join("lockstep-ipc"), &lock_sets, false, false, &mut Acc::default())?;
     let lt = run_threads(&setup, None, 1.0, a.lockstep_ticks);
+    let l1 = process_run(a, &s, &dir.join("lockstep-one-process"), &lock_sets, false, true, &mut Acc::default())?;
     let lockstep = Lockstep {
         lockstep_ipc_ticks_per_s: ls["achieved_rate_hz"].as_f64().unwrap_or(0.0),
         lockstep_inprocess_ticks_per_s: lt.ticks as f64 / lt.wall_s.max(1e-9),
+        lockstep_ipc_one_process_ticks_per_s: l1["achieved_rate_hz"].as_f64().unwrap_or(0.0),
         ticks: a.lockstep_ticks,
     };
     let Some(first) = rates.first().cloned() else { bail!("--rate-hz names no rate") };
@@ -400,14 +425,17 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
         row("IPC floor", &r.ipc_floor);
         row("full loop", &r.full_loop);
         row("threads", &r.threads_loop);
+        row("one process", &r.full_loop_one_process);
         println!(
             "  p99 ratios: full / IPC floor = {:.2}, IPC floor / timer floor = {:.2}",
             r.full_over_ipc_floor_p99, r.ipc_floor_over_timer_floor_p99
         );
     }
     println!(
-        "lockstep: {:.0} ticks/s over iceoryx2 ({sails} sail processes), {:.0} ticks/s on threads in one process",
-        report.lockstep.lockstep_ipc_ticks_per_s, report.lockstep.lockstep_inprocess_ticks_per_s
+        "lockstep: {:.0} ticks/s over iceoryx2 ({sails} sail processes), {:.0} ticks/s over iceoryx2 (one process for {sails} sails), {:.0} ticks/s on threads in one process",
+        report.lockstep.lockstep_ipc_ticks_per_s,
+        report.lockstep.lockstep_ipc_one_process_ticks_per_s,
+        report.lockstep.lockstep_inprocess_ticks_per_s
     );
     if let Some(p) = &a.json {
         std::fs::write(p, serde_json::to_string_pretty(&report)? + "\n")

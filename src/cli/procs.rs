@@ -55,9 +55,10 @@ pub struct SailCli {
     /// Run id: service names are under sailtow/<run id>/.
     #[arg(long, value_parser = run_id)]
     pub run_id: String,
-    /// Which sail this process plays (0-based).
-    #[arg(long)]
-    pub sail: usize,
+    /// Which sails this process plays (0-based): one, or a list such as
+    /// 0,1,2 (`loop.sail_processes = "one"` gives one process all of them).
+    #[arg(long, value_delimiter = ',', num_args = 1, required = true)]
+    pub sail: Vec<usize>,
     /// Message version to speak (for interoperability tests).
     #[arg(long, hide = true, default_value_t = crate::msg::WIRE_VERSION)]
     pub wire_version: u32,
@@ -213,21 +214,27 @@ pub fn sail(a: SailCli) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
-    if a.sail >= s.sail.count {
+    if let Some(bad) = a.sail.iter().find(|i| **i >= s.sail.count) {
         eprintln!(
-            "sailtow-sail: error: invalid value '{}' for '--sail': the scenario has {} sails (0 to {})",
-            a.sail,
+            "sailtow-sail: error: invalid value '{bad}' for '--sail': the scenario has {} sails (0 to {})",
             s.sail.count,
             s.sail.count - 1
         );
         return ExitCode::from(2);
     }
-    let _ = a.rt.apply(&format!("sailtow-sail {}", a.sail));
+    let mut sorted = a.sail.clone();
+    sorted.sort_unstable();
+    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        eprintln!("sailtow-sail: error: invalid value '{}' for '--sail': sail {} is named twice", w[0], w[0]);
+        return ExitCode::from(2);
+    }
+    let label = crate::node::sail::sails_label(&a.sail);
+    let _ = a.rt.apply(&format!("sailtow-sail {label}"));
     let setup = Setup::from_scenario(&s);
     let incarnation = std::env::var(crate::orchestrate::INCARNATION_ENV).ok().and_then(|v| v.parse().ok()).unwrap_or(0);
     let o = SailOptions {
         run_id: a.run_id,
-        sail: a.sail,
+        sails: a.sail,
         connect_timeout_s: s.run_loop.connect_timeout_s,
         peer_timeout_s: s.run_loop.peer_timeout_s,
         wire_version: a.wire_version,
@@ -240,7 +247,7 @@ pub fn sail(a: SailCli) -> ExitCode {
     match run_sail(&o, &setup.controller) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("sailtow-sail {}: error: {e}", o.sail);
+            eprintln!("sailtow-sail {label}: error: {e}");
             ExitCode::from(e.exit_code())
         }
     }

@@ -215,6 +215,7 @@ pub fn loop_options(
         scenario: input.scenario.clone(),
         set: input.set.clone(),
         sails: s.sail.count,
+        sail_processes: s.run_loop.sail_processes,
         out_dir: dir.to_path_buf(),
         run_id,
         status_line: false,

@@ -402,19 +402,23 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     }
 
     // Wait for every sail to connect (publisher on its control service,
-    // subscriber on the state service), with a deadline.
+    // subscriber on the state service: one per sail process), with a deadline.
     let t_conn = monotonic_ns();
+    let subs_wanted = match lc.sail_processes {
+        crate::scenario::SailProcesses::PerSail => n,
+        crate::scenario::SailProcesses::One => 1,
+    };
     loop {
         let missing: Vec<usize> =
             (0..n).filter(|i| ctl_services[*i].1.dynamic_config().number_of_publishers() == 0).collect();
-        let subs_ok = state.dynamic_config().number_of_subscribers() >= n;
+        let subs = state.dynamic_config().number_of_subscribers();
         // Interrupted while waiting: go on to write an (empty) run folder.
-        if (missing.is_empty() && subs_ok) || termination_requested() {
+        if (missing.is_empty() && subs >= subs_wanted) || termination_requested() {
             break;
         }
         if (monotonic_ns() - t_conn) as f64 > lc.connect_timeout_s * 1e9 {
             return Err(LoopError::Timeout(format!(
-                "sails {missing:?} did not connect within {} s (run id '{run}')",
+                "sails {missing:?} did not connect within {} s ({subs} of {subs_wanted} sail processes subscribed to the state; run id '{run}')",
                 lc.connect_timeout_s
             )));
         }

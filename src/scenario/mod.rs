@@ -271,6 +271,19 @@ pub struct LoopSection {
     pub peer_timeout_s: f64,
     /// Controls with a larger magnitude are rejected [m/s²].
     pub max_control_m_s2: f64,
+    /// One controller process per sail, or one for all.
+    pub sail_processes: SailProcesses,
+}
+
+/// `[loop] sail_processes`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SailProcesses {
+    /// A process per sail (N + 1 processes).
+    PerSail,
+    /// One process plays every sail (2 processes): fewer wake-ups per
+    /// tick; an injected delay or crash in it reaches every sail.
+    One,
 }
 
 /// `[supervision] on_sail_exit`.

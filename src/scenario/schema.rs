@@ -445,6 +445,13 @@ pub const SCHEMA: &[KeySpec] = &[
         "no state (sail) or no control in lockstep (plant) for this long: the peer is gone",
     ),
     key("loop.max_control_m_s2", GT0, F(1.0), "m/s²", "controls of a larger magnitude are rejected and counted"),
+    key(
+        "loop.sail_processes",
+        KeyKind::Enum(&["per_sail", "one"]),
+        W("per_sail"),
+        "",
+        "one controller process per sail, or one playing every sail (2 processes to wake per tick instead of N + 1)",
+    ),
     // [supervision]
     key(
         "supervision.on_sail_exit",

@@ -25,7 +25,7 @@ use super::{
     ActuatorSection, AvoidGain, AvoidRule, ControlMode, ControllerKind, ControllerSection, DelayKind, DynamicsSection,
     FaultsSection, InitialOffsets, InitialSection, InitialVelocity, LoopMode, LoopSection, LooseSection, Mission,
     ModelKind, NoiseSection, OnLate, OnSailExit, OrbitSection, PerturbationKind, PerturbationSection, RandomShape,
-    RunSection, SailSection, Scenario, SupervisionSection, TightSection,
+    RunSection, SailProcesses, SailSection, Scenario, SupervisionSection, TightSection,
 };
 
 /// One thing wrong with a scenario.
@@ -727,6 +727,11 @@ fn build(c: &Checked, name: &str) -> Scenario {
         connect_timeout_s: c.float("loop.connect_timeout_s"),
         peer_timeout_s: c.float("loop.peer_timeout_s"),
         max_control_m_s2: c.float("loop.max_control_m_s2"),
+        sail_processes: match word("loop.sail_processes") {
+            "per_sail" => SailProcesses::PerSail,
+            "one" => SailProcesses::One,
+            w => unknown("loop.sail_processes", w),
+        },
     };
     let supervision = SupervisionSection {
         on_sail_exit: match word("supervision.on_sail_exit") {

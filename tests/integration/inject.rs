@@ -109,6 +109,41 @@ fn lockstep_with_every_injector_equals_sim_and_counts_what_it_logs() {
 }
 
 #[test]
+fn one_process_for_every_sail_equals_sim_and_a_crash_restarts_them_all() {
+    // loop.sail_processes = "one": the same lockstep trajectory as sim with
+    // every injector, two processes, and sail 2's injected crash ends the
+    // process that plays all three, which is restarted once.
+    let _g = ipc_lock();
+    let d = scratch("inject-one-process");
+    let (run, sim) = (d.join("run"), d.join("sim"));
+    let mut sets = ALL.to_vec();
+    sets.push("loop.sail_processes=\"one\"");
+    let o = sailtow(&with_sets(vec!["run", "--quiet", "--out", run.to_str().unwrap()], &sets));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = sailtow(&with_sets(vec!["sim", "--quiet", "--out", sim.to_str().unwrap()], &sets));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (r, s) = (summary(&run), summary(&sim));
+    assert_eq!(r["trajectory_hash"], s["trajectory_hash"]);
+    let c = &r["counts"];
+    assert_eq!(c["complete"], 2500, "{c}");
+    assert_eq!(c["injected_but_answered"], 0, "{c}");
+    assert_eq!(r["restarts"], serde_json::json!([1, 1, 1]));
+    let sup = std::fs::read_to_string(run.join("supervision.csv")).unwrap();
+    assert!(sup.contains("sails 0–2,exit,\"exit status: 5\""), "{sup}");
+    assert!(sup.contains("sails 0–2,restart,"), "{sup}");
+    assert!(!sup.contains("sail 0,"), "{sup}");
+    let procs: Vec<&str> = r["realtime_settings"]["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["process"].as_str().unwrap())
+        .collect();
+    assert_eq!(procs, ["plant", "sails 0–2"]);
+    std::fs::remove_dir_all(d).unwrap();
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+}
+
+#[test]
 fn a_realtime_run_with_timing_faults_replays_bit_for_bit() {
     let _g = ipc_lock();
     let d = scratch("inject-replay");
