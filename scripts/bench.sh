@@ -18,8 +18,8 @@ rt="${BENCH_RT:---rt-priority 10 --mlockall}"
 # shellcheck disable=SC2086
 "$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 2 --lockstep-ticks 50000 $rt \
   --json "$out/bench-rt.json" --plot docs/img/bench-rt.svg --out "$out/runs-rt" > "$out/bench-rt.txt" 2> "$out/bench-rt.log"
-# Everything on one CPU under SCHED_FIFO: the layout the figures below point to.
-one="--cpu-affinity 1 --rt-priority 10 --mlockall"
+# Everything on one CPU (default scheduling): the layout the figures below point to.
+one="--cpu-affinity 1"
 # shellcheck disable=SC2086
 "$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 2 --lockstep-ticks 50000 $one \
   --json "$out/bench-one-cpu.json" --plot docs/img/bench-one-cpu.svg --out "$out/runs-one-cpu" > "$out/bench-one-cpu.txt" 2> "$out/bench-one-cpu.log"
@@ -46,7 +46,7 @@ brt = json.load(open(sys.argv[4]))
 bone = json.load(open(sys.argv[5]))
 def ok(c): return "reached" if c else "**not reached**"
 rows = []
-for label, bb in (("", b), (" — SCHED_FIFO", brt), (" — SCHED_FIFO, all on CPU 1", bone)):
+for label, bb in (("", b), (" — SCHED_FIFO", brt), (" — all on CPU 1", bone)):
     r = {x["rate_hz"]: x for x in bb["rates"]}
     if 1000.0 in r:
         x = r[1000.0]
@@ -128,7 +128,7 @@ PYEOF
   echo "- \`--cpu-affinity 1\` keeps both processes on one CPU."
   echo
   echo "The \"one process\" rows (the tables and the section"
-  echo "[Everything on one CPU under SCHED_FIFO](#everything-on-one-cpu-under-sched_fifo)) show that layout. The"
+  echo "[Everything on one CPU](#everything-on-one-cpu)) show that layout. The"
   echo "targets themselves name 6 sail processes, so they are judged on that layout alone."
   echo
   echo "SCHED_FIFO (the second run below, \`--rt-priority 10 --mlockall\`) removes most of the"
@@ -159,9 +159,9 @@ PYEOF
   echo
   echo "![round trip against its floors under SCHED_FIFO](docs/img/bench-rt.svg)"
   echo
-  echo "## Everything on one CPU under SCHED_FIFO"
+  echo "## Everything on one CPU"
   echo
-  echo "\`target/release/sailtow bench --rate-hz 1000,10000 --duration-s $dur --rounds 2 --lockstep-ticks 50000 $one --json target/bench/bench-one-cpu.json --plot docs/img/bench-one-cpu.svg\` (the bench process, the plant and every sail process on CPU 1):"
+  echo "\`target/release/sailtow bench --rate-hz 1000,10000 --duration-s $dur --rounds 2 --lockstep-ticks 50000 $one --json target/bench/bench-one-cpu.json --plot docs/img/bench-one-cpu.svg\` (the bench process, the plant and every sail process on CPU 1, default scheduling). Adding SCHED_FIFO here is worse at 10 kHz: seven FIFO processes that keep one CPU busy run into the kernel's RT throttling (\`sched_rt_runtime_us\` = 950000 of 1000000, so they are stopped for 50 ms of every second). Measured on 2026-12-14, that gave an IPC-floor p99 of 37 ms."
   echo
   echo '```text'
   cat "$out/bench-one-cpu.txt"
