@@ -156,6 +156,9 @@ fn bad_values_name_flag_value_and_range_with_status_2() {
         (vec!["design", "--z0-m", "146"], vec!["--rho0-m"]),
         (vec!["deflect", "--no-such-flag"], vec!["--no-such-flag"]),
         (vec!["frobnicate"], vec!["frobnicate"]),
+        (vec!["sail", "--run-id", "r1", "--sail", "1,1"], vec!["--sail", "'1'", "named twice"]),
+        (vec!["sail", "--run-id", "r1", "--sail", "0,9"], vec!["--sail", "'9'", "0 to 5"]),
+        (vec!["run", "--set", "loop.sail_processes=two"], vec!["loop.sail_processes", "two", "per_sail | one"]),
     ] {
         let o = sailtow(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
