@@ -213,8 +213,7 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
     let mut failures = Vec::new();
     let mut interrupted = false;
     let mut plant_status = None;
-    // Restarts per sail; a process playing several sails restarts them all.
-    let mut restarts = vec![0u64; o.sails];
+    // Restarts per sail process (each of its sails counts them).
     let mut group_restarts = vec![0u64; groups.len()];
     let mut events: Vec<SupervisionEvent> = Vec::new();
     let ev = |process: String, event: &'static str, detail: String| SupervisionEvent {
@@ -255,7 +254,6 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
                 if o.on_sail_exit == OnSailExit::Restart && group_restarts[gi] < o.max_restarts {
                     group_restarts[gi] += 1;
                     for i in &groups[gi] {
-                        restarts[*i] += 1;
                         sail_status[*i] = None;
                     }
                     *slot = Some(spawn(&o.exe, "sail", &sail_args(&groups[gi]), group_restarts[gi])?);
@@ -331,6 +329,12 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
     cleanups += cleanup_dead_nodes(&node);
     if !plant_st.success() && !interrupted {
         failures.push(format!("the plant exited with {plant_st}"));
+    }
+    let mut restarts = vec![0u64; o.sails];
+    for (g, r) in groups.iter().zip(&group_restarts) {
+        for i in g {
+            restarts[*i] = *r;
+        }
     }
     Ok(RunOutcome {
         plant: plant_st,

@@ -214,7 +214,6 @@ fn timer_floor(rate_hz: f64, duration_s: f64, acc: &mut Acc) -> anyhow::Result<(
 
 /// One run of the loop's processes. `one_process`: one controller process
 /// plays every sail (else the scenario's `loop.sail_processes`).
-#[allow(clippy::too_many_arguments)]
 fn process_run(
     a: &BenchArgs,
     s: &crate::scenario::Scenario,
