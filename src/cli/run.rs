@@ -161,10 +161,11 @@ pub fn print_realtime(rt: &crate::rt::RtSettings, out: &RunOutcome) {
     }
     let asked = rt.to_args().join(" ");
     println!("  realtime settings asked for: {asked}; in force (/proc):");
+    let w = out.realtime.iter().map(|p| p.process.chars().count()).max().unwrap_or(8).max(8);
     for p in &out.realtime {
         let r = &p.rt;
         println!(
-            "    {:<8} pid {:<7} {} priority {}  CPUs {}  VmLck {} kB  timer slack {}",
+            "    {:<w$} pid {:<7} {} priority {}  CPUs {}  VmLck {} kB  timer slack {}",
             p.process,
             p.pid,
             r.policy,
