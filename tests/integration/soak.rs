@@ -148,6 +148,36 @@ fn a_p99_above_the_threshold_exits_4() {
 }
 
 #[test]
+fn injected_delays_give_the_miss_rate_exit_statuses_3_and_5() {
+    // A 2 ms reply delay on sail 0 at 1 kHz (deadline 0.5 ms) makes every
+    // tick incomplete: miss rate above 0.5, exit 3. A delay uniform in
+    // [0, 2] ms makes about three ticks in four incomplete, and the rest
+    // have a p99 far above 0.001 µs: both thresholds missed, exit 5.
+    let _g = ipc_lock();
+    for (name, delay, p99, code, verdict) in [
+        ("fixed", ["faults.delay=\"fixed\"", "faults.delay_us=2000"], "1e9", 3, "miss_rate_exceeded"),
+        ("uniform", ["faults.delay=\"uniform\"", "faults.delay_max_us=2000"], "0.001", 5, "miss_rate_and_p99_exceeded"),
+    ] {
+        let d = scratch(&format!("soak-miss-{name}"));
+        let id = format!("soakmiss{name}-{}", std::process::id());
+        let mut extra =
+            vec!["--duration", "1s", "--report-every", "0.5s", "--max-miss-rate", "0.5", "--max-p99-us", p99];
+        for s in delay.iter().chain(&["faults.delay_sails=[0]"]) {
+            extra.extend(["--set", s]);
+        }
+        let o = soak(&d, &id, &extra);
+        assert_eq!(o.status.code(), Some(code), "{name}: {}", text(&o));
+        let j = read_json(&d.join("soak.json"));
+        assert_eq!(j["verdict"], verdict, "{j}");
+        assert_eq!(j["exit_code"], code);
+        assert!(j["measured"]["miss_rate"].as_f64().unwrap() > 0.5, "{j}");
+        assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("soak {verdict}")));
+        assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
 fn sigterm_mid_soak_exits_130_with_everything_written() {
     let _g = ipc_lock();
     let d = scratch("soak-term");
