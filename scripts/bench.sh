@@ -45,6 +45,7 @@ crit = open(sys.argv[3]).read()
 brt = json.load(open(sys.argv[4]))
 bone = json.load(open(sys.argv[5]))
 def ok(c): return "reached" if c else "**not reached**"
+def ok_one(c): return "(reached with one process)" if c else "(not reached with one process)"
 rows = []
 for label, bb in (("", b), (" — SCHED_FIFO", brt), (" — all on CPU 1", bone)):
     r = {x["rate_hz"]: x for x in bb["rates"]}
@@ -61,9 +62,9 @@ for label, bb in (("", b), (" — SCHED_FIFO", brt), (" — all on CPU 1", bone)
     # target's layout, so not a verdict on it).
     if 10000.0 in r:
         x = r[10000.0]["full_loop_one_process"]
-        rows.append((f"10 kHz, one process for the 6 sails instead: ≥ 99.5 % complete{label}", f"{100*x['complete_fraction']:.2f} %", "(" + ok(x['complete_fraction'] >= 0.995).strip("*") + " with one process)"))
+        rows.append((f"10 kHz, one process for the 6 sails instead: ≥ 99.5 % complete{label}", f"{100*x['complete_fraction']:.2f} %", ok_one(x['complete_fraction'] >= 0.995)))
     l1 = bb["lockstep"]["lockstep_ipc_one_process_ticks_per_s"]
-    rows.append((f"lockstep, one process for the 6 sails instead: ≥ 30,000 ticks/s{label}", f"{l1:.0f} ticks/s", "(" + ok(l1 >= 30000).strip("*") + " with one process)"))
+    rows.append((f"lockstep, one process for the 6 sails instead: ≥ 30,000 ticks/s{label}", f"{l1:.0f} ticks/s", ok_one(l1 >= 30000)))
 def crit_ms(name):
     # The median of a criterion line "name time: [lo unit mid unit hi unit]", in ms.
     m = re.search(re.escape(name) + r"\s+time:\s+\[\S+ \S+ (\S+) (\S+)", crit)

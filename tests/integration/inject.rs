@@ -18,6 +18,17 @@ fn with_sets<'a>(mut args: Vec<&'a str>, sets: &[&'a str]) -> Vec<&'a str> {
     args
 }
 
+/// `sailtow run` and `sailtow sim` with `sets` into `d/run` and `d/sim`;
+/// both must succeed. Returns the two folders.
+fn run_and_sim(d: &Path, sets: &[&str]) -> (std::path::PathBuf, std::path::PathBuf) {
+    let (run, sim) = (d.join("run"), d.join("sim"));
+    for (cmd, out) in [("run", &run), ("sim", &sim)] {
+        let o = sailtow(&with_sets(vec![cmd, "--quiet", "--out", out.to_str().unwrap()], sets));
+        assert!(o.status.success(), "{cmd}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    (run, sim)
+}
+
 /// faults.csv rows as (tick, sail, kind).
 fn fault_rows(dir: &Path) -> Vec<(u64, String, String)> {
     let t = std::fs::read_to_string(dir.join("faults.csv")).expect("faults.csv written");
@@ -65,11 +76,7 @@ const ALL: [&str; 18] = [
 fn lockstep_with_every_injector_equals_sim_and_counts_what_it_logs() {
     let _g = ipc_lock();
     let d = scratch("inject-lockstep");
-    let (run, sim) = (d.join("run"), d.join("sim"));
-    let o = sailtow(&with_sets(vec!["run", "--quiet", "--out", run.to_str().unwrap()], &ALL));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = sailtow(&with_sets(vec!["sim", "--quiet", "--out", sim.to_str().unwrap()], &ALL));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (run, sim) = run_and_sim(&d, &ALL);
     let (r, s) = (summary(&run), summary(&sim));
     assert_eq!(r["trajectory_hash"], s["trajectory_hash"]);
     assert!(std::fs::read(run.join("trajectory.csv")).unwrap() == std::fs::read(sim.join("trajectory.csv")).unwrap());
@@ -115,13 +122,9 @@ fn one_process_for_every_sail_equals_sim_and_a_crash_restarts_them_all() {
     // process that plays all three, which is restarted once.
     let _g = ipc_lock();
     let d = scratch("inject-one-process");
-    let (run, sim) = (d.join("run"), d.join("sim"));
     let mut sets = ALL.to_vec();
     sets.push("loop.sail_processes=\"one\"");
-    let o = sailtow(&with_sets(vec!["run", "--quiet", "--out", run.to_str().unwrap()], &sets));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = sailtow(&with_sets(vec!["sim", "--quiet", "--out", sim.to_str().unwrap()], &sets));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (run, sim) = run_and_sim(&d, &sets);
     let (r, s) = (summary(&run), summary(&sim));
     assert_eq!(r["trajectory_hash"], s["trajectory_hash"]);
     let c = &r["counts"];
