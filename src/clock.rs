@@ -1,6 +1,6 @@
-//! The only code that reads a clock or arms a timer: CLOCK_MONOTONIC and a
-//! timerfd on an absolute schedule (µs resolution), waitable by an
-//! iceoryx2 WaitSet.
+//! The only code that reads a clock or arms a timer: CLOCK_MONOTONIC, a
+//! timerfd on an absolute schedule (µs resolution), and [`Epoll`], the one
+//! wait on several of them and an iceoryx2 listener.
 
 use iceoryx2::prelude::{FileDescriptor, FileDescriptorBased, SynchronousMultiplexing};
 
@@ -116,6 +116,64 @@ pub fn die_with_parent() -> bool {
     std::env::var(PARENT_PID_ENV).ok().and_then(|v| v.parse::<i32>().ok()).is_none_or(|p| p == ppid)
 }
 
+/// An epoll set: one wait on several readable descriptors (timerfds, an
+/// iceoryx2 listener's socket) with a timeout. Level-triggered: a source
+/// stays ready until it is read or drained. Waiting allocates nothing
+/// (iceoryx2 0.10's `WaitSet` allocates two `Vec`s per wake-up).
+#[derive(Debug)]
+pub struct Epoll {
+    fd: std::os::fd::OwnedFd,
+}
+
+impl Epoll {
+    /// An empty set.
+    ///
+    /// # Errors
+    /// The OS error of epoll_create1.
+    pub fn new() -> std::io::Result<Self> {
+        // SAFETY: a plain syscall; the descriptor is owned below.
+        let raw = unsafe { libc::epoll_create1(libc::EPOLL_CLOEXEC) };
+        if raw < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        // SAFETY: raw is a fresh descriptor nobody else owns.
+        Ok(Self { fd: unsafe { std::os::fd::FromRawFd::from_raw_fd(raw) } })
+    }
+
+    /// Wake when `source` is readable.
+    ///
+    /// # Errors
+    /// The OS error of epoll_ctl (a closed descriptor, one added twice).
+    pub fn add(&self, source: &impl FileDescriptorBased) -> std::io::Result<()> {
+        // SAFETY: reading the number of a descriptor the caller keeps open
+        // while it is in the set.
+        let raw = unsafe { source.file_descriptor().native_handle() };
+        let mut ev = libc::epoll_event { events: libc::EPOLLIN as u32, u64: raw as u64 };
+        // SAFETY: our epoll descriptor, a valid event.
+        let rc =
+            unsafe { libc::epoll_ctl(std::os::fd::AsRawFd::as_raw_fd(&self.fd), libc::EPOLL_CTL_ADD, raw, &mut ev) };
+        if rc < 0 { Err(std::io::Error::last_os_error()) } else { Ok(()) }
+    }
+
+    /// Wait until a source is readable or `timeout_ms` passed [ms]; returns
+    /// how many are ready (0: the timeout, or a signal interrupted the wait,
+    /// so the caller checks for a termination request).
+    ///
+    /// # Errors
+    /// The OS error of epoll_wait other than EINTR.
+    pub fn wait(&self, timeout_ms: i32) -> std::io::Result<usize> {
+        let mut events = [libc::epoll_event { events: 0, u64: 0 }; 4];
+        // SAFETY: our epoll descriptor and a buffer of 4 events.
+        let n =
+            unsafe { libc::epoll_wait(std::os::fd::AsRawFd::as_raw_fd(&self.fd), events.as_mut_ptr(), 4, timeout_ms) };
+        if n >= 0 {
+            return Ok(n as usize);
+        }
+        let e = std::io::Error::last_os_error();
+        if e.kind() == std::io::ErrorKind::Interrupted { Ok(0) } else { Err(e) }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -129,5 +187,23 @@ mod tests {
         let n = t.expirations();
         assert!(n >= 3, "{n} expirations after 5 ms of a 1 ms timer");
         assert!(monotonic_ns() > a);
+    }
+
+    #[test]
+    fn epoll_wakes_on_the_timer_that_expires_and_times_out_otherwise() {
+        let ep = Epoll::new().unwrap();
+        let near = TimerFd::periodic(monotonic_ns() + 2_000_000, 0).unwrap();
+        let far = TimerFd::periodic(monotonic_ns() + 60_000_000_000, 0).unwrap();
+        ep.add(&near).unwrap();
+        ep.add(&far).unwrap();
+        assert!(ep.add(&near).is_err(), "a descriptor added twice is an error");
+        assert_eq!(ep.wait(10_000).unwrap(), 1, "the near timer wakes the wait");
+        // Level-triggered: ready until read.
+        assert_eq!(ep.wait(0).unwrap(), 1);
+        assert_eq!(near.expirations(), 1);
+        assert_eq!(ep.wait(0).unwrap(), 0, "nothing ready once read");
+        let t = monotonic_ns();
+        assert_eq!(ep.wait(20).unwrap(), 0);
+        assert!(monotonic_ns() - t >= 19_000_000, "the timeout is honoured");
     }
 }

@@ -1,13 +1,12 @@
 //! Zero allocation in the steady-state tick: a counting global allocator
 //! (per thread) around the plant's and the sails' loops, run on threads of
-//! this process over real iceoryx2 shared memory, lockstep, 10,000 ticks
-//! after a 1,000-tick warm-up. A count, not a time.
+//! this process over real iceoryx2 shared memory, lockstep and realtime,
+//! 10,000 ticks after a 1,000-tick warm-up. A count, not a time.
 //!
-//! Realtime mode is not covered: its WaitSet (timerfd + listener) allocates
-//! two Vecs per wait inside iceoryx2 0.10.
-//!
-//! Realtime mode is not covered: its WaitSet (timerfd + listener) allocates
-//! two Vecs per wait inside iceoryx2 0.10.
+//! Two things inside iceoryx2 0.10 would allocate and are kept out of the
+//! tick by design: the per-sample shared state of a loan (sailtow's service
+//! variant pools it, `src/node/pool.rs`) and the WaitSet's per-wait `Vec`s
+//! (the plant waits on its own epoll set, `clock::Epoll`).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -40,47 +39,42 @@ static GLOBAL: Counting = Counting;
 const WARM: u64 = 1_000;
 const END: u64 = WARM + 10_000;
 
-static PLANT_START: AtomicU64 = AtomicU64::new(u64::MAX);
-static PLANT_END: AtomicU64 = AtomicU64::new(u64::MAX);
-static SAIL_START: AtomicU64 = AtomicU64::new(u64::MAX);
-static SAIL_END: AtomicU64 = AtomicU64::new(u64::MAX);
+/// Allocation counts at the warm-up tick and at the end, per case (0:
+/// lockstep, 1: realtime) and per side (plant, sail).
+static MARKS: [[[AtomicU64; 2]; 2]; 2] = [const { [const { [const { AtomicU64::new(u64::MAX) }; 2] }; 2] }; 2];
 
 fn here() -> u64 {
     ALLOCS.with(Cell::get)
 }
 
-fn plant_hook(k: u64) {
+fn mark(case: usize, side: usize, k: u64) {
     if k == WARM {
-        PLANT_START.store(here(), Ordering::SeqCst);
+        MARKS[case][side][0].store(here(), Ordering::SeqCst);
     }
     if k == END {
-        PLANT_END.store(here(), Ordering::SeqCst);
+        MARKS[case][side][1].store(here(), Ordering::SeqCst);
     }
 }
 
-fn sail_hook(k: u64) {
-    if k == WARM {
-        SAIL_START.store(here(), Ordering::SeqCst);
-    }
-    if k == END {
-        SAIL_END.store(here(), Ordering::SeqCst);
-    }
+fn plant_hook<const CASE: usize>(k: u64) {
+    mark(CASE, 0, k);
 }
 
-#[test]
-fn the_steady_state_tick_allocates_nothing() {
+fn sail_hook<const CASE: usize>(k: u64) {
+    mark(CASE, 1, k);
+}
+
+/// Run a plant and two sails on threads for END + 100 ticks with `sets`;
+/// the allocations (plant, sail 0) between tick WARM and tick END.
+fn steady_state_allocations(case: usize, sets: &[&str], plant_hook: fn(u64), sail_hook: fn(u64)) -> (u64, u64) {
     use sailtow::node::plant::{PlantOptions, run_plant};
     use sailtow::node::sail::{SailOptions, run_sail};
     let ticks = END + 100;
-    let sets = [
-        "loop.mode=lockstep".to_string(),
-        format!("loop.ticks={ticks}"),
-        format!("run.duration_s={ticks}"),
-        "sail.count=2".to_string(),
-    ];
-    let s = sailtow::scenario::parse_with_overrides(sailtow::scenario::DEFAULT_SCENARIO_TOML, "loose", &sets).unwrap();
-    let run_id = format!("alloc-{}", std::process::id());
-    let dir = std::env::temp_dir().join(format!("sailtow-alloc-{}", std::process::id()));
+    let mut all = vec![format!("loop.ticks={ticks}"), "sail.count=2".to_string()];
+    all.extend(sets.iter().map(ToString::to_string));
+    let s = sailtow::scenario::parse_with_overrides(sailtow::scenario::DEFAULT_SCENARIO_TOML, "loose", &all).unwrap();
+    let run_id = format!("alloc{case}-{}", std::process::id());
+    let dir = std::env::temp_dir().join(format!("sailtow-alloc{case}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let plant = PlantOptions {
         run_id: run_id.clone(),
@@ -118,21 +112,29 @@ fn the_steady_state_tick_allocates_nothing() {
         for s in sails {
             s.join().unwrap();
         }
-        assert_eq!(sum.counts.complete, ticks);
+        assert_eq!(sum.counts.ticks, ticks, "every tick ran");
+        assert_eq!(sum.counts.complete + sum.counts.incomplete, ticks, "every tick complete or not");
     });
-    let plant_allocs = PLANT_END.load(Ordering::SeqCst) - PLANT_START.load(Ordering::SeqCst);
-    let sail_allocs = SAIL_END.load(Ordering::SeqCst) - SAIL_START.load(Ordering::SeqCst);
-    // sailtow's own code allocates nothing per tick. iceoryx2 0.10 does, once
-    // per published sample: `Publisher::loan_uninit` builds a
-    // `SampleMutUninit` whose shared state is a fresh Arc
-    // (ArcSyncPolicy::new); `send_copy` goes through the same path. The
-    // plant publishes one state and a sail one control per tick, so the
-    // count is exactly one per tick each; anything more is ours.
-    let ticks_measured = END - WARM;
-    assert_eq!(
-        (plant_allocs, sail_allocs),
-        (ticks_measured, ticks_measured),
-        "allocations in {ticks_measured} steady-state ticks (plant, sail); expected one per tick each (iceoryx2's loan)"
-    );
     std::fs::remove_dir_all(dir).unwrap();
+    let m = |side: usize| {
+        let (a, b) = (MARKS[case][side][0].load(Ordering::SeqCst), MARKS[case][side][1].load(Ordering::SeqCst));
+        assert!(a != u64::MAX && b != u64::MAX, "case {case} side {side}: the hooks saw ticks {WARM} and {END}");
+        b - a
+    };
+    (m(0), m(1))
+}
+
+#[test]
+fn the_steady_state_lockstep_tick_allocates_nothing() {
+    let got = steady_state_allocations(0, &["loop.mode=lockstep"], plant_hook::<0>, sail_hook::<0>);
+    assert_eq!(got, (0, 0), "heap allocations in {} steady-state lockstep ticks (plant, sail)", END - WARM);
+}
+
+#[test]
+fn the_steady_state_realtime_tick_allocates_nothing() {
+    // 2 kHz: 5.6 s of ticks; late and missed ticks take their own paths,
+    // which must not allocate either.
+    let got =
+        steady_state_allocations(1, &["loop.mode=realtime", "loop.rate_hz=2000"], plant_hook::<1>, sail_hook::<1>);
+    assert_eq!(got, (0, 0), "heap allocations in {} steady-state realtime ticks (plant, sail)", END - WARM);
 }

@@ -6,8 +6,13 @@
 //! library can lose a wakeup (IPC-NOTES.md pitfall 1).
 
 pub mod plant;
+pub mod pool;
 pub mod sail;
 pub mod threads;
+
+/// The iceoryx2 service variant of every sailtow port: `ipc::Service` with a
+/// pooled shared-state policy, so publishing allocates nothing (see [`pool`]).
+pub use pool::Service as IpcService;
 
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
@@ -78,8 +83,22 @@ pub fn io<T>(r: std::io::Result<T>, what: impl FnOnce() -> String) -> Result<T, 
 /// The iceoryx2 configuration every sailtow process uses: the library's
 /// built-in defaults, explicitly, so no `config/iceoryx2.toml` in the
 /// working directory or the user's home changes behaviour.
+///
+/// It also pins the library's global configuration to the same defaults
+/// (once per process). iceoryx2 falls back to that global where it has no
+/// node to take a configuration from (cleaning up a dead node), and would
+/// otherwise look for `config/iceoryx2.toml` in the working directory, then
+/// the home directory and /etc, and warn that none was loaded. An empty
+/// file is the defaults (every section is `serde(default)`), so the global
+/// is loaded from /dev/null.
 #[must_use]
 pub fn ipc_config() -> Config {
+    static PINNED: std::sync::Once = std::sync::Once::new();
+    PINNED.call_once(|| {
+        if let Ok(empty) = FilePath::new(b"/dev/null") {
+            let _ = Config::setup_global_config_from_file(&empty);
+        }
+    });
     Config::default()
 }
 
@@ -87,10 +106,10 @@ pub fn ipc_config() -> Config {
 ///
 /// # Errors
 /// [`LoopError::Ipc`].
-pub fn create_node(name: &str) -> Result<Node<ipc::Service>, LoopError> {
+pub fn create_node(name: &str) -> Result<Node<IpcService>, LoopError> {
     let cfg = ipc_config();
     let node_name = ipc(NodeName::new(name), || format!("node name '{name}'"))?;
-    ipc(NodeBuilder::new().name(&node_name).config(&cfg).create::<ipc::Service>(), || format!("create node '{name}'"))
+    ipc(NodeBuilder::new().name(&node_name).config(&cfg).create::<IpcService>(), || format!("create node '{name}'"))
 }
 
 /// A service name.
@@ -104,7 +123,7 @@ pub fn service_name(name: &str) -> Result<ServiceName, LoopError> {
 /// Remove what dead sailtow (or other) nodes left behind; returns how many
 /// were cleaned.
 #[must_use]
-pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> u64 {
+pub fn cleanup_dead_nodes(node: &Node<IpcService>) -> u64 {
     node.try_cleanup_dead_nodes().cleanups
 }
 
@@ -131,4 +150,17 @@ pub fn catch_termination() {
 #[must_use]
 pub fn termination_requested() -> bool {
     TERMINATION.load(std::sync::atomic::Ordering::SeqCst)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_global_config_is_pinned_to_the_built_in_defaults() {
+        let empty = FilePath::new(b"/dev/null").unwrap();
+        assert_eq!(Config::from_file(&empty).unwrap(), Config::default(), "an empty file is the defaults");
+        assert_eq!(ipc_config(), Config::default());
+        assert_eq!(Config::global_config(), &Config::default());
+    }
 }

@@ -4,7 +4,7 @@
 use super::{
     LoopError, catch_termination, cleanup_dead_nodes, create_node, io, ipc, service_name, termination_requested,
 };
-use crate::clock::{TimerFd, monotonic_ns};
+use crate::clock::{Epoll, TimerFd, monotonic_ns};
 use crate::inject::SailFault;
 use crate::measure::{HlogWriter, Percentiles, Recorder, hgrm, new_histogram};
 use crate::metrics::{Event, FormationMetrics, FormationSummary};
@@ -16,7 +16,6 @@ use crate::scenario::{LoopMode, LoopSection, Scenario};
 use crate::sim::{Plant, Setup};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use nalgebra::Vector3;
 use serde::Serialize;
 use std::fs::File;
@@ -443,17 +442,19 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     io(writeln!(files.events, "t_s,kind,i,j,distance_m"), || "events.csv".into())?;
     io(writeln!(files.faults, "{FAULTS_HEADER}"), || "faults.csv".into())?;
 
-    let ws = ipc(WaitSetBuilder::new().create::<ipc::Service>(), || "waitset".into())?;
     let period_ns = (1e9 / lc.rate_hz).round() as u64;
     let realtime = lc.mode == LoopMode::Realtime;
     let t0_ns = monotonic_ns() + 2_000_000;
     let tick_timer = io(TimerFd::periodic(t0_ns, period_ns), || "tick timerfd".into())?;
     let deadline_timer = io(TimerFd::periodic(u64::MAX / 2, 0), || "deadline timerfd".into())?;
-    let g_ctl = ipc(ws.attach_deadline(&listener, Duration::from_millis(10)), || "attach listener".into())?;
-    let g_tick =
-        if realtime { Some(ipc(ws.attach_notification(&tick_timer), || "attach timer".into())?) } else { None };
-    let g_dl =
-        if realtime { Some(ipc(ws.attach_notification(&deadline_timer), || "attach timer".into())?) } else { None };
+    // Realtime waits on the tick timer, the deadline timer and the controls'
+    // listener at once (epoll: no allocation per wait, unlike the WaitSet).
+    let waiter = io(Epoll::new(), || "epoll".into())?;
+    if realtime {
+        io(waiter.add(&listener), || "epoll: add the control listener".into())?;
+        io(waiter.add(&tick_timer), || "epoll: add the tick timer".into())?;
+        io(waiter.add(&deadline_timer), || "epoll: add the deadline timer".into())?;
+    }
 
     let mut plant = Plant::new(setup.dynamics, &setup.initial, setup.dt_s);
     let mut metrics = FormationMetrics::new(n, setup.metrics.clone());
@@ -605,13 +606,11 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     };
 
     // One realtime wait: the tick timer, the deadline timer or a control
-    // wakes it (100 ms at most); true on SIGINT/SIGTERM.
+    // wakes it, 10 ms at most (the poll behind every wait: iceoryx2 can lose
+    // a wakeup); true on SIGINT/SIGTERM.
     let wait_realtime = || -> Result<bool, LoopError> {
-        let r = ipc(
-            ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::from_millis(100)),
-            || "wait".into(),
-        )?;
-        Ok(matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt))
+        io(waiter.wait(POLL_MS), || "epoll wait".into())?;
+        Ok(termination_requested())
     };
     let mut k: u64 = 0;
     while k < ticks_planned {
@@ -628,6 +627,10 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             loop {
                 let term = wait_realtime()?;
                 let _ = listener.try_wait(|_| {});
+                // The last tick's deadline has passed: read its timer, or
+                // the level-triggered wait would wake at once until the next
+                // tick.
+                let _ = deadline_timer.expirations();
                 got.iter_mut().for_each(|g| *g = true); // everything now is for an earlier tick
                 drain(k, 0, &silent, &forced, &mut got, &mut ctrl, &mut counts, &mut meas)?;
                 if term {
@@ -727,8 +730,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
                     break;
                 }
             } else {
-                // Lockstep waits on the listener alone (µs timeout, and no
-                // allocation: the WaitSet allocates two Vecs per wait).
+                // Lockstep waits on the listener alone (µs timeout).
                 // timed_wait drains the wakeups itself.
                 let _ = listener.timed_wait(|_| {}, POLL);
                 if termination_requested() {
@@ -737,7 +739,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
                 }
             }
             if realtime {
-                // The WaitSet does not drain the listener.
+                // The epoll wait does not drain the listener.
                 let _ = listener.try_wait(|_| {});
             }
             let before = got.iter().filter(|g| **g).count();
@@ -857,7 +859,6 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             }
         }
     }
-    drop((g_ctl, g_tick, g_dl));
     let wall_s = (monotonic_ns() - loop_start_ns) as f64 / 1e9;
     if status_line {
         eprintln!();
@@ -975,6 +976,8 @@ fn log_fault(
 /// Every lockstep wait ends after this, and the subscribers are polled:
 /// a lost wakeup costs at most one poll period.
 const POLL: Duration = Duration::from_millis(10);
+/// The same poll period for the realtime epoll wait [ms].
+const POLL_MS: i32 = 10;
 /// A lockstep wait longer than this without progress is a stall.
 const STALL_NS: u64 = 10_000_000;
 /// In lockstep, publish the state again after this long without progress.

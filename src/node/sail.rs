@@ -80,8 +80,8 @@ pub struct SailReport {
     pub controls: u64,
 }
 
-/// Poll step of every wait [ms]: the WaitSet deadline after which the
-/// subscriber is polled even without a wakeup.
+/// Poll step of every wait: after it the subscriber is polled even without
+/// a wakeup.
 const POLL: Duration = Duration::from_millis(10);
 
 /// A readable name for the sails a process plays: "sail 3", "sails 0–5".
@@ -179,9 +179,9 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
     let mut last_rx_ns = monotonic_ns();
     let mut report = SailReport { controls: 0 };
     loop {
-        // The listener's own timed wait (µs timeout, no allocation; the
-        // WaitSet allocates a Vec per wait), which also drains the wakeups,
-        // then poll the subscriber whatever woke us.
+        // The listener's own timed wait (µs timeout, no allocation, unlike
+        // a WaitSet's), which also drains the wakeups, then poll the
+        // subscriber whatever woke us.
         let _ = listener.timed_wait(|_| {}, POLL);
         if termination_requested() {
             return Ok(report);
