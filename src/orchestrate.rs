@@ -62,8 +62,8 @@ pub struct SupervisionEvent {
 }
 
 /// The real-time settings in force for one process, read from /proc while
-/// it ran: the last of the samples taken 0.1, 0.2 and 0.5 s after the run
-/// started, then once a second.
+/// it ran: the last of the samples taken 0.1, 0.2 and 0.5 s after the
+/// orchestrator first saw it (a restarted process is sampled anew).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ProcessRt {
     /// "plant" or "sail <i>".
@@ -77,10 +77,13 @@ pub struct ProcessRt {
     pub rt: ProcRt,
 }
 
-/// When the orchestrator reads back the settings: a few early samples so
-/// that short runs have one, then once a second [s since the start].
-const RT_EARLY_S: [f64; 3] = [0.1, 0.2, 0.5];
-const RT_EVERY_S: f64 = 1.0;
+/// When the orchestrator reads back a process's settings [s after it was
+/// first seen]: a few early samples, so that short runs have one and the
+/// last is taken after the process applied its settings (first thing it
+/// does), then no more. A restarted process (a new pid) is sampled anew.
+/// Reading /proc once a second for every process made a late tick about
+/// once a second at 1 kHz on two cores.
+const RT_SAMPLES_S: [f64; 3] = [0.1, 0.2, 0.5];
 
 /// How the processes ended.
 #[derive(Debug)]
@@ -223,8 +226,8 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
         detail,
     };
     let mut realtime: Vec<Option<ProcessRt>> = vec![None; groups.len() + 1];
-    let mut rt_samples = 0usize;
-    let mut next_rt_s = RT_EARLY_S[0];
+    // Per slot: the pid being sampled, when it was first seen, samples taken.
+    let mut rt_sampling: Vec<(u32, f64, usize)> = vec![(0, 0.0, 0); groups.len() + 1];
     let mut live: Vec<(String, u32)> = Vec::with_capacity(groups.len() + 1);
     // Supervise: poll every 20 ms (a wait with a deadline, never a spin).
     while plant_status.is_none() {
@@ -283,10 +286,13 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
             }
         }
         let now_s = start.elapsed().as_secs_f64();
-        if now_s >= next_rt_s {
-            rt_samples += 1;
-            next_rt_s = RT_EARLY_S.get(rt_samples).copied().unwrap_or(now_s + RT_EVERY_S);
-            for ((name, pid), k) in live.iter().zip(&slots) {
+        for ((name, pid), k) in live.iter().zip(&slots) {
+            let (seen_pid, seen_s, taken) = &mut rt_sampling[*k];
+            if *seen_pid != *pid {
+                (*seen_pid, *seen_s, *taken) = (*pid, now_s, 0);
+            }
+            if RT_SAMPLES_S.get(*taken).is_some_and(|due| now_s - *seen_s >= *due) {
+                *taken += 1;
                 if let Some(rt) = crate::procfs::realtime(*pid) {
                     realtime[*k] = Some(ProcessRt { process: name.clone(), pid: *pid, sampled_at_s: now_s, rt });
                 }

@@ -239,9 +239,41 @@ impl RtSettings {
     }
 }
 
+/// Make the calling thread a background one (SCHED_IDLE): it runs only when
+/// a CPU has nothing else to do, so a writer thread's bursts (compressing
+/// the interval log once a second) never delay the tick thread or a sail.
+/// A thread may always lower itself to SCHED_IDLE, from SCHED_FIFO too.
+///
+/// # Errors
+/// The OS error of sched_setscheduler.
+pub fn background_thread() -> std::io::Result<()> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: param is a valid sched_param; pid 0 is the calling thread.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_background_thread_is_sched_idle_and_the_others_keep_their_policy() {
+        // SAFETY: sched_getscheduler(0) reads the calling thread's policy.
+        let before = unsafe { libc::sched_getscheduler(0) };
+        let inside = std::thread::spawn(|| {
+            background_thread().unwrap();
+            // SAFETY: as above.
+            unsafe { libc::sched_getscheduler(0) }
+        })
+        .join()
+        .unwrap();
+        assert_eq!(inside, libc::SCHED_IDLE);
+        // SAFETY: as above.
+        assert_eq!(unsafe { libc::sched_getscheduler(0) }, before);
+    }
 
     #[test]
     fn cpu_lists_parse_and_print_in_the_kernels_notation() {

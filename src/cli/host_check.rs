@@ -29,7 +29,20 @@ struct HostCheck {
     memlock_limit_bytes: Option<u64>,
     dev_shm_size_bytes: Option<u64>,
     dev_shm_free_bytes: Option<u64>,
+    /// Kernel threads of DAMON (data access monitoring) that are running.
+    kdamonds_running: usize,
     notes: Vec<String>,
+}
+
+/// How many `kdamond.*` kernel threads run (DAMON, data access
+/// monitoring, which some VMs run for memory reclaim).
+fn kdamonds_running() -> usize {
+    let Ok(dir) = std::fs::read_dir("/proc") else { return 0 };
+    dir.filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().bytes().all(|b| b.is_ascii_digit()))
+        .filter_map(|e| std::fs::read_to_string(e.path().join("comm")).ok())
+        .filter(|c| c.starts_with("kdamond"))
+        .count()
 }
 
 fn read(p: &str) -> Option<String> {
@@ -90,6 +103,7 @@ pub fn run(a: &HostCheckArgs) -> anyhow::Result<()> {
         memlock_limit_bytes: memlock,
         dev_shm_size_bytes: shm_size,
         dev_shm_free_bytes: shm_free,
+        kdamonds_running: kdamonds_running(),
         notes: Vec::new(),
     };
     let n = &mut h.notes;
@@ -120,6 +134,12 @@ pub fn run(a: &HostCheckArgs) -> anyhow::Result<()> {
         n.push("running as root: SCHED_FIFO and mlockall are allowed (CAP_SYS_NICE, CAP_IPC_LOCK)".into());
     } else if h.rtprio_limit_hard.unwrap_or(0) == 0 {
         n.push("RLIMIT_RTPRIO is 0: SCHED_FIFO needs root or a limits.conf entry".into());
+    }
+    if h.kdamonds_running > 0 {
+        n.push(format!(
+            "{} DAMON kdamond thread(s) running: one wakes about every 0.5 s and runs up to ~1 ms on a CPU, which on these machines made a late tick every 0.5 s or so at 1 kHz; as root, `echo off > /sys/kernel/mm/damon/admin/kdamonds/0/state` for the run (`on` after)",
+            h.kdamonds_running
+        ));
     }
     if h.dev_shm_free_bytes.is_some_and(|f| f < 16 << 20) {
         n.push("less than 16 MiB free in /dev/shm: iceoryx2 services may fail to be created".into());
@@ -152,6 +172,7 @@ pub fn run(a: &HostCheckArgs) -> anyhow::Result<()> {
         h.dev_shm_size_bytes.unwrap_or(0) >> 20,
         h.dev_shm_free_bytes.unwrap_or(0) >> 20
     );
+    println!("  memory monitoring    {} kdamond thread(s) running", h.kdamonds_running);
     println!("what it means:");
     for note in &h.notes {
         println!("  - {note}");

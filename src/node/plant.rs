@@ -282,6 +282,20 @@ fn write_interval(
     w.flush()
 }
 
+/// The status line (stderr, rewritten in place), on the writer thread.
+fn print_status(snap: &Snapshot, ticks_planned: u64, rtt_so_far: &Histogram<u64>) {
+    let p = Percentiles::of(rtt_so_far);
+    eprint!(
+        "\rtick {}/{ticks_planned}  {:.0} ticks/s  rtt p50 {:.1} µs p99 {:.1} µs  late {} missed {}   ",
+        snap.at.ticks,
+        snap.at.ticks as f64 / snap.t_s.max(1e-9),
+        p.p50_us,
+        p.p99_us,
+        snap.at.late,
+        snap.at.missed
+    );
+}
+
 fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, LoopError> {
     let p = dir.join(name);
     Ok(BufWriter::new(io(File::create(&p), || format!("cannot create {}", p.display()))?))
@@ -307,15 +321,16 @@ impl Meas {
         }
     }
 
-    /// Copy every interval histogram into `dst` (same order as [`Self::all`])
-    /// and reset the intervals. Allocates nothing: same bounds, same sizes.
+    /// Move every interval histogram into `dst` (same order as
+    /// [`Self::all`]) and start the intervals anew with `dst`'s, which the
+    /// writer thread has emptied. A swap per histogram: copying or resetting
+    /// one (55,000 buckets, 440 kB) on the tick thread took long enough to
+    /// make the report tick late.
     fn snapshot_into(&mut self, dst: &mut [Histogram<u64>]) {
         let mut k = 0;
         let mut put = |r: &mut Recorder| {
             if let Some(d) = dst.get_mut(k) {
-                d.reset();
-                let _ = d.add(&r.interval);
-                r.interval.reset();
+                std::mem::swap(d, &mut r.interval);
             }
             k += 1;
         };
@@ -473,22 +488,39 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             at: IntervalCounts::default(),
         });
     }
+    let ticks_planned = lc.ticks.unwrap_or(setup.n_steps).min(setup.n_steps).max(1);
     // The round trip is the first histogram of a snapshot (Meas::snapshot_into).
+    // The writer also keeps the round trip so far for the status line, and
+    // empties every histogram before the snapshot goes back to the pool.
     let hlog_thread = std::thread::spawn(move || -> std::io::Result<()> {
+        // Compressing the interval log is a burst of CPU once a report
+        // period: off the CPUs the loop needs (a refusal only costs timing).
+        let _ = crate::rt::background_thread();
         let mut result = Ok(());
         let mut prev = IntervalCounts::default();
+        let mut rtt_so_far = new_histogram();
         for mut snap in full_rx {
-            if result.is_ok()
-                && let Some(rtt) = snap.hists.first()
-            {
-                result = write_interval(&mut intervals, &snap, &prev, rtt)
-                    .map_err(|e| std::io::Error::other(format!("intervals.csv: {e}")));
+            if let Some(rtt) = snap.hists.first() {
+                if result.is_ok() {
+                    result = write_interval(&mut intervals, &snap, &prev, rtt)
+                        .map_err(|e| std::io::Error::other(format!("intervals.csv: {e}")));
+                }
+                let _ = rtt_so_far.add(rtt);
             }
             prev = snap.at;
+            if status_line {
+                print_status(&snap, ticks_planned, &rtt_so_far);
+            }
             if result.is_ok() {
                 result = hlog.interval_hists(&tags, &mut snap.hists, snap.from, snap.len);
             }
+            for h in snap.hists.iter_mut().filter(|h| !h.is_empty()) {
+                h.reset();
+            }
             let _ = free_tx.send(snap);
+        }
+        if status_line {
+            eprintln!();
         }
         result
     });
@@ -510,7 +542,6 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
     let replay_late: &[(u64, usize)] = o.replay_late.as_deref().unwrap_or(&[]);
     let mut replay_at = 0usize;
     let mut fault_err: Option<std::io::Error> = None;
-    let ticks_planned = lc.ticks.unwrap_or(setup.n_steps).min(setup.n_steps).max(1);
     let mut ctrl = vec![Vector3::<f64>::zeros(); n];
     let mut got = vec![false; n];
     let mut seq = 0u64;
@@ -845,24 +876,9 @@ pub fn run_plant(o: &PlantOptions) -> Result<LoopSummary, LoopError> {
             io(files.traj.flush(), || "trajectory.csv".into())?;
             io(files.events.flush(), || "events.csv".into())?;
             io(files.faults.flush(), || "faults.csv".into())?;
-            if status_line {
-                let el = (now - loop_start_ns) as f64 / 1e9;
-                let p = Percentiles::of(&meas.round_trip.total);
-                let late: u64 = counts.late_per_sail.iter().sum();
-                eprint!(
-                    "\rtick {k}/{ticks_planned}  {:.0} ticks/s  rtt p50 {:.1} µs p99 {:.1} µs  late {late} missed {}   ",
-                    k as f64 / el,
-                    p.p50_us,
-                    p.p99_us,
-                    counts.missed
-                );
-            }
         }
     }
     let wall_s = (monotonic_ns() - loop_start_ns) as f64 / 1e9;
-    if status_line {
-        eprintln!();
-    }
 
     // Final row: ask for the controls at the final state (not applied), as
     // sim's last output row does; then stop the sails.

@@ -268,6 +268,16 @@ fn host_check_reports_the_machine() {
     assert!(v["cpus_usable"].as_u64().unwrap() >= 1);
     assert!(v["timer_slack_ns"].is_number());
     assert!(!v["notes"].as_array().unwrap().is_empty());
+    // The DAMON threads it counts are those /proc lists, and a note says so.
+    let kdamonds = std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter_map(|e| std::fs::read_to_string(e.path().join("comm")).ok())
+        .filter(|c| c.starts_with("kdamond"))
+        .count() as u64;
+    assert_eq!(v["kdamonds_running"].as_u64(), Some(kdamonds));
+    let noted = v["notes"].as_array().unwrap().iter().any(|n| n.as_str().unwrap().contains("kdamond"));
+    assert_eq!(noted, kdamonds > 0);
 }
 
 #[test]
