@@ -34,14 +34,18 @@ speeds = sorted(r["sail_steps_per_s"] for r in runs)
 print(json.dumps({"sail_steps_per_s": statistics.median(speeds), "runs": speeds, "sail_steps": runs[0]["sail_steps"]}))
 PYEOF
 sim_speed=$(python3 -c "import json;d=json.load(open('$out/sim.json'));r=d['runs'];print(f\"{d['sail_steps_per_s']:.3e} sail-steps/s, the median of 5 runs of {d['sail_steps']} sail-steps (all: {', '.join(f'{x:.3e}' for x in r)})\")")
+# Zero allocation: the counting-allocator test, its counts printed.
+cargo test --release --locked --test alloc -- --nocapture --test-threads 1 2>&1 \
+  | grep -E "^(lockstep|realtime).*heap allocations in|^test result" > "$out/alloc.txt" || true
 # Criterion prints long names on a line of their own: join each name with its time.
 cargo bench --bench core 2>/dev/null \
   | awk '/time:/ { t=$0; sub(/^.*time:/, "time:", t); if ($1 != "time:") name=$1; printf "%-44s %s\n", name, t; next } NF==1 { name=$1 }' \
   > "$out/criterion.txt" || true
-targets=$(python3 - "$out/bench.json" "$out/sim.json" "$out/criterion.txt" "$out/bench-rt.json" "$out/bench-one-cpu.json" <<'PYEOF'
+targets=$(python3 - "$out/bench.json" "$out/sim.json" "$out/criterion.txt" "$out/bench-rt.json" "$out/bench-one-cpu.json" "$out/alloc.txt" <<'PYEOF'
 import json, re, sys
 b = json.load(open(sys.argv[1])); sim = json.load(open(sys.argv[2]))
 crit = open(sys.argv[3]).read()
+alloc = open(sys.argv[6]).read()
 brt = json.load(open(sys.argv[4]))
 bone = json.load(open(sys.argv[5]))
 def ok(c): return "reached" if c else "**not reached**"
@@ -83,6 +87,12 @@ else:
 v = crit_ms("deflection_8y_daily_output")
 if v is not None:
     rows.append(("8-year deflection: ≤ 20 ms", f"{v:.1f} ms (daily output)", ok(v <= 20.0)))
+counts = re.findall(r"((?:lockstep|realtime)[^:]*): heap allocations in (\d+) steady-state ticks: plant (\d+), sail (\d+)", alloc, re.M)
+if counts:
+    zero = all(p == "0" and q == "0" for _, _, p, q in counts)
+    rows.append(("0 heap allocations in a steady-state tick of the plant and of a sail (10,000 ticks)", "; ".join(f"{m}: plant {p}, sail {q}" for m, _, p, q in counts), ok(zero)))
+else:
+    rows.append(("0 heap allocations in a steady-state tick of the plant and of a sail (10,000 ticks)", "the test did not run", ok(False)))
 print("| target | measured | |")
 print("|---|---|---|")
 for a, c, d in rows:
@@ -134,8 +144,20 @@ PYEOF
   echo
   echo "SCHED_FIFO (the second run below, \`--rt-priority 10 --mlockall\`) removes most of the"
   echo "preemption by other work inside this machine. It cannot remove the host's: when the host is"
-  echo "busy, the timer floor's p99 rises above 100 µs and the 1 kHz completion target is missed under both policies. On a quiet"
-  echo "host SCHED_FIFO meets them (2026-12-12: p99 at 1.09 × the floor, 99.92 % complete)."
+  echo "busy, the timer floor's p99 rises above 100 µs and the 1 kHz completion target can be missed under both"
+  echo "policies. SCHED_FIFO met both 1 kHz targets on 2026-12-12 (p99 at 1.09 × the floor, 99.92 % complete) and"
+  echo "on 2026-12-15 (1.02 ×, 99.92 %). Under SCHED_OTHER even the bare timer's wake-ups were in time"
+  echo "for only 99.79 % of 1 kHz ticks on 2026-12-15: the 99.9 % target is below this host's own floor there."
+  echo
+  echo "Two sources of periodic late ticks were found with \`perf sched timehist\` and removed or"
+  echo "named. sailtow's own: copying and resetting the interval histograms on the tick thread at"
+  echo "each report (now a swap; the writer thread runs SCHED_IDLE), and the orchestrator reading"
+  echo "/proc once a second (now only in a process's first 0.5 s). The machine's: a DAMON"
+  echo "\`kdamond\` kernel thread that wakes every 0.51 s and runs up to 1.1 ms on a CPU."
+  echo "\`sailtow host-check\` counts those threads (above). Three 10 s runs of \`sailtow run\`"
+  echo "at 1 kHz on 2026-12-15 were 99.46–99.56 % complete with it and 99.58–99.80 % after"
+  echo "\`echo off > /sys/kernel/mm/damon/admin/kdamonds/0/state\` (set back to \`on\` after);"
+  echo "the figures in this file are with it on, as the machine comes."
   echo
   echo "The in-process simulation is bound by the per-sail accelerations, where the tidal term's"
   echo "factor is a short series, and by two Kepler solves per RK4 step."
@@ -184,6 +206,18 @@ PYEOF
   echo
   echo "\`target/release/sailtow sim\` (the 2-day loose example, full dynamics, RK4, 6 sails, one core, writing its"
   echo "trajectory, events and plots): $sim_speed"
+  echo
+  echo "## Zero allocation"
+  echo
+  echo "\`cargo test --release --test alloc -- --nocapture\`: a counting global allocator around the"
+  echo "plant's and a sail's loops (threads of one process over real iceoryx2 shared memory), counting"
+  echo "from tick 1,000 to tick 11,000. iceoryx2 0.10's own per-sample allocation is pooled by"
+  echo "sailtow's service variant (\`src/node/pool.rs\`), and the realtime plant waits on its own"
+  echo "epoll set instead of a WaitSet, which allocates per wake-up."
+  echo
+  echo '```text'
+  cat "$out/alloc.txt"
+  echo '```'
   echo
   echo "## Criterion benches of the pure core"
   echo

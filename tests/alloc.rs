@@ -127,6 +127,7 @@ fn steady_state_allocations(case: usize, sets: &[&str], plant_hook: fn(u64), sai
 #[test]
 fn the_steady_state_lockstep_tick_allocates_nothing() {
     let got = steady_state_allocations(0, &["loop.mode=lockstep"], plant_hook::<0>, sail_hook::<0>);
+    eprintln!("\nlockstep: heap allocations in {} steady-state ticks: plant {}, sail {}", END - WARM, got.0, got.1);
     assert_eq!(got, (0, 0), "heap allocations in {} steady-state lockstep ticks (plant, sail)", END - WARM);
 }
 
@@ -136,5 +137,11 @@ fn the_steady_state_realtime_tick_allocates_nothing() {
     // which must not allocate either.
     let got =
         steady_state_allocations(1, &["loop.mode=realtime", "loop.rate_hz=2000"], plant_hook::<1>, sail_hook::<1>);
+    eprintln!(
+        "\nrealtime at 2 kHz: heap allocations in {} steady-state ticks: plant {}, sail {}",
+        END - WARM,
+        got.0,
+        got.1
+    );
     assert_eq!(got, (0, 0), "heap allocations in {} steady-state realtime ticks (plant, sail)", END - WARM);
 }
