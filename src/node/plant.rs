@@ -993,7 +993,7 @@ fn log_fault(
 /// a lost wakeup costs at most one poll period.
 const POLL: Duration = Duration::from_millis(10);
 /// The same poll period for the realtime epoll wait [ms].
-const POLL_MS: i32 = 10;
+const POLL_MS: i32 = POLL.as_millis() as i32;
 /// A lockstep wait longer than this without progress is a stall.
 const STALL_NS: u64 = 10_000_000;
 /// In lockstep, publish the state again after this long without progress.
