@@ -5,6 +5,11 @@ It follows docs/ICD.md: it opens the plant's four iceoryx2 services under
 `sailtow/<run id>/`, answers every new state (`seq`) with a `SailControl` for
 that tick, computed with the loose formation law (eq 29 altitude control +
 eq 32 avoidance, src/control/loose.rs), and exits 0 when the plant says STOP.
+Like `sailtow-sail` it draws its own injected timing faults (`[faults]` and
+`[noise] dropout`, from the same counter-based streams, src/inject.rs): on a
+dropout or a freeze it answers nothing, on a dropped reply it computes and
+sends nothing, on a delay it sleeps before sending, and at its crash tick it
+exits with status 5 (the first process only: SAILTOW_SAIL_INCARNATION).
 
 Requirements: Python >= 3.11 (tomllib) and the iceoryx2 package from PyPI,
 the same version as the Rust crate:
@@ -29,10 +34,12 @@ its trajectory should match `sailtow sim --set run.duration_s=600 --out DIR`.
 Pass the same scenario file to every process (`--scenario FILE` here, a
 positional argument for the Rust binaries); `--set KEY=VALUE` is accepted
 here too for the law's keys (mission.*, sail.*, orbit.*, controller.*,
-loop.connect_timeout_s, loop.peer_timeout_s), so overrides can be mirrored.
+loop.connect_timeout_s, loop.peer_timeout_s) and the fault keys (faults.*,
+noise.seed, noise.dropout, noise.dropout_per_sail; faults.clock_jitter_us is
+the plant's and ignored here), so overrides can be mirrored.
 
 Exit status: 0 on STOP; 2 protocol mismatch (message version, sail index,
-incompatible types) or a bad scenario; 3 no new state for
+incompatible types) or a bad scenario; 5 the injected crash; 3 no new state for
 `loop.peer_timeout_s` (default 5 s: the plant is gone); 4 the plant's
 services did not appear within `loop.connect_timeout_s` (default 20 s);
 130 interrupted (SIGINT/SIGTERM); 1 any other iceoryx2 failure.
@@ -48,6 +55,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import math
+import os
 import sys
 import time
 import tomllib
@@ -140,6 +148,23 @@ DEFAULTS: dict[str, dict[str, object]] = {
     "controller": {"kind": "loose", "control": "sampled"},
     "controller.loose": {"lambda_z": 2e-4, "w": 1e-5, "l_m": 100.0, "rule": "index"},
     "loop": {"connect_timeout_s": 20.0, "peer_timeout_s": 5.0},
+    # The injected timing faults a sail draws for itself (src/inject.rs).
+    "noise": {"seed": 1, "dropout": 0.0, "dropout_per_sail": None},
+    "faults": {
+        "seed": 4,
+        "delay": "none",
+        "delay_us": 0.0,
+        "delay_max_us": 0.0,
+        "delay_log_sigma": 0.5,
+        "delay_sails": None,
+        "drop_probability": 0.0,
+        "drop_sails": None,
+        "freeze_sails": None,
+        "freeze_at_tick": 0,
+        "freeze_ticks": 0,
+        "crash_sails": None,
+        "crash_at_tick": 0,
+    },
 }
 
 
@@ -347,6 +372,210 @@ class Loose:
 
 
 # ---------------------------------------------------------------------------
+# Injected timing faults (src/rng.rs, src/inject.rs): each sail draws its own
+# from the same counter-based streams as the plant, so the plant knows which
+# replies will not come. Integer arithmetic is modulo 2^64, as in Rust.
+# ---------------------------------------------------------------------------
+
+MASK64 = (1 << 64) - 1
+
+
+def _splitmix64(x: int) -> tuple[int, int]:
+    """One SplitMix64 step: (the advanced state, the output)."""
+    x = (x + 0x9E37_79B9_7F4A_7C15) & MASK64
+    z = x
+    z = ((z ^ (z >> 30)) * 0xBF58_476D_1CE4_E5B9) & MASK64
+    z = ((z ^ (z >> 27)) * 0x94D0_49BB_1331_11EB) & MASK64
+    return x, z ^ (z >> 31)
+
+
+def _rotl(x: int, k: int) -> int:
+    return ((x << k) | (x >> (64 - k))) & MASK64
+
+
+class Rng:
+    """xoshiro256** seeded by SplitMix64 (src/rng.rs): the same bits."""
+
+    def __init__(self, seed: int) -> None:
+        x = seed & MASK64
+        self.s = []
+        for _ in range(4):
+            x, v = _splitmix64(x)
+            self.s.append(v)
+
+    @staticmethod
+    def stream(seed: int, stream: int) -> Rng:
+        _, v = _splitmix64(seed ^ ((stream * 0xD1B5_4A32_D192_ED03) & MASK64))
+        return Rng(v)
+
+    def next_u64(self) -> int:
+        s = self.s
+        r = (_rotl((s[1] * 5) & MASK64, 7) * 9) & MASK64
+        t = (s[1] << 17) & MASK64
+        s[2] ^= s[0]
+        s[3] ^= s[1]
+        s[1] ^= s[2]
+        s[0] ^= s[3]
+        s[2] ^= t
+        s[3] = _rotl(s[3], 45)
+        return r
+
+    def uniform(self) -> float:
+        return (self.next_u64() >> 11) * (1.0 / (1 << 53))
+
+    def uniform_in(self, lo: float, hi: float) -> float:
+        return lo + (hi - lo) * self.uniform()
+
+    def normal(self) -> float:
+        u1 = 1.0 - self.uniform()
+        u2 = self.uniform()
+        return math.sqrt(-2.0 * math.log(u1)) * math.cos(TAU * u2)
+
+
+# Stream tags (src/inject.rs).
+T_DROPOUT = 2
+T_DELAY = 5
+T_DROP = 6
+
+
+def fault_stream(seed: int, tag: int, sail: int, k: int) -> Rng:
+    key = ((k * 0x9E37_79B9_7F4A_7C15) & MASK64) ^ ((sail << 48) & MASK64) ^ ((tag << 56) & MASK64)
+    return Rng.stream(seed, key)
+
+
+ANSWER, DROPOUT, DROP_REPLY, FREEZE, CRASH = "answer", "dropout", "drop_reply", "freeze", "crash"
+CRASH_EXIT_CODE = 5
+DELAY_KINDS = ("none", "fixed", "uniform", "lognormal")
+
+
+def _seed(section: str, key: str, v: object) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MASK64:
+        raise BadScenario(f"{section}.{key} = {v!r}: must be an integer from 0 to 18446744073709551615")
+    return v
+
+
+def _tick(key: str, v: object) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 1_000_000_000_000:
+        raise BadScenario(f"faults.{key} = {v!r}: must be an integer from 0 to 1000000000000")
+    return v
+
+
+def _sails(key: str, v: object) -> list[int] | None:
+    if v is None:
+        return None
+    if not isinstance(v, list) or not all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i <= 31 for i in v):
+        raise BadScenario(f"faults.{key} = {v!r}: must be an array of integers from 0 to 31")
+    return v
+
+
+def _probability(key: str, v: float) -> float:
+    if not 0.0 <= v <= 1.0:
+        raise BadScenario(f"{key} = {v!r}: must be a finite number in [0, 1]")
+    return v
+
+
+@dataclass(frozen=True)
+class Faults:
+    """What this sail injects for itself: `Injector::sail_fault` and `crash_due`."""
+
+    noise_seed: int
+    dropout: float
+    dropout_per_sail: list[float] | None
+    seed: int
+    delay: str
+    delay_us: float
+    delay_max_us: float
+    delay_log_sigma: float
+    delay_sails: list[int] | None
+    drop_probability: float
+    drop_sails: list[int] | None
+    freeze_sails: list[int] | None
+    freeze_at_tick: int
+    freeze_ticks: int
+    crash_sails: list[int] | None
+    crash_at_tick: int
+
+    @staticmethod
+    def from_scenario(s: dict[str, dict[str, object]]) -> Faults:
+        nz, f = s["noise"], s["faults"]
+        per = nz["dropout_per_sail"]
+        if per is not None and (
+            not isinstance(per, list)
+            or not all(isinstance(p, (int, float)) and not isinstance(p, bool) and 0.0 <= p <= 1.0 for p in per)
+        ):
+            raise BadScenario(f"noise.dropout_per_sail = {per!r}: must be an array of finite numbers in [0, 1]")
+        if per is not None and len(per) != s["sail"]["count"]:
+            raise BadScenario(
+                f"noise.dropout_per_sail has {len(per)} entries but sail.count = {s['sail']['count']}: give one per sail"
+            )
+        if f["delay"] not in DELAY_KINDS:
+            raise BadScenario(f"faults.delay = {f['delay']!r}: must be one of: none | fixed | uniform | lognormal")
+        for k in ("delay_us", "delay_max_us", "delay_log_sigma"):
+            if f[k] < 0.0:
+                raise BadScenario(f"faults.{k} = {f[k]!r}: must be a finite number >= 0")
+        return Faults(
+            noise_seed=_seed("noise", "seed", nz["seed"]),
+            dropout=_probability("noise.dropout", nz["dropout"]),
+            dropout_per_sail=None if per is None else [float(p) for p in per],
+            seed=_seed("faults", "seed", f["seed"]),
+            delay=f["delay"],
+            delay_us=f["delay_us"],
+            delay_max_us=f["delay_max_us"],
+            delay_log_sigma=f["delay_log_sigma"],
+            delay_sails=_sails("delay_sails", f["delay_sails"]),
+            drop_probability=_probability("faults.drop_probability", f["drop_probability"]),
+            drop_sails=_sails("drop_sails", f["drop_sails"]),
+            freeze_sails=_sails("freeze_sails", f["freeze_sails"]),
+            freeze_at_tick=_tick("freeze_at_tick", f["freeze_at_tick"]),
+            freeze_ticks=_tick("freeze_ticks", f["freeze_ticks"]),
+            crash_sails=_sails("crash_sails", f["crash_sails"]),
+            crash_at_tick=_tick("crash_at_tick", f["crash_at_tick"]),
+        )
+
+    @staticmethod
+    def _listed(v: list[int] | None, i: int, default: bool) -> bool:
+        return default if v is None else i in v
+
+    def crashes(self, i: int) -> bool:
+        return self._listed(self.crash_sails, i, False)
+
+    def crash_due(self, k: int, i: int) -> bool:
+        return self.crashes(i) and k >= self.crash_at_tick
+
+    def sail_fault(self, k: int, i: int) -> tuple[str, int]:
+        """(kind, delay [ns]) for sail i at tick k, in src/inject.rs's precedence."""
+        if self.crashes(i) and k == self.crash_at_tick:
+            return CRASH, 0
+        if (
+            self.freeze_ticks > 0
+            and self._listed(self.freeze_sails, i, False)
+            and k >= self.freeze_at_tick
+            and k - self.freeze_at_tick < self.freeze_ticks
+        ):
+            return FREEZE, 0
+        per = self.dropout_per_sail
+        p = per[i] if per is not None and i < len(per) else self.dropout
+        if p > 0.0 and fault_stream(self.noise_seed, T_DROPOUT, i, k).uniform() < p:
+            return DROPOUT, 0
+        if (
+            self.drop_probability > 0.0
+            and self._listed(self.drop_sails, i, True)
+            and fault_stream(self.seed, T_DROP, i, k).uniform() < self.drop_probability
+        ):
+            return DROP_REPLY, 0
+        if self.delay == "none" or not self._listed(self.delay_sails, i, True):
+            return ANSWER, 0
+        g = fault_stream(self.seed, T_DELAY, i, k)
+        if self.delay == "fixed":
+            us = self.delay_us
+        elif self.delay == "uniform":
+            us = g.uniform_in(self.delay_us, self.delay_max_us)
+        else:
+            us = self.delay_us * math.exp(self.delay_log_sigma * g.normal())
+        return ANSWER, max(int(math.floor(us * 1e3 + 0.5)), 0)
+
+
+# ---------------------------------------------------------------------------
 # The sail loop (src/node/sail.rs)
 # ---------------------------------------------------------------------------
 
@@ -393,7 +622,9 @@ def open_services(node, run_id: str, sail: int, timeout_s: float):
         time.sleep(0.02)
 
 
-def run_sail(run_id: str, sail: int, law: Loose, connect_timeout_s: float, peer_timeout_s: float) -> int:
+def run_sail(
+    run_id: str, sail: int, law: Loose, faults: Faults, first: bool, connect_timeout_s: float, peer_timeout_s: float
+) -> int:
     cfg = iox2.config.default()  # the built-in defaults: no iceoryx2.toml is read
     node = (
         iox2.NodeBuilder.new()
@@ -412,14 +643,14 @@ def run_sail(run_id: str, sail: int, law: Loose, connect_timeout_s: float, peer_
     ws = iox2.WaitSetBuilder.new().create(iox2.ServiceType.Ipc)
     guard = ws.attach_deadline(listener, POLL)
     try:
-        return sail_loop(sail, law, peer_timeout_s, sub, listener, publisher, notifier, ws)
+        return sail_loop(sail, law, faults, first, peer_timeout_s, sub, listener, publisher, notifier, ws)
     finally:
         # Release the ports before the node (and its shared memory) goes.
         for o in (guard, ws, notifier, publisher, listener, sub):
             o.delete()
 
 
-def sail_loop(sail, law, peer_timeout_s, sub, listener, publisher, notifier, ws) -> int:
+def sail_loop(sail, law, faults, first, peer_timeout_s, sub, listener, publisher, notifier, ws) -> int:
     last_seq = None
     last_rx_ns = monotonic_ns()
     seq = 0
@@ -455,11 +686,24 @@ def sail_loop(sail, law, peer_timeout_s, sub, listener, publisher, notifier, ws)
             )
         if newest.flags & FLAG_STOP:
             return 0
+        applied = not newest.flags & FLAG_FINAL
+        # The injected crash: the first process for this sail exits before
+        # it answers the first tick >= crash_at_tick.
+        if first and applied and faults.crash_due(newest.tick, sail):
+            raise SailExit(CRASH_EXIT_CODE, f"sail {sail}: injected crash at tick {newest.tick} ([faults] crash_sails)")
         n = min(newest.n_sails, MAX_SAILS)
         if sail >= n:
             raise SailExit(2, f"sail {sail} does not exist: the plant has {n} sails")
+        # Injected faults (never on the final state, which is not applied).
+        kind, delay_ns = faults.sail_fault(newest.tick, sail) if applied else (ANSWER, 0)
+        if kind in (CRASH, FREEZE, DROPOUT):
+            continue
         t_recv_ns = monotonic_ns()
         u = law.control(newest.t_sim_s, sail, n, newest.pos_m, newest.vel_m_s)
+        if delay_ns > 0:
+            time.sleep(delay_ns / 1e9)  # the injected extra compute time
+        if kind == DROP_REPLY:
+            continue
         t_send_ns = monotonic_ns()
         msg = SailControl(
             version=WIRE_VERSION,
@@ -497,9 +741,21 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 <= a.sail < count:
         print(f"error: --sail {a.sail}: the scenario has {count} sails (0 to {count - 1})", file=sys.stderr)
         return 2
-    law = Loose.from_scenario(s)
     try:
-        return run_sail(run_id, a.sail, law, s["loop"]["connect_timeout_s"], s["loop"]["peer_timeout_s"])
+        faults = Faults.from_scenario(s)
+    except BadScenario as e:
+        print(f"sail_controller: error: {e}", file=sys.stderr)
+        return 2
+    law = Loose.from_scenario(s)
+    # As the Rust sail: a restarted process (incarnation > 0) does not crash again.
+    try:
+        first = int(os.environ.get("SAILTOW_SAIL_INCARNATION", "0")) == 0
+    except ValueError:
+        first = True
+    try:
+        return run_sail(
+            run_id, a.sail, law, faults, first, s["loop"]["connect_timeout_s"], s["loop"]["peer_timeout_s"]
+        )
     except SailExit as e:
         print(f"sail_controller {a.sail}: error: {e}", file=sys.stderr)
         return e.code

@@ -1,6 +1,8 @@
 //! A foreign-language sail: `examples/python/sail_controller.py` (the
 //! iceoryx2 Python package from PyPI) plays sail 3 in a lockstep run with
-//! the Rust plant and five Rust sails, and the run matches `sailtow sim`.
+//! the Rust plant and five Rust sails, and the run matches `sailtow sim`,
+//! with and without injected timing faults (which it draws for itself,
+//! bit for bit as the Rust injector does).
 //!
 //! The test installs what it needs: a venv under `target/pyvenv` with
 //! `iceoryx2==0.10.0` from PyPI. Without python3 or without PyPI it fails
@@ -155,11 +157,48 @@ fn positions(dir: &Path) -> Vec<(String, String, [f64; 3])> {
 
 #[test]
 fn python_sail_plays_sail_3_in_lockstep_and_matches_sim() {
+    let s = lockstep_run_with_a_python_sail("python", &[]);
+    assert_eq!(s["counts"]["complete"], TICKS, "{s}");
+    assert_eq!(s["round_trip_per_sail"][PY_SAIL]["count"], TICKS, "{s}");
+}
+
+/// Timing faults on every sail, the Python one included: it draws its own
+/// (as the Rust sails do), so the plant never discards an answer it did not
+/// expect, and the run still matches `sailtow sim` with the same faults.
+#[test]
+fn python_sail_draws_its_own_timing_faults_and_still_matches_sim() {
+    let faults = [
+        "faults.delay=\"uniform\"",
+        "faults.delay_us=20.0",
+        "faults.delay_max_us=200.0",
+        "faults.drop_probability=0.05",
+        "noise.dropout=0.03",
+        "faults.freeze_sails=[3]",
+        "faults.freeze_at_tick=100",
+        "faults.freeze_ticks=25",
+    ];
+    let s = lockstep_run_with_a_python_sail("python-faults", &faults);
+    assert_eq!(s["counts"]["injected_but_answered"], 0, "an injected silence was answered anyway: {s}");
+    let silent_py = s["counts"]["injected_silent_per_sail"][PY_SAIL].as_u64().unwrap();
+    assert!(silent_py >= 25, "sail {PY_SAIL} was silent on {silent_py} ticks (the freeze alone is 25): {s}");
+    assert!(s["injected"]["delay"].as_u64().unwrap() > 0, "{s}");
+    assert_eq!(
+        s["round_trip_per_sail"][PY_SAIL]["count"].as_u64().unwrap() + silent_py,
+        TICKS,
+        "every tick sail {PY_SAIL} either answered or was meant to be silent: {s}"
+    );
+}
+
+/// A lockstep run of the plant, five Rust sails and the Python sail 3,
+/// every process with `SETS` and `extra`; checks that every process exits 0,
+/// every tick ran, the trajectory matches `sailtow sim` with the same sets
+/// and nothing is left in /dev/shm. Returns the run's summary.json.
+fn lockstep_run_with_a_python_sail(name: &str, extra: &[&str]) -> serde_json::Value {
     let python = python_with_iceoryx2();
     let script = manifest_dir().join("examples/python/sail_controller.py");
     assert!(script.exists(), "{} is missing", script.display());
     let _g = ipc_lock();
-    let d = scratch("python");
+    let d = scratch(name);
     let (run_dir, sim_dir) = (d.join("run"), d.join("sim"));
     // The Python sail runs in a folder with an iceoryx2 config file that
     // would hide every service: it must use the built-in defaults.
@@ -171,7 +210,7 @@ fn python_sail_plays_sail_3_in_lockstep_and_matches_sim() {
     let run_id = format!("py-{}-{nanos}", std::process::id());
     let bin = Path::new(env!("CARGO_BIN_EXE_sailtow"));
     let with_sets = |c: &mut Command| {
-        for s in SETS {
+        for s in SETS.iter().chain(extra) {
             c.args(["--set", s]);
         }
         c.args(["--run-id", &run_id]);
@@ -187,6 +226,9 @@ fn python_sail_plays_sail_3_in_lockstep_and_matches_sim() {
     }
     let mut py = Command::new(&python);
     py.current_dir(&py_cwd).arg(&script).args(["--run-id", &run_id, "--sail", &PY_SAIL.to_string()]);
+    for s in extra {
+        py.args(["--set", s]);
+    }
     procs.spawn("python", &mut py);
     let took = procs.wait_all(RUN_TIMEOUT);
     eprintln!("lockstep run with a Python sail: {TICKS} ticks in {took:?}");
@@ -198,15 +240,13 @@ fn python_sail_plays_sail_3_in_lockstep_and_matches_sim() {
     }
     let s = summary(&run_dir);
     assert_eq!(s["counts"]["ticks"], TICKS, "{s}");
-    assert_eq!(s["counts"]["complete"], TICKS, "{s}");
-    assert_eq!(s["round_trip_per_sail"][PY_SAIL]["count"], TICKS, "{s}");
 
-    let o = Command::new(bin)
-        .args(["sim", "--set", SETS[1], "--set", SETS[0], "--out"])
-        .arg(&sim_dir)
-        .arg("--quiet")
-        .output()
-        .expect("sailtow sim runs");
+    let mut sim = Command::new(bin);
+    sim.arg("sim");
+    for set in SETS.iter().chain(extra) {
+        sim.args(["--set", set]);
+    }
+    let o = sim.arg("--out").arg(&sim_dir).arg("--quiet").output().expect("sailtow sim runs");
     assert!(o.status.success(), "sailtow sim failed\n{}", output_text(&o));
     // The Python law is written in the Rust code's order and both use
     // glibc's libm: the trajectory hashes were bit-identical when this test
@@ -243,4 +283,67 @@ fn python_sail_plays_sail_3_in_lockstep_and_matches_sim() {
     assert!(poisoned.is_empty(), "the Python sail read the config file in its working directory: {poisoned:?}");
     drop(procs);
     std::fs::remove_dir_all(d).unwrap();
+    s
+}
+
+/// The Python sail's fault draws (its port of src/rng.rs and
+/// `Injector::sail_fault`) equal the Rust injector's, bit for bit, for every
+/// sail over 2,000 ticks with every kind of timing fault on.
+#[test]
+fn python_fault_draws_equal_the_rust_injectors() {
+    let python = python_with_iceoryx2();
+    let sets = [
+        "faults.delay=\"lognormal\"",
+        "faults.delay_us=150.0",
+        "faults.delay_log_sigma=0.7",
+        "faults.delay_sails=[0,3,5]",
+        "faults.drop_probability=0.08",
+        "faults.seed=99",
+        "noise.dropout=0.04",
+        "noise.dropout_per_sail=[0.5,0.0,0.04,0.1,0.04,0.2]",
+        "noise.seed=1234567890123456789",
+        "faults.freeze_sails=[1,3]",
+        "faults.freeze_at_tick=700",
+        "faults.freeze_ticks=40",
+        "faults.crash_sails=[4]",
+        "faults.crash_at_tick=1500",
+    ];
+    let n = 6;
+    let ticks = 2000u64;
+    let code = format!(
+        "import json, sys\n\
+         sys.path.insert(0, {dir:?})\n\
+         import sail_controller as sc\n\
+         f = sc.Faults.from_scenario(sc.load_scenario(None, json.loads(sys.argv[1])))\n\
+         print(json.dumps([[list(f.sail_fault(k, i)) + [f.crash_due(k, i)] for i in range({n})] for k in range({ticks})]))\n",
+        dir = manifest_dir().join("examples/python").display().to_string()
+    );
+    let o = Command::new(&python)
+        .args(["-c", &code, &serde_json::to_string(&sets).unwrap()])
+        .output()
+        .expect("python runs");
+    assert!(o.status.success(), "the Python draws failed\n{}", output_text(&o));
+    let py: Vec<Vec<(String, u64, bool)>> = serde_json::from_slice(&o.stdout).expect("a JSON table of draws");
+    let sets: Vec<String> = sets.iter().map(ToString::to_string).collect();
+    let scenario =
+        sailtow::scenario::parse_with_overrides(sailtow::scenario::DEFAULT_SCENARIO_TOML, "loose", &sets).unwrap();
+    let inj = sailtow::inject::Injector::new(&scenario);
+    let mut kinds = std::collections::BTreeMap::<&str, u64>::new();
+    for k in 0..ticks {
+        for i in 0..n {
+            let rust = inj.sail_fault(k, i);
+            let (kind, delay_ns) = match rust {
+                sailtow::inject::SailFault::Answer { delay_ns } => ("answer", delay_ns),
+                f => (f.kind(), 0),
+            };
+            *kinds.entry(rust.kind()).or_default() += 1;
+            let (py_kind, py_delay, py_crash_due) = &py[k as usize][i];
+            assert_eq!((py_kind.as_str(), *py_delay), (kind, delay_ns), "tick {k}, sail {i}");
+            assert_eq!((*py_crash_due, inj.crash_due(k, i)), (i == 4 && k >= 1500, i == 4 && k >= 1500));
+        }
+    }
+    eprintln!("draws compared, by kind: {kinds:?}");
+    for kind in ["none", "delay", "dropout", "drop_reply", "freeze", "crash"] {
+        assert!(kinds.get(kind).is_some_and(|c| *c > 0), "no '{kind}' among the draws: {kinds:?}");
+    }
 }
