@@ -329,15 +329,16 @@ fn python_fault_draws_equal_the_rust_injectors() {
         sailtow::scenario::parse_with_overrides(sailtow::scenario::DEFAULT_SCENARIO_TOML, "loose", &sets).unwrap();
     let inj = sailtow::inject::Injector::new(&scenario);
     let mut kinds = std::collections::BTreeMap::<&str, u64>::new();
-    for k in 0..ticks {
-        for i in 0..n {
+    assert_eq!(py.len() as u64, ticks, "one row of draws per tick");
+    for (k, row) in (0..ticks).zip(&py) {
+        assert_eq!(row.len(), n, "tick {k}: one draw per sail");
+        for (i, (py_kind, py_delay, py_crash_due)) in row.iter().enumerate() {
             let rust = inj.sail_fault(k, i);
             let (kind, delay_ns) = match rust {
                 sailtow::inject::SailFault::Answer { delay_ns } => ("answer", delay_ns),
                 f => (f.kind(), 0),
             };
             *kinds.entry(rust.kind()).or_default() += 1;
-            let (py_kind, py_delay, py_crash_due) = &py[k as usize][i];
             assert_eq!((py_kind.as_str(), *py_delay), (kind, delay_ns), "tick {k}, sail {i}");
             assert_eq!((*py_crash_due, inj.crash_due(k, i)), (i == 4 && k >= 1500, i == 4 && k >= 1500));
         }
