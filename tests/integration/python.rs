@@ -39,8 +39,12 @@ fn iceoryx2_importable(python: &Path) -> bool {
         .is_ok_and(|s| s.success())
 }
 
-/// The venv's python, with iceoryx2 0.10.0 installed (made on first use).
+/// The venv's python, with iceoryx2 0.10.0 installed (made on first use,
+/// once: the tests of this file run in parallel threads, and one must not
+/// see a half-made venv while another makes it).
 fn python_with_iceoryx2() -> PathBuf {
+    static MADE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _made = MADE.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let venv = manifest_dir().join("target").join("pyvenv");
     let python = venv.join("bin").join("python");
     if !python.exists() {
