@@ -1,6 +1,9 @@
-//! The only code that reads a clock or arms a timer: CLOCK_MONOTONIC, a
-//! timerfd on an absolute schedule (µs resolution), and [`Epoll`], the one
-//! wait on several of them and an iceoryx2 listener.
+//! The only code that reads a clock or arms a timer: the [`Clock`] trait
+//! with the real clock ([`Monotonic`]: CLOCK_MONOTONIC, and the wall clock
+//! for time stamps) and a [`MockClock`] that tests drive; [`Periodic`], a
+//! tick schedule on any clock; a timerfd on an absolute schedule (µs
+//! resolution); and [`Epoll`], the one wait on a timerfd and an iceoryx2
+//! listener.
 
 use iceoryx2::prelude::{FileDescriptor, FileDescriptorBased, SynchronousMultiplexing};
 
@@ -11,6 +14,138 @@ pub fn monotonic_ns() -> u64 {
     // SAFETY: ts is a valid timespec; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// A clock: monotonic time, sleeping until a time, and the wall clock for
+/// time stamps. The loops take one, so that a test can drive time itself
+/// ([`MockClock`]).
+pub trait Clock {
+    /// Monotonic time now [ns].
+    fn now_ns(&self) -> u64;
+    /// Sleep until monotonic time `t_ns` (at once if it has passed).
+    fn sleep_until_ns(&self, t_ns: u64);
+    /// Sleep for `d_ns`.
+    fn sleep_ns(&self, d_ns: u64) {
+        self.sleep_until_ns(self.now_ns().saturating_add(d_ns));
+    }
+    /// The wall clock now (time stamps of logs and run folders).
+    fn wall_now(&self) -> std::time::SystemTime;
+}
+
+/// The real clock: CLOCK_MONOTONIC, `clock_nanosleep` on an absolute time,
+/// and the system's wall clock.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Monotonic;
+
+impl Clock for Monotonic {
+    fn now_ns(&self) -> u64 {
+        monotonic_ns()
+    }
+
+    fn sleep_until_ns(&self, t_ns: u64) {
+        let ts = timespec(t_ns);
+        // SAFETY: a valid timespec; EINTR ends the sleep early, which the
+        // callers tolerate (they check for termination and the time).
+        unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+    }
+
+    fn wall_now(&self) -> std::time::SystemTime {
+        std::time::SystemTime::now()
+    }
+}
+
+/// Seconds since the Unix epoch on the wall clock (run folder names).
+#[must_use]
+pub fn unix_s() -> u64 {
+    Monotonic.wall_now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs())
+}
+
+/// A clock that moves only when told: sleeping jumps to the wake time.
+/// Shared by clones (the test and the loop see the same time).
+#[derive(Debug, Clone, Default)]
+pub struct MockClock {
+    now: std::rc::Rc<std::cell::Cell<u64>>,
+}
+
+impl MockClock {
+    /// A clock at `t_ns`.
+    #[must_use]
+    pub fn at(t_ns: u64) -> Self {
+        Self { now: std::rc::Rc::new(std::cell::Cell::new(t_ns)) }
+    }
+
+    /// Move to `t_ns` (never backwards).
+    pub fn set(&self, t_ns: u64) {
+        self.now.set(self.now.get().max(t_ns));
+    }
+
+    /// Move forward by `d_ns`.
+    pub fn advance(&self, d_ns: u64) {
+        self.now.set(self.now.get() + d_ns);
+    }
+}
+
+impl Clock for MockClock {
+    fn now_ns(&self) -> u64 {
+        self.now.get()
+    }
+
+    fn sleep_until_ns(&self, t_ns: u64) {
+        self.set(t_ns);
+    }
+
+    fn wall_now(&self) -> std::time::SystemTime {
+        std::time::UNIX_EPOCH + std::time::Duration::from_nanos(self.now.get())
+    }
+}
+
+/// A periodic schedule on any clock: slot s starts at `t0 + s·period`.
+/// [`Periodic::expirations`] says how many slots began since the last
+/// call, as a periodic timerfd's read does; more than one means periods
+/// were skipped.
+#[derive(Debug, Clone, Copy)]
+pub struct Periodic {
+    t0_ns: u64,
+    period_ns: u64,
+    /// Slots begun and counted so far.
+    slots: u64,
+}
+
+impl Periodic {
+    /// First slot at `t0_ns`, then every `period_ns` (> 0).
+    #[must_use]
+    pub fn new(t0_ns: u64, period_ns: u64) -> Self {
+        Self { t0_ns, period_ns: period_ns.max(1), slots: 0 }
+    }
+
+    /// When the next uncounted slot begins [ns].
+    #[must_use]
+    pub fn next_ns(&self) -> u64 {
+        self.t0_ns + self.slots * self.period_ns
+    }
+
+    /// The slots begun by `now_ns` and not yet counted (0: none).
+    pub fn expirations(&mut self, now_ns: u64) -> u64 {
+        if now_ns < self.t0_ns {
+            return 0;
+        }
+        let begun = (now_ns - self.t0_ns) / self.period_ns + 1;
+        let e = begun.saturating_sub(self.slots);
+        self.slots = self.slots.max(begun);
+        e
+    }
+
+    /// The start of the last counted slot [ns].
+    #[must_use]
+    pub fn last_ns(&self) -> u64 {
+        self.t0_ns + self.slots.saturating_sub(1) * self.period_ns
+    }
+
+    /// The period [ns].
+    #[must_use]
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
 }
 
 fn timespec(ns: u64) -> libc::timespec {
@@ -177,6 +312,34 @@ impl Epoll {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_periodic_schedule_counts_skipped_slots_like_a_timerfd() {
+        let mut p = Periodic::new(1_000, 100);
+        assert_eq!(p.expirations(999), 0, "before the first slot");
+        assert_eq!(p.expirations(1_000), 1);
+        assert_eq!((p.last_ns(), p.next_ns()), (1_000, 1_100));
+        assert_eq!(p.expirations(1_099), 0);
+        assert_eq!(p.expirations(1_350), 3, "slots 1100, 1200, 1300");
+        assert_eq!((p.last_ns(), p.next_ns()), (1_300, 1_400));
+    }
+
+    #[test]
+    fn the_mock_clock_moves_only_when_told_and_never_back() {
+        let c = MockClock::at(5);
+        let d = c.clone();
+        c.sleep_ns(10);
+        assert_eq!(d.now_ns(), 15, "clones share the time");
+        d.sleep_until_ns(3);
+        assert_eq!(c.now_ns(), 15);
+    }
+
+    #[test]
+    fn the_real_clock_sleeps_until_an_absolute_time() {
+        let t = Monotonic.now_ns() + 2_000_000;
+        Monotonic.sleep_until_ns(t);
+        assert!(Monotonic.now_ns() >= t);
+    }
 
     #[test]
     fn monotonic_advances_and_timer_expires() {

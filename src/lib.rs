@@ -24,5 +24,7 @@ pub mod plot;
 pub mod procfs;
 pub mod rng;
 pub mod rt;
+pub mod runfolder;
 pub mod scenario;
 pub mod sim;
+pub mod tick;

@@ -130,7 +130,7 @@ pub struct FormationMetrics {
 }
 
 /// The formation figures of a run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct FormationSummary {
     /// Smallest distance between two sails [m].
     pub min_pair_distance_m: f64,

@@ -2,17 +2,18 @@
 //! direct calls in simulated time. Deterministic: the same scenario gives
 //! the same bits. The real-time loop reuses [`Setup`] and [`Plant`].
 
-use crate::control::tight::{FieldGains, consistent_b, ring};
+use crate::control::tight::{FieldGains, consistent_b};
 use crate::control::{ControlModel, Controller, FormationController, Loose, Tight};
 use crate::design::DisplacedOrbit;
 use crate::inject::Injector;
-use crate::metrics::{Event, FormationMetrics, FormationSummary, MetricsConfig};
+use crate::metrics::{FormationSummary, MetricsConfig};
 use crate::model::constants::{AU_M, MU_SUN_M3_S2};
 use crate::model::{Asteroid, Dynamics, Elements, Geometry, KeplerOrbit, Rk4, Sail, SailState};
 use crate::rng::Rng;
 use crate::scenario::{
     AvoidGain, ControlMode, ControllerKind, InitialOffsets, InitialVelocity, OnLate, RandomShape, Scenario,
 };
+use crate::tick::{Counts, Tick, TickSink};
 use nalgebra::Vector3;
 
 /// Everything a run needs, built from a validated scenario.
@@ -122,7 +123,7 @@ impl Setup {
         };
         let model = ControlModel::new(mu_a, omega3, sail.beta(), sail.gamma_rad, orbit);
         let n = s.sail.count;
-        let targets = ring(n, s.orbit.rho0_m, s.orbit.z0_m);
+        let targets = crate::design::ring_points(n, s.orbit.rho0_m, s.orbit.z0_m);
         let mut tight_b = None;
         let controller = match s.controller.kind {
             ControllerKind::Loose => {
@@ -273,12 +274,9 @@ impl Plant {
     }
 }
 
-/// What a simulation reports while it runs.
-pub trait SimObserver {
-    /// An output row: time, states and the control applied from then on.
-    fn output(&mut self, _t_s: f64, _states: &[SailState], _ctrl: &[Vector3<f64>]) {}
-    /// A formation event.
-    fn event(&mut self, _e: &Event) {}
+/// What a simulation reports while it runs: a tick's records
+/// ([`TickSink`]) and progress.
+pub trait SimObserver: TickSink {
     /// Progress: steps done of total.
     fn progress(&mut self, _done: u64, _total: u64) {}
 }
@@ -286,6 +284,7 @@ pub trait SimObserver {
 /// An observer that ignores everything.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Quiet;
+impl TickSink for Quiet {}
 impl SimObserver for Quiet {}
 
 /// One tick of the sampled loop with injection, shared by `sim` and the
@@ -332,71 +331,39 @@ impl Apply {
     }
 }
 
-/// Run the whole simulation.
+/// Run the whole simulation: [`Tick`]'s rules with the controllers called
+/// directly (every control arrives; injected faults still silence sails).
 pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
     let n = setup.initial.len();
-    let mut plant = Plant::new(setup.dynamics, &setup.initial, setup.dt_s);
-    let mut metrics = FormationMetrics::new(n, setup.metrics.clone());
-    let mut inj = setup.injector.clone();
-    let mut ctrl = vec![Vector3::zeros(); n];
+    let mut tick = Tick::new(setup, Vec::new());
+    let mut counts = Counts::new(n);
     let mut cmd = vec![Vector3::zeros(); n];
-    let mut sensed = setup.initial.clone();
-    let mut fp = vec![Vector3::zeros(); n];
-    let mut apply = Apply::new(n);
+    let mut arrived = vec![None; n];
     let progress_every = (setup.n_steps / 200).max(1);
-    // Steps until the next output row and progress report (k % every == 0
-    // without a division per step).
-    let (mut output_in, mut progress_in) = (0_u64, 0_u64);
     for k in 0..setup.n_steps {
-        let t = plant.t_s();
         match setup.mode {
             ControlMode::Sampled => {
                 // What the controllers see, what they send, what is applied.
-                let seen: &[SailState] = if inj.has_noise() {
-                    inj.sense(k, plant.states(), &mut sensed);
-                    &sensed
-                } else {
-                    plant.states()
-                };
+                let t = tick.t_s();
+                let seen = tick.begin(&mut counts, obs);
                 setup.controller.control_all(t, seen, &mut cmd);
-                for i in 0..n {
-                    let sent = (!inj.sail_fault(k, i).silent()).then_some(cmd[i]);
-                    let u = apply.command(i, sent, setup.on_late);
-                    ctrl[i] = apply.actuate(&inj, k, i, u).0;
+                for (a, u) in arrived.iter_mut().zip(&cmd) {
+                    *a = Some(*u);
                 }
+                let _ = tick.settle(&arrived, &mut counts, obs);
+                tick.advance(&mut counts, obs);
             }
-            ControlMode::Continuous => setup.controller.control_all(t, plant.states(), &mut ctrl),
+            ControlMode::Continuous => tick.advance_continuous(&setup.controller, &mut counts, obs),
         }
-        metrics.observe(t, setup.dt_s, plant.states(), &ctrl, |e| obs.event(e));
-        if output_in == 0 {
-            obs.output(t, plant.states(), &ctrl);
-            output_in = setup.output_every_steps;
-        }
-        output_in -= 1;
-        if inj.has_f_p() {
-            inj.f_p(k, &mut fp);
-            plant.set_perturbation(&fp);
-        }
-        match setup.mode {
-            ControlMode::Sampled => plant.step_held(&ctrl),
-            ControlMode::Continuous => plant.step_continuous(&setup.controller),
-        }
-        if progress_in == 0 {
+        if k % progress_every == 0 {
             obs.progress(k, setup.n_steps);
-            progress_in = progress_every;
         }
-        progress_in -= 1;
     }
-    let t = plant.t_s();
     // The last row: the commands at the final (sensed) state, not applied.
-    let seen: &[SailState] = if inj.has_noise() && setup.mode == ControlMode::Sampled {
-        inj.sense(setup.n_steps, plant.states(), &mut sensed);
-        &sensed
-    } else {
-        plant.states()
-    };
-    setup.controller.control_all(t, seen, &mut ctrl);
-    obs.output(t, plant.states(), &ctrl);
+    let t = tick.t_s();
+    let seen = tick.final_states(setup.mode == ControlMode::Sampled);
+    setup.controller.control_all(t, seen, &mut cmd);
+    tick.final_row(&cmd, obs);
     obs.progress(setup.n_steps, setup.n_steps);
-    metrics.summary(t, setup.dt_s, plant.states())
+    tick.summary()
 }

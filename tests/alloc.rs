@@ -67,8 +67,8 @@ fn sail_hook<const CASE: usize>(k: u64) {
 /// Run a plant and two sails on threads for END + 100 ticks with `sets`;
 /// the allocations (plant, sail 0) between tick WARM and tick END.
 fn steady_state_allocations(case: usize, sets: &[&str], plant_hook: fn(u64), sail_hook: fn(u64)) -> (u64, u64) {
-    use sailtow::node::plant::{PlantOptions, run_plant};
-    use sailtow::node::sail::{SailOptions, run_sail};
+    use sailtow::node::plant::{PlantOptions, run_plant_with};
+    use sailtow::node::sail::{SailOptions, run_sail_with};
     let ticks = END + 100;
     let mut all = vec![format!("loop.ticks={ticks}"), "sail.count=2".to_string()];
     all.extend(sets.iter().map(ToString::to_string));
@@ -84,12 +84,11 @@ fn steady_state_allocations(case: usize, sets: &[&str], plant_hook: fn(u64), sai
         status_line: false,
         report_every_s: 1.0,
         trivial: false,
-        on_tick: Some(plant_hook),
         replay_late: None,
     };
     let setup = sailtow::sim::Setup::from_scenario(&s);
     std::thread::scope(|sc| {
-        let p = sc.spawn(|| run_plant(&plant).unwrap());
+        let p = sc.spawn(|| run_plant_with(&plant, &mut { plant_hook }).unwrap());
         let sails: Vec<_> = (0..2)
             .map(|i| {
                 let o = SailOptions {
@@ -100,12 +99,16 @@ fn steady_state_allocations(case: usize, sets: &[&str], plant_hook: fn(u64), sai
                     wire_version: sailtow::msg::WIRE_VERSION,
                     misbehave: None,
                     trivial: false,
-                    on_tick: if i == 0 { Some(sail_hook) } else { None },
                     injector: Some(setup.injector.clone()),
                     incarnation: 0,
                 };
                 let c = &setup.controller;
-                sc.spawn(move || run_sail(&o, c).unwrap())
+                let mut hook = move |k: u64| {
+                    if i == 0 {
+                        sail_hook(k);
+                    }
+                };
+                sc.spawn(move || run_sail_with(&o, c, &mut hook).unwrap())
             })
             .collect();
         let sum = p.join().unwrap();

@@ -10,22 +10,10 @@ pub fn pull_on_asteroid(sail_mass_kg: f64, r_m: &[Vector3<f64>]) -> Vector3<f64>
     r_m.iter().fold(Vector3::zeros(), |acc, r| acc + G_M3_KG_S2 * sail_mass_kg / r.norm().powi(3) * r)
 }
 
-/// Reference points of a regular ring of N sails:
-/// ξk = (ρ0 cos 2πk/N, ρ0 sin 2πk/N, z0), k = 0..N−1 (MODEL.md §6).
-#[must_use]
-pub fn ring_points(n: usize, rho0_m: f64, z0_m: f64) -> Vec<Vector3<f64>> {
-    (0..n)
-        .map(|k| {
-            let phi = std::f64::consts::TAU * k as f64 / n as f64;
-            Vector3::new(rho0_m * phi.cos(), rho0_m * phi.sin(), z0_m)
-        })
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::design::DisplacedOrbit;
+    use crate::design::{DisplacedOrbit, ring_points};
 
     #[test]
     fn val_uniform_ring_in_plane_pull_cancels_and_is_linear_in_n() {

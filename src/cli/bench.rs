@@ -7,7 +7,7 @@
 use super::sim::{ScenarioArgs, run_dir};
 use crate::clock::{TimerFd, monotonic_ns};
 use crate::measure::{Percentiles, Recorder, histogram_from_hlog, new_histogram};
-use crate::node::threads::run_threads;
+
 use crate::orchestrate::{RunOptions, new_run_id, orchestrate, this_exe};
 use crate::plot::{LinePlot, Series};
 use crate::sim::Setup;
@@ -129,7 +129,7 @@ pub struct BenchReport {
     /// Sails.
     pub sails: usize,
     /// Host facts.
-    pub host: crate::node::plant::HostFacts,
+    pub host: crate::runfolder::HostFacts,
     /// Wall time of each measurement at each rate [s].
     pub duration_s: f64,
     /// Interleaved rounds.
@@ -316,6 +316,40 @@ fn row(name: &str, m: &Measured) {
     );
 }
 
+/// The full loop on threads in this process (crossbeam channels), with
+/// the scenario and `sets`, writing its run folder to `dir`.
+fn threads_run(
+    a: &BenchArgs,
+    dir: &Path,
+    sets: &[String],
+) -> anyhow::Result<(crate::runfolder::LoopSummary, crate::node::report::Meas)> {
+    let s = super::sim::load_scenario(a.input.scenario.as_deref(), &[a.input.set.clone(), sets.to_vec()].concat())?;
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let setup = Setup::from_scenario(&s);
+    let o = crate::node::plant::PlantOptions {
+        run_id: new_run_id(),
+        out_dir: dir.to_path_buf(),
+        loop_cfg: s.run_loop.clone(),
+        scenario: s.clone(),
+        status_line: false,
+        report_every_s: 1.0,
+        trivial: false,
+        replay_late: None,
+    };
+    let sail = |i: usize| crate::node::sail::SailOptions {
+        run_id: o.run_id.clone(),
+        sails: vec![i],
+        connect_timeout_s: s.run_loop.connect_timeout_s,
+        peer_timeout_s: s.run_loop.peer_timeout_s,
+        wire_version: crate::msg::WIRE_VERSION,
+        misbehave: None,
+        trivial: false,
+        injector: Some(setup.injector.clone()),
+        incarnation: 0,
+    };
+    Ok(crate::node::channel::run_threads(&setup, &o, sail)?)
+}
+
 /// Run `sailtow bench`.
 ///
 /// # Errors
@@ -325,7 +359,6 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
     // The in-process measurements (timer floor, threads) run here.
     let refused = a.rt.apply("sailtow bench");
     let mut first_full_rt: Option<serde_json::Value> = None;
-    let setup = Setup::from_scenario(&s);
     let sails = s.sail.count;
     let dir = run_dir(a.out.as_deref(), "bench")?;
     let rounds = a.rounds.max(1);
@@ -357,9 +390,10 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
                 first_full_rt = Some(fs["realtime_settings"]["processes"].clone());
             }
             let cpu0 = cpu_s(libc::RUSAGE_SELF);
-            let r = run_threads(&setup, Some(rate), a.deadline_fraction, ticks);
+            let (r, m) = threads_run(a, &dir.join(format!("threads-{rate}-{round}")), &sets)?;
             let cpu = cpu_s(libc::RUSAGE_SELF) - cpu0;
-            thr.add(&r.round_trip.total, &r.lateness.total, r.complete, r.ticks + r.missed, cpu, r.wall_s);
+            let c = &r.counts;
+            thr.add(&m.round_trip.total, &m.lateness.total, c.complete, c.ticks + c.missed, cpu, r.wall_s);
             process_run(a, &s, &dir.join(format!("one-{rate}-{round}")), &sets, false, true, &mut one)?;
         }
         let (tf, ipc, full, thr, one) = (tf.done(), ipc.done(), full.done(), thr.done(), one.done());
@@ -381,11 +415,11 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
         format!("run.duration_s={}", a.lockstep_ticks as f64 * s.dynamics.dt_s),
     ];
     let ls = process_run(a, &s, &dir.join("lockstep-ipc"), &lock_sets, false, false, &mut Acc::default())?;
-    let lt = run_threads(&setup, None, 1.0, a.lockstep_ticks);
+    let (lt, _) = threads_run(a, &dir.join("lockstep-threads"), &lock_sets)?;
     let l1 = process_run(a, &s, &dir.join("lockstep-one-process"), &lock_sets, false, true, &mut Acc::default())?;
     let lockstep = Lockstep {
         lockstep_ipc_ticks_per_s: ls["achieved_rate_hz"].as_f64().unwrap_or(0.0),
-        lockstep_inprocess_ticks_per_s: lt.ticks as f64 / lt.wall_s.max(1e-9),
+        lockstep_inprocess_ticks_per_s: lt.achieved_rate_hz,
         lockstep_ipc_one_process_ticks_per_s: l1["achieved_rate_hz"].as_f64().unwrap_or(0.0),
         ticks: a.lockstep_ticks,
     };
@@ -400,7 +434,7 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
         ipc_floor_over_timer_floor_p99: first.ipc_floor_over_timer_floor_p99,
         lockstep,
         sails,
-        host: crate::node::plant::host_facts(),
+        host: crate::runfolder::host_facts(),
         duration_s: a.duration_s,
         rounds,
         rates: rates.clone(),

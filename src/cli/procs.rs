@@ -75,13 +75,11 @@ pub struct SailCli {
     pub rt: crate::rt::RtSettings,
 }
 
-/// input.json of a run folder: the scenario text as read and the
-/// overrides, so `sailtow replay` rebuilds exactly this scenario.
-pub const INPUT_FILE: &str = "input.json";
+pub use crate::runfolder::INPUT_FILE;
 
 fn write_input(dir: &std::path::Path, input: &ScenarioArgs) -> anyhow::Result<()> {
     use anyhow::Context;
-    let (text, name) = match &input.scenario {
+    let (scenario_text, scenario_name) = match &input.scenario {
         Some(p) => (
             std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
             p.display().to_string(),
@@ -90,36 +88,11 @@ fn write_input(dir: &std::path::Path, input: &ScenarioArgs) -> anyhow::Result<()
             (crate::scenario::DEFAULT_SCENARIO_TOML.to_string(), crate::scenario::DEFAULT_SCENARIO_NAME.to_string())
         }
     };
-    let j = serde_json::json!({ "scenario_name": name, "scenario_text": text, "set": input.set });
-    let p = dir.join(INPUT_FILE);
-    std::fs::write(&p, serde_json::to_string_pretty(&j)? + "\n")
-        .with_context(|| format!("cannot write {}", p.display()))
-}
-
-/// The (tick, sail) pairs of the `late` rows of a faults.csv, sorted.
-///
-/// # Errors
-/// An unreadable file or a malformed row, named with its line.
-pub fn read_late_rows(path: &std::path::Path) -> anyhow::Result<Vec<(u64, usize)>> {
-    use anyhow::{Context, bail};
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut lines = text.lines();
-    if lines.next() != Some(crate::node::plant::FAULTS_HEADER) {
-        bail!("{}: not a faults.csv (the first line must be {})", path.display(), crate::node::plant::FAULTS_HEADER);
-    }
-    let mut out = Vec::new();
-    for (no, l) in lines.enumerate() {
-        let c: Vec<&str> = l.split(',').collect();
-        if c.len() != 4 {
-            bail!("{}: line {}: {l:?} is not tick,sail,kind,value", path.display(), no + 2);
-        }
-        if c[2] == "late" {
-            let bad = || format!("{}: line {}: {l:?}: tick and sail must be integers", path.display(), no + 2);
-            out.push((c[0].parse().with_context(bad)?, c[1].parse().with_context(bad)?));
-        }
-    }
-    out.sort_unstable();
-    Ok(out)
+    crate::runfolder::write_input(
+        dir,
+        &crate::runfolder::Input { scenario_name, scenario_text, set: input.set.clone() },
+    )?;
+    Ok(())
 }
 
 fn parse<T: Parser>() -> Result<T, ExitCode> {
@@ -162,7 +135,7 @@ pub fn plant(a: PlantCli) -> ExitCode {
         eprintln!("sailtow-plant: error: cannot create run folder {}: {e}", a.out.display());
         return ExitCode::from(1);
     }
-    let replay_late = match a.replay_late.as_deref().map(read_late_rows).transpose() {
+    let replay_late = match a.replay_late.as_deref().map(crate::runfolder::read_late_rows).transpose() {
         Ok(r) => r,
         Err(e) => {
             eprintln!("sailtow-plant: error: {e:#}");
@@ -181,7 +154,6 @@ pub fn plant(a: PlantCli) -> ExitCode {
         status_line: a.status,
         report_every_s: a.report_every_s,
         trivial: a.trivial,
-        on_tick: None,
         replay_late,
     };
     match run_plant(&o) {
@@ -240,7 +212,6 @@ pub fn sail(a: SailCli) -> ExitCode {
         wire_version: a.wire_version,
         misbehave: a.misbehave,
         trivial: a.trivial,
-        on_tick: None,
         injector: Some(setup.injector.clone()),
         incarnation,
     };

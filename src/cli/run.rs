@@ -296,7 +296,7 @@ pub fn finish_run(
     let summary = augment_summary(dir, Some(s), o, out)?;
     if summary.is_some() {
         if let Ok(rows) = read_rows(&dir.join("trajectory.csv"), s.sail.count) {
-            let targets = crate::control::tight::ring(s.sail.count, s.orbit.rho0_m, s.orbit.z0_m);
+            let targets = crate::design::ring_points(s.sail.count, s.orbit.rho0_m, s.orbit.z0_m);
             write_plots(dir, s, &rows, &targets)?;
         }
         latency_plot(dir, &["round_trip", "state_one_way", "sail_compute", "tick_lateness"])?;

@@ -4,15 +4,15 @@ use super::progress::Progress;
 use crate::metrics::{Event, FormationSummary};
 use crate::model::SailState;
 use crate::plot::{LinePlot, Series};
+use crate::runfolder::RunFiles;
 use crate::scenario::{DEFAULT_SCENARIO_NAME, DEFAULT_SCENARIO_TOML, Scenario, parse_with_overrides};
 use crate::sim::{Setup, SimObserver, run};
+use crate::tick::TickSink;
 use anyhow::Context;
 use clap::Args;
 use nalgebra::Vector3;
 use serde::Serialize;
 use serde_json::Value;
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// The scenario a command runs: a file (or the embedded default) and
@@ -78,7 +78,7 @@ pub fn run_dir(out: Option<&Path>, prefix: &str) -> anyhow::Result<PathBuf> {
     let dir = match out {
         Some(d) => d.to_path_buf(),
         None => {
-            let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+            let secs = crate::clock::unix_s();
             PathBuf::from("runs").join(format!("{prefix}-{secs}"))
         }
     };
@@ -97,20 +97,18 @@ pub struct Row {
     pub ctrl: Vec<Vector3<f64>>,
 }
 
-/// Streams trajectory.csv and events.csv, keeps rows for plots.
+/// Streams trajectory.csv and events.csv (the run folder's writers),
+/// keeps rows for plots.
 pub struct Recorder {
-    traj: BufWriter<File>,
-    events: BufWriter<File>,
+    files: RunFiles,
     /// Rows for the plots.
     pub rows: Vec<Row>,
     /// Events so far.
     pub event_log: Vec<Event>,
-    error: Option<std::io::Error>,
     progress: Progress,
 }
 
-/// Header of trajectory.csv.
-pub const TRAJECTORY_HEADER: &str = "t_s,sail,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,fx_m_s2,fy_m_s2,fz_m_s2";
+pub use crate::runfolder::TRAJECTORY_HEADER;
 
 impl Recorder {
     /// Create the files in `dir`.
@@ -118,21 +116,8 @@ impl Recorder {
     /// # Errors
     /// When a file cannot be created.
     pub fn new(dir: &Path, label: &str) -> anyhow::Result<Self> {
-        let open = |name: &str| -> anyhow::Result<BufWriter<File>> {
-            let p = dir.join(name);
-            Ok(BufWriter::new(File::create(&p).with_context(|| format!("cannot create {}", p.display()))?))
-        };
-        let mut traj = open("trajectory.csv")?;
-        let mut events = open("events.csv")?;
-        writeln!(traj, "{TRAJECTORY_HEADER}")?;
-        writeln!(events, "t_s,kind,i,j,distance_m")?;
-        Ok(Self { traj, events, rows: Vec::new(), event_log: Vec::new(), error: None, progress: Progress::new(label) })
-    }
-
-    fn keep(&mut self, r: std::io::Result<()>) {
-        if let Err(e) = r {
-            self.error.get_or_insert(e);
-        }
+        let files = RunFiles::create(dir, false)?;
+        Ok(Self { files, rows: Vec::new(), event_log: Vec::new(), progress: Progress::new(label) })
     }
 
     /// Flush the files; the first write error, if any.
@@ -141,12 +126,7 @@ impl Recorder {
     /// The first write error.
     pub fn finish(&mut self) -> anyhow::Result<()> {
         self.progress.finish();
-        if let Some(e) = self.error.take() {
-            return Err(e).context("writing the run files failed");
-        }
-        self.traj.flush().context("cannot write trajectory.csv")?;
-        self.events.flush().context("cannot write events.csv")?;
-        Ok(())
+        self.files.finish().context("writing the run files failed")
     }
 
     /// Seconds since the recorder was made.
@@ -156,25 +136,19 @@ impl Recorder {
     }
 }
 
-impl SimObserver for Recorder {
+impl TickSink for Recorder {
     fn output(&mut self, t_s: f64, states: &[SailState], ctrl: &[Vector3<f64>]) {
-        for (i, (s, u)) in states.iter().zip(ctrl).enumerate() {
-            let r = writeln!(
-                self.traj,
-                "{t_s},{i},{},{},{},{},{},{},{},{},{}",
-                s.r_m.x, s.r_m.y, s.r_m.z, s.v_m_s.x, s.v_m_s.y, s.v_m_s.z, u.x, u.y, u.z
-            );
-            self.keep(r);
-        }
+        self.files.output(t_s, states, ctrl);
         self.rows.push(Row { t_s, states: states.to_vec(), ctrl: ctrl.to_vec() });
     }
 
     fn event(&mut self, e: &Event) {
-        let r = writeln!(self.events, "{},{},{},{},{}", e.t_s, e.kind.as_str(), e.i, e.j, e.distance_m);
-        self.keep(r);
+        self.files.event(e);
         self.event_log.push(*e);
     }
+}
 
+impl SimObserver for Recorder {
     fn progress(&mut self, done: u64, total: u64) {
         self.progress.update(done, total, "");
     }

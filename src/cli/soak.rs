@@ -8,10 +8,10 @@
 use super::args::{duration_s, fraction, positive, report_every_s};
 use super::run::{finish_run, loop_options, print_realtime, print_table, run_id_or_new};
 use super::sim::{BadScenario, ScenarioArgs, run_dir};
-use crate::node::plant::INTERVALS_HEADER;
 use crate::orchestrate::{LiveProcesses, orchestrate_with};
 use crate::procfs::ProcSample;
 use crate::rt::RtSettings;
+use crate::runfolder::INTERVALS_HEADER;
 use anyhow::{Context, bail};
 use clap::Args;
 use serde::Serialize;

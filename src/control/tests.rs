@@ -1,6 +1,7 @@
-use super::tight::{FieldGains, consistent_b, ring, ring_radius_for_b, ring_stability};
+use super::tight::{FieldGains, consistent_b, ring_radius_for_b, ring_stability};
 use super::*;
 use crate::design::DisplacedOrbit;
+use crate::design::ring_points as ring;
 use crate::model::{Asteroid, Dynamics, Geometry, ModelKind, Sail};
 use crate::scenario::AvoidRule;
 use crate::sim::Plant;

@@ -2,6 +2,7 @@
 //! sliding-mode control (eqs 44–51).
 
 use super::{ControlModel, Controller, CtrlContext};
+use crate::design::ring_points as ring;
 use crate::model::SailState;
 use crate::model::dynamics::simplified_accel;
 use nalgebra::{DMatrix, Vector3};
@@ -81,12 +82,6 @@ impl FieldGains {
         }
         a
     }
-}
-
-/// Reference points of a regular ring (MODEL.md §6).
-#[must_use]
-pub fn ring(n: usize, rho_m: f64, z_m: f64) -> Vec<Vector3<f64>> {
-    crate::analysis::tow::ring_points(n, rho_m, z_m)
 }
 
 /// eq 41 for a regular N-gon: the b that makes the targets an equilibrium

@@ -322,5 +322,17 @@ pub fn design_report(
     }
 }
 
+/// Reference points of a regular ring of N sails:
+/// ξk = (ρ0 cos 2πk/N, ρ0 sin 2πk/N, z0), k = 0..N−1 (MODEL.md §6).
+#[must_use]
+pub fn ring_points(n: usize, rho0_m: f64, z0_m: f64) -> Vec<Vector3<f64>> {
+    (0..n)
+        .map(|k| {
+            let phi = std::f64::consts::TAU * k as f64 / n as f64;
+            Vector3::new(rho0_m * phi.cos(), rho0_m * phi.sin(), z0_m)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests;

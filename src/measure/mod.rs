@@ -17,7 +17,7 @@ pub fn new_histogram() -> Histogram<u64> {
 }
 
 /// One histogram in summary.json [µs].
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct Percentiles {
     /// Median.
     pub p50_us: f64,

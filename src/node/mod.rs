@@ -1,14 +1,24 @@
-//! The plant and sail processes' loops over iceoryx2 shared memory.
+//! The plant and sail loops, written once over a transport
+//! ([`transport`]): iceoryx2 shared memory between processes ([`ipc`]),
+//! crossbeam channels between threads ([`channel`]); [`pacing`] says when a
+//! tick starts and how long its controls are awaited; [`report`] holds the
+//! histograms and the report thread.
 //!
 //! Every process passes iceoryx2 an explicit configuration (the built-in
 //! defaults, [`ipc_config`]): nothing is read from the working directory.
 //! Every wait has a deadline after which the subscribers are polled: the
 //! library can lose a wakeup (IPC-NOTES.md pitfall 1).
 
+pub mod channel;
+pub mod ipc;
+#[cfg(test)]
+mod mock;
+pub mod pacing;
 pub mod plant;
 pub mod pool;
+pub mod report;
 pub mod sail;
-pub mod threads;
+pub mod transport;
 
 /// The iceoryx2 service variant of every sailtow port: `ipc::Service` with a
 /// pooled shared-state policy, so publishing allocates nothing (see [`pool`]).
@@ -61,6 +71,12 @@ impl LoopError {
             Self::InjectedCrash(_) => crate::inject::CRASH_EXIT_CODE,
             Self::Ipc { .. } | Self::Io { .. } => 1,
         }
+    }
+}
+
+impl From<crate::runfolder::FileError> for LoopError {
+    fn from(e: crate::runfolder::FileError) -> Self {
+        Self::Io { what: e.what, source: e.source }
     }
 }
 

@@ -1,16 +1,16 @@
 //! One sail's controller process: subscribes to the plant's state,
 //! computes its control with the formation law, publishes it back.
 
-use super::{LoopError, catch_termination, create_node, ipc, service_name, termination_requested};
-use crate::clock::monotonic_ns;
+use super::ipc::IpcSailPort;
+use super::plant::{LoopHooks, NoHooks};
+use super::transport::SailPort;
+use super::{LoopError, catch_termination, termination_requested};
+use crate::clock::Clock;
 use crate::control::Controller;
 use crate::inject::{Injector, SailFault};
 use crate::model::SailState;
-use crate::msg::{FLAG_FINAL, FLAG_STOP, PlantState, SailControl, control_event, control_service, state_service};
-
-use iceoryx2::prelude::ServiceName;
+use crate::msg::{FLAG_FINAL, FLAG_STOP, SailControl};
 use nalgebra::Vector3;
-use std::time::Duration;
 
 /// How a sail process is set up.
 #[derive(Debug, Clone)]
@@ -32,8 +32,6 @@ pub struct SailOptions {
     pub misbehave: Option<Misbehave>,
     /// The IPC floor of `sailtow bench`: answer with zero control, no law.
     pub trivial: bool,
-    /// Called with the tick after every state answered (the allocation test).
-    pub on_tick: Option<fn(u64)>,
     /// The scenario's `[faults]` and dropouts, which this process applies
     /// to itself (None: none).
     pub injector: Option<Injector>,
@@ -80,10 +78,6 @@ pub struct SailReport {
     pub controls: u64,
 }
 
-/// Poll step of every wait: after it the subscriber is polled even without
-/// a wakeup.
-const POLL: Duration = Duration::from_millis(10);
-
 /// A readable name for the sails a process plays: "sail 3", "sails 0–5".
 #[must_use]
 pub fn sails_label(sails: &[usize]) -> String {
@@ -94,103 +88,60 @@ pub fn sails_label(sails: &[usize]) -> String {
     }
 }
 
-/// One hosted sail's port and counters.
-struct Hosted<P> {
-    sail: usize,
-    ctl_name: ServiceName,
-    publisher: P,
-    seq: u64,
-}
-
-/// Run the sail loop until the plant says stop. One process may play
-/// several sails (`loop.sail_processes = "one"`): it reads each state once,
-/// computes every hosted sail's control from it (one context per tick),
-/// publishes each on its own `control/<i>` service and notifies the plant
-/// once per tick, and before an injected delay so that the controls
-/// already sent are seen on time.
+/// Run the sail process over iceoryx2 until the plant says stop.
 ///
 /// # Errors
 /// A protocol mismatch, a missing or dead plant, an iceoryx2 failure.
-#[allow(clippy::too_many_lines)]
 pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailReport, LoopError> {
+    run_sail_with(o, controller, &mut NoHooks)
+}
+
+/// [`run_sail`] with hooks (called after every state answered).
+///
+/// # Errors
+/// As [`run_sail`].
+pub fn run_sail_with<C: Controller>(
+    o: &SailOptions,
+    controller: &C,
+    hooks: &mut impl LoopHooks,
+) -> Result<SailReport, LoopError> {
     catch_termination();
     let label = sails_label(&o.sails);
-    let ids: Vec<String> = o.sails.iter().map(ToString::to_string).collect();
-    let node = create_node(&format!("sailtow-sail-{}-{}", ids.join("-"), o.run_id))?;
-    let st_name = service_name(&state_service(&o.run_id))?;
-    let ev_name = service_name(&control_event(&o.run_id))?;
-    let ctl_names: Vec<ServiceName> =
-        o.sails.iter().map(|i| service_name(&control_service(&o.run_id, *i))).collect::<Result<_, _>>()?;
-    // The plant creates the services; wait for them (with a deadline).
-    let t0 = monotonic_ns();
-    let timeout_ns = (o.connect_timeout_s * 1e9) as u64;
-    let (state, state_ev, ctls, ctl_ev) = loop {
-        let r = (
-            node.service_builder(&st_name).publish_subscribe::<PlantState>().open(),
-            node.service_builder(&st_name).event().open(),
-            ctl_names
-                .iter()
-                .map(|n| {
-                    node.service_builder(n).publish_subscribe::<SailControl>().open().map_err(|e| format!("{n}: {e:?}"))
-                })
-                .collect::<Result<Vec<_>, String>>(),
-            node.service_builder(&ev_name).event().open(),
-        );
-        match r {
-            (Ok(a), Ok(b), Ok(c), Ok(d)) => break (a, b, c, d),
-            (a, b, c, d) => {
-                if termination_requested() {
-                    return Ok(SailReport { controls: 0 });
-                }
-                if monotonic_ns() - t0 > timeout_ns {
-                    let why = [
-                        a.err().map(|e| format!("{st_name}: {e:?}")),
-                        b.err().map(|e| format!("{st_name} (event): {e:?}")),
-                        c.err(),
-                        d.err().map(|e| format!("{ev_name} (event): {e:?}")),
-                    ];
-                    let why: Vec<String> = why.into_iter().flatten().collect();
-                    return Err(LoopError::Timeout(format!(
-                        "{label}: the plant's services did not appear within {} s ({})",
-                        o.connect_timeout_s,
-                        why.join("; ")
-                    )));
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-        }
-    };
-    let sub = ipc(state.subscriber_builder().create(), || format!("subscriber on {st_name}"))?;
-    let listener = ipc(state_ev.listener_builder().create(), || format!("listener on {st_name}"))?;
-    let mut hosted = Vec::with_capacity(o.sails.len());
-    for ((sail, ctl), ctl_name) in o.sails.iter().zip(&ctls).zip(ctl_names) {
-        let publisher = ipc(ctl.publisher_builder().create(), || {
-            format!("publisher on {ctl_name} (is another process already playing sail {sail}?)")
-        })?;
-        hosted.push(Hosted { sail: *sail, ctl_name, publisher, seq: 0 });
+    match IpcSailPort::connect(&o.run_id, &o.sails, &label, o.connect_timeout_s)? {
+        Some(mut port) => sail_loop(&mut port, o, controller, hooks),
+        None => Ok(SailReport { controls: 0 }),
     }
-    let notifier = ipc(ctl_ev.notifier_builder().create(), || format!("notifier on {ev_name}"))?;
+}
 
+/// The sail loop, over any transport. One process may play several sails
+/// (`loop.sail_processes = "one"`): it reads each state once, computes
+/// every hosted sail's control from it (one context per tick), sends each
+/// on its own channel and notifies the plant once per tick, and before an
+/// injected delay so that the controls already sent are seen on time.
+///
+/// # Errors
+/// A protocol mismatch, a missing or dead plant, a transport failure.
+pub fn sail_loop<P: SailPort, C: Controller>(
+    port: &mut P,
+    o: &SailOptions,
+    controller: &C,
+    hooks: &mut impl LoopHooks,
+) -> Result<SailReport, LoopError> {
+    let label = sails_label(&o.sails);
     let mut states: Vec<SailState> = Vec::with_capacity(crate::msg::MAX_SAILS);
+    let mut seqs = vec![0_u64; o.sails.len()];
     let mut last_seq = u64::MAX;
     // The plant may republish a state (lockstep, after a restart): answer
     // each (tick, flags) once.
     let mut answered: Option<(u64, u32)> = None;
-    let mut last_rx_ns = monotonic_ns();
+    let mut last_rx_ns = port.clock().now_ns();
     let mut report = SailReport { controls: 0 };
     loop {
-        // The listener's own timed wait (µs timeout, no allocation, unlike
-        // a WaitSet's), which also drains the wakeups, then poll the
-        // subscriber whatever woke us.
-        let _ = listener.timed_wait(|_| {}, POLL);
+        let newest = port.next_state()?;
         if termination_requested() {
             return Ok(report);
         }
-        let mut newest: Option<PlantState> = None;
-        while let Some(s) = ipc(sub.receive(), || format!("receive on {st_name}"))? {
-            newest = Some(*s);
-        }
-        let now = monotonic_ns();
+        let now = port.clock().now_ns();
         let Some(st) = newest.filter(|s| s.seq != last_seq) else {
             if (now - last_rx_ns) as f64 > o.peer_timeout_s * 1e9 {
                 return Err(LoopError::PlantGone(o.peer_timeout_s));
@@ -232,19 +183,19 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
         }
         let ctx = (!o.trivial).then(|| controller.context(st.t_sim_s));
         let mut unsent = false;
-        for h in &mut hosted {
+        for (slot, &sail) in o.sails.iter().enumerate() {
             // Injected faults (never on the final state, which is not applied).
             let fault = match &o.injector {
-                Some(inj) if applied => inj.sail_fault(st.tick, h.sail),
+                Some(inj) if applied => inj.sail_fault(st.tick, sail),
                 _ => SailFault::Answer { delay_ns: 0 },
             };
             if matches!(fault, SailFault::Crash | SailFault::Freeze | SailFault::Dropout) {
                 continue;
             }
-            let t_recv_ns = monotonic_ns();
+            let t_recv_ns = port.clock().now_ns();
             let u = match &ctx {
                 None => Vector3::zeros(),
-                Some(ctx) => controller.control(ctx, h.sail, &states),
+                Some(ctx) => controller.control(ctx, sail, &states),
             };
             if let SailFault::Answer { delay_ns } = fault
                 && delay_ns > 0
@@ -252,26 +203,26 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
                 // The injected extra compute time; what was sent before it
                 // is announced first.
                 if unsent {
-                    ipc(notifier.notify(), || format!("notify {ev_name}"))?;
+                    port.notify()?;
                     unsent = false;
                 }
-                std::thread::sleep(Duration::from_nanos(delay_ns));
+                port.clock().sleep_ns(delay_ns);
             }
             if fault == SailFault::DropReply {
                 continue;
             }
-            let t_send_ns = monotonic_ns();
+            let t_send_ns = port.clock().now_ns();
             let msg = SailControl {
                 version: o.wire_version,
-                sail: h.sail as u32,
+                sail: sail as u32,
                 tick: st.tick,
-                seq: h.seq,
+                seq: seqs[slot],
                 t_recv_ns,
                 t_send_ns,
                 compute_ns: t_send_ns - t_recv_ns,
                 accel_m_s2: [u.x, u.y, u.z],
             };
-            h.seq += 1;
+            seqs[slot] += 1;
             if let Some(m) = o.misbehave {
                 let mut bad = msg;
                 match m {
@@ -281,19 +232,15 @@ pub fn run_sail<C: Controller>(o: &SailOptions, controller: &C) -> Result<SailRe
                     Misbehave::WrongSail => bad.sail += 1,
                     Misbehave::Duplicate => {}
                 }
-                let sample = ipc(h.publisher.loan_uninit(), || format!("loan on {}", h.ctl_name))?;
-                ipc(sample.write_payload(bad).send(), || format!("send on {}", h.ctl_name))?;
+                port.send(slot, &bad)?;
             }
-            let sample = ipc(h.publisher.loan_uninit(), || format!("loan on {}", h.ctl_name))?;
-            ipc(sample.write_payload(msg).send(), || format!("send on {}", h.ctl_name))?;
+            port.send(slot, &msg)?;
             unsent = true;
             report.controls += 1;
         }
         if unsent {
-            ipc(notifier.notify(), || format!("notify {ev_name}"))?;
+            port.notify()?;
         }
-        if let Some(f) = o.on_tick {
-            f(st.tick);
-        }
+        hooks.tick(st.tick);
     }
 }

@@ -233,7 +233,7 @@ pub struct RunSection {
 }
 
 /// `[loop] mode`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LoopMode {
     /// Ticks on an absolute monotonic schedule at `rate_hz`.

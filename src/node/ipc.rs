@@ -1,0 +1,310 @@
+//! The transport over iceoryx2 shared memory (docs/ICD.md): the plant
+//! creates `state` (publish-subscribe and event), one `control/<i>` per
+//! sail and the shared `control` event; each sail process opens them.
+//!
+//! Waits: in lockstep the listener's own timed wait (µs timeout, no
+//! allocation); with a wake time, one epoll set on the listener and a
+//! timerfd armed at that time (epoll timeouts round to ms; the WaitSet
+//! allocates per wake-up). Every wait ends after one poll period.
+
+use super::transport::{POLL_NS, PlantPort, SailPort};
+use super::{IpcService, LoopError, create_node, io, ipc, service_name, termination_requested};
+use crate::clock::{Clock, Epoll, Monotonic, TimerFd};
+use crate::msg::{PlantState, SailControl, control_event, control_service, state_service};
+use crate::scenario::SailProcesses;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::time::Duration;
+
+type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<IpcService, T, ()>;
+
+const POLL: Duration = Duration::from_nanos(POLL_NS);
+const POLL_MS: i32 = (POLL_NS / 1_000_000) as i32;
+
+/// The plant's ports on iceoryx2.
+pub struct IpcPlantPort {
+    clock: Monotonic,
+    // The node and the services live as long as the ports.
+    _node: Node<IpcService>,
+    state: PubSub<PlantState>,
+    _state_ev: iceoryx2::service::port_factory::event::PortFactory<IpcService>,
+    _ctl_ev: iceoryx2::service::port_factory::event::PortFactory<IpcService>,
+    ctl_services: Vec<(ServiceName, PubSub<SailControl>)>,
+    st_name: ServiceName,
+    publisher: Publisher<IpcService, PlantState, ()>,
+    notifier: Notifier<IpcService>,
+    listener: Listener<IpcService>,
+    subs: Vec<Subscriber<IpcService, SailControl, ()>>,
+    epoll: Epoll,
+    wake: TimerFd,
+    armed_ns: u64,
+}
+
+impl IpcPlantPort {
+    /// Create the services of run `run` for `n` sails.
+    ///
+    /// # Errors
+    /// iceoryx2 failures (another plant with the same run id among them).
+    pub fn create(run: &str, n: usize) -> Result<Self, LoopError> {
+        let node = create_node(&format!("sailtow-plant-{run}"))?;
+        let _ = super::cleanup_dead_nodes(&node);
+        let st_name = service_name(&state_service(run))?;
+        let ev_name = service_name(&control_event(run))?;
+        let already = |what: &str| format!("create {what} (is another plant running with run id '{run}'?)");
+        let state = ipc(
+            node.service_builder(&st_name)
+                .publish_subscribe::<PlantState>()
+                .max_publishers(1)
+                .max_subscribers(n + 4)
+                .subscriber_max_buffer_size(1)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create(),
+            || already(&format!("service {st_name}")),
+        )?;
+        let state_ev =
+            ipc(node.service_builder(&st_name).event().max_notifiers(1).max_listeners(n + 4).create(), || {
+                already(&format!("event service {st_name}"))
+            })?;
+        let ctl_ev =
+            ipc(node.service_builder(&ev_name).event().max_notifiers(n + 2).max_listeners(2).create(), || {
+                already(&format!("event service {ev_name}"))
+            })?;
+        let mut ctl_services = Vec::with_capacity(n);
+        for i in 0..n {
+            let name = service_name(&control_service(run, i))?;
+            let svc = ipc(
+                node.service_builder(&name)
+                    .publish_subscribe::<SailControl>()
+                    .max_publishers(1)
+                    .max_subscribers(2)
+                    .subscriber_max_buffer_size(8)
+                    .history_size(0)
+                    .enable_safe_overflow(true)
+                    .create(),
+                || already(&format!("service {name}")),
+            )?;
+            ctl_services.push((name, svc));
+        }
+        let publisher = ipc(state.publisher_builder().create(), || format!("publisher on {st_name}"))?;
+        let notifier = ipc(state_ev.notifier_builder().create(), || format!("notifier on {st_name}"))?;
+        let listener = ipc(ctl_ev.listener_builder().create(), || format!("listener on {ev_name}"))?;
+        let mut subs = Vec::with_capacity(n);
+        for (name, svc) in &ctl_services {
+            subs.push(ipc(svc.subscriber_builder().create(), || format!("subscriber on {name}"))?);
+        }
+        let epoll = io(Epoll::new(), || "epoll".into())?;
+        let wake = io(TimerFd::periodic(u64::MAX / 2, 0), || "wake timerfd".into())?;
+        io(epoll.add(&listener), || "epoll: add the control listener".into())?;
+        io(epoll.add(&wake), || "epoll: add the wake timer".into())?;
+        Ok(Self {
+            clock: Monotonic,
+            _node: node,
+            state,
+            _state_ev: state_ev,
+            _ctl_ev: ctl_ev,
+            ctl_services,
+            st_name,
+            publisher,
+            notifier,
+            listener,
+            subs,
+            epoll,
+            wake,
+            armed_ns: u64::MAX / 2,
+        })
+    }
+
+    /// Wait until every sail is connected (a publisher on its control
+    /// service, and a subscriber on the state per sail process), at most
+    /// `timeout_s`. Returns at once on SIGINT/SIGTERM (the caller then
+    /// writes an empty run folder).
+    ///
+    /// # Errors
+    /// [`LoopError::Timeout`] naming the sails that did not connect.
+    pub fn wait_connected(&self, run: &str, layout: SailProcesses, timeout_s: f64) -> Result<(), LoopError> {
+        let n = self.ctl_services.len();
+        let t0 = self.clock.now_ns();
+        let subs_wanted = match layout {
+            SailProcesses::PerSail => n,
+            SailProcesses::One => 1,
+        };
+        loop {
+            let missing: Vec<usize> =
+                (0..n).filter(|i| self.ctl_services[*i].1.dynamic_config().number_of_publishers() == 0).collect();
+            let subs = self.state.dynamic_config().number_of_subscribers();
+            if (missing.is_empty() && subs >= subs_wanted) || termination_requested() {
+                return Ok(());
+            }
+            if (self.clock.now_ns() - t0) as f64 > timeout_s * 1e9 {
+                return Err(LoopError::Timeout(format!(
+                    "sails {missing:?} did not connect within {timeout_s} s ({subs} of {subs_wanted} sail processes subscribed to the state; run id '{run}')"
+                )));
+            }
+            let _ = self.listener.timed_wait(|_| {}, Duration::from_millis(10));
+        }
+    }
+}
+
+impl PlantPort for IpcPlantPort {
+    type Clock = Monotonic;
+
+    fn clock(&self) -> &Monotonic {
+        &self.clock
+    }
+
+    fn publish(&mut self, state: &PlantState) -> Result<(), LoopError> {
+        let name = &self.st_name;
+        let sample = ipc(self.publisher.loan_uninit(), || format!("loan on {name}"))?;
+        ipc(sample.write_payload(*state).send(), || format!("send on {name}"))?;
+        ipc(self.notifier.notify(), || format!("notify {name}"))?;
+        Ok(())
+    }
+
+    fn drain<F: FnMut(usize, &SailControl) -> Result<(), LoopError>>(&mut self, mut f: F) -> Result<(), LoopError> {
+        for (i, sub) in self.subs.iter().enumerate() {
+            while let Some(sample) = ipc(sub.receive(), || format!("receive on {}", self.ctl_services[i].0))? {
+                let c: SailControl = *sample;
+                drop(sample);
+                f(i, &c)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn wait(&mut self, wake_at_ns: Option<u64>) -> Result<(), LoopError> {
+        match wake_at_ns {
+            // timed_wait drains the wake-ups itself.
+            None => {
+                let _ = self.listener.timed_wait(|_| {}, POLL);
+            }
+            Some(at) => {
+                if at != self.armed_ns {
+                    io(self.wake.arm_once(at), || "arm the wake timer".into())?;
+                    self.armed_ns = at;
+                }
+                io(self.epoll.wait(POLL_MS), || "epoll wait".into())?;
+                // The epoll wait does not drain the listener.
+                let _ = self.listener.try_wait(|_| {});
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A sail process's ports on iceoryx2.
+pub struct IpcSailPort {
+    clock: Monotonic,
+    _node: Node<IpcService>,
+    st_name: ServiceName,
+    ev_name: ServiceName,
+    sub: Subscriber<IpcService, PlantState, ()>,
+    listener: Listener<IpcService>,
+    publishers: Vec<(ServiceName, Publisher<IpcService, SailControl, ()>)>,
+    notifier: Notifier<IpcService>,
+}
+
+impl IpcSailPort {
+    /// Open the services of run `run` for the sails `sails` (`label` names
+    /// them in errors), waiting at most `timeout_s` for the plant to
+    /// create them; subscribe to the state first, then take each control
+    /// publisher (docs/ICD.md). None: SIGINT/SIGTERM while waiting.
+    ///
+    /// # Errors
+    /// [`LoopError::Timeout`] naming what did not appear; iceoryx2 failures.
+    pub fn connect(run: &str, sails: &[usize], label: &str, timeout_s: f64) -> Result<Option<Self>, LoopError> {
+        let clock = Monotonic;
+        let ids: Vec<String> = sails.iter().map(ToString::to_string).collect();
+        let node = create_node(&format!("sailtow-sail-{}-{run}", ids.join("-")))?;
+        let st_name = service_name(&state_service(run))?;
+        let ev_name = service_name(&control_event(run))?;
+        let ctl_names: Vec<ServiceName> =
+            sails.iter().map(|i| service_name(&control_service(run, *i))).collect::<Result<_, _>>()?;
+        let t0 = clock.now_ns();
+        let timeout_ns = (timeout_s * 1e9) as u64;
+        let (state, state_ev, ctls, ctl_ev) = loop {
+            let r = (
+                node.service_builder(&st_name).publish_subscribe::<PlantState>().open(),
+                node.service_builder(&st_name).event().open(),
+                ctl_names
+                    .iter()
+                    .map(|n| {
+                        node.service_builder(n)
+                            .publish_subscribe::<SailControl>()
+                            .open()
+                            .map_err(|e| format!("{n}: {e:?}"))
+                    })
+                    .collect::<Result<Vec<_>, String>>(),
+                node.service_builder(&ev_name).event().open(),
+            );
+            match r {
+                (Ok(a), Ok(b), Ok(c), Ok(d)) => break (a, b, c, d),
+                (a, b, c, d) => {
+                    if termination_requested() {
+                        return Ok(None);
+                    }
+                    if clock.now_ns() - t0 > timeout_ns {
+                        let why = [
+                            a.err().map(|e| format!("{st_name}: {e:?}")),
+                            b.err().map(|e| format!("{st_name} (event): {e:?}")),
+                            c.err(),
+                            d.err().map(|e| format!("{ev_name} (event): {e:?}")),
+                        ];
+                        let why: Vec<String> = why.into_iter().flatten().collect();
+                        return Err(LoopError::Timeout(format!(
+                            "{label}: the plant's services did not appear within {timeout_s} s ({})",
+                            why.join("; ")
+                        )));
+                    }
+                    clock.sleep_ns(20_000_000);
+                }
+            }
+        };
+        let sub = ipc(state.subscriber_builder().create(), || format!("subscriber on {st_name}"))?;
+        let listener = ipc(state_ev.listener_builder().create(), || format!("listener on {st_name}"))?;
+        let mut publishers = Vec::with_capacity(sails.len());
+        for ((sail, ctl), ctl_name) in sails.iter().zip(&ctls).zip(ctl_names) {
+            let publisher = ipc(ctl.publisher_builder().create(), || {
+                format!("publisher on {ctl_name} (is another process already playing sail {sail}?)")
+            })?;
+            publishers.push((ctl_name, publisher));
+        }
+        let notifier = ipc(ctl_ev.notifier_builder().create(), || format!("notifier on {ev_name}"))?;
+        Ok(Some(Self { clock, _node: node, st_name, ev_name, sub, listener, publishers, notifier }))
+    }
+}
+
+impl SailPort for IpcSailPort {
+    type Clock = Monotonic;
+
+    fn clock(&self) -> &Monotonic {
+        &self.clock
+    }
+
+    fn next_state(&mut self) -> Result<Option<PlantState>, LoopError> {
+        // The listener's own timed wait (µs timeout, no allocation, unlike
+        // a WaitSet's), which also drains the wake-ups; then the subscriber
+        // is polled whatever woke us.
+        let _ = self.listener.timed_wait(|_| {}, POLL);
+        let mut newest = None;
+        while let Some(s) = ipc(self.sub.receive(), || format!("receive on {}", self.st_name))? {
+            newest = Some(*s);
+        }
+        Ok(newest)
+    }
+
+    fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {
+        let (name, publisher) = &self.publishers[slot];
+        let sample = ipc(publisher.loan_uninit(), || format!("loan on {name}"))?;
+        ipc(sample.write_payload(*control).send(), || format!("send on {name}"))?;
+        Ok(())
+    }
+
+    fn notify(&mut self) -> Result<(), LoopError> {
+        ipc(self.notifier.notify(), || format!("notify {}", self.ev_name))?;
+        Ok(())
+    }
+}

@@ -1,0 +1,1 @@
+//! A scripted transport on a mock clock (unit tests of the loop's accounting).

@@ -1,0 +1,469 @@
+//! The run folder: every file a run writes, its format, its writer and its
+//! reader, in one place.
+//!
+//! | file | written by | format |
+//! |---|---|---|
+//! | `trajectory.csv` | sim, plant ([`RunFiles`]) | [`TRAJECTORY_HEADER`], one row per sail per output step |
+//! | `events.csv` | sim, plant ([`RunFiles`]) | [`EVENTS_HEADER`] |
+//! | `faults.csv` | plant ([`RunFiles`]); read by replay ([`read_late_rows`]) | [`FAULTS_HEADER`] |
+//! | `intervals.csv` | the plant's report thread ([`write_interval_row`]); followed by soak | [`INTERVALS_HEADER`] |
+//! | `input.json` | plant ([`write_input`]); read by replay ([`read_input`]) | [`Input`] |
+//! | `summary.json` | plant ([`write_summary`]), augmented by run/soak; read typed ([`read_summary`]) | [`LoopSummary`] |
+//! | `supervision.csv` | run, soak | [`SUPERVISION_HEADER`] |
+//!
+//! One trajectory writer serves `sim` and the plant, so "lockstep equals
+//! sim byte for byte" holds by construction.
+
+use crate::measure::Percentiles;
+use crate::metrics::{Event, FormationSummary};
+use crate::model::SailState;
+use crate::scenario::{LoopMode, Scenario};
+use crate::tick::{Counts, InjectedCounts, TickSink};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Header of trajectory.csv.
+pub const TRAJECTORY_HEADER: &str = "t_s,sail,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,fx_m_s2,fy_m_s2,fz_m_s2";
+/// Header of events.csv.
+pub const EVENTS_HEADER: &str = "t_s,kind,i,j,distance_m";
+/// Header of faults.csv.
+pub const FAULTS_HEADER: &str = "tick,sail,kind,value";
+/// Header of intervals.csv: one row per report period; counts in the
+/// interval except `ticks` (so far); the round trip of the interval's
+/// complete ticks (empty when there were none).
+pub const INTERVALS_HEADER: &str = "t_s,interval_s,ticks,interval_ticks,interval_incomplete,interval_missed,interval_late,rtt_p50_us,rtt_p99_us,rtt_max_us";
+/// Header of supervision.csv.
+pub const SUPERVISION_HEADER: &str = "t_wall_s,process,event,detail";
+/// input.json: the scenario text as read and the overrides.
+pub const INPUT_FILE: &str = "input.json";
+/// summary.json.
+pub const SUMMARY_FILE: &str = "summary.json";
+
+/// A run-folder error: which file, and why.
+#[derive(Debug, thiserror::Error)]
+#[error("{what}: {source}")]
+pub struct FileError {
+    /// The file (path) and what was done.
+    pub what: String,
+    /// The OS or format error.
+    pub source: std::io::Error,
+}
+
+/// The error of `what` (made into a String only when there is an error:
+/// flushing in a tick allocates nothing).
+fn err<S: Into<String>>(what: S) -> impl FnOnce(std::io::Error) -> FileError {
+    move |source| FileError { what: what.into(), source }
+}
+
+/// Create `dir/name` for buffered writing.
+///
+/// # Errors
+/// When it cannot be created.
+pub fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, FileError> {
+    let p = dir.join(name);
+    Ok(BufWriter::new(File::create(&p).map_err(err(format!("cannot create {}", p.display())))?))
+}
+
+/// One trajectory row per sail: `t,i,r,v,f`.
+///
+/// # Errors
+/// Write errors.
+pub fn write_trajectory_rows(
+    w: &mut impl Write,
+    t_s: f64,
+    states: &[SailState],
+    ctrl: &[Vector3<f64>],
+) -> std::io::Result<()> {
+    for (i, (s, u)) in states.iter().zip(ctrl).enumerate() {
+        writeln!(
+            w,
+            "{t_s},{i},{},{},{},{},{},{},{},{},{}",
+            s.r_m.x, s.r_m.y, s.r_m.z, s.v_m_s.x, s.v_m_s.y, s.v_m_s.z, u.x, u.y, u.z
+        )?;
+    }
+    Ok(())
+}
+
+/// trajectory.csv, events.csv and (for loop runs) faults.csv of a run,
+/// streamed as the ticks go: a [`TickSink`]. A write error is kept (the
+/// first of each file) and reported by [`RunFiles::finish`], so a tick
+/// never stops half way.
+#[derive(Debug)]
+pub struct RunFiles {
+    traj: BufWriter<File>,
+    events: BufWriter<File>,
+    faults: Option<BufWriter<File>>,
+    traj_err: Option<std::io::Error>,
+    event_err: Option<std::io::Error>,
+    fault_err: Option<std::io::Error>,
+}
+
+impl RunFiles {
+    /// Create the files in `dir` with their headers (faults.csv only with
+    /// `faults`).
+    ///
+    /// # Errors
+    /// When a file cannot be created or written.
+    pub fn create(dir: &Path, faults: bool) -> Result<Self, FileError> {
+        let mut traj = create(dir, "trajectory.csv")?;
+        let mut events = create(dir, "events.csv")?;
+        writeln!(traj, "{TRAJECTORY_HEADER}").map_err(err("trajectory.csv"))?;
+        writeln!(events, "{EVENTS_HEADER}").map_err(err("events.csv"))?;
+        let faults = if faults {
+            let mut f = create(dir, "faults.csv")?;
+            writeln!(f, "{FAULTS_HEADER}").map_err(err("faults.csv"))?;
+            Some(f)
+        } else {
+            None
+        };
+        Ok(Self { traj, events, faults, traj_err: None, event_err: None, fault_err: None })
+    }
+
+    /// Flush what is buffered (once a report period), keeping the files open.
+    ///
+    /// # Errors
+    /// The first write error of any file.
+    pub fn flush(&mut self) -> Result<(), FileError> {
+        self.take_error()?;
+        self.traj.flush().map_err(err("trajectory.csv"))?;
+        self.events.flush().map_err(err("events.csv"))?;
+        if let Some(f) = &mut self.faults {
+            f.flush().map_err(err("faults.csv"))?;
+        }
+        Ok(())
+    }
+
+    fn take_error(&mut self) -> Result<(), FileError> {
+        for (e, what) in [
+            (&mut self.traj_err, "trajectory.csv"),
+            (&mut self.fault_err, "faults.csv"),
+            (&mut self.event_err, "events.csv"),
+        ] {
+            if let Some(source) = e.take() {
+                return Err(FileError { what: what.into(), source });
+            }
+        }
+        Ok(())
+    }
+
+    /// Flush everything; the first write error, if any.
+    ///
+    /// # Errors
+    /// The first write error of any file.
+    pub fn finish(&mut self) -> Result<(), FileError> {
+        self.flush()
+    }
+}
+
+impl TickSink for RunFiles {
+    fn output(&mut self, t_s: f64, states: &[SailState], ctrl: &[Vector3<f64>]) {
+        if self.traj_err.is_none()
+            && let Err(e) = write_trajectory_rows(&mut self.traj, t_s, states, ctrl)
+        {
+            self.traj_err = Some(e);
+        }
+    }
+
+    fn event(&mut self, e: &Event) {
+        if let Err(x) = writeln!(self.events, "{},{},{},{},{}", e.t_s, e.kind.as_str(), e.i, e.j, e.distance_m) {
+            self.event_err.get_or_insert(x);
+        }
+    }
+
+    fn fault(&mut self, k: u64, sail: Option<usize>, kind: &'static str, value: f64) {
+        let Some(w) = &mut self.faults else { return };
+        let r = match sail {
+            Some(i) => writeln!(w, "{k},{i},{kind},{value}"),
+            None => writeln!(w, "{k},plant,{kind},{value}"),
+        };
+        if let Err(e) = r {
+            self.fault_err.get_or_insert(e);
+        }
+    }
+}
+
+/// The cumulative counts behind a row of intervals.csv.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct IntervalCounts {
+    /// Ticks so far.
+    pub ticks: u64,
+    /// Incomplete ticks so far.
+    pub incomplete: u64,
+    /// Missed timer periods so far.
+    pub missed: u64,
+    /// Late controls so far.
+    pub late: u64,
+}
+
+impl IntervalCounts {
+    /// From the loop's counts.
+    #[must_use]
+    pub fn of(c: &Counts) -> Self {
+        Self { ticks: c.ticks, incomplete: c.incomplete, missed: c.missed, late: c.late_per_sail.iter().sum() }
+    }
+}
+
+/// One row of intervals.csv: the interval ending `t_s` after the tick
+/// loop started and lasting `interval_s`; counts at its end and at the
+/// previous row's; the round trip's (p50, p99, max) in µs, None when no
+/// tick of the interval had one.
+///
+/// # Errors
+/// Write errors.
+pub fn write_interval_row(
+    w: &mut impl Write,
+    t_s: f64,
+    interval_s: f64,
+    at: &IntervalCounts,
+    prev: &IntervalCounts,
+    rtt_us: Option<(f64, f64, f64)>,
+) -> std::io::Result<()> {
+    write!(
+        w,
+        "{t_s:.6},{interval_s:.6},{},{},{},{},{},",
+        at.ticks,
+        at.ticks - prev.ticks,
+        at.incomplete - prev.incomplete,
+        at.missed - prev.missed,
+        at.late - prev.late
+    )?;
+    match rtt_us {
+        None => writeln!(w, ",,")?,
+        Some((p50, p99, max)) => writeln!(w, "{p50:.3},{p99:.3},{max:.3}")?,
+    }
+    w.flush()
+}
+
+/// Facts about the host that shape the figures.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct HostFacts {
+    /// `uname -r`.
+    pub kernel: String,
+    /// CPUs this process may use.
+    pub cpus: usize,
+    /// Scheduling policy of the plant.
+    pub sched_policy: String,
+    /// Timer slack of the plant thread [ns].
+    pub timer_slack_ns: u64,
+}
+
+/// Host facts of this process.
+#[must_use]
+pub fn host_facts() -> HostFacts {
+    // SAFETY: sched_getscheduler(0) queries this process.
+    let pol = unsafe { libc::sched_getscheduler(0) };
+    let sched_policy = match pol {
+        libc::SCHED_OTHER => "SCHED_OTHER",
+        libc::SCHED_FIFO => "SCHED_FIFO",
+        libc::SCHED_RR => "SCHED_RR",
+        libc::SCHED_BATCH => "SCHED_BATCH",
+        libc::SCHED_IDLE => "SCHED_IDLE",
+        _ => "unknown",
+    }
+    .to_string();
+    HostFacts {
+        kernel: std::fs::read_to_string("/proc/sys/kernel/osrelease").map(|s| s.trim().to_string()).unwrap_or_default(),
+        cpus: std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
+        sched_policy,
+        // SAFETY: PR_GET_TIMERSLACK takes no pointer.
+        timer_slack_ns: unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) } as u64,
+    }
+}
+
+/// A value written typed and read back as JSON: the scenario in a
+/// summary is written from the validated [`Scenario`] and, read back, kept
+/// as the JSON it was (the validated type is only ever built by
+/// validation).
+#[derive(Debug, Clone)]
+pub enum Echo<T> {
+    /// As written.
+    Typed(T),
+    /// As read back.
+    Read(serde_json::Value),
+}
+
+impl<T: Serialize> Serialize for Echo<T> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Self::Typed(t) => t.serialize(s),
+            Self::Read(v) => v.serialize(s),
+        }
+    }
+}
+
+impl<'de, T> Deserialize<'de> for Echo<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        serde_json::Value::deserialize(d).map(Self::Read)
+    }
+}
+
+/// summary.json of a loop run (the plant's part; `sailtow run` and soak
+/// add the orchestrator's keys, which [`read_summary`] keeps in `extra`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LoopSummary {
+    /// Run id.
+    pub run_id: String,
+    /// Lockstep or realtime.
+    pub mode: LoopMode,
+    /// Tick rate [Hz] (realtime).
+    pub rate_hz: f64,
+    /// Ticks planned.
+    pub ticks_planned: u64,
+    /// Wall time of the tick loop [s].
+    pub wall_s: f64,
+    /// Ticks per wall second.
+    pub achieved_rate_hz: f64,
+    /// Ended by SIGINT/SIGTERM before the last tick.
+    pub interrupted: bool,
+    /// The counts.
+    pub counts: Counts,
+    /// What the injectors did (faults.csv by kind).
+    pub injected: InjectedCounts,
+    /// State published → all controls in [µs].
+    pub round_trip: Percentiles,
+    /// State published → this sail's control in, per sail [µs].
+    pub round_trip_per_sail: Vec<Percentiles>,
+    /// Sail receive − plant publish (same monotonic clock) [µs].
+    pub state_one_way: Percentiles,
+    /// The sails' compute time [µs].
+    pub sail_compute: Percentiles,
+    /// Timer wake − scheduled tick (realtime) [µs].
+    pub tick_lateness: Percentiles,
+    /// Formation figures (as in `sim`).
+    pub formation: FormationSummary,
+    /// Trajectory hash (equals `sim` with control = "sampled" in lockstep).
+    pub trajectory_hash: String,
+    /// Host facts.
+    pub host: HostFacts,
+    /// The scenario.
+    pub scenario: Echo<Scenario>,
+    /// Keys the orchestrator added (restarts, supervision, baseline, …).
+    #[serde(flatten)]
+    pub extra: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Write summary.json.
+///
+/// # Errors
+/// When it cannot be written.
+pub fn write_summary(dir: &Path, s: &impl Serialize) -> Result<PathBuf, FileError> {
+    let p = dir.join(SUMMARY_FILE);
+    let text = serde_json::to_string_pretty(s)
+        .map_err(|e| FileError { what: format!("cannot write {}", p.display()), source: std::io::Error::other(e) })?
+        + "\n";
+    std::fs::write(&p, text).map_err(err(format!("cannot write {}", p.display())))?;
+    Ok(p)
+}
+
+/// Read a loop run's summary.json, typed.
+///
+/// # Errors
+/// A missing file, or one that is not a loop summary (named with the path).
+pub fn read_summary(dir: &Path) -> Result<LoopSummary, FileError> {
+    let p = dir.join(SUMMARY_FILE);
+    let text = std::fs::read_to_string(&p).map_err(err(format!("cannot read {}", p.display())))?;
+    serde_json::from_str(&text).map_err(|e| FileError {
+        what: format!("{}: not a loop run's summary", p.display()),
+        source: std::io::Error::other(e),
+    })
+}
+
+/// input.json of a run folder: the scenario text as read and the
+/// overrides, so `sailtow replay` rebuilds exactly this scenario.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Eq)]
+pub struct Input {
+    /// The file's name (or the embedded default's).
+    pub scenario_name: String,
+    /// The scenario text as read.
+    pub scenario_text: String,
+    /// The `--set` overrides, in order.
+    pub set: Vec<String>,
+}
+
+/// Write input.json.
+///
+/// # Errors
+/// When it cannot be written.
+pub fn write_input(dir: &Path, input: &Input) -> Result<(), FileError> {
+    let p = dir.join(INPUT_FILE);
+    let text = serde_json::to_string_pretty(input).unwrap_or_default() + "\n";
+    std::fs::write(&p, text).map_err(err(format!("cannot write {}", p.display())))
+}
+
+/// Read input.json.
+///
+/// # Errors
+/// A missing or malformed file (named with its path).
+pub fn read_input(dir: &Path) -> Result<Input, FileError> {
+    let p = dir.join(INPUT_FILE);
+    let text = std::fs::read_to_string(&p)
+        .map_err(err(format!("cannot read {} (is it a run folder of sailtow run?)", p.display())))?;
+    serde_json::from_str(&text).map_err(|e| FileError {
+        what: format!("{}: not a run's input.json", p.display()),
+        source: std::io::Error::other(e),
+    })
+}
+
+/// The (tick, sail) pairs of the `late` rows of a faults.csv, sorted.
+///
+/// # Errors
+/// An unreadable file or a malformed row, named with its line.
+pub fn read_late_rows(path: &Path) -> Result<Vec<(u64, usize)>, FileError> {
+    let bad = |msg: String| FileError { what: path.display().to_string(), source: std::io::Error::other(msg) };
+    let text = std::fs::read_to_string(path).map_err(err(format!("cannot read {}", path.display())))?;
+    let mut lines = text.lines();
+    if lines.next() != Some(FAULTS_HEADER) {
+        return Err(bad(format!("not a faults.csv (the first line must be {FAULTS_HEADER})")));
+    }
+    let mut out = Vec::new();
+    for (no, l) in lines.enumerate() {
+        let c: Vec<&str> = l.split(',').collect();
+        if c.len() != 4 {
+            return Err(bad(format!("line {}: {l:?} is not tick,sail,kind,value", no + 2)));
+        }
+        if c[2] == "late" {
+            let (Ok(k), Ok(i)) = (c[0].parse(), c[1].parse()) else {
+                return Err(bad(format!("line {}: {l:?}: tick and sail must be integers", no + 2)));
+            };
+            out.push((k, i));
+        }
+    }
+    out.sort_unstable();
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn late_rows_are_read_sorted_and_a_bad_file_is_named_with_its_line() {
+        let d = std::env::temp_dir().join(format!("sailtow-runfolder-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("faults.csv");
+        std::fs::write(&p, format!("{FAULTS_HEADER}\n3,1,late,0\n2,plant,clock_jitter,1.5\n1,0,late,0\n")).unwrap();
+        assert_eq!(read_late_rows(&p).unwrap(), vec![(1, 0), (3, 1)]);
+        std::fs::write(&p, format!("{FAULTS_HEADER}\nx,1,late,0\n")).unwrap();
+        let e = read_late_rows(&p).unwrap_err().to_string();
+        assert!(e.contains("line 2") && e.contains("must be integers"), "{e}");
+        std::fs::write(&p, "tick,kind\n").unwrap();
+        assert!(read_late_rows(&p).unwrap_err().to_string().contains("not a faults.csv"));
+        std::fs::remove_dir_all(d).unwrap();
+    }
+
+    #[test]
+    fn an_interval_row_without_round_trips_leaves_its_percentiles_empty() {
+        let mut out = Vec::new();
+        let at = IntervalCounts { ticks: 10, incomplete: 3, missed: 1, late: 4 };
+        let prev = IntervalCounts { ticks: 4, incomplete: 1, missed: 0, late: 1 };
+        write_interval_row(&mut out, 2.0, 1.0, &at, &prev, None).unwrap();
+        write_interval_row(&mut out, 3.0, 1.0, &at, &prev, Some((1.0, 2.5, 3.25))).unwrap();
+        assert_eq!(
+            String::from_utf8(out).unwrap(),
+            "2.000000,1.000000,10,6,2,1,3,,,\n3.000000,1.000000,10,6,2,1,3,1.000,2.500,3.250\n"
+        );
+    }
+}

@@ -1,0 +1,483 @@
+//! One tick of the sampled loop, written once (pure): every per-tick rule
+//! that `sim::run`, the plant process and the in-process threads loop share.
+//!
+//! A tick is a value in, records out, in this order (which is also the
+//! order of the rows it emits, so that faults.csv, events.csv and
+//! trajectory.csv are the same whoever runs it):
+//!
+//! 1. [`Tick::clock_jitter_ns`] (realtime only): the injected plant clock
+//!    jitter of this tick, logged.
+//! 2. [`Tick::begin`]: who is silent this tick (the injected faults of
+//!    `[faults]`/`[noise]`, and in a replay the controls that were late in
+//!    the recording), logged; the state every controller is sent (sensed
+//!    through `[noise]`).
+//! 3. The caller delivers the state and collects what came back, by
+//!    direct call (`sim`), a channel or shared memory.
+//! 4. [`Tick::settle`]: from what arrived to the applied accelerations —
+//!    late controls logged, the on-late policy for silent and late sails,
+//!    the actuator (eq 5's f_c with errors and saturation).
+//! 5. [`Tick::advance`]: the metrics (events), the trajectory row (every
+//!    `output_every_steps`), the perturbation f_p of eq 5, the step (zero-
+//!    order hold over dt).
+//!
+//! Nothing here reads a clock, does IO or knows a transport; time is k·dt.
+
+use crate::inject::{Injector, SailFault};
+use crate::metrics::{Event, FormationMetrics, FormationSummary};
+use crate::model::SailState;
+use crate::scenario::OnLate;
+use crate::sim::{Apply, Plant, Setup};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Where a tick's records go: the trajectory row, formation events and
+/// fault rows. Every method defaults to ignoring its record.
+pub trait TickSink {
+    /// A trajectory row: time, true states and the control applied from
+    /// then on (the last row: the commands at the final state).
+    fn output(&mut self, _t_s: f64, _states: &[SailState], _ctrl: &[Vector3<f64>]) {}
+    /// A formation event.
+    fn event(&mut self, _e: &Event) {}
+    /// A row of faults.csv: tick, sail (None: the plant), kind, value.
+    fn fault(&mut self, _k: u64, _sail: Option<usize>, _kind: &'static str, _value: f64) {}
+}
+
+/// A sink that keeps nothing.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Discard;
+impl TickSink for Discard {}
+
+/// Counts of the loop. They add up: `complete + incomplete = ticks`;
+/// every late control either arrived later (`stale`) or never (`lost`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct Counts {
+    /// Ticks run (states published and stepped).
+    pub ticks: u64,
+    /// Ticks with every control in time.
+    pub complete: u64,
+    /// Ticks with at least one control late.
+    pub incomplete: u64,
+    /// Late (deadline missed) per sail.
+    pub late_per_sail: Vec<u64>,
+    /// Timer periods skipped after an overrun (realtime).
+    pub missed: u64,
+    /// Controls for an earlier tick, discarded, per sail.
+    pub stale_per_sail: Vec<u64>,
+    /// All stale controls.
+    pub stale: u64,
+    /// Late controls that never arrived, per sail.
+    pub lost_per_sail: Vec<u64>,
+    /// Second controls for the same tick, discarded.
+    pub duplicate: u64,
+    /// Controls for a future tick, discarded.
+    pub wrong_tick: u64,
+    /// Controls naming another sail than their service's, discarded.
+    pub wrong_sail: u64,
+    /// Controls with NaN, infinity or a magnitude above the maximum, rejected.
+    pub rejected: u64,
+    /// Lockstep waits that outlasted one poll period without progress.
+    pub stalls: u64,
+    /// Longest wait without progress in lockstep [µs].
+    pub max_stall_us: u64,
+    /// States published again in lockstep because a sail went silent
+    /// (e.g. restarted) and may have missed it.
+    pub republished: u64,
+    /// Ticks on which a sail was scheduled by `[faults]`/`[noise]` to send
+    /// nothing (crash, freeze, dropout, dropped reply), per sail; the
+    /// plant did not wait for them and applied `on_late`.
+    pub injected_silent_per_sail: Vec<u64>,
+    /// Controls that came although the sail was scheduled to be silent
+    /// (0 unless a sail ignores its faults), discarded.
+    pub injected_but_answered: u64,
+    /// Replay: controls treated as not sent because they were late in the
+    /// recording (equals the recording's `injected.late`).
+    pub replay_late_applied: u64,
+    /// Replay: of those, the ones that came anyway and were discarded.
+    pub replay_discarded: u64,
+    /// Controls the actuator saturated, per sail.
+    pub saturated_per_sail: Vec<u64>,
+}
+
+impl Counts {
+    /// All zero, with the per-sail lists sized for n sails.
+    #[must_use]
+    pub fn new(n: usize) -> Self {
+        Self {
+            late_per_sail: vec![0; n],
+            stale_per_sail: vec![0; n],
+            lost_per_sail: vec![0; n],
+            injected_silent_per_sail: vec![0; n],
+            saturated_per_sail: vec![0; n],
+            ..Self::default()
+        }
+    }
+
+    /// Late controls that never arrived: late − stale per sail, floored
+    /// at zero.
+    pub fn settle_lost(&mut self) {
+        for (l, (late, stale)) in self.lost_per_sail.iter_mut().zip(self.late_per_sail.iter().zip(&self.stale_per_sail))
+        {
+            *l = late.saturating_sub(*stale);
+        }
+    }
+}
+
+/// What the injectors did (the rows of faults.csv, by kind).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct InjectedCounts {
+    /// States not delivered.
+    pub dropout: u64,
+    /// Replies not sent.
+    pub drop_reply: u64,
+    /// Frozen sail-ticks.
+    pub freeze: u64,
+    /// Crashes.
+    pub crash: u64,
+    /// Delayed answers.
+    pub delay: u64,
+    /// Ticks with clock jitter.
+    pub clock_jitter: u64,
+    /// Saturated controls.
+    pub saturated: u64,
+    /// Late controls (timing, not injected; what a replay re-applies; in
+    /// a replay, the ones it re-applied).
+    pub late: u64,
+}
+
+/// The per-tick rules and the state they keep: the plant (the sails'
+/// motion), the metrics, the injectors, the on-late memory and the replay
+/// schedule. The loop's [`Counts`] are the caller's: the tick adds its
+/// part (complete, late, silent, saturated, ticks), the transport the rest
+/// (stale, duplicate, rejected, …).
+#[derive(Debug, Clone)]
+pub struct Tick {
+    /// The sails' motion.
+    pub plant: Plant,
+    metrics: FormationMetrics,
+    inj: Injector,
+    apply: Apply,
+    on_late: OnLate,
+    dt_s: f64,
+    output_every_steps: u64,
+    k: u64,
+    sensed: Vec<SailState>,
+    fp: Vec<Vector3<f64>>,
+    silent: Vec<bool>,
+    forced: Vec<bool>,
+    ctrl: Vec<Vector3<f64>>,
+    replay_late: Vec<(u64, usize)>,
+    replay_at: usize,
+    /// What the injectors did.
+    pub injected: InjectedCounts,
+}
+
+impl Tick {
+    /// Tick 0 of a run. `replay_late`: the (tick, sail) pairs whose control
+    /// was late in a recorded run, treated as not sent (empty: no replay).
+    #[must_use]
+    pub fn new(setup: &Setup, mut replay_late: Vec<(u64, usize)>) -> Self {
+        let n = setup.initial.len();
+        replay_late.sort_unstable();
+        Self {
+            plant: Plant::new(setup.dynamics, &setup.initial, setup.dt_s),
+            metrics: FormationMetrics::new(n, setup.metrics.clone()),
+            inj: setup.injector.clone(),
+            apply: Apply::new(n),
+            on_late: setup.on_late,
+            dt_s: setup.dt_s,
+            output_every_steps: setup.output_every_steps,
+            k: 0,
+            sensed: setup.initial.clone(),
+            fp: vec![Vector3::zeros(); n],
+            silent: vec![false; n],
+            forced: vec![false; n],
+            ctrl: vec![Vector3::zeros(); n],
+            replay_late,
+            replay_at: 0,
+            injected: InjectedCounts::default(),
+        }
+    }
+
+    /// The tick about to run (or running).
+    #[must_use]
+    pub fn k(&self) -> u64 {
+        self.k
+    }
+
+    /// Number of sails.
+    #[must_use]
+    pub fn sails(&self) -> usize {
+        self.silent.len()
+    }
+
+    /// Simulated time of the current state, k·dt [s].
+    #[must_use]
+    pub fn t_s(&self) -> f64 {
+        self.plant.t_s()
+    }
+
+    /// Whether [`Self::clock_jitter_ns`] has anything to draw.
+    #[must_use]
+    pub fn has_clock_jitter(&self) -> bool {
+        self.inj.has_clock_jitter()
+    }
+
+    /// The injected plant clock jitter of this tick [ns]: the state is
+    /// published this much later. A row per tick, also for a draw of 0 ns.
+    pub fn clock_jitter_ns(&mut self, sink: &mut impl TickSink) -> u64 {
+        if !self.inj.has_clock_jitter() {
+            return 0;
+        }
+        let jitter_ns = self.inj.clock_jitter_ns(self.k);
+        self.injected.clock_jitter += 1;
+        sink.fault(self.k, None, "clock_jitter", jitter_ns as f64 / 1e3);
+        jitter_ns
+    }
+
+    /// Start the tick: decide who sends nothing (injected faults; in a
+    /// replay the controls that were late in the recording), log it, and
+    /// return the states every controller is sent (sensed).
+    pub fn begin(&mut self, counts: &mut Counts, sink: &mut impl TickSink) -> &[SailState] {
+        let k = self.k;
+        let late = &self.replay_late;
+        while self.replay_at < late.len() && late[self.replay_at].0 < k {
+            self.replay_at += 1;
+        }
+        self.forced.iter_mut().for_each(|f| *f = false);
+        while self.replay_at < late.len() && late[self.replay_at].0 == k {
+            if let Some(f) = self.forced.get_mut(late[self.replay_at].1)
+                && !*f
+            {
+                *f = true;
+                counts.replay_late_applied += 1;
+            }
+            self.replay_at += 1;
+        }
+        for i in 0..self.silent.len() {
+            let fault = self.inj.sail_fault(k, i);
+            self.silent[i] = fault.silent() || self.forced[i];
+            match fault {
+                SailFault::Answer { delay_ns: 0 } => {}
+                SailFault::Answer { delay_ns } => {
+                    self.injected.delay += 1;
+                    sink.fault(k, Some(i), "delay", delay_ns as f64 / 1e3);
+                }
+                f => {
+                    match f {
+                        SailFault::Dropout => self.injected.dropout += 1,
+                        SailFault::DropReply => self.injected.drop_reply += 1,
+                        SailFault::Freeze => self.injected.freeze += 1,
+                        _ => self.injected.crash += 1,
+                    }
+                    counts.injected_silent_per_sail[i] += 1;
+                    sink.fault(k, Some(i), f.kind(), 0.0);
+                }
+            }
+        }
+        self.sensed_states()
+    }
+
+    /// The states the controllers are sent now (through `[noise]`).
+    fn sensed_states(&mut self) -> &[SailState] {
+        if self.inj.has_noise() {
+            self.inj.sense(self.k, self.plant.states(), &mut self.sensed);
+            &self.sensed
+        } else {
+            self.plant.states()
+        }
+    }
+
+    /// Sails that send nothing this tick (set by [`Self::begin`]).
+    #[must_use]
+    pub fn silent(&self) -> &[bool] {
+        &self.silent
+    }
+
+    /// Of those, the ones a replay forced (late in the recording).
+    #[must_use]
+    pub fn forced(&self) -> &[bool] {
+        &self.forced
+    }
+
+    /// End the collection: `arrived[i]` is sail i's control if it came in
+    /// time (ignored for a silent sail). Late controls are counted and
+    /// logged; silent and late sails get the on-late policy; the actuator
+    /// turns each command into the applied acceleration. Returns whether
+    /// every control that was due came in time.
+    pub fn settle(&mut self, arrived: &[Option<Vector3<f64>>], counts: &mut Counts, sink: &mut impl TickSink) -> bool {
+        let k = self.k;
+        let mut complete = true;
+        for (i, got) in arrived.iter().enumerate() {
+            let late = got.is_none() && !self.silent[i];
+            if late {
+                complete = false;
+                counts.late_per_sail[i] += 1;
+            }
+            // A late control, or in a replay one that was late in the
+            // recording: the row a (further) replay re-applies.
+            if late || self.forced[i] {
+                self.injected.late += 1;
+                sink.fault(k, Some(i), "late", 0.0);
+            }
+            let sent = if self.silent[i] { None } else { *got };
+            let u = self.apply.command(i, sent, self.on_late);
+            let (a, sat) = self.apply.actuate(&self.inj, k, i, u);
+            if sat {
+                self.injected.saturated += 1;
+                counts.saturated_per_sail[i] += 1;
+                sink.fault(k, Some(i), "saturated", u.norm());
+            }
+            self.ctrl[i] = a;
+        }
+        if complete {
+            counts.complete += 1;
+        } else {
+            counts.incomplete += 1;
+        }
+        complete
+    }
+
+    /// The accelerations applied over this tick (after [`Self::settle`]).
+    #[must_use]
+    pub fn applied(&self) -> &[Vector3<f64>] {
+        &self.ctrl
+    }
+
+    /// Score, record and step: the metrics and their events, the
+    /// trajectory row, f_p of eq 5, one step with the controls held.
+    pub fn advance(&mut self, counts: &mut Counts, sink: &mut impl TickSink) {
+        let (k, t) = (self.k, self.plant.t_s());
+        self.metrics.observe(t, self.dt_s, self.plant.states(), &self.ctrl, |e| sink.event(e));
+        if k.is_multiple_of(self.output_every_steps) {
+            sink.output(t, self.plant.states(), &self.ctrl);
+        }
+        self.perturb();
+        self.plant.step_held(&self.ctrl);
+        counts.ticks += 1;
+        self.k += 1;
+    }
+
+    /// The IPC floor of `sailtow bench`: the tick counts, nothing moves.
+    pub fn skip(&mut self, counts: &mut Counts) {
+        counts.ticks += 1;
+        self.k += 1;
+    }
+
+    /// Continuous control (`sim` only): the law at every RK4 stage on the
+    /// true states, then as [`Self::advance`].
+    pub fn advance_continuous<C: crate::control::Controller + ?Sized>(
+        &mut self,
+        controller: &C,
+        counts: &mut Counts,
+        sink: &mut impl TickSink,
+    ) {
+        let (k, t) = (self.k, self.plant.t_s());
+        controller.control_all(t, self.plant.states(), &mut self.ctrl);
+        self.metrics.observe(t, self.dt_s, self.plant.states(), &self.ctrl, |e| sink.event(e));
+        if k.is_multiple_of(self.output_every_steps) {
+            sink.output(t, self.plant.states(), &self.ctrl);
+        }
+        self.perturb();
+        self.plant.step_continuous(controller);
+        counts.ticks += 1;
+        self.k += 1;
+    }
+
+    fn perturb(&mut self) {
+        if self.inj.has_f_p() {
+            self.inj.f_p(self.k, &mut self.fp);
+            self.plant.set_perturbation(&self.fp);
+        }
+    }
+
+    /// The states the controllers are sent at the end (the final row asks
+    /// for the commands there; nothing is applied). `sensed`: through
+    /// `[noise]` (sampled control) or the truth.
+    pub fn final_states(&mut self, sensed: bool) -> &[SailState] {
+        if sensed { self.sensed_states() } else { self.plant.states() }
+    }
+
+    /// The last accepted command of sail i (the final row of a sail that
+    /// did not answer).
+    #[must_use]
+    pub fn last_command(&self, i: usize) -> Vector3<f64> {
+        self.apply.last[i]
+    }
+
+    /// The final trajectory row: the commands at the final state.
+    pub fn final_row(&self, commands: &[Vector3<f64>], sink: &mut impl TickSink) {
+        sink.output(self.plant.t_s(), self.plant.states(), commands);
+    }
+
+    /// The formation figures at the end.
+    #[must_use]
+    pub fn summary(&self) -> FormationSummary {
+        self.metrics.summary(self.plant.t_s(), self.dt_s, self.plant.states())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{DEFAULT_SCENARIO_TOML, parse_with_overrides};
+
+    #[derive(Default)]
+    struct Rows {
+        outputs: usize,
+        faults: Vec<(u64, Option<usize>, &'static str)>,
+    }
+    impl TickSink for Rows {
+        fn output(&mut self, _: f64, _: &[SailState], _: &[Vector3<f64>]) {
+            self.outputs += 1;
+        }
+        fn fault(&mut self, k: u64, sail: Option<usize>, kind: &'static str, _: f64) {
+            self.faults.push((k, sail, kind));
+        }
+    }
+
+    fn setup(sets: &[&str]) -> Setup {
+        let sets: Vec<String> = sets.iter().map(ToString::to_string).collect();
+        Setup::from_scenario(&parse_with_overrides(DEFAULT_SCENARIO_TOML, "t", &sets).unwrap())
+    }
+
+    #[test]
+    fn a_late_control_gets_the_on_late_policy_and_a_row() {
+        for (policy, expect_zero) in [("hold_last", false), ("zero", true)] {
+            let s = setup(&["sail.count=2", &format!("loop.on_late={policy}")]);
+            let mut t = Tick::new(&s, vec![]);
+            let mut c = Counts::new(2);
+            let mut rows = Rows::default();
+            let u = Vector3::new(1e-6, 2e-6, 3e-6);
+            let _ = t.begin(&mut c, &mut rows);
+            assert!(t.settle(&[Some(u), Some(u)], &mut c, &mut rows));
+            t.advance(&mut c, &mut rows);
+            let _ = t.begin(&mut c, &mut rows);
+            assert!(!t.settle(&[Some(u), None], &mut c, &mut rows), "a missing control makes the tick incomplete");
+            let want = if expect_zero { Vector3::zeros() } else { u };
+            assert_eq!(t.applied()[1], want, "{policy}");
+            assert_eq!(t.applied()[0], u);
+            assert_eq!(rows.faults, vec![(1, Some(1), "late")]);
+            assert_eq!((c.complete, c.incomplete, c.late_per_sail.clone()), (1, 1, vec![0, 1]));
+        }
+    }
+
+    #[test]
+    fn a_replay_forces_the_recorded_late_controls_and_logs_them_again() {
+        let s = setup(&["sail.count=3"]);
+        let mut t = Tick::new(&s, vec![(1, 2), (0, 1), (1, 2)]);
+        let mut rows = Rows::default();
+        let mut c = Counts::new(3);
+        let u = Some(Vector3::new(1e-6, 0.0, 0.0));
+        for _ in 0..3 {
+            let _ = t.begin(&mut c, &mut rows);
+            let forced: Vec<bool> = t.forced().to_vec();
+            assert_eq!(t.silent(), &forced[..], "no injection: only the replay silences");
+            assert!(t.settle(&[u, u, u], &mut c, &mut rows), "a forced control is not late");
+            t.advance(&mut c, &mut rows);
+        }
+        assert_eq!(rows.faults, vec![(0, Some(1), "late"), (1, Some(2), "late")]);
+        assert_eq!(c.replay_late_applied, 2, "a pair named twice counts once");
+        let every = s.output_every_steps;
+        assert_eq!(rows.outputs, (0..3).filter(|k| k % every == 0).count(), "a row every output_every_steps");
+    }
+}
