@@ -407,3 +407,163 @@ where
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    //! The realtime accounting on the mock clock: the real loop, scripted
+    //! sails, no processes, no real time.
+    use super::*;
+    use crate::clock::MockClock;
+    use crate::node::mock::{MockPort, Script};
+
+    const T0: u64 = 1_000_000_000;
+    /// The first slot: 2 ms after the loop is ready (the mock clock does not
+    /// move while the loop sets up).
+    const SLOT0: u64 = T0 + 2_000_000;
+    const PERIOD: u64 = 1_000_000;
+
+    fn slot(k: u64) -> u64 {
+        SLOT0 + k * PERIOD
+    }
+
+    struct Ran {
+        result: Result<(LoopSummary, Meas), LoopError>,
+        port: MockPort,
+        dir: PathBuf,
+    }
+
+    impl Ran {
+        fn summary(&self) -> &LoopSummary {
+            &self.result.as_ref().expect("the loop ran").0
+        }
+        fn file(&self, name: &str) -> String {
+            std::fs::read_to_string(self.dir.join(name)).unwrap()
+        }
+        /// fx, fy of sail i in the trajectory row of tick k (a row every step).
+        fn applied(&self, k: u64, i: usize) -> [f64; 2] {
+            let text = self.file("trajectory.csv");
+            let row = text.lines().nth(1 + k as usize * 2 + i).unwrap();
+            let c: Vec<f64> = row.split(',').map(|x| x.parse().unwrap()).collect();
+            assert_eq!(c[1] as usize, i);
+            [c[8], c[9]]
+        }
+    }
+
+    impl Drop for Ran {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+
+    /// Two sails, 1 kHz, controls due half a period after the slot, a
+    /// trajectory row every tick.
+    fn run(name: &str, sets: &[&str], script: Script, oversleep: &[(u64, u64)]) -> Ran {
+        let mut all = vec!["sail.count=2", "loop.mode=realtime", "loop.rate_hz=1000", "loop.deadline_fraction=0.5"];
+        all.extend(["run.output_every_s=1", "dynamics.dt_s=1"]);
+        all.extend(sets);
+        let all: Vec<String> = all.iter().map(ToString::to_string).collect();
+        let s = crate::scenario::parse_with_overrides(crate::scenario::DEFAULT_SCENARIO_TOML, "mock", &all).unwrap();
+        let dir = std::env::temp_dir().join(format!("sailtow-mock-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let o = PlantOptions {
+            run_id: name.into(),
+            out_dir: dir.clone(),
+            loop_cfg: s.run_loop.clone(),
+            scenario: s.clone(),
+            status_line: false,
+            report_every_s: 1.0,
+            trivial: false,
+            replay_late: None,
+        };
+        let mut port = MockPort::new(MockClock::at(T0), 2, script);
+        port.oversleep = oversleep.to_vec();
+        let result = run_paced(&mut port, &Setup::from_scenario(&s), &o, &mut NoHooks);
+        Ran { result, port, dir }
+    }
+
+    #[test]
+    fn a_control_by_the_deadline_counts_and_one_just_after_is_late_then_stale() {
+        // Deadline: 500 µs after the slot (the state goes out at the slot).
+        let script: Script = Box::new(|k, i| {
+            Some(match (k, i) {
+                (2, 1) => 500_000,
+                (3, 1) => 500_001,
+                (4, 0) => 499_999,
+                _ => 400_000,
+            })
+        });
+        let r = run("deadline", &["loop.ticks=6"], script, &[]);
+        let c = &r.summary().counts;
+        assert_eq!((c.ticks, c.complete, c.incomplete, c.missed), (6, 5, 1, 0));
+        assert_eq!(c.late_per_sail, vec![0, 1], "only sail 1 at tick 3 was late");
+        assert_eq!((c.stale, c.stale_per_sail.clone(), c.lost_per_sail.clone()), (1, vec![0, 1], vec![0, 0]));
+        assert_eq!(r.summary().round_trip.count, 5, "complete ticks only (issue 13 changes this)");
+        assert_eq!(r.file("faults.csv"), "tick,sail,kind,value\n3,1,late,0\n");
+        // Every state went out at its slot with its deadline.
+        for st in r.port.published.iter().take(6) {
+            assert_eq!((st.t_pub_ns, st.deadline_ns), (slot(st.tick), slot(st.tick) + 500_000), "tick {}", st.tick);
+        }
+    }
+
+    #[test]
+    fn a_plant_that_wakes_late_publishes_late_and_its_controls_miss_the_deadline() {
+        let r = run("wakes-late", &["loop.ticks=5"], Box::new(|_, _| Some(400_000)), &[(slot(2), 300_000)]);
+        let s = r.summary();
+        let c = &s.counts;
+        assert_eq!((c.complete, c.incomplete, c.missed), (4, 1, 0));
+        assert_eq!(c.late_per_sail, vec![1, 1], "published 300 µs late, answered 400 µs later: past the deadline");
+        assert_eq!(c.stale, 2, "both arrive while the plant waits for tick 3");
+        let st = r.port.published[2];
+        assert_eq!((st.t_pub_ns, st.deadline_ns), (slot(2) + 300_000, slot(2) + 500_000));
+        let late_us = s.tick_lateness.max_us;
+        assert!((late_us - 300.0).abs() < 0.5, "tick lateness max {late_us} µs");
+    }
+
+    #[test]
+    fn skipped_timer_periods_are_missed_and_the_tick_takes_the_last_slot() {
+        let r = run("skipped", &["loop.ticks=6"], Box::new(|_, _| Some(100_000)), &[(slot(3), 2_500_000)]);
+        let c = &r.summary().counts;
+        assert_eq!(c.missed, 2, "slots 3, 4 and 5 began while the plant slept: two skipped");
+        assert_eq!(c.ticks, 6);
+        // Tick 3 runs in slot 5, woken 500 µs into it: at its deadline.
+        let st = r.port.published[3];
+        assert_eq!((st.tick, st.t_pub_ns, st.deadline_ns), (3, slot(5) + 500_000, slot(5) + 500_000));
+        assert_eq!((c.incomplete, c.late_per_sail.clone()), (1, vec![1, 1]));
+        assert_eq!(r.port.published[4].t_pub_ns, slot(6), "the next tick is back on the schedule");
+    }
+
+    #[test]
+    fn every_on_late_policy_applies_to_a_late_control() {
+        let script = || -> Script { Box::new(|k, i| if (k, i) == (2, 1) { None } else { Some(400_000) }) };
+        let hold = run("hold-last", &["loop.ticks=4", "loop.on_late=hold_last"], script(), &[]);
+        let zero = run("zero", &["loop.ticks=4", "loop.on_late=zero"], script(), &[]);
+        let sent = |k: u64, i: usize| {
+            let a = MockPort::accel(k, i);
+            [a[0], a[1]]
+        };
+        for r in [&hold, &zero] {
+            assert_eq!(r.summary().counts.late_per_sail, vec![0, 1]);
+            assert_eq!(r.summary().counts.lost_per_sail, vec![0, 1], "it never came");
+            assert_eq!(r.applied(2, 0), sent(2, 0), "sail 0 was on time");
+            assert_eq!(r.applied(3, 1), sent(3, 1), "sail 1 is back on tick 3");
+        }
+        assert_eq!(hold.applied(2, 1), sent(1, 1), "hold_last: tick 1's control again");
+        assert_eq!(zero.applied(2, 1), [0.0, 0.0], "zero: no thrust");
+    }
+
+    #[test]
+    fn a_silent_sail_in_lockstep_gets_the_state_again_then_ends_the_run() {
+        let script: Script = Box::new(|k, i| if (k, i) == (1, 0) { None } else { Some(50_000) });
+        let r = run("lockstep", &["loop.mode=lockstep", "loop.ticks=5", "loop.peer_timeout_s=1"], script, &[]);
+        let Err(LoopError::Timeout(e)) = &r.result else {
+            panic!("a lockstep timeout, got {:?}", r.result.as_ref().err())
+        };
+        assert_eq!(e, "lockstep: sails [0] sent no control for tick 1 within 1 s");
+        let tick1: Vec<&PlantState> = r.port.published.iter().filter(|s| s.tick == 1).collect();
+        // Polls every 10 ms; republished after 100 ms without progress, then
+        // after 200, 300, … ms; the run ends once 1 s has passed.
+        assert_eq!(tick1.len(), 1 + 10, "published once and republished ten times");
+        assert!(tick1.iter().skip(1).all(|s| s.deadline_ns == 0 && s.seq > tick1[0].seq));
+        assert!(r.file("faults.csv").starts_with("tick,sail,kind,value"), "what was measured is flushed");
+    }
+}
