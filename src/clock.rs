@@ -54,6 +54,37 @@ impl Clock for Monotonic {
     }
 }
 
+/// Time since it was started, on the real monotonic clock.
+#[derive(Debug, Clone, Copy)]
+pub struct Stopwatch {
+    start_ns: u64,
+}
+
+impl Stopwatch {
+    /// Started now.
+    #[must_use]
+    pub fn start() -> Self {
+        Self { start_ns: monotonic_ns() }
+    }
+
+    /// Nanoseconds since the start.
+    #[must_use]
+    pub fn elapsed_ns(&self) -> u64 {
+        monotonic_ns().saturating_sub(self.start_ns)
+    }
+
+    /// Seconds since the start.
+    #[must_use]
+    pub fn elapsed_s(&self) -> f64 {
+        self.elapsed_ns() as f64 / 1e9
+    }
+}
+
+/// Sleep on the real clock [ms] (the orchestrator's polls).
+pub fn sleep_ms(ms: u64) {
+    Monotonic.sleep_ns(ms * 1_000_000);
+}
+
 /// Seconds since the Unix epoch on the wall clock (run folder names).
 #[must_use]
 pub fn unix_s() -> u64 {

@@ -9,7 +9,6 @@ use crate::scenario::OnSailExit;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::time::{Duration, Instant};
 
 /// How a run is started.
 #[derive(Debug, Clone)]
@@ -190,7 +189,7 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
     if o.status_line {
         plant_args.push("--status".into());
     }
-    let start = Instant::now();
+    let start = crate::clock::Stopwatch::start();
     let mut plant = spawn(&o.exe, "plant", &plant_args, 0)?;
     // The sail processes: one per sail, or one playing them all.
     let groups: Vec<Vec<usize>> = match o.sail_processes {
@@ -220,7 +219,7 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
     let mut group_restarts = vec![0u64; groups.len()];
     let mut events: Vec<SupervisionEvent> = Vec::new();
     let ev = |process: String, event: &'static str, detail: String| SupervisionEvent {
-        t_wall_s: start.elapsed().as_secs_f64(),
+        t_wall_s: start.elapsed_s(),
         process,
         event,
         detail,
@@ -285,7 +284,7 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
                 slots.push(gi + 1);
             }
         }
-        let now_s = start.elapsed().as_secs_f64();
+        let now_s = start.elapsed_s();
         for ((name, pid), k) in live.iter().zip(&slots) {
             let (seen_pid, seen_s, taken) = &mut rt_sampling[*k];
             if *seen_pid != *pid {
@@ -299,15 +298,15 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
             }
         }
         on_poll(&live);
-        std::thread::sleep(Duration::from_millis(20));
+        crate::clock::sleep_ms(20);
     }
     let plant_st = plant_status.unwrap_or_else(|| plant.wait().expect("plant exit status"));
     cleanups += cleanup_dead_nodes(&node);
     events.push(ev("plant".into(), "exit", plant_st.to_string()));
     // The sails got STOP, or notice a dead plant within peer_timeout_s;
     // give them that long, then end stragglers.
-    let grace = Duration::from_secs_f64(if plant_st.success() { 3.0 } else { o.peer_timeout_s + 2.0 });
-    let t = Instant::now();
+    let grace_s = if plant_st.success() { 3.0 } else { o.peer_timeout_s + 2.0 };
+    let t = crate::clock::Stopwatch::start();
     for (gi, slot) in procs.iter_mut().enumerate() {
         if let Some(c) = slot {
             loop {
@@ -321,14 +320,14 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
                     }
                     break;
                 }
-                if t.elapsed() > grace {
+                if t.elapsed_s() > grace_s {
                     let _ = c.kill();
                     let _ = c.wait();
                     events.push(ev(names[gi].clone(), "killed", "did not stop after the plant ended".into()));
                     failures.push(format!("{} did not stop after the plant ended: killed", names[gi]));
                     break;
                 }
-                std::thread::sleep(Duration::from_millis(10));
+                crate::clock::sleep_ms(10);
             }
         }
     }

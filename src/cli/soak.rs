@@ -21,7 +21,6 @@ use std::fs::File;
 use std::io::{BufWriter, Read, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
 /// The exit statuses and the miss rate, for `sailtow soak --help`.
 pub const AFTER_HELP: &str = "\
@@ -220,7 +219,7 @@ impl ProcAgg {
 /// The soak's side of a report: /proc samples into procs.csv, the
 /// progress line.
 struct Sampler {
-    start: Instant,
+    start: crate::clock::Stopwatch,
     report_every_s: f64,
     duration_s: f64,
     last_report_s: f64,
@@ -247,7 +246,7 @@ impl Sampler {
     /// row, or when none came for two periods (before the loop starts, or a
     /// stuck plant).
     fn poll(&mut self, live: &LiveProcesses) {
-        let now_s = self.start.elapsed().as_secs_f64();
+        let now_s = self.start.elapsed_s();
         let new_rows = self.intervals.poll();
         if new_rows > 0 || now_s - self.last_report_s >= 2.0 * self.report_every_s {
             self.last_report_s = now_s;
@@ -443,7 +442,7 @@ pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     // SAFETY: isatty only inspects the descriptor.
     let tty = unsafe { libc::isatty(2) } == 1;
     let mut sampler = Sampler {
-        start: Instant::now(),
+        start: crate::clock::Stopwatch::start(),
         report_every_s: a.report_every,
         duration_s: a.duration,
         last_report_s: 0.0,
@@ -468,7 +467,7 @@ pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     }
     let out = orchestrate_with(&o, &mut |live| sampler.poll(live))?;
     sampler.finish_line();
-    let elapsed_s = sampler.start.elapsed().as_secs_f64();
+    let elapsed_s = sampler.start.elapsed_s();
     sampler.intervals.poll();
     let summary = finish_run(&dir, &s, &o, &out)?;
     let m = summary.as_ref().map(|sum| measured(sum, &sampler.intervals));

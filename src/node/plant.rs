@@ -10,7 +10,7 @@
 //! ([`Pacing::wait`]); what is missing then is late ([`Tick::settle`]).
 
 use super::ipc::IpcPlantPort;
-use super::pacing::{Lockstep, Next, Pacing, Realtime};
+use super::pacing::{Lockstep, Next, Pacing, Realtime, TickStart};
 use super::report::{Meas, Reporter};
 use super::transport::PlantPort;
 use super::{LoopError, catch_termination, termination_requested};
@@ -216,6 +216,179 @@ fn send<P: PlantPort>(port: &mut P, m: &mut PlantState, seq: &mut u64) -> Result
     Ok(m.t_pub_ns)
 }
 
+/// The plant's state over a run: the tick's rules, the counts, the
+/// controls being collected, the histograms, the files and the message.
+struct PlantRun {
+    tick: Tick,
+    counts: Counts,
+    inbox: Inbox,
+    meas: Meas,
+    files: RunFiles,
+    msg: PlantState,
+    seq: u64,
+}
+
+impl PlantRun {
+    /// Step 1: wait for the tick (controls arriving meanwhile are stale); the
+    /// lateness of the wake and the injected clock jitter. None: stopped.
+    fn start<P: PlantPort, Pc: Pacing>(&mut self, port: &mut P, pacing: &mut Pc) -> Result<Option<TickStart>, LoopError>
+    where
+        P::Clock: Clone,
+    {
+        let k = self.tick.k();
+        let (inbox, tick, meas) = (&mut self.inbox, &self.tick, &mut self.meas);
+        let mut stale = |p: &mut P, c: &mut Counts| {
+            inbox.got.iter_mut().for_each(|g| *g = true);
+            inbox.drain(p, k, 0, (tick.silent(), tick.forced()), c, meas).map(|_| ())
+        };
+        let Some(start) = pacing.start(port, &mut self.counts, &mut stale, &termination_requested)? else {
+            return Ok(None);
+        };
+        if let Some(period_ns) = pacing.period_ns() {
+            self.meas.lateness.record_correct(start.woke_ns.saturating_sub(start.scheduled_ns), period_ns);
+            // The injected plant clock jitter: publish this much later.
+            let jitter_ns = self.tick.clock_jitter_ns(&mut self.files);
+            if jitter_ns > 0 {
+                port.clock().sleep_ns(jitter_ns);
+            }
+        }
+        Ok(Some(start))
+    }
+
+    /// Step 2: who is silent; publish the (sensed) state of the tick. Returns
+    /// when it went out.
+    fn publish<P: PlantPort>(&mut self, port: &mut P, start: &TickStart) -> Result<u64, LoopError> {
+        let (k, t) = (self.tick.k(), self.tick.t_s());
+        state_msg(&mut self.msg, k, t, self.tick.begin(&mut self.counts, &mut self.files), 0);
+        self.msg.deadline_ns = start.deadline_ns;
+        self.inbox.got.copy_from_slice(self.tick.silent());
+        send(port, &mut self.msg, &mut self.seq)
+    }
+
+    /// Step 3: collect the controls until all are in or the pacing ends the
+    /// wait. Returns true when SIGINT/SIGTERM came.
+    ///
+    /// # Errors
+    /// In lockstep, a sail silent for `peer_timeout_s`; transport errors.
+    fn collect<P: PlantPort, Pc: Pacing>(
+        &mut self,
+        port: &mut P,
+        pacing: &mut Pc,
+        t_pub_ns: u64,
+        peer_timeout_s: f64,
+    ) -> Result<bool, LoopError>
+    where
+        P::Clock: Clone,
+    {
+        let k = self.tick.k();
+        let who = (self.tick.silent(), self.tick.forced());
+        pacing.published(t_pub_ns);
+        loop {
+            self.inbox.drain(port, k, t_pub_ns, who, &mut self.counts, &mut self.meas)?;
+            if self.inbox.all() || pacing.wait(port)? == Next::Deadline {
+                return Ok(false);
+            }
+            if termination_requested() {
+                return Ok(true);
+            }
+            let progressed = self.inbox.drain(port, k, t_pub_ns, who, &mut self.counts, &mut self.meas)? > 0;
+            match pacing.after_wait(port.clock().now_ns(), progressed, &mut self.counts) {
+                Next::Republish => {
+                    self.msg.deadline_ns = 0;
+                    let _ = send(port, &mut self.msg, &mut self.seq)?;
+                }
+                Next::PeerTimeout => {
+                    let missing: Vec<usize> = (0..self.inbox.got.len()).filter(|i| !self.inbox.got[*i]).collect();
+                    let _ = self.files.flush();
+                    return Err(LoopError::Timeout(format!(
+                        "lockstep: sails {missing:?} sent no control for tick {k} within {peer_timeout_s} s"
+                    )));
+                }
+                Next::Wait | Next::Deadline => {}
+            }
+        }
+    }
+
+    /// Steps 4 and 5: the on-late policy and the actuator (the round trip
+    /// of a complete tick recorded); score, record, step (or, for the IPC
+    /// floor, only count the tick).
+    fn settle(&mut self, rtt_ns: u64, period_ns: Option<u64>, trivial: bool) {
+        if self.tick.settle(self.inbox.arrived(), &mut self.counts, &mut self.files) {
+            match period_ns {
+                Some(p) => self.meas.round_trip.record_correct(rtt_ns, p),
+                None => self.meas.round_trip.record(rtt_ns),
+            }
+        }
+        if trivial {
+            self.tick.skip(&mut self.counts);
+        } else {
+            self.tick.advance(&mut self.counts, &mut self.files);
+        }
+    }
+
+    /// The final row (the controls at the final state, not applied; the
+    /// last accepted command of a sail that did not answer), then stop the
+    /// sails.
+    fn finish<P: PlantPort>(&mut self, port: &mut P, interrupted: bool, peer_timeout_s: f64) -> Result<(), LoopError>
+    where
+        P::Clock: Clone,
+    {
+        let mut commands = self.tick.applied().to_vec();
+        if !interrupted {
+            finish_controls(port, self, peer_timeout_s)?;
+            for (i, c) in commands.iter_mut().enumerate() {
+                *c = if self.inbox.got[i] { self.inbox.ctrl[i] } else { self.tick.last_command(i) };
+            }
+        }
+        self.tick.final_row(&commands, &mut self.files);
+        let (k, t) = (self.tick.k(), self.tick.t_s());
+        state_msg(&mut self.msg, k, t, self.tick.plant.states(), FLAG_STOP);
+        let _ = send(port, &mut self.msg, &mut self.seq);
+        self.counts.settle_lost();
+        Ok(())
+    }
+
+    /// summary.json and the .hgrm files.
+    fn summary(
+        self,
+        o: &PlantOptions,
+        ticks_planned: u64,
+        wall_s: f64,
+        interrupted: bool,
+    ) -> Result<(LoopSummary, Meas), LoopError> {
+        let (mut meas, counts, lc) = (self.meas, self.counts, &o.loop_cfg);
+        let formation = self.tick.summary();
+        let summary = LoopSummary {
+            run_id: o.run_id.clone(),
+            mode: lc.mode,
+            rate_hz: lc.rate_hz,
+            ticks_planned,
+            wall_s,
+            achieved_rate_hz: counts.ticks as f64 / wall_s.max(1e-9),
+            interrupted,
+            trajectory_hash: formation.trajectory_hash.clone(),
+            round_trip: Meas::percentiles(&meas.round_trip),
+            round_trip_per_sail: meas.per_sail.iter().map(Meas::percentiles).collect(),
+            state_one_way: Meas::percentiles(&meas.one_way),
+            sail_compute: Meas::percentiles(&meas.compute),
+            tick_lateness: Meas::percentiles(&meas.lateness),
+            counts,
+            injected: self.tick.injected.clone(),
+            formation,
+            host: host_facts(),
+            scenario: Echo::Typed(o.scenario.clone()),
+            extra: serde_json::Map::new(),
+        };
+        for r in meas.all() {
+            let p = o.out_dir.join(format!("{}.hgrm", r.tag));
+            std::fs::write(&p, hgrm(&r.total))
+                .map_err(|source| LoopError::Io { what: format!("cannot write {}", p.display()), source })?;
+        }
+        write_summary(&o.out_dir, &summary)?;
+        Ok((summary, meas))
+    }
+}
+
 /// The loop: tick after tick as `make_pacing` (given the clock's now when
 /// the loop is ready) paces them, over `port`, writing `o.out_dir`.
 /// Returns the summary it wrote and the whole run's histograms.
@@ -235,175 +408,77 @@ where
     let clock = port.clock().clone();
     let n = setup.initial.len();
     let lc = &o.loop_cfg;
-    let mut files = RunFiles::create(&o.out_dir, true)?;
-    let mut meas = Meas::new(n);
     let ticks_planned = lc.ticks.unwrap_or(setup.n_steps).min(setup.n_steps).max(1);
+    let mut run = PlantRun {
+        tick: Tick::new(setup, o.replay_late.clone().unwrap_or_default()),
+        counts: Counts::new(n),
+        inbox: Inbox {
+            got: vec![false; n],
+            ctrl: vec![Vector3::zeros(); n],
+            arrived: vec![None; n],
+            max_u: lc.max_control_m_s2,
+        },
+        meas: Meas::new(n),
+        files: RunFiles::create(&o.out_dir, true)?,
+        msg: PlantState::empty(),
+        seq: 0,
+    };
     // SAFETY: isatty only inspects the descriptor.
     let status = (o.status_line && unsafe { libc::isatty(2) } == 1).then_some(ticks_planned);
-    let mut reporter =
-        Reporter::start(&o.out_dir, &o.run_id, &mut meas, o.report_every_s, status, clock.wall_now(), clock.now_ns())?;
+    let mut reporter = Reporter::start(
+        &o.out_dir,
+        &o.run_id,
+        &mut run.meas,
+        o.report_every_s,
+        status,
+        clock.wall_now(),
+        clock.now_ns(),
+    )?;
     let mut pacing = make_pacing(clock.now_ns());
-    let mut tick = Tick::new(setup, o.replay_late.clone().unwrap_or_default());
-    let mut counts = Counts::new(n);
-    let mut inbox = Inbox {
-        got: vec![false; n],
-        ctrl: vec![Vector3::zeros(); n],
-        arrived: vec![None; n],
-        max_u: lc.max_control_m_s2,
-    };
-    let (mut msg, mut seq) = (PlantState::empty(), 0_u64);
     let mut interrupted = false;
-    while tick.k() < ticks_planned {
-        let k = tick.k();
-        hooks.tick(k);
-        // 1. Wait for the tick; controls arriving meanwhile are stale.
-        let mut stale = |p: &mut P, c: &mut Counts| {
-            inbox.got.iter_mut().for_each(|g| *g = true);
-            inbox.drain(p, k, 0, (tick.silent(), tick.forced()), c, &mut meas).map(|_| ())
-        };
-        let Some(start) = pacing.start(port, &mut counts, &mut stale, &termination_requested)? else {
+    while run.tick.k() < ticks_planned {
+        hooks.tick(run.tick.k());
+        let Some(start) = run.start(port, &mut pacing)? else {
             interrupted = true;
             break;
         };
-        if let Some(period_ns) = pacing.period_ns() {
-            meas.lateness.record_correct(start.woke_ns.saturating_sub(start.scheduled_ns), period_ns);
-            // The injected plant clock jitter: publish this much later.
-            let jitter_ns = tick.clock_jitter_ns(&mut files);
-            if jitter_ns > 0 {
-                clock.sleep_ns(jitter_ns);
-            }
-        }
-        // 2. Who is silent; publish the (sensed) state of tick k.
-        let t = tick.t_s();
-        state_msg(&mut msg, k, t, tick.begin(&mut counts, &mut files), 0);
-        msg.deadline_ns = start.deadline_ns;
-        inbox.got.copy_from_slice(tick.silent());
-        let t_pub_ns = send(port, &mut msg, &mut seq)?;
-        pacing.published(t_pub_ns);
-        // 3. Collect the controls until all are in (or the deadline).
-        let who = (tick.silent(), tick.forced());
-        loop {
-            inbox.drain(port, k, t_pub_ns, who, &mut counts, &mut meas)?;
-            if inbox.all() || pacing.wait(port)? == Next::Deadline {
-                break;
-            }
-            if termination_requested() {
-                interrupted = true;
-                break;
-            }
-            let progressed = inbox.drain(port, k, t_pub_ns, who, &mut counts, &mut meas)? > 0;
-            match pacing.after_wait(clock.now_ns(), progressed, &mut counts) {
-                Next::Republish => {
-                    msg.deadline_ns = 0;
-                    let _ = send(port, &mut msg, &mut seq)?;
-                }
-                Next::PeerTimeout => {
-                    let missing: Vec<usize> = (0..n).filter(|i| !inbox.got[*i]).collect();
-                    let _ = files.flush();
-                    return Err(LoopError::Timeout(format!(
-                        "lockstep: sails {missing:?} sent no control for tick {k} within {} s",
-                        lc.peer_timeout_s
-                    )));
-                }
-                Next::Wait | Next::Deadline => {}
-            }
-        }
-        if interrupted {
+        let t_pub_ns = run.publish(port, &start)?;
+        if run.collect(port, &mut pacing, t_pub_ns, lc.peer_timeout_s)? {
+            interrupted = true;
             break;
         }
-        let t_in = clock.now_ns();
-        // 4. The on-late policy, the actuator; 5. score, record, step.
-        if tick.settle(inbox.arrived(), &mut counts, &mut files) {
-            match pacing.period_ns() {
-                Some(p) => meas.round_trip.record_correct(t_in - t_pub_ns, p),
-                None => meas.round_trip.record(t_in - t_pub_ns),
-            }
-        }
-        if o.trivial {
-            tick.skip(&mut counts);
-            continue;
-        }
-        tick.advance(&mut counts, &mut files);
-        // 6. Once a report period: an interval to the writer thread.
-        if reporter.tick(clock.now_ns(), || clock.wall_now(), &mut meas, &counts) {
-            files.flush()?;
+        run.settle(clock.now_ns() - t_pub_ns, pacing.period_ns(), o.trivial);
+        // Step 6: once a report period: an interval to the writer thread.
+        if !o.trivial && reporter.tick(clock.now_ns(), || clock.wall_now(), &mut run.meas, &run.counts) {
+            run.files.flush()?;
         }
     }
     let wall_s = (clock.now_ns() - reporter.loop_start_ns()) as f64 / 1e9;
-    // The final row: the controls at the final state (not applied), as
-    // sim's last output row; then stop the sails.
-    let mut commands = tick.applied().to_vec();
-    if !interrupted {
-        finish_controls(port, &mut tick, &mut inbox, &counts, &mut msg, &mut seq, lc.peer_timeout_s)?;
-        for i in 0..n {
-            commands[i] = if inbox.got[i] { inbox.ctrl[i] } else { tick.last_command(i) };
-        }
-    }
-    tick.final_row(&commands, &mut files);
-    let t = tick.t_s();
-    state_msg(&mut msg, tick.k(), t, tick.plant.states(), FLAG_STOP);
-    let _ = send(port, &mut msg, &mut seq);
-    counts.settle_lost();
-    reporter.finish(clock.now_ns(), &mut meas, &counts)?;
-    files.finish()?;
-    let formation = tick.summary();
-    let summary = LoopSummary {
-        run_id: o.run_id.clone(),
-        mode: lc.mode,
-        rate_hz: lc.rate_hz,
-        ticks_planned,
-        wall_s,
-        achieved_rate_hz: counts.ticks as f64 / wall_s.max(1e-9),
-        interrupted,
-        trajectory_hash: formation.trajectory_hash.clone(),
-        round_trip: Meas::percentiles(&meas.round_trip),
-        round_trip_per_sail: meas.per_sail.iter().map(Meas::percentiles).collect(),
-        state_one_way: Meas::percentiles(&meas.one_way),
-        sail_compute: Meas::percentiles(&meas.compute),
-        tick_lateness: Meas::percentiles(&meas.lateness),
-        counts,
-        injected: tick.injected.clone(),
-        formation,
-        host: host_facts(),
-        scenario: Echo::Typed(o.scenario.clone()),
-        extra: serde_json::Map::new(),
-    };
-    for r in meas.all() {
-        let p = o.out_dir.join(format!("{}.hgrm", r.tag));
-        std::fs::write(&p, hgrm(&r.total))
-            .map_err(|source| LoopError::Io { what: format!("cannot write {}", p.display()), source })?;
-    }
-    write_summary(&o.out_dir, &summary)?;
-    Ok((summary, meas))
+    run.finish(port, interrupted, lc.peer_timeout_s)?;
+    reporter.finish(clock.now_ns(), &mut run.meas, &run.counts)?;
+    run.files.finish()?;
+    run.summary(o, ticks_planned, wall_s, interrupted)
 }
 
 /// Ask for the controls at the final state (flag FINAL; nothing is
 /// applied) and wait for them, at most `peer_timeout_s` (2 s at most).
-fn finish_controls<P: PlantPort>(
-    port: &mut P,
-    tick: &mut Tick,
-    inbox: &mut Inbox,
-    counts: &Counts,
-    msg: &mut PlantState,
-    seq: &mut u64,
-    peer_timeout_s: f64,
-) -> Result<(), LoopError>
+fn finish_controls<P: PlantPort>(port: &mut P, run: &mut PlantRun, peer_timeout_s: f64) -> Result<(), LoopError>
 where
     P::Clock: Clone,
 {
-    let n = inbox.got.len();
-    let (k, t) = (tick.k(), tick.t_s());
-    state_msg(msg, k, t, tick.final_states(true), FLAG_FINAL);
-    msg.deadline_ns = 0;
-    inbox.got.iter_mut().for_each(|g| *g = false);
-    let t_pub_ns = send(port, msg, seq)?;
+    let n = run.inbox.got.len();
+    let (k, t) = (run.tick.k(), run.tick.t_s());
+    state_msg(&mut run.msg, k, t, run.tick.final_states(true), FLAG_FINAL);
+    run.msg.deadline_ns = 0;
+    run.inbox.got.iter_mut().for_each(|g| *g = false);
+    let t_pub_ns = send(port, &mut run.msg, &mut run.seq)?;
     let t_end = port.clock().now_ns() + (peer_timeout_s.min(2.0) * 1e9) as u64;
     // Nobody is silent for the final state; what comes is not counted.
     let none = vec![false; n];
-    let (mut scratch, mut m2) = (counts.clone(), Meas::new(n));
-    while !inbox.all() && port.clock().now_ns() < t_end {
+    let (mut scratch, mut m2) = (run.counts.clone(), Meas::new(n));
+    while !run.inbox.all() && port.clock().now_ns() < t_end {
         port.wait(None)?;
-        inbox.drain(port, k, t_pub_ns, (&none, &none), &mut scratch, &mut m2)?;
+        run.inbox.drain(port, k, t_pub_ns, (&none, &none), &mut scratch, &mut m2)?;
     }
     Ok(())
 }

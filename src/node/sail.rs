@@ -181,66 +181,83 @@ pub fn sail_loop<P: SailPort, C: Controller>(
         for k in 0..n {
             states.push(SailState { r_m: Vector3::from(st.pos_m[k]), v_m_s: Vector3::from(st.vel_m_s[k]) });
         }
-        let ctx = (!o.trivial).then(|| controller.context(st.t_sim_s));
-        let mut unsent = false;
-        for (slot, &sail) in o.sails.iter().enumerate() {
-            // Injected faults (never on the final state, which is not applied).
-            let fault = match &o.injector {
-                Some(inj) if applied => inj.sail_fault(st.tick, sail),
-                _ => SailFault::Answer { delay_ns: 0 },
-            };
-            if matches!(fault, SailFault::Crash | SailFault::Freeze | SailFault::Dropout) {
-                continue;
-            }
-            let t_recv_ns = port.clock().now_ns();
-            let u = match &ctx {
-                None => Vector3::zeros(),
-                Some(ctx) => controller.control(ctx, sail, &states),
-            };
-            if let SailFault::Answer { delay_ns } = fault
-                && delay_ns > 0
-            {
-                // The injected extra compute time; what was sent before it
-                // is announced first.
-                if unsent {
-                    port.notify()?;
-                    unsent = false;
-                }
-                port.clock().sleep_ns(delay_ns);
-            }
-            if fault == SailFault::DropReply {
-                continue;
-            }
-            let t_send_ns = port.clock().now_ns();
-            let msg = SailControl {
-                version: o.wire_version,
-                sail: sail as u32,
-                tick: st.tick,
-                seq: seqs[slot],
-                t_recv_ns,
-                t_send_ns,
-                compute_ns: t_send_ns - t_recv_ns,
-                accel_m_s2: [u.x, u.y, u.z],
-            };
-            seqs[slot] += 1;
-            if let Some(m) = o.misbehave {
-                let mut bad = msg;
-                match m {
-                    Misbehave::Nan => bad.accel_m_s2[1] = f64::NAN,
-                    Misbehave::Huge => bad.accel_m_s2 = [1e3, 0.0, 0.0],
-                    Misbehave::WrongTick => bad.tick += 1000,
-                    Misbehave::WrongSail => bad.sail += 1,
-                    Misbehave::Duplicate => {}
-                }
-                port.send(slot, &bad)?;
-            }
-            port.send(slot, &msg)?;
-            unsent = true;
-            report.controls += 1;
-        }
-        if unsent {
-            port.notify()?;
-        }
+        report.controls += answer(port, o, controller, &st, &states, &mut seqs)?;
         hooks.tick(st.tick);
     }
+}
+
+/// Compute and send the control of every sail this process plays for
+/// state `st` (whose `states` are decoded), with the injected faults;
+/// notify the plant. Returns how many controls were sent.
+fn answer<P: SailPort, C: Controller>(
+    port: &mut P,
+    o: &SailOptions,
+    controller: &C,
+    st: &crate::msg::PlantState,
+    states: &[SailState],
+    seqs: &mut [u64],
+) -> Result<u64, LoopError> {
+    let applied = st.flags & FLAG_FINAL == 0;
+    let mut sent = 0;
+    let ctx = (!o.trivial).then(|| controller.context(st.t_sim_s));
+    let mut unsent = false;
+    for (slot, &sail) in o.sails.iter().enumerate() {
+        // Injected faults (never on the final state, which is not applied).
+        let fault = match &o.injector {
+            Some(inj) if applied => inj.sail_fault(st.tick, sail),
+            _ => SailFault::Answer { delay_ns: 0 },
+        };
+        if matches!(fault, SailFault::Crash | SailFault::Freeze | SailFault::Dropout) {
+            continue;
+        }
+        let t_recv_ns = port.clock().now_ns();
+        let u = match &ctx {
+            None => Vector3::zeros(),
+            Some(ctx) => controller.control(ctx, sail, states),
+        };
+        if let SailFault::Answer { delay_ns } = fault
+            && delay_ns > 0
+        {
+            // The injected extra compute time; what was sent before it
+            // is announced first.
+            if unsent {
+                port.notify()?;
+                unsent = false;
+            }
+            port.clock().sleep_ns(delay_ns);
+        }
+        if fault == SailFault::DropReply {
+            continue;
+        }
+        let t_send_ns = port.clock().now_ns();
+        let msg = SailControl {
+            version: o.wire_version,
+            sail: sail as u32,
+            tick: st.tick,
+            seq: seqs[slot],
+            t_recv_ns,
+            t_send_ns,
+            compute_ns: t_send_ns - t_recv_ns,
+            accel_m_s2: [u.x, u.y, u.z],
+        };
+        seqs[slot] += 1;
+        if let Some(m) = o.misbehave {
+            let mut bad = msg;
+            match m {
+                Misbehave::Nan => bad.accel_m_s2[1] = f64::NAN,
+                Misbehave::Huge => bad.accel_m_s2 = [1e3, 0.0, 0.0],
+                Misbehave::WrongTick => bad.tick += 1000,
+                Misbehave::WrongSail => bad.sail += 1,
+                Misbehave::Duplicate => {}
+            }
+            port.send(slot, &bad)?;
+        }
+        port.send(slot, &msg)?;
+        unsent = true;
+        sent += 1;
+    }
+    if unsent {
+        port.notify()?;
+    }
+    Ok(sent)
 }
