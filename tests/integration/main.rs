@@ -10,11 +10,15 @@
 //!   verdict's exit statuses, SIGTERM, bad durations).
 //! - `realtime`: `--rt-priority`, `--cpu-affinity`, `--mlockall`,
 //!   `--timer-slack-ns` on run, bench and soak, read back from /proc.
+//! - `regress`: golden files (tests/data/regress): the trajectory hash and
+//!   key figures of the loose, tight and rehearsal examples, sim and
+//!   lockstep; `SAILTOW_REGEN=1` rewrites them (README).
 
 mod cli;
 mod inject;
 mod python;
 mod realtime;
+mod regress;
 mod reliability;
 mod run_loop;
 mod scenario;
