@@ -96,8 +96,6 @@ fn steady_state_allocations(case: usize, sets: &[&str], plant_hook: fn(u64), sai
                     sails: vec![i],
                     connect_timeout_s: 20.0,
                     peer_timeout_s: 5.0,
-                    wire_version: sailtow::msg::WIRE_VERSION,
-                    misbehave: None,
                     trivial: false,
                     injector: Some(setup.injector.clone()),
                     incarnation: 0,

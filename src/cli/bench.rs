@@ -341,8 +341,6 @@ fn threads_run(
         sails: vec![i],
         connect_timeout_s: s.run_loop.connect_timeout_s,
         peer_timeout_s: s.run_loop.peer_timeout_s,
-        wire_version: crate::msg::WIRE_VERSION,
-        misbehave: None,
         trivial: false,
         injector: Some(setup.injector.clone()),
         incarnation: 0,

@@ -59,15 +59,9 @@ pub struct SailCli {
     /// 0,1,2 (`loop.sail_processes = "one"` gives one process all of them).
     #[arg(long, value_delimiter = ',', num_args = 1, required = true)]
     pub sail: Vec<usize>,
-    /// Message version to speak (for interoperability tests).
-    #[arg(long, hide = true, default_value_t = crate::msg::WIRE_VERSION)]
-    pub wire_version: u32,
     /// Exit when the parent process dies (set by `sailtow run`).
     #[arg(long, hide = true)]
     pub die_with_parent: bool,
-    /// Send a bad message before each good one (tests of the plant's checks).
-    #[arg(long, hide = true)]
-    pub misbehave: Option<crate::node::sail::Misbehave>,
     /// IPC floor: answer zero without computing the law (sailtow bench).
     #[arg(long, hide = true)]
     pub trivial: bool,
@@ -209,8 +203,6 @@ pub fn sail(a: SailCli) -> ExitCode {
         sails: a.sail,
         connect_timeout_s: s.run_loop.connect_timeout_s,
         peer_timeout_s: s.run_loop.peer_timeout_s,
-        wire_version: a.wire_version,
-        misbehave: a.misbehave,
         trivial: a.trivial,
         injector: Some(setup.injector.clone()),
         incarnation,

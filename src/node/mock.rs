@@ -8,6 +8,7 @@
 //! that wakes late).
 
 use super::LoopError;
+use super::transport::SailPort;
 use super::transport::{POLL_NS, PlantPort};
 use crate::clock::{Clock, MockClock};
 use crate::msg::{FLAG_STOP, PlantState, SailControl, WIRE_VERSION};
@@ -102,6 +103,49 @@ impl PlantPort for MockPort {
             until += self.oversleep.remove(pos).1;
         }
         self.clock.set(until);
+        Ok(())
+    }
+}
+
+/// A sail's scripted port: hands out the given states one per wait (a
+/// poll period of mock time each), records what is sent.
+pub struct MockSailPort {
+    clock: MockClock,
+    /// States still to hand out, in order.
+    pub states: std::collections::VecDeque<PlantState>,
+    /// Controls sent.
+    pub sent: Vec<(usize, SailControl)>,
+    /// Notifications.
+    pub notified: usize,
+}
+
+impl MockSailPort {
+    /// A port that will hand out `states`.
+    #[must_use]
+    pub fn new(states: Vec<PlantState>) -> Self {
+        Self { clock: MockClock::at(1), states: states.into(), sent: Vec::new(), notified: 0 }
+    }
+}
+
+impl SailPort for MockSailPort {
+    type Clock = MockClock;
+
+    fn clock(&self) -> &MockClock {
+        &self.clock
+    }
+
+    fn next_state(&mut self) -> Result<Option<PlantState>, LoopError> {
+        self.clock.advance(POLL_NS);
+        Ok(self.states.pop_front())
+    }
+
+    fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {
+        self.sent.push((slot, *control));
+        Ok(())
+    }
+
+    fn notify(&mut self) -> Result<(), LoopError> {
+        self.notified += 1;
         Ok(())
     }
 }

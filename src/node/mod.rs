@@ -18,6 +18,7 @@ pub mod plant;
 pub mod pool;
 pub mod report;
 pub mod sail;
+pub mod testing;
 pub mod transport;
 
 /// The iceoryx2 service variant of every sailtow port: `ipc::Service` with a

@@ -9,7 +9,7 @@ use crate::clock::Clock;
 use crate::control::Controller;
 use crate::inject::{Injector, SailFault};
 use crate::model::SailState;
-use crate::msg::{FLAG_FINAL, FLAG_STOP, SailControl};
+use crate::msg::{FLAG_FINAL, FLAG_STOP, SailControl, WIRE_VERSION};
 use nalgebra::Vector3;
 
 /// How a sail process is set up.
@@ -24,12 +24,6 @@ pub struct SailOptions {
     pub connect_timeout_s: f64,
     /// No state for this long means the plant is gone [s].
     pub peer_timeout_s: f64,
-    /// The wire version this process speaks (tests set another to check
-    /// that a mismatch is refused).
-    pub wire_version: u32,
-    /// Send a bad message before every good one (tests of the plant's
-    /// message checks).
-    pub misbehave: Option<Misbehave>,
     /// The IPC floor of `sailtow bench`: answer with zero control, no law.
     pub trivial: bool,
     /// The scenario's `[faults]` and dropouts, which this process applies
@@ -38,37 +32,6 @@ pub struct SailOptions {
     /// 0 for the first process of this sail, n after n restarts (an
     /// injected crash happens in the first only).
     pub incarnation: u64,
-}
-
-/// Bad messages a test sail can send before each good one.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Misbehave {
-    /// A control with NaN.
-    Nan,
-    /// A control with a magnitude of 1e3 m/s².
-    Huge,
-    /// A control for tick + 1000.
-    WrongTick,
-    /// A control naming another sail.
-    WrongSail,
-    /// The good control twice.
-    Duplicate,
-}
-
-impl std::str::FromStr for Misbehave {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "nan" => Ok(Self::Nan),
-            "huge" => Ok(Self::Huge),
-            "wrong-tick" => Ok(Self::WrongTick),
-            "wrong-sail" => Ok(Self::WrongSail),
-            "duplicate" => Ok(Self::Duplicate),
-            _ => {
-                Err(format!("'{s}' is not allowed; expected one of: nan | huge | wrong-tick | wrong-sail | duplicate"))
-            }
-        }
-    }
 }
 
 /// What a sail did.
@@ -150,10 +113,10 @@ pub fn sail_loop<P: SailPort, C: Controller>(
         };
         last_seq = st.seq;
         last_rx_ns = now;
-        if st.version != o.wire_version {
+        if st.version != WIRE_VERSION {
             return Err(LoopError::Protocol(format!(
-                "{label}: the plant speaks message version {}, this sail speaks version {}: refusing",
-                st.version, o.wire_version
+                "{label}: the plant speaks message version {}, this sail speaks version {WIRE_VERSION}: refusing",
+                st.version
             )));
         }
         if st.flags & FLAG_STOP != 0 {
@@ -231,7 +194,7 @@ fn answer<P: SailPort, C: Controller>(
         }
         let t_send_ns = port.clock().now_ns();
         let msg = SailControl {
-            version: o.wire_version,
+            version: WIRE_VERSION,
             sail: sail as u32,
             tick: st.tick,
             seq: seqs[slot],
@@ -241,17 +204,6 @@ fn answer<P: SailPort, C: Controller>(
             accel_m_s2: [u.x, u.y, u.z],
         };
         seqs[slot] += 1;
-        if let Some(m) = o.misbehave {
-            let mut bad = msg;
-            match m {
-                Misbehave::Nan => bad.accel_m_s2[1] = f64::NAN,
-                Misbehave::Huge => bad.accel_m_s2 = [1e3, 0.0, 0.0],
-                Misbehave::WrongTick => bad.tick += 1000,
-                Misbehave::WrongSail => bad.sail += 1,
-                Misbehave::Duplicate => {}
-            }
-            port.send(slot, &bad)?;
-        }
         port.send(slot, &msg)?;
         unsent = true;
         sent += 1;
@@ -260,4 +212,73 @@ fn answer<P: SailPort, C: Controller>(
         port.notify()?;
     }
     Ok(sent)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::PlantState;
+    use crate::node::mock::MockSailPort;
+    use crate::node::testing::{Misbehave, Misbehaving};
+
+    fn options(sails: Vec<usize>) -> (SailOptions, crate::sim::Setup) {
+        let s = crate::scenario::parse_with_overrides(crate::scenario::DEFAULT_SCENARIO_TOML, "t", &[]).unwrap();
+        let setup = crate::sim::Setup::from_scenario(&s);
+        let o = SailOptions {
+            run_id: "t".into(),
+            sails,
+            connect_timeout_s: 1.0,
+            peer_timeout_s: 1.0,
+            trivial: false,
+            injector: None,
+            incarnation: 0,
+        };
+        (o, setup)
+    }
+
+    fn state(tick: u64, seq: u64, flags: u32) -> PlantState {
+        let mut m = PlantState::empty();
+        (m.tick, m.seq, m.flags, m.n_sails) = (tick, seq, flags, 6);
+        m
+    }
+
+    #[test]
+    fn a_state_of_another_message_version_is_refused_naming_both() {
+        let mut bad = state(0, 0, 0);
+        bad.version = 2;
+        let (o, setup) = options(vec![3]);
+        let mut port = MockSailPort::new(vec![bad]);
+        let e = sail_loop(&mut port, &o, &setup.controller, &mut NoHooks).unwrap_err();
+        assert_eq!(e.to_string(), "sail 3: the plant speaks message version 2, this sail speaks version 1: refusing");
+        assert_eq!(e.exit_code(), 2);
+        assert!(port.sent.is_empty());
+    }
+
+    #[test]
+    fn each_state_is_answered_once_per_hosted_sail_and_a_republished_one_not_again() {
+        let (o, setup) = options(vec![1, 4]);
+        // Tick 0, tick 0 republished (new seq), tick 1, the final state, stop.
+        let states =
+            vec![state(0, 0, 0), state(0, 1, 0), state(1, 2, 0), state(2, 3, FLAG_FINAL), state(2, 4, FLAG_STOP)];
+        let mut port = MockSailPort::new(states);
+        let r = sail_loop(&mut port, &o, &setup.controller, &mut NoHooks).unwrap();
+        assert_eq!(r.controls, 6, "3 states answered × 2 sails");
+        let who: Vec<(usize, u32, u64)> = port.sent.iter().map(|(s, c)| (*s, c.sail, c.tick)).collect();
+        assert_eq!(who, vec![(0, 1, 0), (1, 4, 0), (0, 1, 1), (1, 4, 1), (0, 1, 2), (1, 4, 2)]);
+        assert_eq!(port.notified, 3, "one notification per state");
+    }
+
+    #[test]
+    fn a_misbehaving_port_sends_its_bad_control_first_or_instead() {
+        let (o, setup) = options(vec![0]);
+        for (mode, sent) in [(Misbehave::Duplicate, 2), (Misbehave::Version(7), 1)] {
+            let mut port = Misbehaving::new(MockSailPort::new(vec![state(0, 0, 0), state(0, 1, FLAG_STOP)]), mode);
+            let _ = sail_loop(&mut port, &o, &setup.controller, &mut NoHooks).unwrap();
+            let inner = port.into_inner();
+            assert_eq!(inner.sent.len(), sent, "{mode:?}");
+            if let Misbehave::Version(v) = mode {
+                assert_eq!(inner.sent[0].1.version, v);
+            }
+        }
+    }
 }

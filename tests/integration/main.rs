@@ -53,6 +53,38 @@ pub fn json(o: &Output) -> serde_json::Value {
         .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
 }
 
+/// A sail played by a thread of this test process, over real iceoryx2,
+/// through a port that breaks the protocol as `mode` says
+/// (`sailtow::node::testing`): the real sail loop, wrong messages on the
+/// wire. `sets` are the scenario overrides (KEY=VALUE).
+pub fn misbehaving_sail(
+    run_id: &str,
+    sail: usize,
+    sets: &[&str],
+    mode: sailtow::node::testing::Misbehave,
+) -> std::thread::JoinHandle<Result<sailtow::node::sail::SailReport, sailtow::node::LoopError>> {
+    use sailtow::node::{ipc::IpcSailPort, plant::NoHooks, sail, testing::Misbehaving};
+    let sets: Vec<String> = sets.iter().map(ToString::to_string).collect();
+    let s = sailtow::scenario::parse_with_overrides(sailtow::scenario::DEFAULT_SCENARIO_TOML, "test", &sets).unwrap();
+    let setup = sailtow::sim::Setup::from_scenario(&s);
+    let o = sail::SailOptions {
+        run_id: run_id.to_string(),
+        sails: vec![sail],
+        connect_timeout_s: s.run_loop.connect_timeout_s,
+        peer_timeout_s: s.run_loop.peer_timeout_s,
+        trivial: false,
+        injector: Some(setup.injector.clone()),
+        incarnation: 0,
+    };
+    std::thread::spawn(move || {
+        let label = sail::sails_label(&o.sails);
+        let Some(port) = IpcSailPort::connect(&o.run_id, &o.sails, &label, o.connect_timeout_s)? else {
+            return Ok(sail::SailReport { controls: 0 });
+        };
+        sail::sail_loop(&mut Misbehaving::new(port, mode), &o, &setup.controller, &mut NoHooks)
+    })
+}
+
 static IPC: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Serialize the tests that run iceoryx2 processes: each still runs its

@@ -1,7 +1,7 @@
 //! Reliability with real processes: dead peers, restarts, bad messages,
 //! stalls, interruption. Each test holds the IPC lock.
 
-use super::{ipc_lock, scratch, shm_leftovers};
+use super::{ipc_lock, misbehaving_sail, scratch, shm_leftovers};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -200,23 +200,19 @@ fn bad_controls_are_discarded_counted_and_never_integrated() {
         .args(["--run-id", &id, "--out", d.join("run").to_str().unwrap()])
         .spawn()
         .unwrap();
-    let modes = [None, Some("nan"), Some("huge"), Some("wrong-tick"), Some("wrong-sail"), Some("duplicate")];
-    let sails: Vec<Child> = modes
-        .iter()
-        .enumerate()
-        .map(|(i, m)| {
-            let mut c = Command::new(exe("sailtow-sail"));
-            c.args(sets).args(["--run-id", &id, "--sail", &i.to_string()]);
-            if let Some(m) = m {
-                c.args(["--misbehave", m]);
-            }
-            c.spawn().unwrap()
-        })
-        .collect();
+    // Sail 0 is a sail process; sails 1–5 are threads of this test over
+    // real iceoryx2 whose port sends a bad control before each good one.
+    use sailtow::node::testing::Misbehave;
+    let mut good = Command::new(exe("sailtow-sail")).args(sets).args(["--run-id", &id, "--sail", "0"]).spawn().unwrap();
+    let modes = [Misbehave::Nan, Misbehave::Huge, Misbehave::WrongTick, Misbehave::WrongSail, Misbehave::Duplicate];
+    let scenario_sets = ["loop.mode=lockstep", dur.as_str()];
+    let bad: Vec<_> = modes.iter().enumerate().map(|(i, m)| misbehaving_sail(&id, i + 1, &scenario_sets, *m)).collect();
     let mut plant = plant;
     assert!(plant.wait().unwrap().success());
-    for mut s in sails {
-        assert!(s.wait().unwrap().success());
+    assert!(good.wait().unwrap().success());
+    for s in bad {
+        let r = s.join().unwrap().unwrap();
+        assert_eq!(r.controls, ticks + 1, "every tick and the final state answered");
     }
     let s = summary(&d.join("run"));
     let c = &s["counts"];

@@ -131,28 +131,36 @@ fn a_sail_with_another_message_version_is_refused_naming_both() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut sails: Vec<_> = (0..6)
+    // Sail 2 is a thread of this test whose port sends every control in
+    // message version 2; the others are sail processes. (A sail refusing
+    // a state of another version: node::sail's unit tests.)
+    let sails: Vec<_> = [0, 1, 3, 4, 5]
+        .iter()
         .map(|i| {
             let mut c = Command::new(bin("sailtow-sail"));
             c.args(sets).args(["--run-id", &id, "--sail", &i.to_string()]).stderr(Stdio::piped());
-            if i == 2 {
-                c.args(["--wire-version", "2"]);
-            }
             c.spawn().unwrap()
         })
         .collect();
-    let bad = sails.remove(2).wait_with_output().unwrap();
-    let e = String::from_utf8_lossy(&bad.stderr);
-    assert_eq!(bad.status.code(), Some(2), "{e}");
-    assert!(e.contains("message version 1") && e.contains("version 2"), "{e}");
-    // Without sail 2 the lockstep plant gives up after peer_timeout_s.
+    let scenario_sets = ["loop.mode=lockstep", "loop.peer_timeout_s=1", "run.duration_s=100"];
+    let bad = super::misbehaving_sail(&id, 2, &scenario_sets, sailtow::node::testing::Misbehave::Version(2));
+    // The plant refuses the first control of version 2, naming both, with
+    // status 2; the sails then notice the plant is gone.
     let p = plant.wait_with_output().unwrap();
     let pe = String::from_utf8_lossy(&p.stderr);
-    assert!(!p.status.success());
-    assert!(pe.contains("[2]") && pe.contains("no control"), "{pe}");
+    assert_eq!(p.status.code(), Some(2), "{pe}");
+    assert!(pe.contains("sail 2 speaks message version 2, the plant speaks version 1"), "{pe}");
     for s in sails {
-        let _ = s.wait_with_output();
+        let o = s.wait_with_output().unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(3),
+            "a sail notices the plant is gone: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
     }
+    let e = bad.join().unwrap().unwrap_err();
+    assert_eq!(e.exit_code(), 3, "{e}");
     std::fs::remove_dir_all(d).unwrap();
 }
 
