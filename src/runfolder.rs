@@ -35,6 +35,11 @@ pub const FAULTS_HEADER: &str = "tick,sail,kind,value";
 /// interval except `ticks` (so far); the round trip of the interval's
 /// complete ticks (empty when there were none).
 pub const INTERVALS_HEADER: &str = "t_s,interval_s,ticks,interval_ticks,interval_incomplete,interval_missed,interval_late,rtt_p50_us,rtt_p99_us,rtt_max_us";
+/// Header of ticks.csv (the tick log, `run.tick_log = true`): one row per
+/// tick; an empty field means "never" (no deadline in lockstep; a control
+/// that never came).
+pub const TICKS_HEADER: &str =
+    "tick,scheduled_ns,published_ns,deadline_ns,last_sent_ns,all_seen_ns,complete,late_sails";
 /// Header of supervision.csv.
 pub const SUPERVISION_HEADER: &str = "t_wall_s,process,event,detail";
 /// input.json: the scenario text as read and the overrides.
@@ -237,6 +242,58 @@ pub fn write_interval_row(
     w.flush()
 }
 
+/// One row of ticks.csv.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TickRow {
+    /// Tick k.
+    pub tick: u64,
+    /// When its slot began (realtime) [ns].
+    pub scheduled_ns: Option<u64>,
+    /// When its state went out [ns].
+    pub published_ns: u64,
+    /// When its controls were due (realtime) [ns].
+    pub deadline_ns: Option<u64>,
+    /// When the last expected control was sent (None: one never came;
+    /// every sail silent: `published_ns`) [ns].
+    pub last_sent_ns: Option<u64>,
+    /// When the plant had seen every expected control (None: never) [ns].
+    pub all_seen_ns: Option<u64>,
+    /// Every expected control seen before the plant decided, and sent by
+    /// the deadline.
+    pub complete: bool,
+    /// The sails whose control was late, a bit each.
+    pub late_sails: u64,
+}
+
+/// Write the header of ticks.csv.
+///
+/// # Errors
+/// Write errors.
+pub fn write_tick_header(w: &mut impl Write) -> Result<(), FileError> {
+    writeln!(w, "{TICKS_HEADER}").map_err(err("ticks.csv"))
+}
+
+/// One row of ticks.csv.
+///
+/// # Errors
+/// Write errors.
+pub fn write_tick_row(w: &mut impl Write, r: &TickRow) -> std::io::Result<()> {
+    let opt = |v: Option<u64>| v.map_or(String::new(), |x| x.to_string());
+    let late: Vec<String> = (0..64).filter(|j| r.late_sails & (1 << j) != 0).map(|j: u32| j.to_string()).collect();
+    writeln!(
+        w,
+        "{},{},{},{},{},{},{},{}",
+        r.tick,
+        opt(r.scheduled_ns),
+        r.published_ns,
+        opt(r.deadline_ns),
+        opt(r.last_sent_ns),
+        opt(r.all_seen_ns),
+        u8::from(r.complete),
+        late.join(";")
+    )
+}
+
 /// Facts about the host that shape the figures.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct HostFacts {
@@ -322,8 +379,20 @@ pub struct LoopSummary {
     pub counts: Counts,
     /// What the injectors did (faults.csv by kind).
     pub injected: InjectedCounts,
-    /// State published → all controls in [µs].
+    /// State published → every expected control seen, for every tick whose
+    /// controls all came, late ones included (uncensored; `counts.censored`
+    /// ticks had one that never came) [µs].
     pub round_trip: Percentiles,
+    /// The same with HdrHistogram's coordinated-omission correction
+    /// (expected interval: the period; lockstep: as measured) [µs].
+    pub round_trip_co_corrected: Percentiles,
+    /// The round trip of the complete ticks alone [µs].
+    pub round_trip_complete: Percentiles,
+    /// The same with the coordinated-omission correction [µs].
+    pub round_trip_complete_co_corrected: Percentiles,
+    /// Tick-log rows dropped because the writer was behind (0 without the log).
+    #[serde(default)]
+    pub tick_log_dropped: u64,
     /// State published → this sail's control in, per sail [µs].
     pub round_trip_per_sail: Vec<Percentiles>,
     /// Sail receive − plant publish (same monotonic clock) [µs].

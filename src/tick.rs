@@ -61,13 +61,23 @@ pub struct Counts {
     pub late_per_sail: Vec<u64>,
     /// Timer periods skipped after an overrun (realtime).
     pub missed: u64,
-    /// Controls for an earlier tick, discarded, per sail.
+    /// Late controls that came after their tick was decided, or were sent
+    /// after its deadline, discarded, per sail.
     pub stale_per_sail: Vec<u64>,
     /// All stale controls.
     pub stale: u64,
-    /// Late controls that never arrived, per sail.
+    /// Late controls that never arrived, per sail (exact: every late control
+    /// is stale or lost).
     pub lost_per_sail: Vec<u64>,
-    /// Second controls for the same tick, discarded.
+    /// Ticks with a control that never came: not in the round-trip
+    /// histograms.
+    #[serde(default)]
+    pub censored: u64,
+    /// Controls for a tick older than the plant's window of ticks in
+    /// flight (its tick already counted them lost), discarded.
+    #[serde(default)]
+    pub stale_untracked: u64,
+    /// Second controls for the same (tick, sail), whenever they came, discarded.
     pub duplicate: u64,
     /// Controls for a future tick, discarded.
     pub wrong_tick: u64,
@@ -109,15 +119,6 @@ impl Counts {
             injected_silent_per_sail: vec![0; n],
             saturated_per_sail: vec![0; n],
             ..Self::default()
-        }
-    }
-
-    /// Late controls that never arrived: late − stale per sail, floored
-    /// at zero.
-    pub fn settle_lost(&mut self) {
-        for (l, (late, stale)) in self.lost_per_sail.iter_mut().zip(self.late_per_sail.iter().zip(&self.stale_per_sail))
-        {
-            *l = late.saturating_sub(*stale);
         }
     }
 }

@@ -85,6 +85,7 @@ fn steady_state_allocations(case: usize, sets: &[&str], plant_hook: fn(u64), sai
         report_every_s: 1.0,
         trivial: false,
         replay_late: None,
+        tick_log: true,
     };
     let setup = sailtow::sim::Setup::from_scenario(&s);
     std::thread::scope(|sc| {

@@ -335,6 +335,7 @@ fn threads_run(
         report_every_s: 1.0,
         trivial: false,
         replay_late: None,
+        tick_log: s.run.tick_log,
     };
     let sail = |i: usize| crate::node::sail::SailOptions {
         run_id: o.run_id.clone(),

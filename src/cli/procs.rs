@@ -144,6 +144,7 @@ pub fn plant(a: PlantCli) -> ExitCode {
         run_id: a.run_id,
         out_dir: a.out,
         loop_cfg: s.run_loop.clone(),
+        tick_log: s.run.tick_log,
         scenario: s,
         status_line: a.status,
         report_every_s: a.report_every_s,

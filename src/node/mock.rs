@@ -24,6 +24,8 @@ pub struct MockPort {
     /// Oversleep of every wait with a wake time that ends at or after
     /// `.0` [ns]: `.1` [ns], once.
     pub oversleep: Vec<(u64, u64)>,
+    /// From a control's send to when the plant can see it [ns].
+    pub transit_ns: u64,
     pending: Vec<(u64, usize, SailControl)>,
     /// Every state published, in order.
     pub published: Vec<PlantState>,
@@ -33,7 +35,7 @@ impl MockPort {
     /// n sails answering as `script` says, on `clock`.
     #[must_use]
     pub fn new(clock: MockClock, n: usize, script: Script) -> Self {
-        Self { clock, n, script, oversleep: Vec::new(), pending: Vec::new(), published: Vec::new() }
+        Self { clock, n, script, oversleep: Vec::new(), transit_ns: 0, pending: Vec::new(), published: Vec::new() }
     }
 
     /// The control sail i sends for tick k: (1e-7·(k+1), i·1e-8, 0) m/s²,
@@ -69,7 +71,7 @@ impl PlantPort for MockPort {
                     compute_ns: d,
                     accel_m_s2: Self::accel(state.tick, i),
                 };
-                self.pending.push((now + d, i, c));
+                self.pending.push((now + d + self.transit_ns, i, c));
             }
         }
         self.pending.sort_by_key(|p| p.0);

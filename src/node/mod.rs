@@ -19,6 +19,7 @@ pub mod pool;
 pub mod report;
 pub mod sail;
 pub mod testing;
+pub mod timing;
 pub mod transport;
 
 /// The iceoryx2 service variant of every sailtow port: `ipc::Service` with a

@@ -12,6 +12,7 @@
 use super::ipc::IpcPlantPort;
 use super::pacing::{Lockstep, Next, Pacing, Realtime, TickStart};
 use super::report::{Meas, Reporter};
+use super::timing::{Arrival, Flights};
 use super::transport::PlantPort;
 use super::{LoopError, catch_termination, termination_requested};
 use crate::clock::Clock;
@@ -46,6 +47,8 @@ pub struct PlantOptions {
     /// `sailtow replay`: the (tick, sail) pairs whose control was late in
     /// the recorded run, sorted; the plant treats them as not sent.
     pub replay_late: Option<Vec<(u64, usize)>>,
+    /// Write ticks.csv, one row per tick (`run.tick_log`).
+    pub tick_log: bool,
 }
 
 /// What a test may watch of a loop (the allocation test counts between
@@ -119,20 +122,21 @@ struct Inbox {
     got: Vec<bool>,
     ctrl: Vec<Vector3<f64>>,
     arrived: Vec<Option<Vector3<f64>>>,
+    late: Vec<bool>,
     max_u: f64,
 }
 
 impl Inbox {
-    /// Take every control waiting for tick k (its state published at
-    /// `t_pub_ns`); a control is accepted once, in time, from a sail that
-    /// was due to send. Returns how many were accepted.
-    #[allow(clippy::too_many_arguments)]
+    /// Take every control waiting; `k` is the tick being collected (or,
+    /// between ticks, the next one). A control is accepted once, from a
+    /// sail that was due to send, seen before the tick is decided and sent
+    /// by its deadline ([`Flights::arrival`]). Returns how many were
+    /// accepted.
     fn drain<P: PlantPort>(
         &mut self,
         port: &mut P,
         k: u64,
-        t_pub_ns: u64,
-        (silent, forced): (&[bool], &[bool]),
+        flights: &mut Flights,
         counts: &mut Counts,
         meas: &mut Meas,
     ) -> Result<usize, LoopError>
@@ -149,47 +153,58 @@ impl Inbox {
                     c.version
                 )));
             }
+            let u = Vector3::from(c.accel_m_s2);
             if c.sail as usize != i {
                 counts.wrong_sail += 1;
-                return Ok(());
-            }
-            let u = Vector3::from(c.accel_m_s2);
-            if !(u.iter().all(|x| x.is_finite()) && u.norm() <= self.max_u) {
+            } else if !(u.iter().all(|x| x.is_finite()) && u.norm() <= self.max_u) {
                 counts.rejected += 1;
-            } else if c.tick < k {
-                counts.stale_per_sail[i] += 1;
-                counts.stale += 1;
             } else if c.tick > k {
                 counts.wrong_tick += 1;
-            } else if silent[i] {
-                if forced[i] {
-                    counts.replay_discarded += 1;
-                } else {
-                    counts.injected_but_answered += 1;
-                }
-            } else if self.got[i] {
-                counts.duplicate += 1;
             } else {
-                self.got[i] = true;
-                self.ctrl[i] = u;
-                accepted += 1;
-                meas.per_sail[i].record(now.saturating_sub(t_pub_ns));
-                meas.one_way.record(c.t_recv_ns.saturating_sub(t_pub_ns));
-                meas.compute.record(c.compute_ns);
+                match flights.arrival(c, i, now, meas) {
+                    Arrival::OnTime => {
+                        self.got[i] = true;
+                        self.ctrl[i] = u;
+                        accepted += 1;
+                    }
+                    Arrival::Stale => {
+                        counts.stale_per_sail[i] += 1;
+                        counts.stale += 1;
+                    }
+                    Arrival::Duplicate => counts.duplicate += 1,
+                    Arrival::InjectedSilent => counts.injected_but_answered += 1,
+                    Arrival::ReplayForced => counts.replay_discarded += 1,
+                    Arrival::Untracked => counts.stale_untracked += 1,
+                }
             }
             Ok(())
         })?;
         Ok(accepted)
     }
 
+    /// The controls for the final state (tick `k`, nothing applied): the
+    /// first of each sail.
+    fn drain_final<P: PlantPort>(&mut self, port: &mut P, k: u64) -> Result<(), LoopError> {
+        port.drain(|i, c: &SailControl| {
+            let u = Vector3::from(c.accel_m_s2);
+            let good = c.version == WIRE_VERSION && c.sail as usize == i && c.tick == k;
+            if good && !self.got[i] && u.iter().all(|x| x.is_finite()) && u.norm() <= self.max_u {
+                self.got[i] = true;
+                self.ctrl[i] = u;
+            }
+            Ok(())
+        })
+    }
+
     fn all(&self) -> bool {
         self.got.iter().all(|g| *g)
     }
 
-    /// What came in time (None: late or silent).
+    /// What came in time (None: late or silent), and who was late.
     fn arrived(&mut self) -> &[Option<Vector3<f64>>] {
-        for ((a, g), u) in self.arrived.iter_mut().zip(&self.got).zip(&self.ctrl) {
+        for (((a, l), g), u) in self.arrived.iter_mut().zip(&mut self.late).zip(&self.got).zip(&self.ctrl) {
             *a = g.then_some(*u);
+            *l = !g;
         }
         &self.arrived
     }
@@ -220,12 +235,14 @@ fn send<P: PlantPort>(port: &mut P, m: &mut PlantState, seq: &mut u64) -> Result
 /// controls being collected, the histograms, the files and the message.
 struct PlantRun {
     tick: Tick,
+    flights: Flights,
     counts: Counts,
     inbox: Inbox,
     meas: Meas,
     files: RunFiles,
     msg: PlantState,
     seq: u64,
+    tick_log_dropped: u64,
 }
 
 impl PlantRun {
@@ -236,11 +253,8 @@ impl PlantRun {
         P::Clock: Clone,
     {
         let k = self.tick.k();
-        let (inbox, tick, meas) = (&mut self.inbox, &self.tick, &mut self.meas);
-        let mut stale = |p: &mut P, c: &mut Counts| {
-            inbox.got.iter_mut().for_each(|g| *g = true);
-            inbox.drain(p, k, 0, (tick.silent(), tick.forced()), c, meas).map(|_| ())
-        };
+        let (inbox, flights, meas) = (&mut self.inbox, &mut self.flights, &mut self.meas);
+        let mut stale = |p: &mut P, c: &mut Counts| inbox.drain(p, k, flights, c, meas).map(|_| ());
         let Some(start) = pacing.start(port, &mut self.counts, &mut stale, &termination_requested)? else {
             return Ok(None);
         };
@@ -262,7 +276,10 @@ impl PlantRun {
         state_msg(&mut self.msg, k, t, self.tick.begin(&mut self.counts, &mut self.files), 0);
         self.msg.deadline_ns = start.deadline_ns;
         self.inbox.got.copy_from_slice(self.tick.silent());
-        send(port, &mut self.msg, &mut self.seq)
+        let t_pub_ns = send(port, &mut self.msg, &mut self.seq)?;
+        let who = (self.tick.silent(), self.tick.forced());
+        self.flights.open(k, start.scheduled_ns, t_pub_ns, start.deadline_ns, who, &mut self.counts, &mut self.meas);
+        Ok(t_pub_ns)
     }
 
     /// Step 3: collect the controls until all are in or the pacing ends the
@@ -281,17 +298,16 @@ impl PlantRun {
         P::Clock: Clone,
     {
         let k = self.tick.k();
-        let who = (self.tick.silent(), self.tick.forced());
         pacing.published(t_pub_ns);
         loop {
-            self.inbox.drain(port, k, t_pub_ns, who, &mut self.counts, &mut self.meas)?;
+            self.inbox.drain(port, k, &mut self.flights, &mut self.counts, &mut self.meas)?;
             if self.inbox.all() || pacing.wait(port)? == Next::Deadline {
                 return Ok(false);
             }
             if termination_requested() {
                 return Ok(true);
             }
-            let progressed = self.inbox.drain(port, k, t_pub_ns, who, &mut self.counts, &mut self.meas)? > 0;
+            let progressed = self.inbox.drain(port, k, &mut self.flights, &mut self.counts, &mut self.meas)? > 0;
             match pacing.after_wait(port.clock().now_ns(), progressed, &mut self.counts) {
                 Next::Republish => {
                     self.msg.deadline_ns = 0;
@@ -309,16 +325,13 @@ impl PlantRun {
         }
     }
 
-    /// Steps 4 and 5: the on-late policy and the actuator (the round trip
-    /// of a complete tick recorded); score, record, step (or, for the IPC
-    /// floor, only count the tick).
-    fn settle(&mut self, rtt_ns: u64, period_ns: Option<u64>, trivial: bool) {
-        if self.tick.settle(self.inbox.arrived(), &mut self.counts, &mut self.files) {
-            match period_ns {
-                Some(p) => self.meas.round_trip.record_correct(rtt_ns, p),
-                None => self.meas.round_trip.record(rtt_ns),
-            }
-        }
+    /// Steps 4 and 5: the on-late policy and the actuator, the tick
+    /// decided (its round trip recorded once all its controls are in);
+    /// score, record, step (or, for the IPC floor, only count the tick).
+    fn settle(&mut self, trivial: bool) {
+        let k = self.tick.k();
+        let complete = self.tick.settle(self.inbox.arrived(), &mut self.counts, &mut self.files);
+        self.flights.decide(k, complete, &self.inbox.late, &mut self.meas);
         if trivial {
             self.tick.skip(&mut self.counts);
         } else {
@@ -344,7 +357,6 @@ impl PlantRun {
         let (k, t) = (self.tick.k(), self.tick.t_s());
         state_msg(&mut self.msg, k, t, self.tick.plant.states(), FLAG_STOP);
         let _ = send(port, &mut self.msg, &mut self.seq);
-        self.counts.settle_lost();
         Ok(())
     }
 
@@ -368,6 +380,10 @@ impl PlantRun {
             interrupted,
             trajectory_hash: formation.trajectory_hash.clone(),
             round_trip: Meas::percentiles(&meas.round_trip),
+            round_trip_co_corrected: Meas::percentiles(&meas.round_trip_co),
+            round_trip_complete: Meas::percentiles(&meas.round_trip_complete),
+            round_trip_complete_co_corrected: Meas::percentiles(&meas.round_trip_complete_co),
+            tick_log_dropped: self.tick_log_dropped,
             round_trip_per_sail: meas.per_sail.iter().map(Meas::percentiles).collect(),
             state_one_way: Meas::percentiles(&meas.one_way),
             sail_compute: Meas::percentiles(&meas.compute),
@@ -416,12 +432,15 @@ where
             got: vec![false; n],
             ctrl: vec![Vector3::zeros(); n],
             arrived: vec![None; n],
+            late: vec![false; n],
             max_u: lc.max_control_m_s2,
         },
+        flights: Flights::new(o.tick_log.then_some(o.out_dir.as_path()))?,
         meas: Meas::new(n),
         files: RunFiles::create(&o.out_dir, true)?,
         msg: PlantState::empty(),
         seq: 0,
+        tick_log_dropped: 0,
     };
     // SAFETY: isatty only inspects the descriptor.
     let status = (o.status_line && unsafe { libc::isatty(2) } == 1).then_some(ticks_planned);
@@ -435,6 +454,7 @@ where
         clock.now_ns(),
     )?;
     let mut pacing = make_pacing(clock.now_ns());
+    run.flights.set_period(pacing.period_ns());
     let mut interrupted = false;
     while run.tick.k() < ticks_planned {
         hooks.tick(run.tick.k());
@@ -447,7 +467,7 @@ where
             interrupted = true;
             break;
         }
-        run.settle(clock.now_ns() - t_pub_ns, pacing.period_ns(), o.trivial);
+        run.settle(o.trivial);
         // Step 6: once a report period: an interval to the writer thread.
         if !o.trivial && reporter.tick(clock.now_ns(), || clock.wall_now(), &mut run.meas, &run.counts) {
             run.files.flush()?;
@@ -455,6 +475,7 @@ where
     }
     let wall_s = (clock.now_ns() - reporter.loop_start_ns()) as f64 / 1e9;
     run.finish(port, interrupted, lc.peer_timeout_s)?;
+    run.tick_log_dropped = run.flights.finish(&mut run.counts, &mut run.meas)?;
     reporter.finish(clock.now_ns(), &mut run.meas, &run.counts)?;
     run.files.finish()?;
     run.summary(o, ticks_planned, wall_s, interrupted)
@@ -466,19 +487,16 @@ fn finish_controls<P: PlantPort>(port: &mut P, run: &mut PlantRun, peer_timeout_
 where
     P::Clock: Clone,
 {
-    let n = run.inbox.got.len();
     let (k, t) = (run.tick.k(), run.tick.t_s());
     state_msg(&mut run.msg, k, t, run.tick.final_states(true), FLAG_FINAL);
     run.msg.deadline_ns = 0;
     run.inbox.got.iter_mut().for_each(|g| *g = false);
-    let t_pub_ns = send(port, &mut run.msg, &mut run.seq)?;
+    let _ = send(port, &mut run.msg, &mut run.seq)?;
     let t_end = port.clock().now_ns() + (peer_timeout_s.min(2.0) * 1e9) as u64;
     // Nobody is silent for the final state; what comes is not counted.
-    let none = vec![false; n];
-    let (mut scratch, mut m2) = (run.counts.clone(), Meas::new(n));
     while !run.inbox.all() && port.clock().now_ns() < t_end {
         port.wait(None)?;
-        run.inbox.drain(port, k, t_pub_ns, (&none, &none), &mut scratch, &mut m2)?;
+        run.inbox.drain_final(port, k)?;
     }
     Ok(())
 }
@@ -533,6 +551,10 @@ mod tests {
     /// Two sails, 1 kHz, controls due half a period after the slot, a
     /// trajectory row every tick.
     fn run(name: &str, sets: &[&str], script: Script, oversleep: &[(u64, u64)]) -> Ran {
+        run_with(name, sets, script, oversleep, 0)
+    }
+
+    fn run_with(name: &str, sets: &[&str], script: Script, oversleep: &[(u64, u64)], transit_ns: u64) -> Ran {
         let mut all = vec!["sail.count=2", "loop.mode=realtime", "loop.rate_hz=1000", "loop.deadline_fraction=0.5"];
         all.extend(["run.output_every_s=1", "dynamics.dt_s=1"]);
         all.extend(sets);
@@ -549,9 +571,11 @@ mod tests {
             report_every_s: 1.0,
             trivial: false,
             replay_late: None,
+            tick_log: true,
         };
         let mut port = MockPort::new(MockClock::at(T0), 2, script);
         port.oversleep = oversleep.to_vec();
+        port.transit_ns = transit_ns;
         let result = run_paced(&mut port, &Setup::from_scenario(&s), &o, &mut NoHooks);
         Ran { result, port, dir }
     }
@@ -572,12 +596,73 @@ mod tests {
         assert_eq!((c.ticks, c.complete, c.incomplete, c.missed), (6, 5, 1, 0));
         assert_eq!(c.late_per_sail, vec![0, 1], "only sail 1 at tick 3 was late");
         assert_eq!((c.stale, c.stale_per_sail.clone(), c.lost_per_sail.clone()), (1, vec![0, 1], vec![0, 0]));
-        assert_eq!(r.summary().round_trip.count, 5, "complete ticks only (issue 13 changes this)");
+        let s = r.summary();
+        assert_eq!(s.round_trip.count, 6, "uncensored: tick 3 too, at its true round trip");
+        assert_eq!(s.round_trip_complete.count, 5);
+        assert_eq!(s.counts.censored, 0);
+        let rtt_max_us = s.round_trip.max_us;
+        // Tick 3's last control came 500.001 µs after the state went out,
+        // seen while the plant waited for tick 4 (3 significant digits).
+        assert!((rtt_max_us - 500.001).abs() < 0.5, "the largest round trip: {rtt_max_us} µs");
         assert_eq!(r.file("faults.csv"), "tick,sail,kind,value\n3,1,late,0\n");
         // Every state went out at its slot with its deadline.
         for st in r.port.published.iter().take(6) {
             assert_eq!((st.t_pub_ns, st.deadline_ns), (slot(st.tick), slot(st.tick) + 500_000), "tick {}", st.tick);
         }
+    }
+
+    /// Row k of ticks.csv, split.
+    fn tick_row(r: &Ran, k: usize) -> Vec<String> {
+        let text = r.file("ticks.csv");
+        assert_eq!(text.lines().next(), Some(crate::runfolder::TICKS_HEADER));
+        text.lines().nth(1 + k).unwrap().split(',').map(String::from).collect()
+    }
+
+    #[test]
+    fn a_control_sent_in_time_but_seen_after_the_plant_decided_is_late_and_the_tick_log_shows_it() {
+        // Sail 1 sends 400 µs after the state of tick 2; it takes 200 µs to
+        // be seen: after the deadline (500 µs), when the plant has decided.
+        let script: Script = Box::new(|k, i| Some(if (k, i) == (2, 1) { 400_000 } else { 100_000 }));
+        let r = run_with("seen-late", &["loop.ticks=4", "run.tick_log=true"], script, &[], 200_000);
+        let c = &r.summary().counts;
+        assert_eq!((c.complete, c.incomplete, c.late_per_sail.clone(), c.stale), (3, 1, vec![0, 1], 1));
+        let row = tick_row(&r, 2);
+        let ns = |x: u64| x.to_string();
+        assert_eq!(
+            row[..6],
+            [ns(2), ns(slot(2)), ns(slot(2)), ns(slot(2) + 500_000), ns(slot(2) + 400_000), ns(slot(2) + 600_000)]
+        );
+        assert_eq!(row[6..], ["0".to_string(), "1".to_string()], "not complete; sail 1 late");
+        assert_eq!(tick_row(&r, 1)[6..], ["1".to_string(), String::new()]);
+        assert_eq!(r.summary().tick_log_dropped, 0);
+    }
+
+    #[test]
+    fn a_late_wake_charges_the_plant_and_never_makes_a_late_sail_look_on_time() {
+        // The plant oversleeps tick 2's deadline by 100 µs. Sail 0 sent at
+        // 450 µs (in time), sail 1 at 550 µs (late): both seen before it decides.
+        let script: Script = Box::new(|k, i| Some(if k == 2 { [450_000, 550_000][i] } else { 100_000 }));
+        let r = run("late-wake", &["loop.ticks=4", "loop.on_late=zero"], script, &[(slot(2) + 500_000, 100_000)]);
+        let c = &r.summary().counts;
+        assert_eq!(c.late_per_sail, vec![0, 1], "sail 1 sent after the deadline: late although it was seen in time");
+        assert_eq!((c.stale, c.lost_per_sail.clone(), c.incomplete), (1, vec![0, 0], 1));
+        assert_eq!(r.applied(2, 0), [MockPort::accel(2, 0)[0], MockPort::accel(2, 0)[1]], "sail 0 was on time");
+        assert_eq!(r.applied(2, 1), [0.0, 0.0], "sail 1's late control was not applied");
+    }
+
+    #[test]
+    fn a_control_that_never_comes_censors_its_tick_and_is_lost_exactly() {
+        // Tick 1: sail 0 never answers.
+        let script: Script = Box::new(|k, i| if (k, i) == (1, 0) { None } else { Some(100_000) });
+        let r = run("censored", &["loop.ticks=4"], script, &[]);
+        let s = r.summary();
+        let c = &s.counts;
+        assert_eq!(
+            (c.censored, c.lost_per_sail.clone(), c.stale, c.late_per_sail.clone()),
+            (1, vec![1, 0], 0, vec![1, 0])
+        );
+        assert_eq!(s.round_trip.count, 3, "the censored tick is not in the histogram");
+        assert!(s.round_trip.count >= c.complete);
     }
 
     #[test]

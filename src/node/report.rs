@@ -13,8 +13,15 @@ use std::time::{Duration, SystemTime};
 /// The plant's histograms [ns].
 #[derive(Debug)]
 pub struct Meas {
-    /// State published → all controls in.
+    /// State published → all controls seen, uncensored (every tick whose
+    /// controls all came).
     pub round_trip: Recorder,
+    /// The same, coordinated-omission corrected (realtime).
+    pub round_trip_co: Recorder,
+    /// Complete ticks only.
+    pub round_trip_complete: Recorder,
+    /// Complete ticks only, coordinated-omission corrected (realtime).
+    pub round_trip_complete_co: Recorder,
     /// State published → this sail's control in.
     pub per_sail: Vec<Recorder>,
     /// Sail receive − plant publish.
@@ -31,6 +38,9 @@ impl Meas {
     pub fn new(n: usize) -> Self {
         Self {
             round_trip: Recorder::new("round_trip"),
+            round_trip_co: Recorder::new("round_trip_co_corrected"),
+            round_trip_complete: Recorder::new("round_trip_complete"),
+            round_trip_complete_co: Recorder::new("round_trip_complete_co_corrected"),
             per_sail: (0..n).map(|i| Recorder::new(format!("round_trip_sail{i}"))).collect(),
             one_way: Recorder::new("state_one_way"),
             compute: Recorder::new("sail_compute"),
@@ -51,9 +61,17 @@ impl Meas {
 
     /// Every recorder: round trip first (the writer thread relies on it).
     pub fn all(&mut self) -> impl Iterator<Item = &mut Recorder> {
-        [&mut self.round_trip, &mut self.one_way, &mut self.compute, &mut self.lateness]
-            .into_iter()
-            .chain(self.per_sail.iter_mut())
+        [
+            &mut self.round_trip,
+            &mut self.one_way,
+            &mut self.compute,
+            &mut self.lateness,
+            &mut self.round_trip_co,
+            &mut self.round_trip_complete,
+            &mut self.round_trip_complete_co,
+        ]
+        .into_iter()
+        .chain(self.per_sail.iter_mut())
     }
 
     /// The whole run's percentiles of one recorder.

@@ -230,6 +230,8 @@ pub struct RunSection {
     pub close_approach_m: f64,
     /// Tight formation: converged when every sail is within this of a target [m].
     pub converged_tol_m: f64,
+    /// Loop runs write ticks.csv, one row per tick.
+    pub tick_log: bool,
 }
 
 /// `[loop] mode`.

@@ -400,6 +400,13 @@ pub const SCHEMA: &[KeySpec] = &[
         "m",
         "tight formation: converged when every sail is this close to a target",
     ),
+    key(
+        "run.tick_log",
+        KeyKind::Bool,
+        KeyDefault::Bool(false),
+        "",
+        "loop runs write ticks.csv: one row per tick (scheduled, published, deadline, last sent, all seen, complete, late sails)",
+    ),
     // [loop]
     key(
         "loop.mode",

@@ -266,6 +266,13 @@ impl Checked {
         }
     }
 
+    fn flag(&self, path: &'static str) -> bool {
+        match self.get(path) {
+            Some(Val::Bool(b)) => *b,
+            v => Self::bug(path, v),
+        }
+    }
+
     fn int(&self, path: &'static str) -> i64 {
         match self.get(path) {
             Some(Val::Int(n)) => *n,
@@ -709,6 +716,7 @@ fn build(c: &Checked, name: &str) -> Scenario {
         isp_s: c.float("run.isp_s"),
         close_approach_m: c.float("run.close_approach_m"),
         converged_tol_m: c.float("run.converged_tol_m"),
+        tick_log: c.flag("run.tick_log"),
     };
     let run_loop = LoopSection {
         mode: match word("loop.mode") {
