@@ -2,10 +2,14 @@
 //! creates `state` (publish-subscribe and event), one `control/<i>` per
 //! sail and the shared `control` event; each sail process opens them.
 //!
-//! Waits: in lockstep the listener's own timed wait (µs timeout, no
-//! allocation); with a wake time, one epoll set on the listener and a
-//! timerfd armed at that time (epoll timeouts round to ms; the WaitSet
-//! allocates per wake-up). Every wait ends after one poll period.
+//! Waits: poll(2) on the listener's socket, then the listener drained
+//! without blocking (`try_wait`: 2–3 syscalls; `Listener::timed_wait`
+//! makes 7, switching the socket to blocking and back with a socket
+//! timeout that counts in jiffies); with a wake time, one epoll set on the
+//! listener and a timerfd armed at that time (epoll timeouts round to ms;
+//! the WaitSet allocates per wake-up). Every wait ends after one poll
+//! period. The event services carry one event id (sailtow notifies id 0
+//! only), so a drain reads one counter, not iceoryx2's default 256.
 
 use super::transport::{POLL_NS, PlantPort, SailPort};
 use super::{IpcService, LoopError, create_node, io, ipc, service_name, termination_requested};
@@ -17,12 +21,25 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use std::time::Duration;
 
 type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<IpcService, T, ()>;
 
-const POLL: Duration = Duration::from_nanos(POLL_NS);
 const POLL_MS: i32 = (POLL_NS / 1_000_000) as i32;
+
+/// The largest event id of sailtow's event services: every notification
+/// is id 0 (docs/ICD.md).
+pub const EVENT_ID_MAX: usize = 0;
+
+/// Wait until `listener`'s socket is readable or `timeout_ms` passed, then
+/// drain its wake-ups without blocking.
+fn wait_listener(listener: &Listener<IpcService>, timeout_ms: i32) {
+    // SAFETY: reading the number of a descriptor the listener keeps open.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut p = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+    // SAFETY: one valid pollfd; EINTR just ends the wait early.
+    unsafe { libc::poll(&mut p, 1, timeout_ms) };
+    let _ = listener.try_wait(|_| {});
+}
 
 /// The plant's ports on iceoryx2.
 pub struct IpcPlantPort {
@@ -65,14 +82,19 @@ impl IpcPlantPort {
                 .create(),
             || already(&format!("service {st_name}")),
         )?;
-        let state_ev =
-            ipc(node.service_builder(&st_name).event().max_notifiers(1).max_listeners(n + 4).create(), || {
-                already(&format!("event service {st_name}"))
-            })?;
-        let ctl_ev =
-            ipc(node.service_builder(&ev_name).event().max_notifiers(n + 2).max_listeners(2).create(), || {
-                already(&format!("event service {ev_name}"))
-            })?;
+        let event = |name: &ServiceName, notifiers: usize, listeners: usize| {
+            ipc(
+                node.service_builder(name)
+                    .event()
+                    .max_notifiers(notifiers)
+                    .max_listeners(listeners)
+                    .event_id_max_value(EVENT_ID_MAX)
+                    .create(),
+                || already(&format!("event service {name}")),
+            )
+        };
+        let state_ev = event(&st_name, 1, n + 4)?;
+        let ctl_ev = event(&ev_name, n + 2, 2)?;
         let mut ctl_services = Vec::with_capacity(n);
         for i in 0..n {
             let name = service_name(&control_service(run, i))?;
@@ -144,7 +166,7 @@ impl IpcPlantPort {
                     "sails {missing:?} did not connect within {timeout_s} s ({subs} of {subs_wanted} sail processes subscribed to the state; run id '{run}')"
                 )));
             }
-            let _ = self.listener.timed_wait(|_| {}, Duration::from_millis(10));
+            wait_listener(&self.listener, 10);
         }
     }
 }
@@ -177,10 +199,7 @@ impl PlantPort for IpcPlantPort {
 
     fn wait(&mut self, wake_at_ns: Option<u64>) -> Result<(), LoopError> {
         match wake_at_ns {
-            // timed_wait drains the wake-ups itself.
-            None => {
-                let _ = self.listener.timed_wait(|_| {}, POLL);
-            }
+            None => wait_listener(&self.listener, POLL_MS),
             Some(at) => {
                 if at != self.armed_ns {
                     io(self.wake.arm_once(at), || "arm the wake timer".into())?;
@@ -285,10 +304,9 @@ impl SailPort for IpcSailPort {
     }
 
     fn next_state(&mut self) -> Result<Option<PlantState>, LoopError> {
-        // The listener's own timed wait (µs timeout, no allocation, unlike
-        // a WaitSet's), which also drains the wake-ups; then the subscriber
-        // is polled whatever woke us.
-        let _ = self.listener.timed_wait(|_| {}, POLL);
+        // Wait for a wake-up (or a poll period), drain them; then the
+        // subscriber is polled whatever woke us.
+        wait_listener(&self.listener, POLL_MS);
         let mut newest = None;
         while let Some(s) = ipc(self.sub.receive(), || format!("receive on {}", self.st_name))? {
             newest = Some(*s);
