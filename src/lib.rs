@@ -41,6 +41,8 @@ pub mod tick;
 pub mod cli;
 /// The only clock and timer code: the `Clock` trait, the real and the mock clock.
 pub mod clock;
+/// The library's floor: a minimal loop written directly on iceoryx2 (bench).
+pub mod floor;
 /// hdrhistogram recorders, the interval log, `.hgrm`.
 pub mod measure;
 /// The wire types and service names (docs/ICD.md).

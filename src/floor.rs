@@ -1,0 +1,358 @@
+//! The library's floor: a minimal plant-and-sails loop written directly on
+//! iceoryx2 (`ipc::Service`, the library's own service variant), with
+//! sailtow's message types and sizes and the same processes (a plant and
+//! one process per sail), and nothing else: no dynamics, no control law,
+//! no injection, no files but its result, none of `node`'s code. Waits are
+//! the cheapest the library offers: `Listener::blocking_wait` for the
+//! controls and the states, `clock_nanosleep` on an absolute time for a
+//! realtime slot. `sailtow bench` measures it interleaved with the full
+//! loop (`library_floor`).
+//!
+//! Judged the way the plant judges a tick: the round trip is state
+//! published → last control seen, for every tick (the floor waits for all
+//! of them: nothing is censored); a tick is complete when every control
+//! was sent by its deadline.
+//!
+//! `sailtow-floor run --run-id ID --sails N --ticks K [--rate-hz R]
+//! --out DIR` starts the plant and the sails as processes of its own
+//! executable and writes `DIR/floor.json` and `DIR/latency.hlog`.
+
+use crate::clock::{Clock, Monotonic, Periodic};
+use crate::measure::{HlogWriter, Percentiles, Recorder};
+use crate::msg::{FLAG_STOP, MAX_SAILS, PlantState, SailControl, WIRE_VERSION};
+use anyhow::{Context, bail};
+use clap::{Parser, Subcommand};
+use iceoryx2::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The floor's command line.
+#[derive(Debug, Parser)]
+#[command(name = "sailtow-floor", about = "The library's floor: a minimal loop directly on iceoryx2")]
+pub struct FloorCli {
+    #[command(subcommand)]
+    role: Role,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+struct Common {
+    /// Run id (service names are under sailtow-floor/<run id>/).
+    #[arg(long)]
+    run_id: String,
+    /// Number of sails.
+    #[arg(long)]
+    sails: usize,
+}
+
+#[derive(Debug, Subcommand)]
+enum Role {
+    /// Start the plant and one process per sail; wait for them.
+    Run {
+        #[command(flatten)]
+        c: Common,
+        #[command(flatten)]
+        p: PlantArgs,
+    },
+    /// The plant.
+    Plant {
+        #[command(flatten)]
+        c: Common,
+        #[command(flatten)]
+        p: PlantArgs,
+    },
+    /// One sail.
+    Sail {
+        #[command(flatten)]
+        c: Common,
+        /// Which sail.
+        #[arg(long)]
+        sail: usize,
+    },
+}
+
+#[derive(Debug, Clone, clap::Args)]
+struct PlantArgs {
+    /// Ticks to run.
+    #[arg(long)]
+    ticks: u64,
+    /// Realtime rate [Hz]; without it, lockstep.
+    #[arg(long)]
+    rate_hz: Option<f64>,
+    /// Controls are due this fraction of a period after the slot.
+    #[arg(long, default_value_t = 0.9)]
+    deadline_fraction: f64,
+    /// Folder for floor.json and latency.hlog.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// floor.json.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FloorResult {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Sails.
+    pub sails: usize,
+    /// Realtime rate [Hz] (None: lockstep).
+    pub rate_hz: Option<f64>,
+    /// Wall time of the tick loop [s].
+    pub wall_s: f64,
+    /// Ticks per wall second.
+    pub ticks_per_s: f64,
+    /// Ticks with every control sent by the deadline (lockstep: all).
+    pub complete: u64,
+    /// Slots skipped after an overrun (realtime).
+    pub missed: u64,
+    /// State published → last control seen, every tick [µs].
+    pub round_trip: Percentiles,
+}
+
+fn name(run: &str, what: &str) -> anyhow::Result<ServiceName> {
+    ServiceName::new(&format!("sailtow-floor/{run}/{what}")).map_err(|e| anyhow::anyhow!("service name: {e:?}"))
+}
+
+fn node(label: &str) -> anyhow::Result<Node<ipc::Service>> {
+    let n = NodeName::new(label).map_err(|e| anyhow::anyhow!("node name: {e:?}"))?;
+    NodeBuilder::new()
+        .name(&n)
+        .config(&Config::default())
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow::anyhow!("node: {e:?}"))
+}
+
+macro_rules! ok {
+    ($e:expr, $what:expr) => {
+        $e.map_err(|e| anyhow::anyhow!("{}: {e:?}", $what))?
+    };
+}
+
+/// Run the floor's command line.
+///
+/// # Errors
+/// iceoryx2 failures, a sail that does not connect, file errors.
+pub fn main(cli: FloorCli) -> anyhow::Result<()> {
+    match cli.role {
+        Role::Run { c, p } => run(&c, &p),
+        Role::Plant { c, p } => plant(&c, &p),
+        Role::Sail { c, sail } => sail_loop(&c, sail),
+    }
+}
+
+fn run(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
+    let exe = std::env::current_exe().context("the floor's executable")?;
+    let common = ["--run-id".to_string(), c.run_id.clone(), "--sails".into(), c.sails.to_string()];
+    let mut args: Vec<String> = vec!["plant".into()];
+    args.extend(common.iter().cloned());
+    args.extend(["--ticks".into(), p.ticks.to_string(), "--out".into(), p.out.display().to_string()]);
+    args.extend(["--deadline-fraction".into(), p.deadline_fraction.to_string()]);
+    if let Some(r) = p.rate_hz {
+        args.extend(["--rate-hz".into(), r.to_string()]);
+    }
+    let mut plant = std::process::Command::new(&exe).args(&args).spawn().context("start the floor's plant")?;
+    let mut sails = Vec::new();
+    for i in 0..c.sails {
+        let mut a: Vec<String> = vec!["sail".into()];
+        a.extend(common.iter().cloned());
+        a.extend(["--sail".into(), i.to_string()]);
+        sails.push(std::process::Command::new(&exe).args(&a).spawn().context("start a floor sail")?);
+    }
+    let st = plant.wait()?;
+    for mut s in sails {
+        let _ = s.wait();
+    }
+    if !st.success() {
+        bail!("the floor's plant failed: {st}");
+    }
+    Ok(())
+}
+
+fn plant(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
+    let (run, n) = (&c.run_id, c.sails.min(MAX_SAILS));
+    let node = node(&format!("floor-plant-{run}"))?;
+    let st_name = name(run, "state")?;
+    let ev_name = name(run, "control")?;
+    let state = ok!(
+        node.service_builder(&st_name)
+            .publish_subscribe::<PlantState>()
+            .max_publishers(1)
+            .max_subscribers(n)
+            .subscriber_max_buffer_size(1)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .create(),
+        "state service"
+    );
+    let event = |nm: &ServiceName, notifiers: usize, listeners: usize| {
+        node.service_builder(nm)
+            .event()
+            .max_notifiers(notifiers)
+            .max_listeners(listeners)
+            .event_id_max_value(0)
+            .create()
+            .map_err(|e| anyhow::anyhow!("event service {nm}: {e:?}"))
+    };
+    let state_ev = event(&st_name, 1, n)?;
+    let ctl_ev = event(&ev_name, n, 1)?;
+    let mut ctl = Vec::with_capacity(n);
+    for i in 0..n {
+        let svc = ok!(
+            node.service_builder(&name(run, &format!("control/{i}"))?)
+                .publish_subscribe::<SailControl>()
+                .max_publishers(1)
+                .max_subscribers(1)
+                .subscriber_max_buffer_size(8)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create(),
+            "control service"
+        );
+        ctl.push(svc);
+    }
+    let publisher = ok!(state.publisher_builder().create(), "publisher");
+    let notifier = ok!(state_ev.notifier_builder().create(), "notifier");
+    let listener = ok!(ctl_ev.listener_builder().create(), "listener");
+    let subs: Vec<_> = ctl
+        .iter()
+        .map(|s| s.subscriber_builder().create())
+        .collect::<Result<_, _>>()
+        .map_err(|e| anyhow::anyhow!("subscriber: {e:?}"))?;
+    let clock = Monotonic;
+    let t_conn = clock.now_ns();
+    while ctl.iter().any(|s| s.dynamic_config().number_of_publishers() == 0)
+        || state.dynamic_config().number_of_subscribers() < n
+    {
+        if clock.now_ns() - t_conn > 20_000_000_000 {
+            bail!("floor: the sails did not connect within 20 s");
+        }
+        clock.sleep_ns(1_000_000);
+    }
+    let mut rtt = Recorder::new("round_trip");
+    let period_ns = p.rate_hz.map(|r| (1e9 / r).round() as u64);
+    let start_wall = clock.wall_now();
+    let start = clock.now_ns();
+    let mut schedule = period_ns.map(|t| Periodic::new(start + 2_000_000, t));
+    let (mut complete, mut missed) = (0_u64, 0_u64);
+    let mut got = vec![false; n];
+    let mut m = PlantState::empty();
+    m.n_sails = n as u32;
+    for k in 0..p.ticks {
+        let mut deadline_ns = u64::MAX;
+        if let (Some(s), Some(t)) = (&mut schedule, period_ns) {
+            let mut e = s.expirations(clock.now_ns());
+            while e == 0 {
+                clock.sleep_until_ns(s.next_ns());
+                e = s.expirations(clock.now_ns());
+            }
+            missed += e - 1;
+            deadline_ns = s.last_ns() + (p.deadline_fraction * t as f64) as u64;
+        }
+        (m.tick, m.seq) = (k, k);
+        m.t_pub_ns = clock.now_ns();
+        let sample = ok!(publisher.loan_uninit(), "loan");
+        ok!(sample.write_payload(m).send(), "send");
+        ok!(notifier.notify(), "notify");
+        got.iter_mut().for_each(|g| *g = false);
+        let (mut left, mut last_sent, mut last_seen) = (n, 0_u64, 0_u64);
+        while left > 0 {
+            ok!(listener.blocking_wait(|_| {}), "wait");
+            for (i, sub) in subs.iter().enumerate() {
+                while let Some(c) = ok!(sub.receive(), "receive") {
+                    if c.tick == k && !got[i] {
+                        got[i] = true;
+                        left -= 1;
+                        last_sent = last_sent.max(c.t_send_ns);
+                        last_seen = clock.now_ns();
+                    }
+                }
+            }
+        }
+        rtt.record(last_seen - m.t_pub_ns);
+        if last_sent <= deadline_ns {
+            complete += 1;
+        }
+    }
+    let wall_s = (clock.now_ns() - start) as f64 / 1e9;
+    m.flags = FLAG_STOP;
+    let sample = ok!(publisher.loan_uninit(), "loan");
+    ok!(sample.write_payload(m).send(), "send");
+    ok!(notifier.notify(), "notify");
+    write(
+        &p.out,
+        &rtt,
+        start_wall,
+        FloorResult {
+            ticks: p.ticks,
+            sails: n,
+            rate_hz: p.rate_hz,
+            wall_s,
+            ticks_per_s: p.ticks as f64 / wall_s.max(1e-9),
+            complete,
+            missed,
+            round_trip: Percentiles::of(&rtt.total),
+        },
+    )
+}
+
+fn write(dir: &Path, rtt: &Recorder, start: std::time::SystemTime, r: FloorResult) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let f = std::fs::File::create(dir.join("latency.hlog")).context("latency.hlog")?;
+    let mut h = HlogWriter::new(std::io::BufWriter::new(f), start, "sailtow-floor", r.wall_s)?;
+    let mut one = [rtt.total.clone()];
+    h.interval_hists(std::slice::from_ref(&rtt.tag), &mut one, start, std::time::Duration::from_secs_f64(r.wall_s))?;
+    std::fs::write(dir.join("floor.json"), serde_json::to_string_pretty(&r)? + "\n").context("floor.json")?;
+    Ok(())
+}
+
+fn sail_loop(c: &Common, sail: usize) -> anyhow::Result<()> {
+    let run = &c.run_id;
+    let node = node(&format!("floor-sail-{sail}-{run}"))?;
+    let st_name = name(run, "state")?;
+    let ev_name = name(run, "control")?;
+    let clock = Monotonic;
+    let t0 = clock.now_ns();
+    let (state, state_ev, ctl, ctl_ev) = loop {
+        let r = (
+            node.service_builder(&st_name).publish_subscribe::<PlantState>().open(),
+            node.service_builder(&st_name).event().open(),
+            node.service_builder(&name(run, &format!("control/{sail}"))?).publish_subscribe::<SailControl>().open(),
+            node.service_builder(&ev_name).event().open(),
+        );
+        if let (Ok(a), Ok(b), Ok(c), Ok(d)) = r {
+            break (a, b, c, d);
+        }
+        if clock.now_ns() - t0 > 20_000_000_000 {
+            bail!("floor sail {sail}: the plant's services did not appear within 20 s");
+        }
+        clock.sleep_ns(1_000_000);
+    };
+    let sub = ok!(state.subscriber_builder().create(), "subscriber");
+    let listener = ok!(state_ev.listener_builder().create(), "listener");
+    let publisher = ok!(ctl.publisher_builder().create(), "publisher");
+    let notifier = ok!(ctl_ev.notifier_builder().create(), "notifier");
+    loop {
+        ok!(listener.blocking_wait(|_| {}), "wait");
+        let mut newest = None;
+        while let Some(s) = ok!(sub.receive(), "receive") {
+            newest = Some((s.tick, s.flags));
+        }
+        let Some((tick, flags)) = newest else { continue };
+        if flags & FLAG_STOP != 0 {
+            return Ok(());
+        }
+        let t_recv_ns = clock.now_ns();
+        let t_send_ns = clock.now_ns();
+        let msg = SailControl {
+            version: WIRE_VERSION,
+            sail: sail as u32,
+            tick,
+            seq: tick,
+            t_recv_ns,
+            t_send_ns,
+            compute_ns: 0,
+            accel_m_s2: [0.0; 3],
+        };
+        let sample = ok!(publisher.loan_uninit(), "loan");
+        ok!(sample.write_payload(msg).send(), "send");
+        ok!(notifier.notify(), "notify");
+    }
+}
