@@ -166,66 +166,120 @@ fn run(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn plant(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
-    let (run, n) = (&c.run_id, c.sails.min(MAX_SAILS));
-    let node = node(&format!("floor-plant-{run}"))?;
-    let st_name = name(run, "state")?;
-    let ev_name = name(run, "control")?;
-    let state = ok!(
-        node.service_builder(&st_name)
-            .publish_subscribe::<PlantState>()
-            .max_publishers(1)
-            .max_subscribers(n)
-            .subscriber_max_buffer_size(1)
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .create(),
-        "state service"
-    );
-    let event = |nm: &ServiceName, notifiers: usize, listeners: usize| {
-        node.service_builder(nm)
-            .event()
-            .max_notifiers(notifiers)
-            .max_listeners(listeners)
-            .event_id_max_value(0)
-            .create()
-            .map_err(|e| anyhow::anyhow!("event service {nm}: {e:?}"))
-    };
-    let state_ev = event(&st_name, 1, n)?;
-    let ctl_ev = event(&ev_name, n, 1)?;
-    let mut ctl = Vec::with_capacity(n);
-    for i in 0..n {
-        let svc = ok!(
-            node.service_builder(&name(run, &format!("control/{i}"))?)
-                .publish_subscribe::<SailControl>()
+/// The floor plant's ports.
+struct FloorPlant {
+    _node: Node<ipc::Service>,
+    state: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, PlantState, ()>,
+    ctl: Vec<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, SailControl, ()>>,
+    _events: [iceoryx2::service::port_factory::event::PortFactory<ipc::Service>; 2],
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, PlantState, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    subs: Vec<iceoryx2::port::subscriber::Subscriber<ipc::Service, SailControl, ()>>,
+}
+
+impl FloorPlant {
+    /// The services and ports of run `run` for n sails (one event id).
+    fn create(run: &str, n: usize) -> anyhow::Result<Self> {
+        let node = node(&format!("floor-plant-{run}"))?;
+        let st_name = name(run, "state")?;
+        let ev_name = name(run, "control")?;
+        let state = ok!(
+            node.service_builder(&st_name)
+                .publish_subscribe::<PlantState>()
                 .max_publishers(1)
-                .max_subscribers(1)
-                .subscriber_max_buffer_size(8)
+                .max_subscribers(n)
+                .subscriber_max_buffer_size(1)
                 .history_size(0)
                 .enable_safe_overflow(true)
                 .create(),
-            "control service"
+            "state service"
         );
-        ctl.push(svc);
-    }
-    let publisher = ok!(state.publisher_builder().create(), "publisher");
-    let notifier = ok!(state_ev.notifier_builder().create(), "notifier");
-    let listener = ok!(ctl_ev.listener_builder().create(), "listener");
-    let subs: Vec<_> = ctl
-        .iter()
-        .map(|s| s.subscriber_builder().create())
-        .collect::<Result<_, _>>()
-        .map_err(|e| anyhow::anyhow!("subscriber: {e:?}"))?;
-    let clock = Monotonic;
-    let t_conn = clock.now_ns();
-    while ctl.iter().any(|s| s.dynamic_config().number_of_publishers() == 0)
-        || state.dynamic_config().number_of_subscribers() < n
-    {
-        if clock.now_ns() - t_conn > 20_000_000_000 {
-            bail!("floor: the sails did not connect within 20 s");
+        let event = |nm: &ServiceName, notifiers: usize, listeners: usize| {
+            node.service_builder(nm)
+                .event()
+                .max_notifiers(notifiers)
+                .max_listeners(listeners)
+                .event_id_max_value(0)
+                .create()
+                .map_err(|e| anyhow::anyhow!("event service {nm}: {e:?}"))
+        };
+        let state_ev = event(&st_name, 1, n)?;
+        let ctl_ev = event(&ev_name, n, 1)?;
+        let mut ctl = Vec::with_capacity(n);
+        for i in 0..n {
+            let svc = ok!(
+                node.service_builder(&name(run, &format!("control/{i}"))?)
+                    .publish_subscribe::<SailControl>()
+                    .max_publishers(1)
+                    .max_subscribers(1)
+                    .subscriber_max_buffer_size(8)
+                    .history_size(0)
+                    .enable_safe_overflow(true)
+                    .create(),
+                "control service"
+            );
+            ctl.push(svc);
         }
-        clock.sleep_ns(1_000_000);
+        let publisher = ok!(state.publisher_builder().create(), "publisher");
+        let notifier = ok!(state_ev.notifier_builder().create(), "notifier");
+        let listener = ok!(ctl_ev.listener_builder().create(), "listener");
+        let subs = ctl
+            .iter()
+            .map(|s| s.subscriber_builder().create())
+            .collect::<Result<_, _>>()
+            .map_err(|e| anyhow::anyhow!("subscriber: {e:?}"))?;
+        Ok(Self { _node: node, state, ctl, _events: [state_ev, ctl_ev], publisher, notifier, listener, subs })
     }
+
+    /// Wait (20 s at most) for a publisher on every control service and a
+    /// subscriber per sail on the state.
+    fn wait_connected(&self, n: usize) -> anyhow::Result<()> {
+        let t0 = Monotonic.now_ns();
+        while self.ctl.iter().any(|s| s.dynamic_config().number_of_publishers() == 0)
+            || self.state.dynamic_config().number_of_subscribers() < n
+        {
+            if Monotonic.now_ns() - t0 > 20_000_000_000 {
+                bail!("floor: the sails did not connect within 20 s");
+            }
+            Monotonic.sleep_ns(1_000_000);
+        }
+        Ok(())
+    }
+
+    fn publish(&self, m: &PlantState) -> anyhow::Result<()> {
+        let sample = ok!(self.publisher.loan_uninit(), "loan");
+        ok!(sample.write_payload(*m).send(), "send");
+        ok!(self.notifier.notify(), "notify");
+        Ok(())
+    }
+
+    /// Wait for every sail's control for tick k; (last sent, last seen) [ns].
+    fn collect(&self, k: u64, got: &mut [bool]) -> anyhow::Result<(u64, u64)> {
+        got.iter_mut().for_each(|g| *g = false);
+        let (mut left, mut last_sent, mut last_seen) = (got.len(), 0_u64, 0_u64);
+        while left > 0 {
+            ok!(self.listener.blocking_wait(|_| {}), "wait");
+            for (i, sub) in self.subs.iter().enumerate() {
+                while let Some(c) = ok!(sub.receive(), "receive") {
+                    if c.tick == k && !got[i] {
+                        got[i] = true;
+                        left -= 1;
+                        last_sent = last_sent.max(c.t_send_ns);
+                        last_seen = Monotonic.now_ns();
+                    }
+                }
+            }
+        }
+        Ok((last_sent, last_seen))
+    }
+}
+
+fn plant(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
+    let (run, n) = (&c.run_id, c.sails.min(MAX_SAILS));
+    let fp = FloorPlant::create(run, n)?;
+    fp.wait_connected(n)?;
+    let clock = Monotonic;
     let mut rtt = Recorder::new("round_trip");
     let period_ns = p.rate_hz.map(|r| (1e9 / r).round() as u64);
     let start_wall = clock.wall_now();
@@ -248,24 +302,8 @@ fn plant(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
         }
         (m.tick, m.seq) = (k, k);
         m.t_pub_ns = clock.now_ns();
-        let sample = ok!(publisher.loan_uninit(), "loan");
-        ok!(sample.write_payload(m).send(), "send");
-        ok!(notifier.notify(), "notify");
-        got.iter_mut().for_each(|g| *g = false);
-        let (mut left, mut last_sent, mut last_seen) = (n, 0_u64, 0_u64);
-        while left > 0 {
-            ok!(listener.blocking_wait(|_| {}), "wait");
-            for (i, sub) in subs.iter().enumerate() {
-                while let Some(c) = ok!(sub.receive(), "receive") {
-                    if c.tick == k && !got[i] {
-                        got[i] = true;
-                        left -= 1;
-                        last_sent = last_sent.max(c.t_send_ns);
-                        last_seen = clock.now_ns();
-                    }
-                }
-            }
-        }
+        fp.publish(&m)?;
+        let (last_sent, last_seen) = fp.collect(k, &mut got)?;
         rtt.record(last_seen - m.t_pub_ns);
         if last_sent <= deadline_ns {
             complete += 1;
@@ -273,24 +311,18 @@ fn plant(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
     }
     let wall_s = (clock.now_ns() - start) as f64 / 1e9;
     m.flags = FLAG_STOP;
-    let sample = ok!(publisher.loan_uninit(), "loan");
-    ok!(sample.write_payload(m).send(), "send");
-    ok!(notifier.notify(), "notify");
-    write(
-        &p.out,
-        &rtt,
-        start_wall,
-        FloorResult {
-            ticks: p.ticks,
-            sails: n,
-            rate_hz: p.rate_hz,
-            wall_s,
-            ticks_per_s: p.ticks as f64 / wall_s.max(1e-9),
-            complete,
-            missed,
-            round_trip: Percentiles::of(&rtt.total),
-        },
-    )
+    fp.publish(&m)?;
+    let r = FloorResult {
+        ticks: p.ticks,
+        sails: n,
+        rate_hz: p.rate_hz,
+        wall_s,
+        ticks_per_s: p.ticks as f64 / wall_s.max(1e-9),
+        complete,
+        missed,
+        round_trip: Percentiles::of(&rtt.total),
+    };
+    write(&p.out, &rtt, start_wall, r)
 }
 
 fn write(dir: &Path, rtt: &Recorder, start: std::time::SystemTime, r: FloorResult) -> anyhow::Result<()> {
