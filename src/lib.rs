@@ -37,12 +37,20 @@ pub mod tick;
 
 // ── The shell ─────────────────────────────────────────────────────────────
 
+/// The loop against its floors (timer, IPC, threads), interleaved: `sailtow bench`'s measurements.
+pub mod bench;
 /// The command line (clap): parse, call the library, print.
 pub mod cli;
 /// The only clock and timer code: the `Clock` trait, the real and the mock clock.
 pub mod clock;
+/// Finishing a run folder after the run: supervision.csv, summary.json's orchestrator keys, baseline, plots.
+pub mod finish;
+/// A command's scenario: file or embedded default, `--set` overrides; `BadScenario` (exit 2).
+pub mod load;
 /// hdrhistogram recorders, the interval log, `.hgrm`.
 pub mod measure;
+/// Monte Carlo campaigns: seeds, in-process or loop runs, aggregate, files.
+pub mod montecarlo;
 /// The wire types and service names (docs/ICD.md).
 pub mod msg;
 /// The plant and sail loops over a transport (iceoryx2, crossbeam), pacing, reports.
@@ -55,6 +63,8 @@ pub mod procfs;
 pub mod rt;
 /// Every file of a run folder: format, writer, reader.
 pub mod runfolder;
+/// The soak's /proc sampler, what it measured, the verdict and soak.json.
+pub mod soak;
 
 #[cfg(test)]
 mod tests {

@@ -30,8 +30,6 @@ pub struct RunOptions {
     /// The `sailtow` executable: it plays the plant (`sailtow plant`) and the
     /// sails (`sailtow sail`), so one `cargo run` builds everything a run needs.
     pub exe: PathBuf,
-    /// Extra arguments for one sail's process (tests: `--wire-version 2`).
-    pub sail_extra_args: Vec<(usize, Vec<String>)>,
     /// Extra arguments for every process (bench: `--trivial`).
     pub extra_args: Vec<String>,
     /// Extra arguments for the plant (soak: `--report-every-s`; replay:
@@ -45,6 +43,39 @@ pub struct RunOptions {
     pub max_restarts: u64,
     /// How long sails may take to notice a dead plant [s].
     pub peer_timeout_s: f64,
+}
+
+impl RunOptions {
+    /// The options of a run of scenario `s` (read from `scenario` with
+    /// `set`) into `dir`, supervised as the scenario says.
+    ///
+    /// # Errors
+    /// When the running executable cannot be found.
+    pub fn for_scenario(
+        scenario: Option<PathBuf>,
+        set: Vec<String>,
+        s: &crate::scenario::Scenario,
+        dir: &Path,
+        run_id: String,
+        rt: &RtSettings,
+    ) -> anyhow::Result<Self> {
+        Ok(Self {
+            scenario,
+            set,
+            sails: s.sail.count,
+            sail_processes: s.run_loop.sail_processes,
+            out_dir: dir.to_path_buf(),
+            run_id,
+            status_line: false,
+            exe: this_exe()?,
+            extra_args: Vec::new(),
+            plant_extra_args: Vec::new(),
+            rt: rt.clone(),
+            on_sail_exit: s.supervision.on_sail_exit,
+            max_restarts: s.supervision.max_restarts,
+            peer_timeout_s: s.run_loop.peer_timeout_s,
+        })
+    }
 }
 
 /// One supervision event (also a row of supervision.csv).
@@ -119,6 +150,20 @@ pub fn new_run_id() -> String {
     format!("r{}-{s}", std::process::id())
 }
 
+/// The run id of `--run-id`, checked, or a fresh one.
+///
+/// # Errors
+/// A bad run id ([`crate::load::BadScenario`], status 2).
+pub fn run_id_or_new(id: Option<&str>) -> anyhow::Result<String> {
+    match id {
+        Some(id) => {
+            crate::msg::check_run_id(id).map_err(|e| crate::load::BadScenario(format!("--run-id: {e}")))?;
+            Ok(id.to_string())
+        }
+        None => Ok(new_run_id()),
+    }
+}
+
 /// The running `sailtow` executable.
 ///
 /// # Errors
@@ -167,11 +212,30 @@ pub type LiveProcesses = [(String, u32)];
 ///
 /// # Errors
 /// When a process cannot be started.
-#[allow(clippy::too_many_lines)]
 pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses)) -> anyhow::Result<RunOutcome> {
     catch_termination();
-    let node = create_node(&format!("sailtow-orchestrator-{}", o.run_id))?;
-    let mut cleanups = cleanup_dead_nodes(&node);
+    let mut run = Supervision::start(o)?;
+    // Supervise: poll every 20 ms (a wait with a deadline, never a spin).
+    let plant_st = loop {
+        if let Some(st) = run.poll()? {
+            break st;
+        }
+        run.sample_live();
+        on_poll(&run.live);
+        crate::clock::sleep_ms(20);
+    };
+    run.cleanups += cleanup_dead_nodes(&run.node);
+    run.event("plant".into(), "exit", plant_st.to_string());
+    run.wait_for_sails(plant_st)?;
+    run.cleanups += cleanup_dead_nodes(&run.node);
+    if !plant_st.success() && !run.interrupted {
+        run.failures.push(format!("the plant exited with {plant_st}"));
+    }
+    Ok(run.outcome(plant_st))
+}
+
+/// The arguments every process of a run gets, and the plant's.
+fn process_args(o: &RunOptions) -> (Vec<String>, Vec<String>) {
     let mut common: Vec<String> = Vec::new();
     if let Some(p) = &o.scenario {
         common.push(p.display().to_string());
@@ -189,166 +253,215 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
     if o.status_line {
         plant_args.push("--status".into());
     }
-    let start = crate::clock::Stopwatch::start();
-    let mut plant = spawn(&o.exe, "plant", &plant_args, 0)?;
-    // The sail processes: one per sail, or one playing them all.
-    let groups: Vec<Vec<usize>> = match o.sail_processes {
-        crate::scenario::SailProcesses::PerSail => (0..o.sails).map(|i| vec![i]).collect(),
-        crate::scenario::SailProcesses::One => vec![(0..o.sails).collect()],
-    };
-    let names: Vec<String> = groups.iter().map(|g| crate::node::sail::sails_label(g)).collect();
-    let sail_args = |g: &[usize]| {
-        let mut a = common.clone();
-        a.extend(["--sail".into(), g.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")]);
-        for (k, extra) in &o.sail_extra_args {
-            if g.contains(k) {
-                a.extend(extra.iter().cloned());
-            }
+    (common, plant_args)
+}
+
+/// A run being supervised: its processes and what happened to them.
+struct Supervision<'a> {
+    o: &'a RunOptions,
+    node: iceoryx2::prelude::Node<crate::node::IpcService>,
+    start: crate::clock::Stopwatch,
+    /// The arguments of every process.
+    common: Vec<String>,
+    /// The sails of each sail process: one per sail, or one playing them all.
+    groups: Vec<Vec<usize>>,
+    /// "sail <i>" (or "sails 0-5") per sail process.
+    names: Vec<String>,
+    plant: Child,
+    procs: Vec<Option<Child>>,
+    sail_status: Vec<Option<ExitStatus>>,
+    failures: Vec<String>,
+    interrupted: bool,
+    /// Restarts per sail process (each of its sails counts them).
+    group_restarts: Vec<u64>,
+    events: Vec<SupervisionEvent>,
+    cleanups: u64,
+    /// Slot k: the plant (0) or sail process k − 1.
+    realtime: Vec<Option<ProcessRt>>,
+    /// Per slot: the pid being sampled, when it was first seen, samples taken.
+    rt_sampling: Vec<(u32, f64, usize)>,
+    live: Vec<(String, u32)>,
+}
+
+impl<'a> Supervision<'a> {
+    /// Clean dead nodes, start the plant and the sail processes.
+    fn start(o: &'a RunOptions) -> anyhow::Result<Self> {
+        let node = create_node(&format!("sailtow-orchestrator-{}", o.run_id))?;
+        let cleanups = cleanup_dead_nodes(&node);
+        let (common, plant_args) = process_args(o);
+        let start = crate::clock::Stopwatch::start();
+        let plant = spawn(&o.exe, "plant", &plant_args, 0)?;
+        let groups: Vec<Vec<usize>> = match o.sail_processes {
+            crate::scenario::SailProcesses::PerSail => (0..o.sails).map(|i| vec![i]).collect(),
+            crate::scenario::SailProcesses::One => vec![(0..o.sails).collect()],
+        };
+        let names: Vec<String> = groups.iter().map(|g| crate::node::sail::sails_label(g)).collect();
+        let mut procs: Vec<Option<Child>> = Vec::with_capacity(groups.len());
+        for g in &groups {
+            procs.push(Some(spawn(&o.exe, "sail", &sail_args(&common, g), 0)?));
         }
-        a
-    };
-    let mut procs: Vec<Option<Child>> = Vec::with_capacity(groups.len());
-    for g in &groups {
-        procs.push(Some(spawn(&o.exe, "sail", &sail_args(g), 0)?));
+        let n = groups.len();
+        Ok(Self {
+            o,
+            node,
+            start,
+            common,
+            names,
+            plant,
+            procs,
+            sail_status: vec![None; o.sails],
+            failures: Vec::new(),
+            interrupted: false,
+            group_restarts: vec![0; n],
+            events: Vec::new(),
+            cleanups,
+            realtime: vec![None; n + 1],
+            rt_sampling: vec![(0, 0.0, 0); n + 1],
+            live: Vec::with_capacity(n + 1),
+            groups,
+        })
     }
-    let mut sail_status: Vec<Option<ExitStatus>> = vec![None; o.sails];
-    let mut failures = Vec::new();
-    let mut interrupted = false;
-    let mut plant_status = None;
-    // Restarts per sail process (each of its sails counts them).
-    let mut group_restarts = vec![0u64; groups.len()];
-    let mut events: Vec<SupervisionEvent> = Vec::new();
-    let ev = |process: String, event: &'static str, detail: String| SupervisionEvent {
-        t_wall_s: start.elapsed_s(),
-        process,
-        event,
-        detail,
-    };
-    let mut realtime: Vec<Option<ProcessRt>> = vec![None; groups.len() + 1];
-    // Per slot: the pid being sampled, when it was first seen, samples taken.
-    let mut rt_sampling: Vec<(u32, f64, usize)> = vec![(0, 0.0, 0); groups.len() + 1];
-    let mut live: Vec<(String, u32)> = Vec::with_capacity(groups.len() + 1);
-    // Supervise: poll every 20 ms (a wait with a deadline, never a spin).
-    while plant_status.is_none() {
-        if termination_requested() && !interrupted {
-            interrupted = true;
-            terminate(&mut plant);
+
+    fn event(&mut self, process: String, event: &'static str, detail: String) {
+        self.events.push(SupervisionEvent { t_wall_s: self.start.elapsed_s(), process, event, detail });
+    }
+
+    /// One supervision poll: pass on a termination request, the plant's
+    /// exit status if it ended, else restart or give up on dead sails.
+    fn poll(&mut self) -> anyhow::Result<Option<ExitStatus>> {
+        if termination_requested() && !self.interrupted {
+            self.interrupted = true;
+            terminate(&mut self.plant);
         }
-        if let Some(st) = plant.try_wait().context("waiting for the plant")? {
-            plant_status = Some(st);
-            break;
+        if let Some(st) = self.plant.try_wait().context("waiting for the plant")? {
+            return Ok(Some(st));
         }
-        for (gi, slot) in procs.iter_mut().enumerate() {
-            if let Some(c) = slot
+        for gi in 0..self.procs.len() {
+            if let Some(c) = &mut self.procs[gi]
                 && let Some(st) = c.try_wait().context("waiting for a sail")?
             {
-                for i in &groups[gi] {
-                    sail_status[*i] = Some(st);
-                }
-                *slot = None;
-                // Its publisher slots are free again only once its node is cleaned.
-                cleanups += cleanup_dead_nodes(&node);
-                events.push(ev(names[gi].clone(), "exit", st.to_string()));
-                // Exit 0 is a sail that got STOP (the plant is finishing).
-                if interrupted || st.success() {
-                    continue;
-                }
-                if o.on_sail_exit == OnSailExit::Restart && group_restarts[gi] < o.max_restarts {
-                    group_restarts[gi] += 1;
-                    for i in &groups[gi] {
-                        sail_status[*i] = None;
-                    }
-                    *slot = Some(spawn(&o.exe, "sail", &sail_args(&groups[gi]), group_restarts[gi])?);
-                    events.push(ev(
-                        names[gi].clone(),
-                        "restart",
-                        format!("restart {} of {}", group_restarts[gi], o.max_restarts),
-                    ));
-                } else {
-                    failures.push(format!(
-                        "{} exited with {st} before the plant finished ({} restarts of {} allowed)",
-                        names[gi], group_restarts[gi], o.max_restarts
-                    ));
-                    // Stop the plant so it writes what it measured.
-                    terminate(&mut plant);
-                }
+                self.sail_exited(gi, st)?;
             }
         }
-        // The live processes; slot k of `realtime` is the plant (0) or sail process k − 1.
-        live.clear();
-        live.push(("plant".into(), plant.id()));
+        Ok(None)
+    }
+
+    /// Sail process `gi` exited with `st` while the plant runs.
+    fn sail_exited(&mut self, gi: usize, st: ExitStatus) -> anyhow::Result<()> {
+        for i in &self.groups[gi] {
+            self.sail_status[*i] = Some(st);
+        }
+        self.procs[gi] = None;
+        // Its publisher slots are free again only once its node is cleaned.
+        self.cleanups += cleanup_dead_nodes(&self.node);
+        self.event(self.names[gi].clone(), "exit", st.to_string());
+        // Exit 0 is a sail that got STOP (the plant is finishing).
+        if self.interrupted || st.success() {
+            return Ok(());
+        }
+        let o = self.o;
+        if o.on_sail_exit == OnSailExit::Restart && self.group_restarts[gi] < o.max_restarts {
+            self.group_restarts[gi] += 1;
+            for i in &self.groups[gi] {
+                self.sail_status[*i] = None;
+            }
+            let args = sail_args(&self.common, &self.groups[gi]);
+            self.procs[gi] = Some(spawn(&o.exe, "sail", &args, self.group_restarts[gi])?);
+            let detail = format!("restart {} of {}", self.group_restarts[gi], o.max_restarts);
+            self.event(self.names[gi].clone(), "restart", detail);
+        } else {
+            self.failures.push(format!(
+                "{} exited with {st} before the plant finished ({} restarts of {} allowed)",
+                self.names[gi], self.group_restarts[gi], o.max_restarts
+            ));
+            // Stop the plant so it writes what it measured.
+            terminate(&mut self.plant);
+        }
+        Ok(())
+    }
+
+    /// The live processes, and their real-time settings read from /proc
+    /// when a sample is due ([`RT_SAMPLES_S`]).
+    fn sample_live(&mut self) {
+        self.live.clear();
+        self.live.push(("plant".into(), self.plant.id()));
         let mut slots = vec![0];
-        for (gi, c) in procs.iter().enumerate() {
+        for (gi, c) in self.procs.iter().enumerate() {
             if let Some(c) = c {
-                live.push((names[gi].clone(), c.id()));
+                self.live.push((self.names[gi].clone(), c.id()));
                 slots.push(gi + 1);
             }
         }
-        let now_s = start.elapsed_s();
-        for ((name, pid), k) in live.iter().zip(&slots) {
-            let (seen_pid, seen_s, taken) = &mut rt_sampling[*k];
+        let now_s = self.start.elapsed_s();
+        for ((name, pid), k) in self.live.iter().zip(&slots) {
+            let (seen_pid, seen_s, taken) = &mut self.rt_sampling[*k];
             if *seen_pid != *pid {
                 (*seen_pid, *seen_s, *taken) = (*pid, now_s, 0);
             }
             if RT_SAMPLES_S.get(*taken).is_some_and(|due| now_s - *seen_s >= *due) {
                 *taken += 1;
                 if let Some(rt) = crate::procfs::realtime(*pid) {
-                    realtime[*k] = Some(ProcessRt { process: name.clone(), pid: *pid, sampled_at_s: now_s, rt });
+                    self.realtime[*k] = Some(ProcessRt { process: name.clone(), pid: *pid, sampled_at_s: now_s, rt });
                 }
             }
         }
-        on_poll(&live);
-        crate::clock::sleep_ms(20);
     }
-    let plant_st = plant_status.unwrap_or_else(|| plant.wait().expect("plant exit status"));
-    cleanups += cleanup_dead_nodes(&node);
-    events.push(ev("plant".into(), "exit", plant_st.to_string()));
-    // The sails got STOP, or notice a dead plant within peer_timeout_s;
-    // give them that long, then end stragglers.
-    let grace_s = if plant_st.success() { 3.0 } else { o.peer_timeout_s + 2.0 };
-    let t = crate::clock::Stopwatch::start();
-    for (gi, slot) in procs.iter_mut().enumerate() {
-        if let Some(c) = slot {
+
+    /// After the plant ended: the sails got STOP, or notice a dead plant
+    /// within peer_timeout_s; give them that long, then end stragglers.
+    fn wait_for_sails(&mut self, plant_st: ExitStatus) -> anyhow::Result<()> {
+        let grace_s = if plant_st.success() { 3.0 } else { self.o.peer_timeout_s + 2.0 };
+        let t = crate::clock::Stopwatch::start();
+        for gi in 0..self.procs.len() {
+            let Some(mut c) = self.procs[gi].take() else { continue };
             loop {
                 if let Some(st) = c.try_wait().context("waiting for a sail")? {
-                    for i in &groups[gi] {
-                        sail_status[*i] = Some(st);
+                    for i in &self.groups[gi] {
+                        self.sail_status[*i] = Some(st);
                     }
-                    events.push(ev(names[gi].clone(), "exit", st.to_string()));
-                    if !st.success() && !interrupted && plant_st.success() {
-                        failures.push(format!("{} exited with {st}", names[gi]));
+                    self.event(self.names[gi].clone(), "exit", st.to_string());
+                    if !st.success() && !self.interrupted && plant_st.success() {
+                        self.failures.push(format!("{} exited with {st}", self.names[gi]));
                     }
                     break;
                 }
                 if t.elapsed_s() > grace_s {
                     let _ = c.kill();
                     let _ = c.wait();
-                    events.push(ev(names[gi].clone(), "killed", "did not stop after the plant ended".into()));
-                    failures.push(format!("{} did not stop after the plant ended: killed", names[gi]));
+                    self.event(self.names[gi].clone(), "killed", "did not stop after the plant ended".into());
+                    self.failures.push(format!("{} did not stop after the plant ended: killed", self.names[gi]));
                     break;
                 }
                 crate::clock::sleep_ms(10);
             }
         }
+        Ok(())
     }
-    cleanups += cleanup_dead_nodes(&node);
-    if !plant_st.success() && !interrupted {
-        failures.push(format!("the plant exited with {plant_st}"));
-    }
-    let mut restarts = vec![0u64; o.sails];
-    for (g, r) in groups.iter().zip(&group_restarts) {
-        for i in g {
-            restarts[*i] = *r;
+
+    /// How the processes ended.
+    fn outcome(self, plant_st: ExitStatus) -> RunOutcome {
+        let mut restarts = vec![0u64; self.o.sails];
+        for (g, r) in self.groups.iter().zip(&self.group_restarts) {
+            for i in g {
+                restarts[*i] = *r;
+            }
+        }
+        RunOutcome {
+            plant: plant_st,
+            sails: self.sail_status,
+            failures: self.failures,
+            cleanups: self.cleanups,
+            interrupted: self.interrupted,
+            restarts,
+            events: self.events,
+            realtime: self.realtime.into_iter().flatten().collect(),
         }
     }
-    Ok(RunOutcome {
-        plant: plant_st,
-        sails: sail_status,
-        failures,
-        cleanups,
-        interrupted,
-        restarts,
-        events,
-        realtime: realtime.into_iter().flatten().collect(),
-    })
+}
+
+/// The arguments of the sail process playing the sails `g`.
+fn sail_args(common: &[String], g: &[usize]) -> Vec<String> {
+    let mut a = common.to_vec();
+    a.extend(["--sail".into(), g.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")]);
+    a
 }

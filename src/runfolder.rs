@@ -8,8 +8,10 @@
 //! | `faults.csv` | plant ([`RunFiles`]); read by replay ([`read_late_rows`]) | [`FAULTS_HEADER`] |
 //! | `intervals.csv` | the plant's report thread ([`write_interval_row`]); followed by soak | [`INTERVALS_HEADER`] |
 //! | `input.json` | plant ([`write_input`]); read by replay ([`read_input`]) | [`Input`] |
-//! | `summary.json` | plant ([`write_summary`]), augmented by run/soak; read typed ([`read_summary`]) | [`LoopSummary`] |
-//! | `supervision.csv` | run, soak | [`SUPERVISION_HEADER`] |
+//! | `summary.json` | plant ([`write_summary`]), augmented by run/soak (`finish::augment_summary`); read typed ([`read_summary`]) | [`LoopSummary`]; sim: [`SimReport`] |
+//! | `supervision.csv` | run, soak (`finish::write_supervision`) | [`SUPERVISION_HEADER`] |
+//! | `procs.csv`, `soak.json` | soak (`soak::Sampler`, `soak::conclude`) | [`PROCS_HEADER`], [`SOAK_FILE`] |
+//! | `*.svg` | sim, run, soak (`finish::plots`) | SVG |
 //!
 //! One trajectory writer serves `sim` and the plant, so "lockstep equals
 //! sim byte for byte" holds by construction.
@@ -37,6 +39,10 @@ pub const FAULTS_HEADER: &str = "tick,sail,kind,value";
 pub const INTERVALS_HEADER: &str = "t_s,interval_s,ticks,interval_ticks,interval_incomplete,interval_missed,interval_late,rtt_p50_us,rtt_p99_us,rtt_max_us";
 /// Header of supervision.csv.
 pub const SUPERVISION_HEADER: &str = "t_wall_s,process,event,detail";
+/// Header of procs.csv (soak: each process sampled from /proc at each report).
+pub const PROCS_HEADER: &str = "t_s,process,pid,rss_kb,minflt,majflt,voluntary_ctxt,nonvoluntary_ctxt,cpu_s";
+/// soak.json: thresholds, measured values, per-process figures, verdict.
+pub const SOAK_FILE: &str = "soak.json";
 /// input.json: the scenario text as read and the overrides.
 pub const INPUT_FILE: &str = "input.json";
 /// summary.json.
@@ -313,8 +319,10 @@ pub struct LoopSummary {
     /// Ticks planned.
     pub ticks_planned: u64,
     /// Wall time of the tick loop [s].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub wall_s: f64,
     /// Ticks per wall second.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub achieved_rate_hz: f64,
     /// Ended by SIGINT/SIGTERM before the last tick.
     pub interrupted: bool,
@@ -333,6 +341,7 @@ pub struct LoopSummary {
     /// Timer wake − scheduled tick (realtime) [µs].
     pub tick_lateness: Percentiles,
     /// Formation figures (as in `sim`).
+    #[serde(deserialize_with = "formation_or_nan")]
     pub formation: FormationSummary,
     /// Trajectory hash (equals `sim` with control = "sampled" in lockstep).
     pub trajectory_hash: String,
@@ -343,6 +352,76 @@ pub struct LoopSummary {
     /// Keys the orchestrator added (restarts, supervision, baseline, …).
     #[serde(flatten)]
     pub extra: serde_json::Map<String, serde_json::Value>,
+}
+
+/// summary.json of `sim`.
+#[derive(Debug, Serialize)]
+pub struct SimReport<'a> {
+    /// Scenario name.
+    pub scenario_name: &'a str,
+    /// Sails.
+    pub sails: usize,
+    /// Steps.
+    pub steps: u64,
+    /// Steps × sails.
+    pub sail_steps: u64,
+    /// Wall-clock time of the integration [s].
+    pub wall_s: f64,
+    /// Sail-steps per wall-clock second.
+    pub sail_steps_per_s: f64,
+    /// The avoidance gain b used (tight).
+    pub tight_b: Option<f64>,
+    /// Formation figures.
+    #[serde(flatten)]
+    pub formation: &'a FormationSummary,
+    /// The validated scenario.
+    pub scenario: &'a Scenario,
+    /// With injection: the same run without it (what injection cost).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub baseline: Option<serde_json::Value>,
+}
+
+/// A figure as JSON gives it back: serde_json writes a non-finite f64 as
+/// `null`, and a summary read back has NaN there (the figure was not a
+/// number), as the CLI printed it when it read summary.json untyped.
+fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// The formation figures read back, a `null` figure (a non-finite one, e.g.
+/// the smallest pair distance of a run with no step) as NaN.
+fn formation_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<FormationSummary, D::Error> {
+    use serde::de::Error as _;
+    const FIGURES: [&str; 6] = [
+        "min_pair_distance_m",
+        "min_pair_distance_t_s",
+        "final_altitude_error_m",
+        "final_radius_m",
+        "max_target_error_m",
+        "min_asteroid_distance_m",
+    ];
+    let mut v = serde_json::Value::deserialize(d)?;
+    let mut nulls = Vec::new();
+    if let serde_json::Value::Object(m) = &mut v {
+        for k in FIGURES {
+            if let Some(x) = m.get_mut(k).filter(|x| x.is_null()) {
+                *x = serde_json::json!(0.0);
+                nulls.push(k);
+            }
+        }
+    }
+    let mut f: FormationSummary = serde_json::from_value(v).map_err(D::Error::custom)?;
+    for k in nulls {
+        *match k {
+            "min_pair_distance_m" => &mut f.min_pair_distance_m,
+            "min_pair_distance_t_s" => &mut f.min_pair_distance_t_s,
+            "final_altitude_error_m" => &mut f.final_altitude_error_m,
+            "final_radius_m" => &mut f.final_radius_m,
+            "max_target_error_m" => &mut f.max_target_error_m,
+            _ => &mut f.min_asteroid_distance_m,
+        } = f64::NAN;
+    }
+    Ok(f)
 }
 
 /// Write summary.json.

@@ -74,6 +74,18 @@ fn statvfs(path: &str) -> (Option<u64>, Option<u64>) {
 /// # Errors
 /// When JSON cannot be written.
 pub fn run(a: &HostCheckArgs) -> anyhow::Result<()> {
+    let mut h = gather();
+    h.notes = notes(&h);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&h)?);
+        return Ok(());
+    }
+    print(&h);
+    Ok(())
+}
+
+/// What this machine says about itself (no notes yet).
+fn gather() -> HostCheck {
     let version = read("/proc/sys/kernel/version").unwrap_or_default();
     let preempt = read("/sys/kernel/realtime")
         .filter(|v| v == "1")
@@ -86,7 +98,7 @@ pub fn run(a: &HostCheckArgs) -> anyhow::Result<()> {
     let (rt_soft, rt_hard) = rlimit(libc::RLIMIT_RTPRIO);
     let (_, memlock) = rlimit(libc::RLIMIT_MEMLOCK);
     let (shm_size, shm_free) = statvfs("/dev/shm");
-    let mut h = HostCheck {
+    HostCheck {
         kernel: read("/proc/sys/kernel/osrelease").unwrap_or_default(),
         kernel_version: version,
         preempt_model: preempt,
@@ -105,8 +117,13 @@ pub fn run(a: &HostCheckArgs) -> anyhow::Result<()> {
         dev_shm_free_bytes: shm_free,
         kdamonds_running: kdamonds_running(),
         notes: Vec::new(),
-    };
-    let n = &mut h.notes;
+    }
+}
+
+/// What the facts mean for the figures, one note each.
+fn notes(h: &HostCheck) -> Vec<String> {
+    let mut notes = Vec::new();
+    let n = &mut notes;
     if h.preempt_model != "PREEMPT_RT" {
         n.push(format!("kernel preemption {}: expect wake-up tails of hundreds of µs to ms (cyclictest on these machines: p99.9 ≈ 84 µs, max ≈ 5 ms under SCHED_OTHER)", h.preempt_model));
     }
@@ -144,10 +161,11 @@ pub fn run(a: &HostCheckArgs) -> anyhow::Result<()> {
     if h.dev_shm_free_bytes.is_some_and(|f| f < 16 << 20) {
         n.push("less than 16 MiB free in /dev/shm: iceoryx2 services may fail to be created".into());
     }
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&h)?);
-        return Ok(());
-    }
+    notes
+}
+
+/// The facts and the notes, as text.
+fn print(h: &HostCheck) {
     println!("host-check");
     println!("  kernel               {} ({})", h.kernel, h.preempt_model);
     println!(
@@ -177,7 +195,6 @@ pub fn run(a: &HostCheckArgs) -> anyhow::Result<()> {
     for note in &h.notes {
         println!("  - {note}");
     }
-    Ok(())
 }
 
 fn count_cpus(list: &str) -> usize {

@@ -12,7 +12,8 @@
 
 use super::procs::INPUT_FILE;
 use super::run::{execute, loop_options, run_id_or_new};
-use super::sim::{BadScenario, run_dir};
+use super::sim::run_dir;
+use crate::load::BadScenario;
 use anyhow::{Context, bail};
 use clap::Args;
 use serde_json::Value;
@@ -46,7 +47,8 @@ fn read_json(p: &Path) -> anyhow::Result<Value> {
 pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     let src = &a.run_dir;
     let input = read_json(&src.join(INPUT_FILE))?;
-    let summary = read_json(&src.join("summary.json"))?;
+    let summary = crate::runfolder::read_summary(src)
+        .map_err(|e| BadScenario(format!("{e} (is it a run folder of sailtow run?)")))?;
     let faults = src.join("faults.csv");
     if !faults.is_file() {
         return Err(
@@ -59,7 +61,7 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         .as_array()
         .map(|v| v.iter().filter_map(|x| x.as_str().map(str::to_string)).collect())
         .unwrap_or_default();
-    let ticks = summary["counts"]["ticks"].as_u64().unwrap_or(0);
+    let ticks = summary.counts.ticks;
     if ticks == 0 {
         return Err(BadScenario(format!("{}: the recorded run ran no tick: nothing to replay", src.display())).into());
     }
@@ -78,12 +80,11 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     o.status_line = !a.quiet;
     o.plant_extra_args = vec!["--replay-late".into(), faults.display().to_string()];
     let replayed = execute(&o, &s, a.quiet)?;
-    let (h0, h1) =
-        (summary["trajectory_hash"].as_str().unwrap_or("?"), replayed["trajectory_hash"].as_str().unwrap_or("?"));
+    let (h0, h1) = (&summary.trajectory_hash, &replayed.trajectory_hash);
     let t0 = std::fs::read(src.join("trajectory.csv")).with_context(|| format!("cannot read {}", src.display()))?;
     let t1 = std::fs::read(dir.join("trajectory.csv")).context("cannot read the replay's trajectory.csv")?;
-    let recorded_late = summary["injected"]["late"].as_u64().unwrap_or(0);
-    let applied = replayed["counts"]["replay_late_applied"].as_u64().unwrap_or(0);
+    let recorded_late = summary.injected.late;
+    let applied = replayed.counts.replay_late_applied;
     if applied != recorded_late {
         bail!(
             "the replay re-applied {applied} late controls, the recording logged {recorded_late} (faults.csv and summary.json disagree)"

@@ -1,17 +1,18 @@
 //! `sailtow sim`: the in-process simulation and its run folder.
 
 use super::progress::Progress;
+use crate::finish::baseline_comparison;
+use crate::finish::plots::{Row, write_plots};
+pub use crate::load::{BadScenario, load_scenario};
 use crate::metrics::{Event, FormationSummary};
 use crate::model::SailState;
-use crate::plot::{LinePlot, Series};
-use crate::runfolder::RunFiles;
-use crate::scenario::{DEFAULT_SCENARIO_NAME, DEFAULT_SCENARIO_TOML, Scenario, parse_with_overrides};
+use crate::runfolder::{RunFiles, SimReport};
+use crate::scenario::Scenario;
 use crate::sim::{Setup, SimObserver, run};
 use crate::tick::TickSink;
 use anyhow::Context;
 use clap::Args;
 use nalgebra::Vector3;
-use serde::Serialize;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -49,27 +50,6 @@ pub struct SimArgs {
     pub quiet: bool,
 }
 
-/// A scenario problem: exits with status 2.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct BadScenario(pub String);
-
-/// Load the scenario file (or the embedded default) with overrides.
-///
-/// # Errors
-/// [`BadScenario`] for unreadable or invalid files.
-pub fn load_scenario(path: Option<&Path>, set: &[String]) -> anyhow::Result<Scenario> {
-    let (text, name) = match path {
-        Some(p) => (
-            std::fs::read_to_string(p)
-                .map_err(|e| BadScenario(format!("cannot read scenario file {}: {e}", p.display())))?,
-            p.display().to_string(),
-        ),
-        None => (DEFAULT_SCENARIO_TOML.to_string(), DEFAULT_SCENARIO_NAME.to_string()),
-    };
-    parse_with_overrides(&text, &name, set).map_err(|e| BadScenario(e.to_string()).into())
-}
-
 /// The run folder: `out` or `runs/<prefix>-<unix seconds>`, created.
 ///
 /// # Errors
@@ -86,17 +66,6 @@ pub fn run_dir(out: Option<&Path>, prefix: &str) -> anyhow::Result<PathBuf> {
     Ok(dir)
 }
 
-/// One output row kept for the plots.
-#[derive(Debug, Clone)]
-pub struct Row {
-    /// Time [s].
-    pub t_s: f64,
-    /// States.
-    pub states: Vec<SailState>,
-    /// Controls.
-    pub ctrl: Vec<Vector3<f64>>,
-}
-
 /// Streams trajectory.csv and events.csv (the run folder's writers),
 /// keeps rows for plots.
 pub struct Recorder {
@@ -107,8 +76,6 @@ pub struct Recorder {
     pub event_log: Vec<Event>,
     progress: Progress,
 }
-
-pub use crate::runfolder::TRAJECTORY_HEADER;
 
 impl Recorder {
     /// Create the files in `dir`.
@@ -154,96 +121,6 @@ impl SimObserver for Recorder {
     }
 }
 
-/// The SVG plots of a run: formation along z, side view, pair distances,
-/// control over time.
-///
-/// # Errors
-/// When a file cannot be written.
-pub fn write_plots(dir: &Path, s: &Scenario, rows: &[Row], targets: &[Vector3<f64>]) -> anyhow::Result<Vec<PathBuf>> {
-    let n = s.sail.count;
-    let hours = |t: f64| t / 3600.0;
-    let mut files = Vec::new();
-    let mut save = |name: &str, p: &LinePlot| -> anyhow::Result<()> {
-        let path = dir.join(name);
-        std::fs::write(&path, p.render()).with_context(|| format!("cannot write {}", path.display()))?;
-        files.push(path);
-        Ok(())
-    };
-    let mut xy = LinePlot::new("Formation seen along z (oxyz)", "x [m]", "y [m]");
-    xy.equal_aspect = true;
-    xy.size_px = (700.0, 620.0);
-    for i in 0..n {
-        xy.add(Series::new(format!("sail {i}"), rows.iter().map(|r| (r.states[i].r_m.x, r.states[i].r_m.y)).collect()));
-    }
-    xy.add(Series::new("targets", targets.iter().map(|x| (x.x, x.y)).collect()).markers());
-    save("formation_xy.svg", &xy)?;
-
-    let mut side = LinePlot::new("Side view with the asteroid (x–z)", "x [m]", "z [m]");
-    side.equal_aspect = true;
-    for i in 0..n {
-        side.add(Series::new(
-            format!("sail {i}"),
-            rows.iter().map(|r| (r.states[i].r_m.x, r.states[i].r_m.z)).collect(),
-        ));
-    }
-    let rad = s.mission.radius_m;
-    side.add(Series::new(
-        "asteroid",
-        (0..=72).map(|k| f64::from(k) * std::f64::consts::TAU / 72.0).map(|a| (rad * a.cos(), rad * a.sin())).collect(),
-    ));
-    save("formation_side.svg", &side)?;
-
-    let mut pd = LinePlot::new("Pair distances", "t [h]", "distance [m]");
-    for i in 0..n {
-        for j in i + 1..n {
-            pd.add(Series::new(
-                format!("{i}–{j}"),
-                rows.iter().map(|r| (hours(r.t_s), (r.states[i].r_m - r.states[j].r_m).norm())).collect(),
-            ));
-        }
-    }
-    if let Some(last) = rows.last() {
-        pd.add(
-            Series::new("L", vec![(0.0, s.controller.loose.l_m), (hours(last.t_s), s.controller.loose.l_m)]).dashed(),
-        );
-    }
-    save("pair_distances.svg", &pd)?;
-
-    let mut ctrl = LinePlot::new("Control acceleration f_z", "t [h]", "f_z [m/s²]");
-    for i in 0..n {
-        ctrl.add(Series::new(format!("sail {i}"), rows.iter().map(|r| (hours(r.t_s), r.ctrl[i].z)).collect()));
-    }
-    save("control.svg", &ctrl)?;
-    Ok(files)
-}
-
-/// summary.json of `sim`.
-#[derive(Debug, Serialize)]
-pub struct SimReport<'a> {
-    /// Scenario name.
-    pub scenario_name: &'a str,
-    /// Sails.
-    pub sails: usize,
-    /// Steps.
-    pub steps: u64,
-    /// Steps × sails.
-    pub sail_steps: u64,
-    /// Wall-clock time of the integration [s].
-    pub wall_s: f64,
-    /// Sail-steps per wall-clock second.
-    pub sail_steps_per_s: f64,
-    /// The avoidance gain b used (tight).
-    pub tight_b: Option<f64>,
-    /// Formation figures.
-    #[serde(flatten)]
-    pub formation: &'a FormationSummary,
-    /// The validated scenario.
-    pub scenario: &'a Scenario,
-    /// With injection: the same run without it (what injection cost).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub baseline: Option<Value>,
-}
-
 /// Print the formation figures as a table.
 pub fn print_summary(f: &FormationSummary) {
     println!(
@@ -264,44 +141,6 @@ pub fn print_summary(f: &FormationSummary) {
         None => println!("  converged after        {:>12}", "not converged"),
     }
     println!("  trajectory hash        {:>12}", f.trajectory_hash);
-}
-
-/// What timing and injection cost the formation: a run's figures against
-/// the injection-free run of the same scenario and seeds over the same
-/// ticks (in-process; with `mode` sampled it equals a lockstep run bit for
-/// bit). None when no tick ran or `run` has no formation figures.
-#[must_use]
-pub fn baseline_comparison(
-    s: &Scenario,
-    ticks: u64,
-    mode: crate::scenario::ControlMode,
-    run: Option<&Value>,
-) -> Option<Value> {
-    let run = run?;
-    if ticks == 0 {
-        return None;
-    }
-    let mut base = s.without_injection();
-    base.controller.control = mode;
-    let mut setup = Setup::from_scenario(&base);
-    setup.n_steps = ticks;
-    let b = serde_json::to_value(crate::sim::run(&setup, &mut crate::sim::Quiet)).ok()?;
-    let num = |v: &Value, k: &str| v.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
-    let figure = |k: &str| -> Value {
-        let (x, y) = (num(run, k), num(&b, k));
-        serde_json::json!({ "run": x, "baseline": y, "delta": x - y })
-    };
-    let dv = |v: &Value| v["dv_ctrl_m_s"].as_array().map_or(f64::NAN, |a| a.iter().filter_map(Value::as_f64).sum());
-    let (dv_run, dv_base) = (dv(run), dv(&b));
-    Some(serde_json::json!({
-        "what": "this run against the run of the same scenario and seeds with every injector off, in lockstep (sampled control), over the same ticks",
-        "baseline_trajectory_hash": b["trajectory_hash"],
-        "min_pair_distance_m": figure("min_pair_distance_m"),
-        "max_target_error_m": figure("max_target_error_m"),
-        "final_altitude_error_m": figure("final_altitude_error_m"),
-        "avoidance_triggers": { "run": run["avoidance_triggers"], "baseline": b["avoidance_triggers"] },
-        "dv_total_m_s": { "run": dv_run, "baseline": dv_base, "delta": dv_run - dv_base },
-    }))
 }
 
 /// Print a baseline comparison (what timing and injection cost).
@@ -343,7 +182,7 @@ pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
         formation: &summary,
         scenario: &s,
         baseline: if s.has_injection() {
-            baseline_comparison(&s, setup.n_steps, s.controller.control, serde_json::to_value(&summary).ok().as_ref())
+            baseline_comparison(&s, setup.n_steps, s.controller.control, &summary)
         } else {
             None
         },
