@@ -135,3 +135,122 @@ pub fn baseline_comparison(s: &Scenario, ticks: u64, mode: ControlMode, run: &Fo
         "dv_total_m_s": { "run": dv_run, "baseline": dv_base, "delta": dv_run - dv_base },
     }))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::measure::Percentiles;
+    use crate::runfolder::{Echo, HostFacts, write_summary};
+    use std::os::unix::process::ExitStatusExt;
+
+    fn percentiles(p50_us: f64) -> Percentiles {
+        Percentiles {
+            p50_us,
+            p90_us: 2.0 * p50_us,
+            p99_us: 3.0 * p50_us,
+            p999_us: 4.0,
+            p9999_us: 5.0,
+            max_us: 6.25,
+            mean_us: 1.5,
+            count: 300,
+        }
+    }
+
+    /// A plant's summary as the plant writes it (struct order), with a
+    /// figure that is not finite (no pair: the smallest distance is ∞) and
+    /// a rate that is not a number.
+    fn plant_summary() -> LoopSummary {
+        let formation = FormationSummary {
+            min_pair_distance_m: f64::INFINITY,
+            min_pair_distance_t_s: 0.0,
+            min_pair: [0, 0],
+            avoidance_triggers: 2,
+            close_approaches: 0,
+            dv_ctrl_m_s: vec![0.1, 0.2],
+            propellant_kg: vec![0.01, 0.02],
+            final_altitude_error_m: 188.5,
+            final_radius_m: 206.0,
+            final_radius_per_sail_m: vec![205.9, 206.1],
+            max_target_error_m: 249.2,
+            converged_after_s: None,
+            min_asteroid_distance_m: 250.0,
+            steps: 300,
+            trajectory_hash: "e3b3e47de4645a0c".into(),
+        };
+        LoopSummary {
+            run_id: "r1-x".into(),
+            mode: LoopMode::Lockstep,
+            rate_hz: 1000.0,
+            ticks_planned: 300,
+            wall_s: 0.0,
+            achieved_rate_hz: f64::NAN,
+            interrupted: false,
+            counts: crate::tick::Counts { ticks: 300, late_per_sail: vec![1, 2], ..Default::default() },
+            injected: crate::tick::InjectedCounts::default(),
+            round_trip: percentiles(60.5),
+            round_trip_per_sail: vec![percentiles(50.0), percentiles(55.0)],
+            state_one_way: percentiles(30.0),
+            sail_compute: percentiles(0.1),
+            tick_lateness: percentiles(0.0),
+            formation,
+            trajectory_hash: "e3b3e47de4645a0c".into(),
+            host: HostFacts { kernel: "6.1".into(), cpus: 2, sched_policy: "SCHED_OTHER".into(), timer_slack_ns: 1 },
+            scenario: Echo::Read(serde_json::json!({ "name": "loose", "sail": { "count": 2 } })),
+            extra: serde_json::Map::new(),
+        }
+    }
+
+    #[test]
+    fn the_augmented_summary_is_the_bytes_the_untyped_rewrite_gave_and_reads_back_null_as_nan() {
+        let d = std::env::temp_dir().join(format!("sailtow-finish-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        write_summary(&d, &plant_summary()).unwrap();
+        let written = std::fs::read_to_string(d.join(SUMMARY_FILE)).unwrap();
+        let s = crate::scenario::parse_with_overrides(
+            crate::scenario::DEFAULT_SCENARIO_TOML,
+            "loose",
+            &["loop.mode=lockstep".into()],
+        )
+        .unwrap();
+        let o = RunOptions::for_scenario(None, Vec::new(), &s, &d, "r1-x".into(), &crate::rt::RtSettings::default())
+            .unwrap();
+        let out = RunOutcome {
+            plant: std::process::ExitStatus::from_raw(0),
+            sails: vec![None; 2],
+            failures: vec!["sail 1 exited".into()],
+            cleanups: 1,
+            interrupted: false,
+            restarts: vec![0, 1],
+            events: vec![crate::orchestrate::SupervisionEvent {
+                t_wall_s: 0.5,
+                process: "sail 1".into(),
+                event: "restart",
+                detail: "restart 1 of 1".into(),
+            }],
+            realtime: Vec::new(),
+        };
+        let sum = augment_summary(&d, Some(&s), &o, &out).unwrap().expect("a summary");
+        assert!(sum.formation.min_pair_distance_m.is_nan() && sum.achieved_rate_hz.is_nan());
+        assert_eq!(sum.counts.late_per_sail, vec![1, 2]);
+        // What the untyped rewrite gave: the file as a JSON object (keys
+        // sorted at every level) with the orchestrator's keys inserted.
+        let mut v: serde_json::Value = serde_json::from_str(&written).unwrap();
+        let m = v.as_object_mut().unwrap();
+        m.insert("restarts".into(), serde_json::json!([0, 1]));
+        m.insert("supervision_events".into(), serde_json::to_value(&out.events).unwrap());
+        m.insert("dead_nodes_cleaned".into(), serde_json::json!(1));
+        m.insert("process_failures".into(), serde_json::json!(["sail 1 exited"]));
+        m.insert(
+            "realtime_settings".into(),
+            serde_json::json!({
+                "requested": o.rt,
+                "default_timer_slack_ns": crate::rt::DEFAULT_TIMER_SLACK_NS,
+                "processes": [],
+            }),
+        );
+        let expected = serde_json::to_string_pretty(&v).unwrap() + "\n";
+        assert_eq!(std::fs::read_to_string(d.join(SUMMARY_FILE)).unwrap(), expected);
+        assert!(expected.contains("\"min_pair_distance_m\": null"));
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
