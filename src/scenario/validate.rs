@@ -447,28 +447,7 @@ fn check_value(spec: &'static KeySpec, v: &Value, problems: &mut Vec<Problem>) -
             Err(_) => fail(format!("must be {allowed}")),
         },
         (KeyKind::Seed, _) => fail(format!("must be {allowed}{}", got())),
-        (KeyKind::Vec3List, Value::Array(items)) => {
-            let mut out = Vec::with_capacity(items.len());
-            let mut ok = true;
-            for (i, item) in items.iter().enumerate() {
-                let xyz = item.as_array().filter(|a| a.len() == 3).and_then(|a| {
-                    let n: Vec<f64> = a.iter().filter_map(number).filter(|x| x.is_finite()).collect();
-                    <[f64; 3]>::try_from(n).ok()
-                });
-                match xyz {
-                    Some(p) => out.push(p),
-                    None => {
-                        ok = false;
-                        problems.push(Problem::new(
-                            format!("{path}[{i}]"),
-                            written(item),
-                            "must be [x, y, z]: 3 finite numbers",
-                        ));
-                    }
-                }
-            }
-            ok.then_some(Val::Vec3s(out))
-        }
+        (KeyKind::Vec3List, Value::Array(items)) => check_vec3_list(path, items, problems),
         (KeyKind::Vec3List, _) => fail(format!("must be {allowed}{}", got())),
         (KeyKind::Vec3, Value::Array(a)) => {
             let n: Vec<f64> = a.iter().filter_map(number).filter(|x| x.is_finite()).collect();
@@ -479,37 +458,71 @@ fn check_value(spec: &'static KeySpec, v: &Value, problems: &mut Vec<Problem>) -
         }
         (KeyKind::Vec3, _) => fail(format!("must be {allowed}{}", got())),
         (KeyKind::FloatList { lo, hi }, Value::Array(items)) => {
-            let elem = KeyKind::Float { lo, hi };
-            let mut out = Vec::with_capacity(items.len());
-            for (i, item) in items.iter().enumerate() {
-                match number(item) {
-                    Some(x) if elem.admits(x) => out.push(x),
-                    _ => problems.push(Problem::new(
-                        format!("{path}[{i}]"),
-                        written(item),
-                        format!("must be {}", elem.allowed()),
-                    )),
-                }
-            }
-            (out.len() == items.len()).then_some(Val::Floats(out))
+            check_float_list(path, KeyKind::Float { lo, hi }, items, problems)
         }
         (KeyKind::FloatList { .. }, _) => fail(format!("must be {allowed}{}", got())),
-        (KeyKind::IntList { min, max }, Value::Array(items)) => {
-            let mut out = Vec::with_capacity(items.len());
-            for (i, item) in items.iter().enumerate() {
-                match item.as_integer() {
-                    Some(n) if (min..=max).contains(&n) => out.push(n),
-                    _ => problems.push(Problem::new(
-                        format!("{path}[{i}]"),
-                        written(item),
-                        format!("must be an integer from {min} to {max}"),
-                    )),
-                }
-            }
-            (out.len() == items.len()).then_some(Val::Ints(out))
-        }
+        (KeyKind::IntList { min, max }, Value::Array(items)) => check_int_list(path, min, max, items, problems),
         (KeyKind::IntList { .. }, _) => fail(format!("must be {allowed}{}", got())),
     }
+}
+
+/// A `Vec3List` value: each item must be `[x, y, z]`, 3 finite numbers;
+/// one problem per bad item (`path[i]`), and `None` if any is bad.
+fn check_vec3_list(path: &str, items: &[Value], problems: &mut Vec<Problem>) -> Option<Val> {
+    let mut out = Vec::with_capacity(items.len());
+    let mut ok = true;
+    for (i, item) in items.iter().enumerate() {
+        let xyz = item.as_array().filter(|a| a.len() == 3).and_then(|a| {
+            let n: Vec<f64> = a.iter().filter_map(number).filter(|x| x.is_finite()).collect();
+            <[f64; 3]>::try_from(n).ok()
+        });
+        match xyz {
+            Some(p) => out.push(p),
+            None => {
+                ok = false;
+                problems.push(Problem::new(
+                    format!("{path}[{i}]"),
+                    written(item),
+                    "must be [x, y, z]: 3 finite numbers",
+                ));
+            }
+        }
+    }
+    ok.then_some(Val::Vec3s(out))
+}
+
+/// A `FloatList` value: each item must fit `elem` (the list's `Float`
+/// kind); one problem per bad item (`path[i]`), and `None` if any is bad.
+fn check_float_list(path: &str, elem: KeyKind, items: &[Value], problems: &mut Vec<Problem>) -> Option<Val> {
+    let mut out = Vec::with_capacity(items.len());
+    for (i, item) in items.iter().enumerate() {
+        match number(item) {
+            Some(x) if elem.admits(x) => out.push(x),
+            _ => problems.push(Problem::new(
+                format!("{path}[{i}]"),
+                written(item),
+                format!("must be {}", elem.allowed()),
+            )),
+        }
+    }
+    (out.len() == items.len()).then_some(Val::Floats(out))
+}
+
+/// An `IntList` value: each item must be an integer in `min ..= max`; one
+/// problem per bad item (`path[i]`), and `None` if any is bad.
+fn check_int_list(path: &str, min: i64, max: i64, items: &[Value], problems: &mut Vec<Problem>) -> Option<Val> {
+    let mut out = Vec::with_capacity(items.len());
+    for (i, item) in items.iter().enumerate() {
+        match item.as_integer() {
+            Some(n) if (min..=max).contains(&n) => out.push(n),
+            _ => problems.push(Problem::new(
+                format!("{path}[{i}]"),
+                written(item),
+                format!("must be an integer from {min} to {max}"),
+            )),
+        }
+    }
+    (out.len() == items.len()).then_some(Val::Ints(out))
 }
 
 /// Problems that involve more than one key (each key already valid).
@@ -617,12 +630,48 @@ fn cross_check_injection(c: &Checked, problems: &mut Vec<Problem>) {
 }
 
 /// The validated scenario from checked values (every key valid, defaults in).
+/// Sections are read in schema order, each by its own step below.
 fn build(c: &Checked, name: &str) -> Scenario {
-    // Words are those of the schema's `Enum` lists; a test builds every one.
-    let word = |path: &'static str| -> &str { c.word(path) };
-    let unknown = |path: &str, w: &str| -> ! { panic!("bug: {path} = {w:?} passed validation but is not handled") };
+    let mission = build_mission(c);
+    let sail = build_sail(c);
+    let orbit = OrbitSection { rho0_m: c.float("orbit.rho0_m"), z0_m: c.float("orbit.z0_m") };
+    let dynamics = build_dynamics(c);
+    let controller = build_controller(c);
+    let initial = build_initial(c, sail.count);
+    let run = build_run(c);
+    let run_loop = build_loop(c);
+    let supervision = build_supervision(c);
+    let noise = build_noise(c);
+    let actuator = build_actuator(c);
+    let perturbation = build_perturbation(c);
+    let faults = build_faults(c);
+    Scenario {
+        name: name.to_owned(),
+        mission,
+        sail,
+        orbit,
+        dynamics,
+        controller,
+        initial,
+        run,
+        run_loop,
+        supervision,
+        noise,
+        actuator,
+        perturbation,
+        faults,
+    }
+}
 
-    let mission = Mission {
+/// A word that passed validation but that the builder does not handle: a
+/// bug (words are those of the schema's `Enum` lists; a test builds every one).
+fn unknown_word(path: &str, w: &str) -> ! {
+    panic!("bug: {path} = {w:?} passed validation but is not handled")
+}
+
+/// `[mission]`.
+fn build_mission(c: &Checked) -> Mission {
+    Mission {
         a_au: c.float("mission.a_au"),
         e: c.float("mission.e"),
         i_deg: c.float("mission.i_deg"),
@@ -631,39 +680,50 @@ fn build(c: &Checked, name: &str) -> Scenario {
         mass_kg: c.float("mission.mass_kg"),
         radius_m: c.float("mission.radius_m"),
         f0_deg: c.float("mission.f0_deg"),
-    };
-    let sail = SailSection {
+    }
+}
+
+/// `[sail]`.
+fn build_sail(c: &Checked) -> SailSection {
+    SailSection {
         count: usize::try_from(c.int("sail.count")).unwrap_or_else(|_| Checked::bug("sail.count", None)),
         mass_kg: c.float("sail.mass_kg"),
         side_m: c.float("sail.side_m"),
         gamma_deg: c.float("sail.gamma_deg"),
-    };
-    let orbit = OrbitSection { rho0_m: c.float("orbit.rho0_m"), z0_m: c.float("orbit.z0_m") };
-    let model = match word("dynamics.model") {
+    }
+}
+
+/// `[dynamics]`.
+fn build_dynamics(c: &Checked) -> DynamicsSection {
+    let model = match c.word("dynamics.model") {
         "full" => ModelKind::Full,
         "simplified" => ModelKind::Simplified,
-        w => unknown("dynamics.model", w),
+        w => unknown_word("dynamics.model", w),
     };
     // RK4 is the only integrator: nothing to carry.
-    match word("dynamics.integrator") {
+    match c.word("dynamics.integrator") {
         "rk4" => {}
-        w => unknown("dynamics.integrator", w),
+        w => unknown_word("dynamics.integrator", w),
     }
-    let dynamics = DynamicsSection { model, dt_s: c.float("dynamics.dt_s") };
-    let kind = match word("controller.kind") {
+    DynamicsSection { model, dt_s: c.float("dynamics.dt_s") }
+}
+
+/// `[controller]`, `[controller.loose]` and `[controller.tight]`.
+fn build_controller(c: &Checked) -> ControllerSection {
+    let kind = match c.word("controller.kind") {
         "loose" => ControllerKind::Loose,
         "tight" => ControllerKind::Tight,
-        w => unknown("controller.kind", w),
+        w => unknown_word("controller.kind", w),
     };
-    let control = match word("controller.control") {
+    let control = match c.word("controller.control") {
         "continuous" => ControlMode::Continuous,
         "sampled" => ControlMode::Sampled,
-        w => unknown("controller.control", w),
+        w => unknown_word("controller.control", w),
     };
-    let rule = match word("controller.loose.rule") {
+    let rule = match c.word("controller.loose.rule") {
         "index" => AvoidRule::Index,
         "upper" => AvoidRule::Upper,
-        w => unknown("controller.loose.rule", w),
+        w => unknown_word("controller.loose.rule", w),
     };
     let loose = LooseSection {
         lambda_z: c.float("controller.loose.lambda_z"),
@@ -674,7 +734,7 @@ fn build(c: &Checked, name: &str) -> Scenario {
     let b = match c.float_or_word("controller.tight.b") {
         Ok(b) => AvoidGain::Value(b),
         Err("consistent") => AvoidGain::Consistent,
-        Err(w) => unknown("controller.tight.b", w),
+        Err(w) => unknown_word("controller.tight.b", w),
     };
     let tight = TightSection {
         c: c.float("controller.tight.c"),
@@ -686,62 +746,85 @@ fn build(c: &Checked, name: &str) -> Scenario {
         f_eps: c.float("controller.tight.f_eps"),
         phi: c.float("controller.tight.phi"),
     };
+    ControllerSection { kind, control, loose, tight }
+}
+
+/// `[initial]`; with neither offsets nor a radius every sail starts at its
+/// nominal place (`sail_count` zero offsets).
+fn build_initial(c: &Checked, sail_count: usize) -> InitialSection {
     let seed = c.seed("initial.seed");
-    let shape = match word("initial.random_shape") {
+    let shape = match c.word("initial.random_shape") {
         "disc" => RandomShape::Disc,
         "ball" => RandomShape::Ball,
-        w => unknown("initial.random_shape", w),
+        w => unknown_word("initial.random_shape", w),
     };
     let offsets = match (c.opt_vec3s("initial.offsets_m"), c.opt_float("initial.random_radius_m")) {
         (Some(v), None) => InitialOffsets::Given(v.to_vec()),
         (None, Some(radius_m)) => InitialOffsets::Random { radius_m, seed, shape },
-        (None, None) => InitialOffsets::Given(vec![[0.0; 3]; sail.count]),
+        (None, None) => InitialOffsets::Given(vec![[0.0; 3]; sail_count]),
         (Some(_), Some(_)) => Checked::bug("initial.offsets_m", None),
     };
-    let velocity = match word("initial.velocity") {
+    let velocity = match c.word("initial.velocity") {
         "zero" => InitialVelocity::Zero,
         "drift_free" => InitialVelocity::DriftFree,
-        w => unknown("initial.velocity", w),
+        w => unknown_word("initial.velocity", w),
     };
-    let run = RunSection {
+    InitialSection { offsets, velocity }
+}
+
+/// `[run]`.
+fn build_run(c: &Checked) -> RunSection {
+    RunSection {
         duration_s: c.float("run.duration_s"),
         output_every_s: c.float("run.output_every_s"),
         isp_s: c.float("run.isp_s"),
         close_approach_m: c.float("run.close_approach_m"),
         converged_tol_m: c.float("run.converged_tol_m"),
-    };
-    let run_loop = LoopSection {
-        mode: match word("loop.mode") {
+    }
+}
+
+/// `[loop]`.
+fn build_loop(c: &Checked) -> LoopSection {
+    LoopSection {
+        mode: match c.word("loop.mode") {
             "realtime" => LoopMode::Realtime,
             "lockstep" => LoopMode::Lockstep,
-            w => unknown("loop.mode", w),
+            w => unknown_word("loop.mode", w),
         },
         rate_hz: c.float("loop.rate_hz"),
         deadline_fraction: c.float("loop.deadline_fraction"),
-        on_late: match word("loop.on_late") {
+        on_late: match c.word("loop.on_late") {
             "hold_last" => OnLate::HoldLast,
             "zero" => OnLate::Zero,
-            w => unknown("loop.on_late", w),
+            w => unknown_word("loop.on_late", w),
         },
         ticks: c.opt_int("loop.ticks").map(|n| n as u64),
         connect_timeout_s: c.float("loop.connect_timeout_s"),
         peer_timeout_s: c.float("loop.peer_timeout_s"),
         max_control_m_s2: c.float("loop.max_control_m_s2"),
-        sail_processes: match word("loop.sail_processes") {
+        sail_processes: match c.word("loop.sail_processes") {
             "per_sail" => SailProcesses::PerSail,
             "one" => SailProcesses::One,
-            w => unknown("loop.sail_processes", w),
+            w => unknown_word("loop.sail_processes", w),
         },
-    };
-    let supervision = SupervisionSection {
-        on_sail_exit: match word("supervision.on_sail_exit") {
+    }
+}
+
+/// `[supervision]`.
+fn build_supervision(c: &Checked) -> SupervisionSection {
+    SupervisionSection {
+        on_sail_exit: match c.word("supervision.on_sail_exit") {
             "restart" => OnSailExit::Restart,
             "abort" => OnSailExit::Abort,
-            w => unknown("supervision.on_sail_exit", w),
+            w => unknown_word("supervision.on_sail_exit", w),
         },
         max_restarts: c.int("supervision.max_restarts") as u64,
-    };
-    let noise = NoiseSection {
+    }
+}
+
+/// `[noise]`.
+fn build_noise(c: &Checked) -> NoiseSection {
+    NoiseSection {
         seed: c.seed("noise.seed"),
         position_sigma_m: c.float("noise.position_sigma_m"),
         velocity_sigma_m_s: c.float("noise.velocity_sigma_m_s"),
@@ -753,21 +836,29 @@ fn build(c: &Checked, name: &str) -> Scenario {
         position_sigma_per_sail_m: c.opt_floats("noise.position_sigma_per_sail_m"),
         velocity_sigma_per_sail_m_s: c.opt_floats("noise.velocity_sigma_per_sail_m_s"),
         dropout_per_sail: c.opt_floats("noise.dropout_per_sail"),
-    };
-    let actuator = ActuatorSection {
+    }
+}
+
+/// `[actuator]`.
+fn build_actuator(c: &Checked) -> ActuatorSection {
+    ActuatorSection {
         seed: c.seed("actuator.seed"),
         scale_sigma: c.float("actuator.scale_sigma"),
         additive_sigma_m_s2: c.float("actuator.additive_sigma_m_s2"),
         max_accel_m_s2: c.opt_float("actuator.max_accel_m_s2"),
-    };
-    let perturbation = PerturbationSection {
+    }
+}
+
+/// `[perturbation]`.
+fn build_perturbation(c: &Checked) -> PerturbationSection {
+    PerturbationSection {
         seed: c.seed("perturbation.seed"),
-        kind: match word("perturbation.kind") {
+        kind: match c.word("perturbation.kind") {
             "none" => PerturbationKind::None,
             "constant" => PerturbationKind::Constant,
             "sinusoid" => PerturbationKind::Sinusoid,
             "random_walk" => PerturbationKind::RandomWalk,
-            w => unknown("perturbation.kind", w),
+            w => unknown_word("perturbation.kind", w),
         },
         f_pm_m_s2: c.float("perturbation.f_pm_m_s2"),
         direction: c.vec3("perturbation.direction"),
@@ -776,15 +867,19 @@ fn build(c: &Checked, name: &str) -> Scenario {
         srp_efficiency: c.float("perturbation.srp_efficiency"),
         beta_error: c.float("perturbation.beta_error"),
         mass_error: c.float("perturbation.mass_error"),
-    };
-    let faults = FaultsSection {
+    }
+}
+
+/// `[faults]`.
+fn build_faults(c: &Checked) -> FaultsSection {
+    FaultsSection {
         seed: c.seed("faults.seed"),
-        delay: match word("faults.delay") {
+        delay: match c.word("faults.delay") {
             "none" => DelayKind::None,
             "fixed" => DelayKind::Fixed,
             "uniform" => DelayKind::Uniform,
             "lognormal" => DelayKind::Lognormal,
-            w => unknown("faults.delay", w),
+            w => unknown_word("faults.delay", w),
         },
         delay_us: c.float("faults.delay_us"),
         delay_max_us: c.float("faults.delay_max_us"),
@@ -798,22 +893,6 @@ fn build(c: &Checked, name: &str) -> Scenario {
         crash_sails: c.opt_sails("faults.crash_sails"),
         crash_at_tick: c.tick("faults.crash_at_tick"),
         clock_jitter_us: c.float("faults.clock_jitter_us"),
-    };
-    Scenario {
-        name: name.to_owned(),
-        mission,
-        sail,
-        orbit,
-        dynamics,
-        controller: ControllerSection { kind, control, loose, tight },
-        initial: InitialSection { offsets, velocity },
-        run,
-        run_loop,
-        supervision,
-        noise,
-        actuator,
-        perturbation,
-        faults,
     }
 }
 
