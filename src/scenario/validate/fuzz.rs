@@ -196,34 +196,61 @@ fn header_lines(lines: &[String]) -> Vec<usize> {
     lines.iter().enumerate().filter(|(_, l)| l.trim_start().starts_with('[')).map(|(i, _)| i).collect()
 }
 
-/// One random mutation of `text`.
+/// One random mutation of `text`: a character-level one (the text as it
+/// comes out), or else a line-level one (lines joined, usually with a
+/// final newline).
 fn mutate(g: &mut Gen, text: &str) -> String {
     let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
-    let mut chars: Vec<char> = text.chars().collect();
+    let chars: Vec<char> = text.chars().collect();
     let at = g.below(chars.len() + 1);
-    match g.below(14) {
+    let what = g.below(14);
+    if let Some(s) = mutate_chars(g, what, chars, at) {
+        return s;
+    }
+    mutate_lines(g, what, &mut lines);
+    let mut s = lines.join("\n");
+    if g.chance(0.9) {
+        s.push('\n');
+    }
+    s
+}
+
+/// Mutations `what` 0 to 3 at character `at`: delete, insert, replace (if
+/// `at` is a character), truncate. `None` for any other `what`, or for a
+/// replace at the end, which [`mutate_lines`] then takes.
+fn mutate_chars(g: &mut Gen, what: usize, mut chars: Vec<char>, at: usize) -> Option<String> {
+    match what {
         // Characters: delete, insert, replace.
         0 => {
             let n = (1 + g.below(4)).min(chars.len() - at.min(chars.len()));
             chars.drain(at..at + n);
-            return chars.into_iter().collect();
+            Some(chars.into_iter().collect())
         }
         1 => {
             for _ in 0..1 + g.below(3) {
                 let c = g.char();
                 chars.insert(at, c);
             }
-            return chars.into_iter().collect();
+            Some(chars.into_iter().collect())
         }
         2 if at < chars.len() => {
             chars[at] = g.char();
-            return chars.into_iter().collect();
+            Some(chars.into_iter().collect())
         }
         // Truncate.
-        3 => return chars[..at].iter().collect(),
+        3 => Some(chars[..at].iter().collect()),
+        _ => None,
+    }
+}
+
+/// Mutations `what` 4 to 13 of the lines (and 2 or 7 where their guard
+/// failed): replace a value, duplicate a line, drop or rename a header,
+/// rename a key, insert an unknown key or a top-level one, swap two lines.
+fn mutate_lines(g: &mut Gen, what: usize, lines: &mut Vec<String>) {
+    match what {
         // Replace a value.
         4..=6 => {
-            let kl = key_lines(&lines);
+            let kl = key_lines(lines);
             if !kl.is_empty() {
                 let (i, eq) = kl[g.below(kl.len())];
                 let v = g.value();
@@ -239,58 +266,20 @@ fn mutate(g: &mut Gen, text: &str) -> String {
         }
         // Drop a [section] header.
         8 => {
-            let h = header_lines(&lines);
+            let h = header_lines(lines);
             if !h.is_empty() {
                 lines.remove(h[g.below(h.len())]);
             }
         }
-        // Rename a [section] header.
-        9 => {
-            let h = header_lines(&lines);
-            if !h.is_empty() {
-                let i = h[g.below(h.len())];
-                let p = SECTIONS[g.below(SECTIONS.len())].path;
-                lines[i] = match g.below(5) {
-                    0 => format!("[{p}]"),
-                    1 => format!("[[{p}]]"),
-                    2 => format!("[{}]", g.typo(p)),
-                    3 => format!("[{p}.{}]", g.ident()),
-                    _ => format!("[{}]", g.ident()),
-                };
-            }
-        }
-        // Rename a key.
-        10 => {
-            let kl = key_lines(&lines);
-            if !kl.is_empty() {
-                let (i, eq) = kl[g.below(kl.len())];
-                let k = match g.below(6) {
-                    0 => SCHEMA[g.below(SCHEMA.len())].name().to_owned(),
-                    1 => format!("{}.{}", g.ident(), g.ident()),
-                    2 => format!("\"{}.{}\"", g.ident(), g.ident()),
-                    3 => SECTIONS[g.below(SECTIONS.len())].path.rsplit('.').next().unwrap_or("x").to_owned(),
-                    _ => g.ident(),
-                };
-                lines[i] = format!("{k} {}", &lines[i][eq..]);
-            }
-        }
+        9 => rename_header(g, lines),
+        10 => rename_key(g, lines),
         // Insert an unknown key.
         11 => {
             let j = g.below(lines.len() + 1);
             let l = format!("{} = {}", g.ident(), g.value());
             lines.insert(j, l);
         }
-        // A whole key written as a quoted dotted key at the top level,
-        // or a section as an inline table.
-        12 => {
-            let k = SCHEMA[g.below(SCHEMA.len())].path;
-            let l = if g.chance(0.5) {
-                format!("\"{k}\" = {}", g.value())
-            } else {
-                format!("{} = {{}}", SECTIONS[g.below(SECTIONS.len())].path)
-            };
-            lines.insert(0, l);
-        }
+        12 => insert_top_level(g, lines),
         // Swap two lines.
         _ if lines.len() > 1 => {
             let (i, j) = (g.below(lines.len()), g.below(lines.len()));
@@ -298,11 +287,52 @@ fn mutate(g: &mut Gen, text: &str) -> String {
         }
         _ => {}
     }
-    let mut s = lines.join("\n");
-    if g.chance(0.9) {
-        s.push('\n');
+}
+
+/// Rename a `[section]` header (to another section, an array of tables, a
+/// typo, an unknown subsection or a random name).
+fn rename_header(g: &mut Gen, lines: &mut [String]) {
+    let h = header_lines(lines);
+    if !h.is_empty() {
+        let i = h[g.below(h.len())];
+        let p = SECTIONS[g.below(SECTIONS.len())].path;
+        lines[i] = match g.below(5) {
+            0 => format!("[{p}]"),
+            1 => format!("[[{p}]]"),
+            2 => format!("[{}]", g.typo(p)),
+            3 => format!("[{p}.{}]", g.ident()),
+            _ => format!("[{}]", g.ident()),
+        };
     }
-    s
+}
+
+/// Rename a key (to another key's name, a dotted or quoted dotted key, a
+/// section's name or a random name).
+fn rename_key(g: &mut Gen, lines: &mut [String]) {
+    let kl = key_lines(lines);
+    if !kl.is_empty() {
+        let (i, eq) = kl[g.below(kl.len())];
+        let k = match g.below(6) {
+            0 => SCHEMA[g.below(SCHEMA.len())].name().to_owned(),
+            1 => format!("{}.{}", g.ident(), g.ident()),
+            2 => format!("\"{}.{}\"", g.ident(), g.ident()),
+            3 => SECTIONS[g.below(SECTIONS.len())].path.rsplit('.').next().unwrap_or("x").to_owned(),
+            _ => g.ident(),
+        };
+        lines[i] = format!("{k} {}", &lines[i][eq..]);
+    }
+}
+
+/// A whole key written as a quoted dotted key at the top level, or a
+/// section as an inline table, as the first line.
+fn insert_top_level(g: &mut Gen, lines: &mut Vec<String>) {
+    let k = SCHEMA[g.below(SCHEMA.len())].path;
+    let l = if g.chance(0.5) {
+        format!("\"{k}\" = {}", g.value())
+    } else {
+        format!("{} = {{}}", SECTIONS[g.below(SECTIONS.len())].path)
+    };
+    lines.insert(0, l);
 }
 
 /// `prefix.k`, with `k` quoted if it holds a dot (as the validator spells
