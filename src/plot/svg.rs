@@ -90,19 +90,49 @@ impl LinePlot {
         if self.log_x { x.log10() } else { x }
     }
 
-    /// The SVG document.
+    /// The SVG document: title, y grid, x grid, axes box and labels, then
+    /// each series with its legend entry.
     #[must_use]
     pub fn render(&self) -> String {
+        let f = self.frame();
+        let mut s = String::new();
+        self.write_title(&mut s, &f);
+        write_y_grid(&mut s, &f);
+        self.write_x_grid(&mut s, &f);
+        self.write_axes(&mut s, &f);
+        for (k, ser) in self.series.iter().enumerate() {
+            self.write_series(&mut s, &f, k, ser);
+        }
+        s.push_str("</svg>\n");
+        s
+    }
+
+    /// The page, the plot area and the data range it shows (fitted to
+    /// equal scales if asked, then widened to the outer y ticks).
+    fn frame(&self) -> Frame {
         let (w, h) = self.size_px;
         let (ml, mr, mt, mb) = (80.0, 20.0, 40.0, 60.0);
-        let pts = || {
-            self.series
-                .iter()
-                .flat_map(|s| s.points.iter())
-                .filter(|(x, y)| x.is_finite() && y.is_finite() && (!self.log_x || *x > 0.0))
-        };
+        let (mut x0, mut x1, mut y0, mut y1) = self.data_range();
+        let (pw, ph) = (w - ml - mr, h - mt - mb);
+        if self.equal_aspect {
+            (x0, x1, y0, y1) = equal_aspect((x0, x1, y0, y1), pw, ph);
+        }
+        let (yt, ystep) = ticks(y0, y1);
+        let (y0, y1) = (y0.min(yt[0]), y1.max(*yt.last().unwrap_or(&y1)));
+        Frame { w, h, ml, mt, pw, ph, x0, x1, y0, y1, yt, ystep }
+    }
+
+    /// (x0, x1, y0, y1) of the finite points (x through [`Self::tx`],
+    /// positive x only on a log axis); the unit square if there are none, and
+    /// widened where a side has no extent.
+    fn data_range(&self) -> (f64, f64, f64, f64) {
+        let pts = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter())
+            .filter(|(x, y)| x.is_finite() && y.is_finite() && (!self.log_x || *x > 0.0));
         let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-        for &(x, y) in pts() {
+        for &(x, y) in pts {
             let x = self.tx(x);
             x0 = x0.min(x);
             x1 = x1.max(x);
@@ -121,25 +151,17 @@ impl LinePlot {
             y0 -= d;
             y1 += d;
         }
-        let (pw, ph) = (w - ml - mr, h - mt - mb);
-        if self.equal_aspect {
-            let sx = (x1 - x0) / pw;
-            let sy = (y1 - y0) / ph;
-            if sx > sy {
-                let c = 0.5 * (y0 + y1);
-                y0 = c - 0.5 * sx * ph;
-                y1 = c + 0.5 * sx * ph;
-            } else {
-                let c = 0.5 * (x0 + x1);
-                x0 = c - 0.5 * sy * pw;
-                x1 = c + 0.5 * sy * pw;
-            }
-        }
-        let (yt, ystep) = ticks(y0, y1);
-        let (y0, y1) = (y0.min(yt[0]), y1.max(*yt.last().unwrap_or(&y1)));
-        let px = |x: f64| ml + (self.tx(x) - x0) / (x1 - x0) * pw;
-        let py = |y: f64| mt + (1.0 - (y - y0) / (y1 - y0)) * ph;
-        let mut s = String::new();
+        (x0, x1, y0, y1)
+    }
+
+    /// Pixel x of data x.
+    fn px(&self, f: &Frame, x: f64) -> f64 {
+        f.ml + (self.tx(x) - f.x0) / (f.x1 - f.x0) * f.pw
+    }
+
+    /// The `<svg>` element, the white page and the title.
+    fn write_title(&self, s: &mut String, f: &Frame) {
+        let &Frame { w, h, .. } = f;
         let _ = write!(
             s,
             r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
@@ -151,32 +173,31 @@ impl LinePlot {
             w / 2.0,
             esc(&self.title)
         );
-        // Grid and ticks.
-        for &t in &yt {
-            let y = py(t);
-            let _ = write!(
-                s,
-                r##"<line x1="{ml}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
-                ml + pw,
-                ml - 6.0,
-                y + 4.0,
-                fmt_tick(t, ystep)
-            );
-        }
-        let xt: Vec<(f64, String)> = if !self.x_ticks.is_empty() {
+    }
+
+    /// The x ticks: the custom ones, else each decade on a log axis, else
+    /// round ones.
+    fn x_tick_labels(&self, f: &Frame) -> Vec<(f64, String)> {
+        let (x0, x1) = (f.x0, f.x1);
+        if !self.x_ticks.is_empty() {
             self.x_ticks.clone()
         } else if self.log_x {
             (x0.floor() as i32..=x1.ceil() as i32).map(|k| (10f64.powi(k), format!("1e{k}"))).collect()
         } else {
             let (t, st) = ticks(x0, x1);
             t.into_iter().map(|v| (v, fmt_tick(v, st))).collect()
-        };
-        for (t, label) in &xt {
+        }
+    }
+
+    /// A vertical grid line and a label at each x tick inside the range.
+    fn write_x_grid(&self, s: &mut String, f: &Frame) {
+        let &Frame { mt, ph, x0, x1, .. } = f;
+        for (t, label) in &self.x_tick_labels(f) {
             let tt = self.tx(*t);
             if tt < x0 - 1e-12 * (x1 - x0).abs() || tt > x1 + 1e-12 * (x1 - x0).abs() {
                 continue;
             }
-            let x = px(*t);
+            let x = self.px(f, *t);
             let _ = write!(
                 s,
                 r##"<line x1="{x:.1}" y1="{mt}" x2="{x:.1}" y2="{:.1}" stroke="#eee"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
@@ -185,6 +206,11 @@ impl LinePlot {
                 esc(label)
             );
         }
+    }
+
+    /// The plot area's box and the two axis labels.
+    fn write_axes(&self, s: &mut String, f: &Frame) {
+        let &Frame { h, ml, mt, pw, ph, .. } = f;
         let _ = write!(s, r#"<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="black"/>"#);
         let _ = write!(
             s,
@@ -199,44 +225,107 @@ impl LinePlot {
             mt + ph / 2.0,
             esc(&self.y_label)
         );
-        for (k, ser) in self.series.iter().enumerate() {
-            let color = PALETTE[k % PALETTE.len()];
-            let mut d = String::new();
-            let mut pen_up = true;
-            for &(x, y) in &ser.points {
-                if !(x.is_finite() && y.is_finite()) || (self.log_x && x <= 0.0) {
-                    pen_up = true;
-                    continue;
-                }
-                let _ = write!(d, "{}{:.2},{:.2} ", if pen_up { "M" } else { "L" }, px(x), py(y));
-                pen_up = false;
+    }
+
+    /// Series `k`: a path (lifting the pen over skipped points) or a circle
+    /// per finite point, and its legend entry.
+    fn write_series(&self, s: &mut String, f: &Frame, k: usize, ser: &Series) {
+        let &Frame { ml, mt, pw, .. } = f;
+        let color = PALETTE[k % PALETTE.len()];
+        let mut d = String::new();
+        let mut pen_up = true;
+        for &(x, y) in &ser.points {
+            if !(x.is_finite() && y.is_finite()) || (self.log_x && x <= 0.0) {
+                pen_up = true;
+                continue;
             }
-            let dash = if ser.dashed { r#" stroke-dasharray="6,4""# } else { "" };
-            if ser.markers {
-                for &(x, y) in ser.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()) {
-                    let _ = write!(
-                        s,
-                        r#"<circle cx="{:.2}" cy="{:.2}" r="4" fill="none" stroke="{color}" stroke-width="1.5"/>"#,
-                        px(x),
-                        py(y)
-                    );
-                }
-            } else {
-                let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"{dash}/>"#);
-            }
-            let ly = mt + 14.0 + 16.0 * k as f64;
-            let lx = ml + pw - 190.0;
-            let _ = write!(
-                s,
-                r#"<line x1="{lx:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{color}" stroke-width="2"{dash}/><text x="{:.1}" y="{:.1}">{}</text>"#,
-                lx + 20.0,
-                lx + 25.0,
-                ly + 4.0,
-                esc(&ser.label)
-            );
+            let _ = write!(d, "{}{:.2},{:.2} ", if pen_up { "M" } else { "L" }, self.px(f, x), f.py(y));
+            pen_up = false;
         }
-        s.push_str("</svg>\n");
-        s
+        let dash = if ser.dashed { r#" stroke-dasharray="6,4""# } else { "" };
+        if ser.markers {
+            for &(x, y) in ser.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()) {
+                let _ = write!(
+                    s,
+                    r#"<circle cx="{:.2}" cy="{:.2}" r="4" fill="none" stroke="{color}" stroke-width="1.5"/>"#,
+                    self.px(f, x),
+                    f.py(y)
+                );
+            }
+        } else {
+            let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"{dash}/>"#);
+        }
+        let ly = mt + 14.0 + 16.0 * k as f64;
+        let lx = ml + pw - 190.0;
+        let _ = write!(
+            s,
+            r#"<line x1="{lx:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{color}" stroke-width="2"{dash}/><text x="{:.1}" y="{:.1}">{}</text>"#,
+            lx + 20.0,
+            lx + 25.0,
+            ly + 4.0,
+            esc(&ser.label)
+        );
+    }
+}
+
+/// Where a plot's area lies on the page and what data range it shows.
+struct Frame {
+    /// Page width and height [px].
+    w: f64,
+    h: f64,
+    /// Left and top margins [px].
+    ml: f64,
+    mt: f64,
+    /// Plot area width and height [px].
+    pw: f64,
+    ph: f64,
+    /// x range (through [`LinePlot::tx`]) and y range shown.
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    /// The y ticks and their step.
+    yt: Vec<f64>,
+    ystep: f64,
+}
+
+impl Frame {
+    /// Pixel y of data y.
+    fn py(&self, y: f64) -> f64 {
+        self.mt + (1.0 - (y - self.y0) / (self.y1 - self.y0)) * self.ph
+    }
+}
+
+/// The range (x0, x1, y0, y1) grown on one axis, about its centre, so that
+/// both axes have the same scale in a `pw` × `ph` plot area.
+fn equal_aspect((mut x0, mut x1, mut y0, mut y1): (f64, f64, f64, f64), pw: f64, ph: f64) -> (f64, f64, f64, f64) {
+    let sx = (x1 - x0) / pw;
+    let sy = (y1 - y0) / ph;
+    if sx > sy {
+        let c = 0.5 * (y0 + y1);
+        y0 = c - 0.5 * sx * ph;
+        y1 = c + 0.5 * sx * ph;
+    } else {
+        let c = 0.5 * (x0 + x1);
+        x0 = c - 0.5 * sy * pw;
+        x1 = c + 0.5 * sy * pw;
+    }
+    (x0, x1, y0, y1)
+}
+
+/// A horizontal grid line and a label at each y tick.
+fn write_y_grid(s: &mut String, f: &Frame) {
+    let &Frame { ml, pw, ystep, .. } = f;
+    for &t in &f.yt {
+        let y = f.py(t);
+        let _ = write!(
+            s,
+            r##"<line x1="{ml}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
+            ml + pw,
+            ml - 6.0,
+            y + 4.0,
+            fmt_tick(t, ystep)
+        );
     }
 }
 
