@@ -34,8 +34,8 @@ pub const EVENTS_HEADER: &str = "t_s,kind,i,j,distance_m";
 /// Header of faults.csv.
 pub const FAULTS_HEADER: &str = "tick,sail,kind,value";
 /// Header of intervals.csv: one row per report period; counts in the
-/// interval except `ticks` (so far); the round trip of the interval's
-/// complete ticks (empty when there were none).
+/// interval except `ticks` (so far); the uncensored round trip of the
+/// ticks whose controls all came in the interval (empty when none did).
 pub const INTERVALS_HEADER: &str = "t_s,interval_s,ticks,interval_ticks,interval_incomplete,interval_missed,interval_late,rtt_p50_us,rtt_p99_us,rtt_max_us";
 /// Header of ticks.csv (the tick log, `run.tick_log = true`): one row per
 /// tick; an empty field means "never" (no deadline in lockstep; a control

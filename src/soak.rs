@@ -466,7 +466,7 @@ pub fn conclude(
         "interrupted": out.interrupted,
         "thresholds": { "max_miss_rate": plan.max_miss_rate, "max_p99_us": plan.max_p99_us },
         "miss_rate_definition": "(incomplete ticks + missed timer periods) / (ticks + missed timer periods)",
-        "p99_definition": "round trip (state published to all controls in) of the complete ticks, whole run, summary.json round_trip.p99_us",
+        "p99_definition": "round trip (state published to the last control seen) of every tick whose controls all came, late ones included (uncensored), whole run, summary.json round_trip.p99_us",
         "measured": m,
         "processes": processes,
         "process_failures": out.failures,

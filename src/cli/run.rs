@@ -50,23 +50,25 @@ pub fn print_table(s: &LoopSummary) {
         if s.interrupted { " — INTERRUPTED" } else { "" }
     );
     println!(
-        "  {:<22} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "  {:<24} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "latency [µs]", "p50", "p90", "p99", "p99.9", "p99.99", "max", "count"
     );
     for (k, h) in [
         ("round_trip", &s.round_trip),
+        ("round_trip_complete", &s.round_trip_complete),
+        ("round_trip_co_corrected", &s.round_trip_co_corrected),
         ("state_one_way", &s.state_one_way),
         ("sail_compute", &s.sail_compute),
         ("tick_lateness", &s.tick_lateness),
     ] {
         println!(
             // The count unpadded, as it was printed from the JSON value.
-            "  {:<22} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {}",
+            "  {:<24} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {}",
             k, h.p50_us, h.p90_us, h.p99_us, h.p999_us, h.p9999_us, h.max_us, h.count
         );
     }
     println!(
-        "  ticks {}  complete {}  incomplete {}  late {}  missed {}  stale {}  lost {}  duplicate {}  rejected {}  stalls {}",
+        "  ticks {}  complete {}  incomplete {}  late {}  missed {}  stale {}  lost {}  censored {}  duplicate {}  rejected {}  stalls {}",
         c.ticks,
         c.complete,
         c.incomplete,
@@ -74,6 +76,7 @@ pub fn print_table(s: &LoopSummary) {
         c.missed,
         c.stale,
         c.lost_per_sail.iter().sum::<u64>(),
+        c.censored,
         c.duplicate,
         c.rejected,
         c.stalls

@@ -30,9 +30,10 @@ Exit status:
   130  interrupted by SIGINT or SIGTERM (everything measured so far is written; verdict \"interrupted\")
 
 Miss rate = (incomplete ticks + missed timer periods) / (ticks + missed timer periods): a tick is
-incomplete when a control came after its deadline; a missed period is one the plant's timer skipped
-after an overrun (no state was published for it). p99 is the round trip (state out, all controls in)
-of the complete ticks over the whole run, from summary.json.
+incomplete when a control was not seen before the plant decided or was sent after its deadline; a
+missed period is one the plant's timer skipped after an overrun (no state was published for it). p99
+is the round trip (state out, last control seen) of every tick whose controls all came, late ones
+included (uncensored), over the whole run, from summary.json.
 
 The run folder holds what `sailtow run` writes, plus intervals.csv (one row per report period, by
 the plant), procs.csv (each process sampled from /proc at each report) and soak.json (thresholds,
