@@ -2,10 +2,15 @@
 //! against its floors, interleaved in one run on the same machine — the
 //! timer floor, the IPC floor (same processes, trivial compute), the full
 //! loop, the same loop on threads over crossbeam channels, the full loop
-//! with one controller process for every sail — and lockstep throughput.
+//! with one controller process for every sail, and the library's floor
+//! (`sailtow-floor`: the same processes and messages directly on iceoryx2,
+//! `src/floor.rs`) — and lockstep throughput, CPU and context switches per
+//! tick (getrusage of the loop's processes), syscalls per tick (`perf
+//! stat`, when it runs here).
 //! [`Bench`] runs them; `sailtow bench` prints them.
 
 use crate::clock::{TimerFd, monotonic_ns};
+use crate::floor::FloorResult;
 use crate::load::{BadScenario, load_scenario};
 use crate::measure::{Percentiles, Recorder, histogram_from_hlog, new_histogram};
 use crate::orchestrate::{RunOptions, new_run_id, orchestrate, this_exe};
@@ -72,10 +77,41 @@ pub struct RateResult {
     /// The full loop with one controller process playing every sail
     /// (`loop.sail_processes = "one"`): two processes to wake per tick.
     pub full_loop_one_process: Measured,
+    /// The library's floor: the same processes and messages directly on
+    /// iceoryx2.
+    pub library_floor: Measured,
+    /// full_loop p99 / library_floor p99 (uncensored round trips).
+    pub full_over_library_floor_p99: f64,
     /// full_loop p99 / ipc_floor p99.
     pub full_over_ipc_floor_p99: f64,
     /// ipc_floor p99 / timer_floor p99.
     pub ipc_floor_over_timer_floor_p99: f64,
+}
+
+/// One lockstep loop's cost per tick.
+#[derive(Debug, Clone, Serialize)]
+pub struct PerTick {
+    /// Ticks per wall second.
+    pub lockstep_ticks_per_s: f64,
+    /// User + system CPU of all its processes per tick [µs].
+    pub cpu_us_per_tick: f64,
+    /// Voluntary + involuntary context switches of all its processes per tick.
+    pub ctx_switches_per_tick: f64,
+    /// Syscalls of all its processes per tick (`perf stat -e
+    /// raw_syscalls:sys_enter`; None where perf does not run here).
+    pub syscalls_per_tick: Option<f64>,
+}
+
+/// The library's floor, and the full loops against it.
+#[derive(Debug, Clone, Serialize)]
+pub struct LibraryFloor {
+    /// Lockstep throughput, CPU, context switches and syscalls per tick.
+    #[serde(flatten)]
+    pub per_tick: PerTick,
+    /// The 1 kHz round trip (None: 1 kHz not measured) [µs].
+    pub round_trip_1khz: Option<Percentiles>,
+    /// Why syscalls_per_tick is missing, if it is.
+    pub perf: String,
 }
 
 /// Lockstep throughput.
@@ -89,6 +125,10 @@ pub struct Lockstep {
     pub lockstep_ipc_one_process_ticks_per_s: f64,
     /// Ticks per measurement.
     pub ticks: u64,
+    /// The full loop (N sail processes), per tick.
+    pub full_loop: PerTick,
+    /// The full loop with one controller process, per tick.
+    pub full_loop_one_process: PerTick,
 }
 
 /// The JSON of `sailtow bench`: the first rate's figures at the top level.
@@ -124,6 +164,52 @@ pub struct BenchReport {
     /// process, and what /proc said for the processes of the first full
     /// loop (each run's own summary.json has its own).
     pub realtime_settings: serde_json::Value,
+    /// The library's floor.
+    pub library_floor: LibraryFloor,
+    /// Lockstep ticks/s: full loop ÷ floor (target ≥ 0.95).
+    pub full_over_library_floor_lockstep: f64,
+    /// Lockstep CPU per tick: full loop ÷ floor (target ≤ 1.10).
+    pub full_over_library_floor_cpu: f64,
+    /// 1 kHz uncensored round-trip p99: full loop ÷ floor (target ≤ 1.10).
+    pub full_over_library_floor_p99_1khz: Option<f64>,
+    /// The same three for one controller process playing every sail.
+    pub one_process_over_library_floor: serde_json::Value,
+}
+
+/// Syscalls per tick: full loop, one process, floor; and how they were
+/// counted (or why not).
+type Syscalls = (Option<f64>, Option<f64>, Option<f64>, String);
+
+/// CPU seconds and context switches of `who` (getrusage) so far.
+fn usage(who: i32) -> (f64, f64) {
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: getrusage fills the struct.
+    unsafe { libc::getrusage(who, &mut u) };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    (tv(u.ru_utime) + tv(u.ru_stime), (u.ru_nvcsw + u.ru_nivcsw) as f64)
+}
+
+/// Syscalls of `cmd` and its children, by `perf stat`; Err: why not.
+fn perf_syscalls(cmd: &mut std::process::Command, out: &Path) -> Result<f64, String> {
+    let program = cmd.get_program().to_owned();
+    let args: Vec<std::ffi::OsString> = cmd.get_args().map(ToOwned::to_owned).collect();
+    let o = std::process::Command::new("perf")
+        .args(["stat", "-x,", "-e", "raw_syscalls:sys_enter", "-o"])
+        .arg(out)
+        .arg("--")
+        .arg(program)
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .output()
+        .map_err(|e| format!("perf not available: {e}"))?;
+    if !o.status.success() {
+        return Err(format!("perf stat failed: {}", String::from_utf8_lossy(&o.stderr).trim()));
+    }
+    let text = std::fs::read_to_string(out).map_err(|e| format!("perf output: {e}"))?;
+    text.lines()
+        .filter(|l| l.contains("raw_syscalls:sys_enter"))
+        .find_map(|l| l.split(',').next()?.trim().parse::<f64>().ok())
+        .ok_or_else(|| format!("perf counted no syscalls: {}", text.trim()))
 }
 
 fn cpu_s(who: i32) -> f64 {
@@ -242,8 +328,8 @@ impl Bench {
             format!("loop.ticks={ticks}"),
             format!("run.duration_s={}", ticks as f64 * self.s.dynamics.dt_s),
         ];
-        let (mut tf, mut ipc, mut full, mut thr, mut one) =
-            (Acc::default(), Acc::default(), Acc::default(), Acc::default(), Acc::default());
+        let (mut tf, mut ipc, mut full, mut thr, mut one, mut lib) =
+            (Acc::default(), Acc::default(), Acc::default(), Acc::default(), Acc::default(), Acc::default());
         let dir = self.cfg.dir.clone();
         for round in 0..rounds {
             on_round(round);
@@ -261,10 +347,13 @@ impl Bench {
             let c = &r.counts;
             thr.add(&m.round_trip.total, &m.lateness.total, c.complete, c.ticks + c.missed, cpu, r.wall_s);
             self.process_run(&dir.join(format!("one-{rate}-{round}")), &sets, false, true, &mut one)?;
+            self.floor_run(&dir.join(format!("floor-{rate}-{round}")), ticks, Some(rate), &mut lib)?;
         }
-        let (tf, ipc, full, thr, one) = (tf.done(), ipc.done(), full.done(), thr.done(), one.done());
+        let (tf, ipc, full, thr, one, lib) = (tf.done(), ipc.done(), full.done(), thr.done(), one.done(), lib.done());
         self.rates.push(RateResult {
             rate_hz: rate,
+            full_over_library_floor_p99: full.latency.p99_us / lib.latency.p99_us,
+            library_floor: lib,
             full_over_ipc_floor_p99: full.latency.p99_us / ipc.latency.p99_us,
             ipc_floor_over_timer_floor_p99: ipc.latency.p99_us / tf.latency.p99_us,
             timer_floor: tf,
@@ -289,9 +378,22 @@ impl Bench {
             format!("run.duration_s={}", n as f64 * self.s.dynamics.dt_s),
         ];
         let dir = self.cfg.dir.clone();
+        let u0 = usage(libc::RUSAGE_CHILDREN);
         let ls = self.process_run(&dir.join("lockstep-ipc"), &lock_sets, false, false, &mut Acc::default())?;
+        let u1 = usage(libc::RUSAGE_CHILDREN);
         let (lt, _) = self.threads_run(&dir.join("lockstep-threads"), &lock_sets)?;
+        let u2 = usage(libc::RUSAGE_CHILDREN);
         let l1 = self.process_run(&dir.join("lockstep-one-process"), &lock_sets, false, true, &mut Acc::default())?;
+        let u3 = usage(libc::RUSAGE_CHILDREN);
+        let fl = self.floor_run(&dir.join("lockstep-floor"), n, None, &mut Acc::default())?;
+        let u4 = usage(libc::RUSAGE_CHILDREN);
+        let per = |a: (f64, f64), b: (f64, f64), rate: f64, sys: Option<f64>| PerTick {
+            lockstep_ticks_per_s: rate,
+            cpu_us_per_tick: (b.0 - a.0) * 1e6 / n as f64,
+            ctx_switches_per_tick: (b.1 - a.1) / n as f64,
+            syscalls_per_tick: sys,
+        };
+        let (sys_full, sys_one, sys_floor, perf) = self.syscalls(&dir.join("perf"))?;
         // A figure summary.json has as null (not a number) counts as 0 here.
         let or_zero = |x: f64| if x.is_nan() { 0.0 } else { x };
         let lockstep = Lockstep {
@@ -299,9 +401,34 @@ impl Bench {
             lockstep_inprocess_ticks_per_s: lt.achieved_rate_hz,
             lockstep_ipc_one_process_ticks_per_s: or_zero(l1.achieved_rate_hz),
             ticks: n,
+            full_loop: per(u0, u1, or_zero(ls.achieved_rate_hz), sys_full),
+            full_loop_one_process: per(u2, u3, or_zero(l1.achieved_rate_hz), sys_one),
         };
+        let floor = LibraryFloor {
+            per_tick: per(u3, u4, fl.ticks_per_s, sys_floor),
+            round_trip_1khz: self.rates.iter().find(|r| r.rate_hz == 1000.0).map(|r| r.library_floor.latency.clone()),
+            perf,
+        };
+        let p99 = |f: fn(&RateResult) -> f64| self.rates.iter().find(|r| r.rate_hz == 1000.0).map(f);
+        let ratios = |l: &PerTick, p: Option<f64>| {
+            serde_json::json!({
+                "lockstep": l.lockstep_ticks_per_s / floor.per_tick.lockstep_ticks_per_s,
+                "cpu": l.cpu_us_per_tick / floor.per_tick.cpu_us_per_tick,
+                "p99_1khz": p,
+            })
+        };
+        let one_process_over_library_floor = ratios(
+            &lockstep.full_loop_one_process,
+            p99(|r| r.full_loop_one_process.latency.p99_us / r.library_floor.latency.p99_us),
+        );
         let Some(first) = self.rates.first().cloned() else { bail!("--rate-hz names no rate") };
         Ok(BenchReport {
+            full_over_library_floor_lockstep: lockstep.full_loop.lockstep_ticks_per_s
+                / floor.per_tick.lockstep_ticks_per_s,
+            full_over_library_floor_cpu: lockstep.full_loop.cpu_us_per_tick / floor.per_tick.cpu_us_per_tick,
+            full_over_library_floor_p99_1khz: p99(|r| r.full_over_library_floor_p99),
+            one_process_over_library_floor,
+            library_floor: floor,
             rate_hz: first.rate_hz,
             timer_floor: first.timer_floor.clone(),
             ipc_floor: first.ipc_floor.clone(),
@@ -379,6 +506,74 @@ impl Bench {
             wall,
         );
         Ok(s)
+    }
+
+    /// One run of the library's floor into `dir` (`rate`: realtime; None:
+    /// lockstep), its round trip and CPU into `acc`.
+    fn floor_run(&self, dir: &Path, ticks: u64, rate: Option<f64>, acc: &mut Acc) -> anyhow::Result<FloorResult> {
+        let mut cmd = self.floor_command(dir, ticks, rate)?;
+        let cpu0 = cpu_s(libc::RUSAGE_CHILDREN);
+        let st = cmd.status().context("start sailtow-floor")?;
+        if !st.success() {
+            bail!("the library floor in {} failed: {st}", dir.display());
+        }
+        let cpu = cpu_s(libc::RUSAGE_CHILDREN) - cpu0;
+        let r: FloorResult = serde_json::from_str(&std::fs::read_to_string(dir.join("floor.json"))?)?;
+        let log = std::fs::read(dir.join("latency.hlog"))?;
+        acc.add(
+            &histogram_from_hlog(&log, "round_trip"),
+            &new_histogram(),
+            r.complete,
+            r.ticks + r.missed,
+            cpu,
+            r.wall_s,
+        );
+        Ok(r)
+    }
+
+    fn floor_command(&self, dir: &Path, ticks: u64, rate: Option<f64>) -> anyhow::Result<std::process::Command> {
+        let exe = this_exe()?.with_file_name("sailtow-floor");
+        let mut cmd = std::process::Command::new(exe);
+        cmd.args(["run", "--run-id", &new_run_id(), "--sails", &self.s.sail.count.to_string()]);
+        cmd.args(["--ticks", &ticks.to_string(), "--deadline-fraction", &self.cfg.deadline_fraction.to_string()]);
+        cmd.arg("--out").arg(dir);
+        if let Some(r) = rate {
+            cmd.args(["--rate-hz", &r.to_string()]);
+        }
+        Ok(cmd)
+    }
+
+    /// Syscalls per lockstep tick of the full loop, of it with one
+    /// controller process, and of the floor, each under `perf stat`; and
+    /// why not, where perf does not run.
+    fn syscalls(&self, dir: &Path) -> anyhow::Result<Syscalls> {
+        std::fs::create_dir_all(dir)?;
+        let n = self.cfg.lockstep_ticks;
+        let run = |one: bool| -> anyhow::Result<std::process::Command> {
+            let mut c = std::process::Command::new(this_exe()?);
+            c.args(["run", "--quiet", "--out"]).arg(dir.join(if one { "one" } else { "full" }));
+            if let Some(p) = &self.cfg.scenario {
+                c.arg(p);
+            }
+            for s in &self.cfg.set {
+                c.args(["--set", s]);
+            }
+            c.args(["--set", "loop.mode=lockstep", "--set", &format!("loop.ticks={n}")]);
+            c.args(["--set", &format!("run.duration_s={}", n as f64 * self.s.dynamics.dt_s)]);
+            if one {
+                c.args(["--set", "loop.sail_processes=one"]);
+            }
+            Ok(c)
+        };
+        let per = |r: Result<f64, String>| r.map(|x| x / n as f64);
+        let full = per(perf_syscalls(&mut run(false)?, &dir.join("full.perf")));
+        let one = per(perf_syscalls(&mut run(true)?, &dir.join("one.perf")));
+        let floor = per(perf_syscalls(&mut self.floor_command(&dir.join("floor"), n, None)?, &dir.join("floor.perf")));
+        let why = [&full, &one, &floor].iter().find_map(|r| r.as_ref().err().cloned()).unwrap_or_else(|| {
+            "perf stat -e raw_syscalls:sys_enter over each lockstep run (the orchestrator of sailtow run included)"
+                .into()
+        });
+        Ok((full.ok(), one.ok(), floor.ok(), why))
     }
 
     /// The full loop on threads in this process (crossbeam channels), with

@@ -3,9 +3,10 @@
 //! sailtow's message types and sizes and the same processes (a plant and
 //! one process per sail), and nothing else: no dynamics, no control law,
 //! no injection, no files but its result, none of `node`'s code. Waits are
-//! the cheapest the library offers: `Listener::blocking_wait` for the
-//! controls and the states, `clock_nanosleep` on an absolute time for a
-//! realtime slot. `sailtow bench` measures it interleaved with the full
+//! the cheapest the library allows: poll(2) on the listener's socket, then
+//! `Listener::try_wait` (measured: `blocking_wait` makes about twice the
+//! syscalls per tick, switching the socket's blocking mode each time), and
+//! `clock_nanosleep` on an absolute time for a realtime slot. `sailtow bench` measures it interleaved with the full
 //! loop (`library_floor`).
 //!
 //! Judged the way the plant judges a tick: the round trip is state
@@ -111,7 +112,25 @@ fn name(run: &str, what: &str) -> anyhow::Result<ServiceName> {
     ServiceName::new(&format!("sailtow-floor/{run}/{what}")).map_err(|e| anyhow::anyhow!("service name: {e:?}"))
 }
 
+/// Block until `l`'s socket is readable, then drain its wake-ups.
+fn wait(l: &iceoryx2::port::listener::Listener<ipc::Service>) -> anyhow::Result<()> {
+    // SAFETY: reading the number of a descriptor the listener keeps open.
+    let fd = unsafe { l.file_descriptor().native_handle() };
+    let mut p = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+    // SAFETY: one valid pollfd. 10 ms at most: a lost wake-up costs one
+    // poll period (the callers read their subscribers again), never a hang.
+    unsafe { libc::poll(&mut p, 1, 10) };
+    l.try_wait(|_| {}).map_err(|e| anyhow::anyhow!("try_wait: {e:?}"))?;
+    Ok(())
+}
+
 fn node(label: &str) -> anyhow::Result<Node<ipc::Service>> {
+    // The global configuration too (iceoryx2 falls back to it when it
+    // cleans up, and would otherwise search the working directory): the
+    // built-in defaults, from an empty file.
+    if let Ok(empty) = FilePath::new(b"/dev/null") {
+        let _ = Config::setup_global_config_from_file(&empty);
+    }
     let n = NodeName::new(label).map_err(|e| anyhow::anyhow!("node name: {e:?}"))?;
     NodeBuilder::new()
         .name(&n)
@@ -259,7 +278,7 @@ impl FloorPlant {
         got.iter_mut().for_each(|g| *g = false);
         let (mut left, mut last_sent, mut last_seen) = (got.len(), 0_u64, 0_u64);
         while left > 0 {
-            ok!(self.listener.blocking_wait(|_| {}), "wait");
+            wait(&self.listener)?;
             for (i, sub) in self.subs.iter().enumerate() {
                 while let Some(c) = ok!(sub.receive(), "receive") {
                     if c.tick == k && !got[i] {
@@ -362,7 +381,7 @@ fn sail_loop(c: &Common, sail: usize) -> anyhow::Result<()> {
     let publisher = ok!(ctl.publisher_builder().create(), "publisher");
     let notifier = ok!(ctl_ev.notifier_builder().create(), "notifier");
     loop {
-        ok!(listener.blocking_wait(|_| {}), "wait");
+        wait(&listener)?;
         let mut newest = None;
         while let Some(s) = ok!(sub.receive(), "receive") {
             newest = Some((s.tick, s.flags));

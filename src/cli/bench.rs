@@ -24,11 +24,10 @@ pub struct BenchArgs {
     /// Rounds: the five measurements are interleaved this many times.
     #[arg(long, default_value_t = 2)]
     pub rounds: u32,
-    /// Controls are due this fraction of a period after the state (overrides
-    /// the scenario's loop.deadline_fraction; 0.9 leaves the plant a tenth
-    /// of the period to step).
-    #[arg(long, default_value_t = 0.9)]
-    pub deadline_fraction: f64,
+    /// Controls are due this fraction of a period after the slot (default:
+    /// the scenario's loop.deadline_fraction, as a run has it).
+    #[arg(long)]
+    pub deadline_fraction: Option<f64>,
     /// Ticks of each lockstep throughput measurement.
     #[arg(long, default_value_t = 50_000)]
     pub lockstep_ticks: u64,
@@ -75,24 +74,29 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
         set: a.input.set.clone(),
         duration_s: a.duration_s,
         rounds: a.rounds,
-        deadline_fraction: a.deadline_fraction,
+        deadline_fraction: a.deadline_fraction.unwrap_or(s.run_loop.deadline_fraction),
         lockstep_ticks: a.lockstep_ticks,
         rt: a.rt.clone(),
         dir,
     };
+    let layout = match s.run_loop.sail_processes {
+        crate::scenario::SailProcesses::PerSail => "one process per sail",
+        crate::scenario::SailProcesses::One => "one process for every sail",
+    };
+    let deadline_fraction = cfg.deadline_fraction;
     let mut bench = Bench::new(cfg, s, refused);
     let rounds = bench.rounds();
     for &rate in &a.rate_hz {
         bench.measure_rate(rate, &mut |round| {
             eprintln!(
-                "bench: {rate} Hz, round {}/{rounds}: timer floor, IPC floor, full loop, threads, one process",
+                "bench: {rate} Hz, round {}/{rounds}: timer floor, IPC floor, full loop, threads, one process, library floor",
                 round + 1
             );
         })?;
     }
     eprintln!("bench: lockstep throughput, {} ticks each", a.lockstep_ticks);
     let report = bench.finish()?;
-    print_report(a, &report);
+    print_report(a, &report, deadline_fraction, layout);
     if let Some(p) = &a.json {
         std::fs::write(p, serde_json::to_string_pretty(&report)? + "\n")
             .with_context(|| format!("cannot write {}", p.display()))?;
@@ -106,11 +110,15 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
 }
 
 /// The tables: each rate against its floors, then lockstep throughput.
-fn print_report(a: &BenchArgs, report: &BenchReport) {
+fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, layout: &str) {
     let (h, sails, rounds) = (&report.host, report.sails, report.rounds);
     println!(
         "sailtow bench: {sails} sails, {} s per measurement in {rounds} interleaved rounds; kernel {}, {} CPUs, {}",
         a.duration_s, h.kernel, h.cpus, h.sched_policy
+    );
+    println!(
+        "deadline {deadline_fraction} of a period after the slot; full loop: {layout}; scheduling of this process {}",
+        h.sched_policy
     );
     for r in &report.rates {
         println!(
@@ -122,9 +130,10 @@ fn print_report(a: &BenchArgs, report: &BenchReport) {
         row("full loop", &r.full_loop);
         row("threads", &r.threads_loop);
         row("one process", &r.full_loop_one_process);
+        row("library floor", &r.library_floor);
         println!(
-            "  p99 ratios: full / IPC floor = {:.2}, IPC floor / timer floor = {:.2}",
-            r.full_over_ipc_floor_p99, r.ipc_floor_over_timer_floor_p99
+            "  p99 ratios: full / library floor = {:.2}, full / IPC floor = {:.2}, IPC floor / timer floor = {:.2}",
+            r.full_over_library_floor_p99, r.full_over_ipc_floor_p99, r.ipc_floor_over_timer_floor_p99
         );
     }
     println!(
@@ -132,5 +141,27 @@ fn print_report(a: &BenchArgs, report: &BenchReport) {
         report.lockstep.lockstep_ipc_ticks_per_s,
         report.lockstep.lockstep_ipc_one_process_ticks_per_s,
         report.lockstep.lockstep_inprocess_ticks_per_s
+    );
+    let opt = |x: Option<f64>| x.map_or("–".to_string(), |v| format!("{v:.1}"));
+    println!("lockstep per tick          ticks/s   cpu [µs]  ctx switches  syscalls");
+    for (name, p) in [
+        ("full loop", &report.lockstep.full_loop),
+        ("one process", &report.lockstep.full_loop_one_process),
+        ("library floor", &report.library_floor.per_tick),
+    ] {
+        println!(
+            "  {name:<20} {:>10.0} {:>10.2} {:>13.2} {:>9}",
+            p.lockstep_ticks_per_s,
+            p.cpu_us_per_tick,
+            p.ctx_switches_per_tick,
+            opt(p.syscalls_per_tick)
+        );
+    }
+    println!(
+        "  full / library floor: lockstep {:.2} (target ≥ 0.95), cpu {:.2} (target ≤ 1.10), 1 kHz p99 {} (target ≤ 1.10); syscalls: {}",
+        report.full_over_library_floor_lockstep,
+        report.full_over_library_floor_cpu,
+        report.full_over_library_floor_p99_1khz.map_or("–".into(), |v| format!("{v:.2}")),
+        report.library_floor.perf
     );
 }
