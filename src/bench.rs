@@ -586,26 +586,8 @@ impl Bench {
         let s = load_scenario(self.cfg.scenario.as_deref(), &[self.cfg.set.clone(), sets.to_vec()].concat())?;
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let setup = Setup::from_scenario(&s);
-        let o = crate::node::plant::PlantOptions {
-            run_id: new_run_id(),
-            out_dir: dir.to_path_buf(),
-            loop_cfg: s.run_loop.clone(),
-            scenario: s.clone(),
-            status_line: false,
-            report_every_s: 1.0,
-            trivial: false,
-            replay_late: None,
-            tick_log: s.run.tick_log,
-        };
-        let sail = |i: usize| crate::node::sail::SailOptions {
-            run_id: o.run_id.clone(),
-            sails: vec![i],
-            connect_timeout_s: s.run_loop.connect_timeout_s,
-            peer_timeout_s: s.run_loop.peer_timeout_s,
-            trivial: false,
-            injector: Some(setup.injector.clone()),
-            incarnation: 0,
-        };
+        let o = crate::node::plant::PlantOptions::new(new_run_id(), dir, &s);
+        let sail = |i: usize| crate::node::sail::SailOptions::new(&o.run_id, vec![i], &s, setup.injector.clone());
         Ok(crate::node::channel::run_threads(&setup, &o, sail)?)
     }
 }

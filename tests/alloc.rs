@@ -76,30 +76,17 @@ fn steady_state_allocations(case: usize, sets: &[&str], plant_hook: fn(u64), sai
     let run_id = format!("alloc{case}-{}", std::process::id());
     let dir = std::env::temp_dir().join(format!("sailtow-alloc{case}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let plant = PlantOptions {
-        run_id: run_id.clone(),
-        out_dir: dir.clone(),
-        loop_cfg: s.run_loop.clone(),
-        scenario: s.clone(),
-        status_line: false,
-        report_every_s: 1.0,
-        trivial: false,
-        replay_late: None,
-        tick_log: true,
-    };
+    // The tick log on: its rows must not allocate on the tick thread either.
+    let plant = PlantOptions { tick_log: true, ..PlantOptions::new(&run_id, &dir, &s) };
     let setup = sailtow::sim::Setup::from_scenario(&s);
     std::thread::scope(|sc| {
         let p = sc.spawn(|| run_plant_with(&plant, &mut { plant_hook }).unwrap());
         let sails: Vec<_> = (0..2)
             .map(|i| {
                 let o = SailOptions {
-                    run_id: run_id.clone(),
-                    sails: vec![i],
                     connect_timeout_s: 20.0,
                     peer_timeout_s: 5.0,
-                    trivial: false,
-                    injector: Some(setup.injector.clone()),
-                    incarnation: 0,
+                    ..SailOptions::new(&run_id, vec![i], &s, setup.injector.clone())
                 };
                 let c = &setup.controller;
                 let mut hook = move |k: u64| {

@@ -141,15 +141,11 @@ pub fn plant(a: PlantCli) -> ExitCode {
         return ExitCode::from(1);
     }
     let o = PlantOptions {
-        run_id: a.run_id,
-        out_dir: a.out,
-        loop_cfg: s.run_loop.clone(),
-        tick_log: s.run.tick_log,
-        scenario: s,
         status_line: a.status,
         report_every_s: a.report_every_s,
         trivial: a.trivial,
         replay_late,
+        ..PlantOptions::new(a.run_id, a.out, &s)
     };
     match run_plant(&o) {
         Ok(sum) if sum.interrupted => ExitCode::from(130),
@@ -200,13 +196,9 @@ pub fn sail(a: SailCli) -> ExitCode {
     let setup = Setup::from_scenario(&s);
     let incarnation = std::env::var(crate::orchestrate::INCARNATION_ENV).ok().and_then(|v| v.parse().ok()).unwrap_or(0);
     let o = SailOptions {
-        run_id: a.run_id,
-        sails: a.sail,
-        connect_timeout_s: s.run_loop.connect_timeout_s,
-        peer_timeout_s: s.run_loop.peer_timeout_s,
         trivial: a.trivial,
-        injector: Some(setup.injector.clone()),
         incarnation,
+        ..SailOptions::new(a.run_id, a.sail, &s, setup.injector.clone())
     };
     match run_sail(&o, &setup.controller) {
         Ok(_) => ExitCode::SUCCESS,

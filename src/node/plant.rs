@@ -51,6 +51,25 @@ pub struct PlantOptions {
     pub tick_log: bool,
 }
 
+impl PlantOptions {
+    /// Run `run_id` of scenario `s` into `out_dir`: the scenario's loop and
+    /// `run.tick_log`, a report a second, no status line, no replay.
+    #[must_use]
+    pub fn new(run_id: impl Into<String>, out_dir: impl Into<PathBuf>, s: &Scenario) -> Self {
+        Self {
+            run_id: run_id.into(),
+            out_dir: out_dir.into(),
+            loop_cfg: s.run_loop.clone(),
+            scenario: s.clone(),
+            status_line: false,
+            report_every_s: 1.0,
+            trivial: false,
+            replay_late: None,
+            tick_log: s.run.tick_log,
+        }
+    }
+}
+
 /// What a test may watch of a loop (the allocation test counts between
 /// two ticks). Production passes [`NoHooks`].
 pub trait LoopHooks {
@@ -562,17 +581,7 @@ mod tests {
         let s = crate::scenario::parse_with_overrides(crate::scenario::DEFAULT_SCENARIO_TOML, "mock", &all).unwrap();
         let dir = std::env::temp_dir().join(format!("sailtow-mock-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let o = PlantOptions {
-            run_id: name.into(),
-            out_dir: dir.clone(),
-            loop_cfg: s.run_loop.clone(),
-            scenario: s.clone(),
-            status_line: false,
-            report_every_s: 1.0,
-            trivial: false,
-            replay_late: None,
-            tick_log: true,
-        };
+        let o = PlantOptions { tick_log: true, ..PlantOptions::new(name, &dir, &s) };
         let mut port = MockPort::new(MockClock::at(T0), 2, script);
         port.oversleep = oversleep.to_vec();
         port.transit_ns = transit_ns;

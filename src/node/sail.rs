@@ -34,6 +34,28 @@ pub struct SailOptions {
     pub incarnation: u64,
 }
 
+impl SailOptions {
+    /// Sails `sails` of run `run_id` of scenario `s`, in their first
+    /// process: the scenario's timeouts, `injector`'s faults.
+    #[must_use]
+    pub fn new(
+        run_id: impl Into<String>,
+        sails: Vec<usize>,
+        s: &crate::scenario::Scenario,
+        injector: Injector,
+    ) -> Self {
+        Self {
+            run_id: run_id.into(),
+            sails,
+            connect_timeout_s: s.run_loop.connect_timeout_s,
+            peer_timeout_s: s.run_loop.peer_timeout_s,
+            trivial: false,
+            injector: Some(injector),
+            incarnation: 0,
+        }
+    }
+}
+
 /// What a sail did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SailReport {

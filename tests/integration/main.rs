@@ -67,15 +67,7 @@ pub fn misbehaving_sail(
     let sets: Vec<String> = sets.iter().map(ToString::to_string).collect();
     let s = sailtow::scenario::parse_with_overrides(sailtow::scenario::DEFAULT_SCENARIO_TOML, "test", &sets).unwrap();
     let setup = sailtow::sim::Setup::from_scenario(&s);
-    let o = sail::SailOptions {
-        run_id: run_id.to_string(),
-        sails: vec![sail],
-        connect_timeout_s: s.run_loop.connect_timeout_s,
-        peer_timeout_s: s.run_loop.peer_timeout_s,
-        trivial: false,
-        injector: Some(setup.injector.clone()),
-        incarnation: 0,
-    };
+    let o = sail::SailOptions::new(run_id, vec![sail], &s, setup.injector.clone());
     std::thread::spawn(move || {
         let label = sail::sails_label(&o.sails);
         let Some(port) = IpcSailPort::connect(&o.run_id, &o.sails, &label, o.connect_timeout_s)? else {
