@@ -10,14 +10,12 @@
 //! late — is in faults.csv as `late` rows, and the replaying plant treats
 //! those controls as not sent.
 
-use super::procs::INPUT_FILE;
 use super::run::{execute, loop_options, run_id_or_new};
 use super::sim::run_dir;
 use crate::load::BadScenario;
 use anyhow::{Context, bail};
 use clap::Args;
-use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Flags of `sailtow replay`.
 #[derive(Debug, Clone, Args)]
@@ -33,12 +31,6 @@ pub struct ReplayArgs {
     pub quiet: bool,
 }
 
-fn read_json(p: &Path) -> anyhow::Result<Value> {
-    let t = std::fs::read_to_string(p)
-        .map_err(|e| BadScenario(format!("cannot read {}: {e} (is it a run folder of sailtow run?)", p.display())))?;
-    serde_json::from_str(&t).map_err(|e| BadScenario(format!("{}: not valid JSON: {e}", p.display())).into())
-}
-
 /// Run `sailtow replay`.
 ///
 /// # Errors
@@ -46,7 +38,7 @@ fn read_json(p: &Path) -> anyhow::Result<Value> {
 /// differs (status 1); failed processes.
 pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     let src = &a.run_dir;
-    let input = read_json(&src.join(INPUT_FILE))?;
+    let input = crate::runfolder::read_input(src).map_err(|e| BadScenario(e.to_string()))?;
     let summary = crate::runfolder::read_summary(src)
         .map_err(|e| BadScenario(format!("{e} (is it a run folder of sailtow run?)")))?;
     let faults = src.join("faults.csv");
@@ -55,12 +47,7 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
             BadScenario(format!("{}: no faults.csv (is it a run folder of sailtow run?)", src.display())).into()
         );
     }
-    let text = input["scenario_text"].as_str().ok_or_else(|| BadScenario(format!("{INPUT_FILE}: no scenario_text")))?;
-    let name = input["scenario_name"].as_str().unwrap_or("replayed scenario");
-    let mut set: Vec<String> = input["set"]
-        .as_array()
-        .map(|v| v.iter().filter_map(|x| x.as_str().map(str::to_string)).collect())
-        .unwrap_or_default();
+    let (text, name, mut set) = (input.scenario_text.as_str(), input.scenario_name.as_str(), input.set.clone());
     let ticks = summary.counts.ticks;
     if ticks == 0 {
         return Err(BadScenario(format!("{}: the recorded run ran no tick: nothing to replay", src.display())).into());
