@@ -213,11 +213,7 @@ fn perf_syscalls(cmd: &mut std::process::Command, out: &Path) -> Result<f64, Str
 }
 
 fn cpu_s(who: i32) -> f64 {
-    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-    // SAFETY: getrusage fills the struct.
-    unsafe { libc::getrusage(who, &mut u) };
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    tv(u.ru_utime) + tv(u.ru_stime)
+    usage(who).0
 }
 
 #[derive(Default)]

@@ -42,11 +42,6 @@ pub trait TickSink {
     fn fault(&mut self, _k: u64, _sail: Option<usize>, _kind: &'static str, _value: f64) {}
 }
 
-/// A sink that keeps nothing.
-#[derive(Debug, Default, Clone, Copy)]
-pub struct Discard;
-impl TickSink for Discard {}
-
 /// Counts of the loop. They add up: `complete + incomplete = ticks`;
 /// every late control either arrived later (`stale`) or never (`lost`).
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, Eq)]
@@ -203,12 +198,6 @@ impl Tick {
     #[must_use]
     pub fn k(&self) -> u64 {
         self.k
-    }
-
-    /// Number of sails.
-    #[must_use]
-    pub fn sails(&self) -> usize {
-        self.silent.len()
     }
 
     /// Simulated time of the current state, k·dt [s].

@@ -297,7 +297,7 @@ impl PlantRun {
         self.inbox.got.copy_from_slice(self.tick.silent());
         let t_pub_ns = send(port, &mut self.msg, &mut self.seq)?;
         let who = (self.tick.silent(), self.tick.forced());
-        self.flights.open(k, start.scheduled_ns, t_pub_ns, start.deadline_ns, who, &mut self.counts, &mut self.meas);
+        self.flights.open(k, (start.scheduled_ns, t_pub_ns, start.deadline_ns), who, &mut self.counts);
         Ok(t_pub_ns)
     }
 
@@ -494,7 +494,7 @@ where
     }
     let wall_s = (clock.now_ns() - reporter.loop_start_ns()) as f64 / 1e9;
     run.finish(port, interrupted, lc.peer_timeout_s)?;
-    run.tick_log_dropped = run.flights.finish(&mut run.counts, &mut run.meas)?;
+    run.tick_log_dropped = run.flights.finish(&mut run.counts)?;
     reporter.finish(clock.now_ns(), &mut run.meas, &run.counts)?;
     run.files.finish()?;
     run.summary(o, ticks_planned, wall_s, interrupted)

@@ -147,20 +147,16 @@ impl Flights {
 
     /// Tick k's state went out at `published_ns`: it is in flight. The
     /// tick that held its slot leaves the window.
-    #[allow(clippy::too_many_arguments)]
     pub fn open(
         &mut self,
         k: u64,
-        scheduled_ns: u64,
-        published_ns: u64,
-        deadline_ns: u64,
+        (scheduled_ns, published_ns, deadline_ns): (u64, u64, u64),
         (silent, forced): (&[bool], &[bool]),
         counts: &mut Counts,
-        meas: &mut Meas,
     ) {
         let i = Self::slot(k);
         if self.ring[i].tick != u64::MAX {
-            self.close(i, counts, meas);
+            self.close(i, counts);
         }
         let n = silent.len();
         let all = if n >= 64 { u64::MAX } else { (1_u64 << n) - 1 };
@@ -246,7 +242,7 @@ impl Flights {
 
     /// The tick in slot i leaves the window: if a control never came, the
     /// tick is censored and each missing control lost.
-    fn close(&mut self, i: usize, counts: &mut Counts, meas: &mut Meas) {
+    fn close(&mut self, i: usize, counts: &mut Counts) {
         let f = self.ring[i];
         self.ring[i] = Flight::EMPTY;
         if f.recorded {
@@ -259,7 +255,6 @@ impl Flights {
             }
         }
         self.log(&f, false);
-        let _ = meas;
     }
 
     fn log(&mut self, f: &Flight, all_seen: bool) {
@@ -286,11 +281,11 @@ impl Flights {
     ///
     /// # Errors
     /// The tick-log writer's error.
-    pub fn finish(&mut self, counts: &mut Counts, meas: &mut Meas) -> Result<u64, FileError> {
+    pub fn finish(&mut self, counts: &mut Counts) -> Result<u64, FileError> {
         let mut open: Vec<usize> = (0..WINDOW).filter(|i| self.ring[*i].tick != u64::MAX).collect();
         open.sort_by_key(|i| self.ring[*i].tick);
         for i in open {
-            self.close(i, counts, meas);
+            self.close(i, counts);
         }
         let Some(mut log) = self.log.take() else { return Ok(0) };
         log.tx = None;
