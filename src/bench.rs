@@ -12,7 +12,7 @@
 use crate::clock::{TimerFd, monotonic_ns};
 use crate::floor::FloorResult;
 use crate::load::{BadScenario, load_scenario};
-use crate::measure::{Percentiles, Recorder, histogram_from_hlog, new_histogram};
+use crate::measure::{Percentiles, histogram_from_hlog, new_histogram};
 use crate::orchestrate::{RunOptions, new_run_id, orchestrate, this_exe};
 use crate::plot::{LinePlot, Series};
 use crate::rt::RtSettings;
@@ -80,26 +80,128 @@ pub struct RateResult {
     /// The library's floor: the same processes and messages directly on
     /// iceoryx2.
     pub library_floor: Measured,
+    /// The library's floor with one sail process for all sails.
+    pub library_floor_one_process: Measured,
     /// full_loop p99 / library_floor p99 (uncensored round trips).
     pub full_over_library_floor_p99: f64,
+    /// full_loop_one_process p99 / library_floor_one_process p99.
+    pub one_process_over_library_floor_p99: f64,
     /// full_loop p99 / ipc_floor p99.
     pub full_over_ipc_floor_p99: f64,
     /// ipc_floor p99 / timer_floor p99.
     pub ipc_floor_over_timer_floor_p99: f64,
 }
 
-/// One lockstep loop's cost per tick.
+/// One lockstep loop's cost per steady-state tick: each round runs it for
+/// N and for N/10 ticks, and the difference of the two (CPU, context
+/// switches, syscalls) over the difference in ticks leaves out what a run
+/// costs once (process start, connection, the final files). The figures are
+/// the medians over the rounds.
 #[derive(Debug, Clone, Serialize)]
 pub struct PerTick {
-    /// Ticks per wall second.
+    /// Ticks per wall second of the loop (the N-tick run; the median).
     pub lockstep_ticks_per_s: f64,
-    /// User + system CPU of all its processes per tick [µs].
+    /// User + system CPU of all its processes per tick [µs] (the median).
     pub cpu_us_per_tick: f64,
-    /// Voluntary + involuntary context switches of all its processes per tick.
+    /// Voluntary + involuntary context switches of all its processes per
+    /// tick (the median).
     pub ctx_switches_per_tick: f64,
     /// Syscalls of all its processes per tick (`perf stat -e
-    /// raw_syscalls:sys_enter`; None where perf does not run here).
+    /// raw_syscalls:sys_enter`, N − N/10 ticks once; None where perf does
+    /// not run here).
     pub syscalls_per_tick: Option<f64>,
+    /// Each round's ticks/s, in order.
+    pub per_round_ticks_per_s: Vec<f64>,
+    /// Each round's CPU per tick [µs], in order.
+    pub per_round_cpu_us_per_tick: Vec<f64>,
+}
+
+/// One round of one lockstep loop.
+#[derive(Debug, Clone, Copy)]
+struct Steady {
+    ticks_per_s: f64,
+    cpu_us_per_tick: f64,
+    ctx_switches_per_tick: f64,
+}
+
+impl PerTick {
+    fn of(rounds: &[Steady], syscalls_per_tick: Option<f64>) -> Self {
+        Self {
+            lockstep_ticks_per_s: median(rounds.iter().map(|x| x.ticks_per_s)),
+            cpu_us_per_tick: median(rounds.iter().map(|x| x.cpu_us_per_tick)),
+            ctx_switches_per_tick: median(rounds.iter().map(|x| x.ctx_switches_per_tick)),
+            syscalls_per_tick,
+            per_round_ticks_per_s: rounds.iter().map(|x| x.ticks_per_s).collect(),
+            per_round_cpu_us_per_tick: rounds.iter().map(|x| x.cpu_us_per_tick).collect(),
+        }
+    }
+}
+
+/// The median (NaN for none).
+fn median(xs: impl Iterator<Item = f64>) -> f64 {
+    let mut v: Vec<f64> = xs.collect();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// A loop against the library's floor: each round's ratio of the two runs
+/// next to each other, and the median of those.
+#[derive(Debug, Clone, Serialize)]
+pub struct Ratios {
+    /// Lockstep ticks/s, loop ÷ floor (the median of the rounds').
+    pub lockstep: f64,
+    /// CPU per tick, loop ÷ floor (the median of the rounds').
+    pub cpu: f64,
+    /// 1 kHz uncensored round-trip p99, loop ÷ floor (None: 1 kHz not
+    /// measured).
+    pub p99_1khz: Option<f64>,
+    /// Each round's lockstep ratio.
+    pub per_round_lockstep: Vec<f64>,
+    /// Each round's CPU ratio.
+    pub per_round_cpu: Vec<f64>,
+}
+
+impl Ratios {
+    fn of(lp: &[Steady], floor: &[Steady], p99_1khz: Option<f64>) -> Self {
+        let per_round_lockstep: Vec<f64> = lp.iter().zip(floor).map(|(a, f)| a.ticks_per_s / f.ticks_per_s).collect();
+        let per_round_cpu: Vec<f64> =
+            lp.iter().zip(floor).map(|(a, f)| a.cpu_us_per_tick / f.cpu_us_per_tick).collect();
+        Self {
+            lockstep: median(per_round_lockstep.iter().copied()),
+            cpu: median(per_round_cpu.iter().copied()),
+            p99_1khz,
+            per_round_lockstep,
+            per_round_cpu,
+        }
+    }
+}
+
+/// The loops measured in lockstep, in their first round's order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LockLoop {
+    Full = 0,
+    Threads = 1,
+    One = 2,
+    Floor = 3,
+    FloorOne = 4,
+}
+
+impl LockLoop {
+    const ALL: [Self; 5] = [Self::Full, Self::Threads, Self::One, Self::Floor, Self::FloorOne];
+
+    fn name(self) -> &'static str {
+        match self {
+            Self::Full => "full",
+            Self::Threads => "threads",
+            Self::One => "one-process",
+            Self::Floor => "floor",
+            Self::FloorOne => "floor-one-process",
+        }
+    }
 }
 
 /// The library's floor, and the full loops against it.
@@ -110,7 +212,11 @@ pub struct LibraryFloor {
     pub per_tick: PerTick,
     /// The 1 kHz round trip (None: 1 kHz not measured) [µs].
     pub round_trip_1khz: Option<Percentiles>,
-    /// Why syscalls_per_tick is missing, if it is.
+    /// The floor with one sail process for all sails, per tick.
+    pub one_process: PerTick,
+    /// Its 1 kHz round trip [µs].
+    pub round_trip_1khz_one_process: Option<Percentiles>,
+    /// How syscalls_per_tick was counted, or why it is missing.
     pub perf: String,
 }
 
@@ -127,6 +233,9 @@ pub struct Lockstep {
     pub ticks: u64,
     /// The full loop (N sail processes), per tick.
     pub full_loop: PerTick,
+    /// The full loop on threads over crossbeam in the bench's own process,
+    /// per tick (its CPU: getrusage of that process).
+    pub threads_loop: PerTick,
     /// The full loop with one controller process, per tick.
     pub full_loop_one_process: PerTick,
 }
@@ -172,13 +281,21 @@ pub struct BenchReport {
     pub full_over_library_floor_cpu: f64,
     /// 1 kHz uncensored round-trip p99: full loop ÷ floor (target ≤ 1.10).
     pub full_over_library_floor_p99_1khz: Option<f64>,
-    /// The same three for one controller process playing every sail.
-    pub one_process_over_library_floor: serde_json::Value,
+    /// The full loop against the floor, with each round's ratios.
+    pub full_over_library_floor: Ratios,
+    /// The same for one controller process playing every sail.
+    pub one_process_over_library_floor: Ratios,
 }
 
-/// Syscalls per tick: full loop, one process, floor; and how they were
-/// counted (or why not).
-type Syscalls = (Option<f64>, Option<f64>, Option<f64>, String);
+/// Syscalls per steady-state lockstep tick (None: not counted), and how
+/// they were counted or why not.
+struct Syscalls {
+    full: Option<f64>,
+    one: Option<f64>,
+    floor: Option<f64>,
+    floor_one: Option<f64>,
+    how: String,
+}
 
 /// CPU seconds and context switches of `who` (getrusage) so far.
 fn usage(who: i32) -> (f64, f64) {
@@ -252,7 +369,7 @@ impl Acc {
 fn timer_floor(rate_hz: f64, duration_s: f64, acc: &mut Acc) -> anyhow::Result<()> {
     let period = (1e9 / rate_hz).round() as u64;
     let ticks = (duration_s * rate_hz) as u64;
-    let mut r = Recorder::new("timer");
+    let mut r = new_histogram();
     let t0 = monotonic_ns() + 2_000_000;
     let timer = TimerFd::periodic(t0, period).context("timerfd")?;
     let (cpu0, w0) = (cpu_s(libc::RUSAGE_SELF), monotonic_ns());
@@ -273,10 +390,10 @@ fn timer_floor(rate_hz: f64, duration_s: f64, acc: &mut Acc) -> anyhow::Result<(
         if e == 1 && late < period {
             in_time += 1;
         }
-        r.record_correct(late, period);
+        let _ = r.record_correct(late.clamp(1, r.high()), period);
     }
     let wall = (monotonic_ns() - w0) as f64 / 1e9;
-    acc.add(&r.total, &r.total, in_time, scheduled, cpu_s(libc::RUSAGE_SELF) - cpu0, wall);
+    acc.add(&r, &r, in_time, scheduled, cpu_s(libc::RUSAGE_SELF) - cpu0, wall);
     Ok(())
 }
 
@@ -324,8 +441,7 @@ impl Bench {
             format!("loop.ticks={ticks}"),
             format!("run.duration_s={}", ticks as f64 * self.s.dynamics.dt_s),
         ];
-        let (mut tf, mut ipc, mut full, mut thr, mut one, mut lib) =
-            (Acc::default(), Acc::default(), Acc::default(), Acc::default(), Acc::default(), Acc::default());
+        let [mut tf, mut ipc, mut full, mut thr, mut one, mut lib, mut lib1]: [Acc; 7] = Default::default();
         let dir = self.cfg.dir.clone();
         for round in 0..rounds {
             on_round(round);
@@ -343,13 +459,17 @@ impl Bench {
             let c = &r.counts;
             thr.add(&m.round_trip.total, &m.lateness.total, c.complete, c.ticks + c.missed, cpu, r.wall_s);
             self.process_run(&dir.join(format!("one-{rate}-{round}")), &sets, false, true, &mut one)?;
-            self.floor_run(&dir.join(format!("floor-{rate}-{round}")), ticks, Some(rate), &mut lib)?;
+            self.floor_run(&dir.join(format!("floor-{rate}-{round}")), (ticks, Some(rate), false), &mut lib)?;
+            self.floor_run(&dir.join(format!("floor-one-{rate}-{round}")), (ticks, Some(rate), true), &mut lib1)?;
         }
-        let (tf, ipc, full, thr, one, lib) = (tf.done(), ipc.done(), full.done(), thr.done(), one.done(), lib.done());
+        let (tf, ipc, full, thr, one, lib, lib1) =
+            (tf.done(), ipc.done(), full.done(), thr.done(), one.done(), lib.done(), lib1.done());
         self.rates.push(RateResult {
             rate_hz: rate,
             full_over_library_floor_p99: full.latency.p99_us / lib.latency.p99_us,
+            one_process_over_library_floor_p99: one.latency.p99_us / lib1.latency.p99_us,
             library_floor: lib,
+            library_floor_one_process: lib1,
             full_over_ipc_floor_p99: full.latency.p99_us / ipc.latency.p99_us,
             ipc_floor_over_timer_floor_p99: ipc.latency.p99_us / tf.latency.p99_us,
             timer_floor: tf,
@@ -367,64 +487,46 @@ impl Bench {
     /// # Errors
     /// Failed runs; no rate measured.
     pub fn finish(self) -> anyhow::Result<BenchReport> {
-        let n = self.cfg.lockstep_ticks;
-        let lock_sets = vec![
-            "loop.mode=lockstep".to_string(),
-            format!("loop.ticks={n}"),
-            format!("run.duration_s={}", n as f64 * self.s.dynamics.dt_s),
-        ];
-        let dir = self.cfg.dir.clone();
-        let u0 = usage(libc::RUSAGE_CHILDREN);
-        let ls = self.process_run(&dir.join("lockstep-ipc"), &lock_sets, false, false, &mut Acc::default())?;
-        let u1 = usage(libc::RUSAGE_CHILDREN);
-        let (lt, _) = self.threads_run(&dir.join("lockstep-threads"), &lock_sets)?;
-        let u2 = usage(libc::RUSAGE_CHILDREN);
-        let l1 = self.process_run(&dir.join("lockstep-one-process"), &lock_sets, false, true, &mut Acc::default())?;
-        let u3 = usage(libc::RUSAGE_CHILDREN);
-        let fl = self.floor_run(&dir.join("lockstep-floor"), n, None, &mut Acc::default())?;
-        let u4 = usage(libc::RUSAGE_CHILDREN);
-        let per = |a: (f64, f64), b: (f64, f64), rate: f64, sys: Option<f64>| PerTick {
-            lockstep_ticks_per_s: rate,
-            cpu_us_per_tick: (b.0 - a.0) * 1e6 / n as f64,
-            ctx_switches_per_tick: (b.1 - a.1) / n as f64,
-            syscalls_per_tick: sys,
-        };
-        let (sys_full, sys_one, sys_floor, perf) = self.syscalls(&dir.join("perf"))?;
-        // A figure summary.json has as null (not a number) counts as 0 here.
-        let or_zero = |x: f64| if x.is_nan() { 0.0 } else { x };
+        let n = self.cfg.lockstep_ticks.max(20);
+        let mut samples: [Vec<Steady>; 5] = Default::default();
+        for round in 0..self.rounds() {
+            // Interleaved, the order turned each round so that no loop
+            // always runs first or after the same neighbour.
+            for k in 0..LockLoop::ALL.len() {
+                let which = LockLoop::ALL[(k + round as usize) % LockLoop::ALL.len()];
+                samples[which as usize].push(self.steady(which, round, n)?);
+            }
+        }
+        let [full, threads, one, floor, floor_one] = &samples;
+        let sys = self.syscalls(&self.cfg.dir.join("perf"))?;
         let lockstep = Lockstep {
-            lockstep_ipc_ticks_per_s: or_zero(ls.achieved_rate_hz),
-            lockstep_inprocess_ticks_per_s: lt.achieved_rate_hz,
-            lockstep_ipc_one_process_ticks_per_s: or_zero(l1.achieved_rate_hz),
+            lockstep_ipc_ticks_per_s: median(full.iter().map(|x| x.ticks_per_s)),
+            lockstep_inprocess_ticks_per_s: median(threads.iter().map(|x| x.ticks_per_s)),
+            lockstep_ipc_one_process_ticks_per_s: median(one.iter().map(|x| x.ticks_per_s)),
             ticks: n,
-            full_loop: per(u0, u1, or_zero(ls.achieved_rate_hz), sys_full),
-            full_loop_one_process: per(u2, u3, or_zero(l1.achieved_rate_hz), sys_one),
+            full_loop: PerTick::of(full, sys.full),
+            threads_loop: PerTick::of(threads, None),
+            full_loop_one_process: PerTick::of(one, sys.one),
         };
-        let floor = LibraryFloor {
-            per_tick: per(u3, u4, fl.ticks_per_s, sys_floor),
-            round_trip_1khz: self.rates.iter().find(|r| r.rate_hz == 1000.0).map(|r| r.library_floor.latency.clone()),
-            perf,
+        let at_1k = self.rates.iter().find(|r| r.rate_hz == 1000.0);
+        let lib = LibraryFloor {
+            per_tick: PerTick::of(floor, sys.floor),
+            round_trip_1khz: at_1k.map(|r| r.library_floor.latency.clone()),
+            one_process: PerTick::of(floor_one, sys.floor_one),
+            round_trip_1khz_one_process: at_1k.map(|r| r.library_floor_one_process.latency.clone()),
+            perf: sys.how,
         };
-        let p99 = |f: fn(&RateResult) -> f64| self.rates.iter().find(|r| r.rate_hz == 1000.0).map(f);
-        let ratios = |l: &PerTick, p: Option<f64>| {
-            serde_json::json!({
-                "lockstep": l.lockstep_ticks_per_s / floor.per_tick.lockstep_ticks_per_s,
-                "cpu": l.cpu_us_per_tick / floor.per_tick.cpu_us_per_tick,
-                "p99_1khz": p,
-            })
-        };
-        let one_process_over_library_floor = ratios(
-            &lockstep.full_loop_one_process,
-            p99(|r| r.full_loop_one_process.latency.p99_us / r.library_floor.latency.p99_us),
-        );
+        let at_1khz = |f: fn(&RateResult) -> f64| self.rates.iter().find(|r| r.rate_hz == 1000.0).map(f);
+        let full_ratios = Ratios::of(full, floor, at_1khz(|r| r.full_over_library_floor_p99));
+        let one_ratios = Ratios::of(one, floor_one, at_1khz(|r| r.one_process_over_library_floor_p99));
         let Some(first) = self.rates.first().cloned() else { bail!("--rate-hz names no rate") };
         Ok(BenchReport {
-            full_over_library_floor_lockstep: lockstep.full_loop.lockstep_ticks_per_s
-                / floor.per_tick.lockstep_ticks_per_s,
-            full_over_library_floor_cpu: lockstep.full_loop.cpu_us_per_tick / floor.per_tick.cpu_us_per_tick,
-            full_over_library_floor_p99_1khz: p99(|r| r.full_over_library_floor_p99),
-            one_process_over_library_floor,
-            library_floor: floor,
+            full_over_library_floor_lockstep: full_ratios.lockstep,
+            full_over_library_floor_cpu: full_ratios.cpu,
+            full_over_library_floor_p99_1khz: full_ratios.p99_1khz,
+            full_over_library_floor: full_ratios,
+            one_process_over_library_floor: one_ratios,
+            library_floor: lib,
             rate_hz: first.rate_hz,
             timer_floor: first.timer_floor.clone(),
             ipc_floor: first.ipc_floor.clone(),
@@ -506,8 +608,13 @@ impl Bench {
 
     /// One run of the library's floor into `dir` (`rate`: realtime; None:
     /// lockstep), its round trip and CPU into `acc`.
-    fn floor_run(&self, dir: &Path, ticks: u64, rate: Option<f64>, acc: &mut Acc) -> anyhow::Result<FloorResult> {
-        let mut cmd = self.floor_command(dir, ticks, rate)?;
+    fn floor_run(
+        &self,
+        dir: &Path,
+        (ticks, rate, one): (u64, Option<f64>, bool),
+        acc: &mut Acc,
+    ) -> anyhow::Result<FloorResult> {
+        let mut cmd = self.floor_command(dir, ticks, rate, one)?;
         let cpu0 = cpu_s(libc::RUSAGE_CHILDREN);
         let st = cmd.status().context("start sailtow-floor")?;
         if !st.success() {
@@ -527,7 +634,15 @@ impl Bench {
         Ok(r)
     }
 
-    fn floor_command(&self, dir: &Path, ticks: u64, rate: Option<f64>) -> anyhow::Result<std::process::Command> {
+    /// `sailtow-floor run`: `ticks` ticks at `rate` (None: lockstep), one
+    /// sail process for all sails when `one`.
+    fn floor_command(
+        &self,
+        dir: &Path,
+        ticks: u64,
+        rate: Option<f64>,
+        one: bool,
+    ) -> anyhow::Result<std::process::Command> {
         let exe = this_exe()?.with_file_name("sailtow-floor");
         let mut cmd = std::process::Command::new(exe);
         cmd.args(["run", "--run-id", &new_run_id(), "--sails", &self.s.sail.count.to_string()]);
@@ -536,40 +651,105 @@ impl Bench {
         if let Some(r) = rate {
             cmd.args(["--rate-hz", &r.to_string()]);
         }
+        if one {
+            cmd.arg("--one-process");
+        }
         Ok(cmd)
     }
 
-    /// Syscalls per lockstep tick of the full loop, of it with one
-    /// controller process, and of the floor, each under `perf stat`; and
-    /// why not, where perf does not run.
+    /// The `--set`s of a lockstep run of `ticks` ticks.
+    fn lockstep_sets(&self, ticks: u64) -> Vec<String> {
+        vec![
+            "loop.mode=lockstep".to_string(),
+            format!("loop.ticks={ticks}"),
+            format!("run.duration_s={}", ticks as f64 * self.s.dynamics.dt_s),
+        ]
+    }
+
+    /// Round `round` of lockstep loop `which`: an N/10-tick and an N-tick
+    /// run, and what the longer one cost more per extra tick.
+    fn steady(&self, which: LockLoop, round: u32, n: u64) -> anyhow::Result<Steady> {
+        let short = (n / 10).max(10);
+        // The threads loop runs in this process; the others are children.
+        let who = if which == LockLoop::Threads { libc::RUSAGE_SELF } else { libc::RUSAGE_CHILDREN };
+        let mut at = [(0.0, 0.0, 0.0); 2];
+        for (k, ticks) in [short, n].into_iter().enumerate() {
+            let dir = self.cfg.dir.join(format!("lockstep-{}-{round}-{ticks}", which.name()));
+            let (cpu0, ctx0) = usage(who);
+            let rate = self.lockstep_run(which, &dir, ticks)?;
+            let (cpu1, ctx1) = usage(who);
+            at[k] = (cpu1 - cpu0, ctx1 - ctx0, rate);
+        }
+        let extra = (n - short) as f64;
+        Ok(Steady {
+            ticks_per_s: at[1].2,
+            cpu_us_per_tick: (at[1].0 - at[0].0) * 1e6 / extra,
+            ctx_switches_per_tick: (at[1].1 - at[0].1) / extra,
+        })
+    }
+
+    /// One lockstep run of `which`, `ticks` ticks, into `dir`: its ticks
+    /// per second (a figure summary.json has as null counts as 0).
+    fn lockstep_run(&self, which: LockLoop, dir: &Path, ticks: u64) -> anyhow::Result<f64> {
+        let sets = self.lockstep_sets(ticks);
+        let or_zero = |x: f64| if x.is_nan() { 0.0 } else { x };
+        Ok(match which {
+            LockLoop::Full | LockLoop::One => {
+                let one = which == LockLoop::One;
+                or_zero(self.process_run(dir, &sets, false, one, &mut Acc::default())?.achieved_rate_hz)
+            }
+            LockLoop::Threads => self.threads_run(dir, &sets)?.0.achieved_rate_hz,
+            LockLoop::Floor | LockLoop::FloorOne => {
+                let one = which == LockLoop::FloorOne;
+                self.floor_run(dir, (ticks, None, one), &mut Acc::default())?.ticks_per_s
+            }
+        })
+    }
+
+    /// Syscalls per steady-state lockstep tick of the full loop, of it with
+    /// one controller process, and of the floor, each under `perf stat`
+    /// for N/10 and N ticks; and why not, where perf does not run.
     fn syscalls(&self, dir: &Path) -> anyhow::Result<Syscalls> {
         std::fs::create_dir_all(dir)?;
-        let n = self.cfg.lockstep_ticks;
-        let run = |one: bool| -> anyhow::Result<std::process::Command> {
+        let n = self.cfg.lockstep_ticks.max(20);
+        let short = (n / 10).max(10);
+        let run = |one: bool, ticks: u64| -> anyhow::Result<std::process::Command> {
             let mut c = std::process::Command::new(this_exe()?);
-            c.args(["run", "--quiet", "--out"]).arg(dir.join(if one { "one" } else { "full" }));
+            let name = format!("{}-{ticks}", if one { "one" } else { "full" });
+            c.args(["run", "--quiet", "--out"]).arg(dir.join(name));
             if let Some(p) = &self.cfg.scenario {
                 c.arg(p);
             }
-            for s in &self.cfg.set {
+            for s in self.cfg.set.iter().chain(&self.lockstep_sets(ticks)) {
                 c.args(["--set", s]);
             }
-            c.args(["--set", "loop.mode=lockstep", "--set", &format!("loop.ticks={n}")]);
-            c.args(["--set", &format!("run.duration_s={}", n as f64 * self.s.dynamics.dt_s)]);
             if one {
                 c.args(["--set", "loop.sail_processes=one"]);
             }
             Ok(c)
         };
-        let per = |r: Result<f64, String>| r.map(|x| x / n as f64);
-        let full = per(perf_syscalls(&mut run(false)?, &dir.join("full.perf")));
-        let one = per(perf_syscalls(&mut run(true)?, &dir.join("one.perf")));
-        let floor = per(perf_syscalls(&mut self.floor_command(&dir.join("floor"), n, None)?, &dir.join("floor.perf")));
-        let why = [&full, &one, &floor].iter().find_map(|r| r.as_ref().err().cloned()).unwrap_or_else(|| {
-            "perf stat -e raw_syscalls:sys_enter over each lockstep run (the orchestrator of sailtow run included)"
-                .into()
+        let floor = |ticks: u64, one: bool| {
+            let name = format!("floor-{}{ticks}", if one { "one-" } else { "" });
+            self.floor_command(&dir.join(name), ticks, None, one)
+        };
+        let count = |mut c: std::process::Command, name: String| perf_syscalls(&mut c, &dir.join(name));
+        let per = |long: Result<f64, String>, short_: Result<f64, String>| -> Result<f64, String> {
+            Ok((long? - short_?) / (n - short) as f64)
+        };
+        let full = per(count(run(false, n)?, "full.perf".into()), count(run(false, short)?, "full-short.perf".into()));
+        let one = per(count(run(true, n)?, "one.perf".into()), count(run(true, short)?, "one-short.perf".into()));
+        let fl =
+            per(count(floor(n, false)?, "floor.perf".into()), count(floor(short, false)?, "floor-short.perf".into()));
+        let fl1 = per(
+            count(floor(n, true)?, "floor-one.perf".into()),
+            count(floor(short, true)?, "floor-one-short.perf".into()),
+        );
+        let how = [&full, &one, &fl, &fl1].iter().find_map(|r| r.as_ref().err().cloned()).unwrap_or_else(|| {
+            format!(
+                "perf stat -e raw_syscalls:sys_enter over all the processes of a {n}- and a {short}-tick run, the difference per tick"
+            )
         });
-        Ok((full.ok(), one.ok(), floor.ok(), why))
+        Ok(Syscalls { full: full.ok(), one: one.ok(), floor: fl.ok(), floor_one: fl1.ok(), how })
     }
 
     /// The full loop on threads in this process (crossbeam channels), with

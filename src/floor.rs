@@ -1,7 +1,7 @@
 //! The library's floor: a minimal plant-and-sails loop written directly on
 //! iceoryx2 (`ipc::Service`, the library's own service variant), with
 //! sailtow's message types and sizes and the same processes (a plant and
-//! one process per sail), and nothing else: no dynamics, no control law,
+//! one process per sail, or one for all the sails), and nothing else: no dynamics, no control law,
 //! no injection, no files but its result, none of `node`'s code. Waits are
 //! the cheapest the library allows: poll(2) on the listener's socket, then
 //! `Listener::try_wait` (measured: `blocking_wait` makes about twice the
@@ -15,14 +15,17 @@
 //! was sent by its deadline.
 //!
 //! `sailtow-floor run --run-id ID --sails N --ticks K [--rate-hz R]
-//! --out DIR` starts the plant and the sails as processes of its own
-//! executable and writes `DIR/floor.json` and `DIR/latency.hlog`.
+//! [--one-process] --out DIR` starts the plant and the sails as processes
+//! of its own executable (one per sail, or with `--one-process` one for
+//! all, as `loop.sail_processes = "one"`) and writes `DIR/floor.json` and
+//! `DIR/latency.hlog`.
 
 use crate::clock::{Clock, Monotonic, Periodic};
-use crate::measure::{HlogWriter, Percentiles, Recorder};
+use crate::measure::{HlogWriter, Percentiles, new_histogram};
 use crate::msg::{FLAG_STOP, MAX_SAILS, PlantState, SailControl, WIRE_VERSION};
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
+use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -47,7 +50,7 @@ struct Common {
 
 #[derive(Debug, Subcommand)]
 enum Role {
-    /// Start the plant and one process per sail; wait for them.
+    /// Start the plant and the sail processes; wait for them.
     Run {
         #[command(flatten)]
         c: Common,
@@ -61,13 +64,13 @@ enum Role {
         #[command(flatten)]
         p: PlantArgs,
     },
-    /// One sail.
+    /// One sail process, playing the sails named (`--sail` repeated).
     Sail {
         #[command(flatten)]
         c: Common,
-        /// Which sail.
-        #[arg(long)]
-        sail: usize,
+        /// Which sail (repeat it for one process playing several).
+        #[arg(long, required = true)]
+        sail: Vec<usize>,
     },
 }
 
@@ -85,6 +88,10 @@ struct PlantArgs {
     /// Folder for floor.json and latency.hlog.
     #[arg(long)]
     out: PathBuf,
+    /// One sail process for every sail (sailtow's `loop.sail_processes =
+    /// "one"`), instead of one process per sail.
+    #[arg(long)]
+    one_process: bool,
 }
 
 /// floor.json.
@@ -153,7 +160,7 @@ pub fn main(cli: FloorCli) -> anyhow::Result<()> {
     match cli.role {
         Role::Run { c, p } => run(&c, &p),
         Role::Plant { c, p } => plant(&c, &p),
-        Role::Sail { c, sail } => sail_loop(&c, sail),
+        Role::Sail { c, sail } => sail_loop(&c, &sail),
     }
 }
 
@@ -167,12 +174,19 @@ fn run(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
     if let Some(r) = p.rate_hz {
         args.extend(["--rate-hz".into(), r.to_string()]);
     }
+    if p.one_process {
+        args.push("--one-process".into());
+    }
     let mut plant = std::process::Command::new(&exe).args(&args).spawn().context("start the floor's plant")?;
+    let groups: Vec<Vec<usize>> =
+        if p.one_process { vec![(0..c.sails).collect()] } else { (0..c.sails).map(|i| vec![i]).collect() };
     let mut sails = Vec::new();
-    for i in 0..c.sails {
+    for g in groups {
         let mut a: Vec<String> = vec!["sail".into()];
         a.extend(common.iter().cloned());
-        a.extend(["--sail".into(), i.to_string()]);
+        for i in g {
+            a.extend(["--sail".into(), i.to_string()]);
+        }
         sails.push(std::process::Command::new(&exe).args(&a).spawn().context("start a floor sail")?);
     }
     let st = plant.wait()?;
@@ -252,7 +266,7 @@ impl FloorPlant {
     }
 
     /// Wait (20 s at most) for a publisher on every control service and a
-    /// subscriber per sail on the state.
+    /// subscriber per sail process (`n`) on the state.
     fn wait_connected(&self, n: usize) -> anyhow::Result<()> {
         let t0 = Monotonic.now_ns();
         while self.ctl.iter().any(|s| s.dynamic_config().number_of_publishers() == 0)
@@ -297,9 +311,9 @@ impl FloorPlant {
 fn plant(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
     let (run, n) = (&c.run_id, c.sails.min(MAX_SAILS));
     let fp = FloorPlant::create(run, n)?;
-    fp.wait_connected(n)?;
+    fp.wait_connected(if p.one_process { 1 } else { n })?;
     let clock = Monotonic;
-    let mut rtt = Recorder::new("round_trip");
+    let mut rtt = new_histogram();
     let period_ns = p.rate_hz.map(|r| (1e9 / r).round() as u64);
     let start_wall = clock.wall_now();
     let start = clock.now_ns();
@@ -323,7 +337,7 @@ fn plant(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
         m.t_pub_ns = clock.now_ns();
         fp.publish(&m)?;
         let (last_sent, last_seen) = fp.collect(k, &mut got)?;
-        rtt.record(last_seen - m.t_pub_ns);
+        rtt.saturating_record((last_seen - m.t_pub_ns).max(1));
         if last_sent <= deadline_ns {
             complete += 1;
         }
@@ -339,46 +353,58 @@ fn plant(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
         ticks_per_s: p.ticks as f64 / wall_s.max(1e-9),
         complete,
         missed,
-        round_trip: Percentiles::of(&rtt.total),
+        round_trip: Percentiles::of(&rtt),
     };
     write(&p.out, &rtt, start_wall, r)
 }
 
-fn write(dir: &Path, rtt: &Recorder, start: std::time::SystemTime, r: FloorResult) -> anyhow::Result<()> {
+fn write(dir: &Path, rtt: &Histogram<u64>, start: std::time::SystemTime, r: FloorResult) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let f = std::fs::File::create(dir.join("latency.hlog")).context("latency.hlog")?;
     let mut h = HlogWriter::new(std::io::BufWriter::new(f), start, "sailtow-floor", r.wall_s)?;
-    let mut one = [rtt.total.clone()];
-    h.interval_hists(std::slice::from_ref(&rtt.tag), &mut one, start, std::time::Duration::from_secs_f64(r.wall_s))?;
+    let mut one = [rtt.clone()];
+    h.interval_hists(&["round_trip".to_string()], &mut one, start, std::time::Duration::from_secs_f64(r.wall_s))?;
     std::fs::write(dir.join("floor.json"), serde_json::to_string_pretty(&r)? + "\n").context("floor.json")?;
     Ok(())
 }
 
-fn sail_loop(c: &Common, sail: usize) -> anyhow::Result<()> {
+fn sail_loop(c: &Common, sails: &[usize]) -> anyhow::Result<()> {
     let run = &c.run_id;
-    let node = node(&format!("floor-sail-{sail}-{run}"))?;
+    let label = sails.iter().map(ToString::to_string).collect::<Vec<_>>().join("-");
+    let node = node(&format!("floor-sail-{label}-{run}"))?;
     let st_name = name(run, "state")?;
     let ev_name = name(run, "control")?;
     let clock = Monotonic;
     let t0 = clock.now_ns();
     let (state, state_ev, ctl, ctl_ev) = loop {
+        let ctl: Result<Vec<_>, _> = sails
+            .iter()
+            .map(|i| {
+                let n = name(run, &format!("control/{i}"))?;
+                node.service_builder(&n).publish_subscribe::<SailControl>().open().map_err(|e| anyhow::anyhow!("{e:?}"))
+            })
+            .collect();
         let r = (
             node.service_builder(&st_name).publish_subscribe::<PlantState>().open(),
             node.service_builder(&st_name).event().open(),
-            node.service_builder(&name(run, &format!("control/{sail}"))?).publish_subscribe::<SailControl>().open(),
+            ctl,
             node.service_builder(&ev_name).event().open(),
         );
         if let (Ok(a), Ok(b), Ok(c), Ok(d)) = r {
             break (a, b, c, d);
         }
         if clock.now_ns() - t0 > 20_000_000_000 {
-            bail!("floor sail {sail}: the plant's services did not appear within 20 s");
+            bail!("floor sail {label}: the plant's services did not appear within 20 s");
         }
         clock.sleep_ns(1_000_000);
     };
     let sub = ok!(state.subscriber_builder().create(), "subscriber");
     let listener = ok!(state_ev.listener_builder().create(), "listener");
-    let publisher = ok!(ctl.publisher_builder().create(), "publisher");
+    let publishers = ctl
+        .iter()
+        .map(|s| s.publisher_builder().create())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| anyhow::anyhow!("publisher: {e:?}"))?;
     let notifier = ok!(ctl_ev.notifier_builder().create(), "notifier");
     loop {
         wait(&listener)?;
@@ -390,20 +416,22 @@ fn sail_loop(c: &Common, sail: usize) -> anyhow::Result<()> {
         if flags & FLAG_STOP != 0 {
             return Ok(());
         }
-        let t_recv_ns = clock.now_ns();
-        let t_send_ns = clock.now_ns();
-        let msg = SailControl {
-            version: WIRE_VERSION,
-            sail: sail as u32,
-            tick,
-            seq: tick,
-            t_recv_ns,
-            t_send_ns,
-            compute_ns: 0,
-            accel_m_s2: [0.0; 3],
-        };
-        let sample = ok!(publisher.loan_uninit(), "loan");
-        ok!(sample.write_payload(msg).send(), "send");
+        for (&sail, publisher) in sails.iter().zip(&publishers) {
+            let t_recv_ns = clock.now_ns();
+            let t_send_ns = clock.now_ns();
+            let msg = SailControl {
+                version: WIRE_VERSION,
+                sail: sail as u32,
+                tick,
+                seq: tick,
+                t_recv_ns,
+                t_send_ns,
+                compute_ns: 0,
+                accel_m_s2: [0.0; 3],
+            };
+            let sample = ok!(publisher.loan_uninit(), "loan");
+            ok!(sample.write_payload(msg).send(), "send");
+        }
         ok!(notifier.notify(), "notify");
     }
 }

@@ -49,7 +49,7 @@ pub struct BenchArgs {
 fn row(name: &str, m: &Measured) {
     let l = &m.latency;
     println!(
-        "  {name:<14} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>9.3}% {:>6.2}",
+        "  {name:<21} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>9.3}% {:>6.2}",
         l.p50_us,
         l.p90_us,
         l.p99_us,
@@ -122,7 +122,7 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
     );
     for r in &report.rates {
         println!(
-            "{} Hz                    p50       p90       p99     p99.9        max  complete   cpu [µs, cores]",
+            "{} Hz                           p50       p90       p99     p99.9        max  complete   cpu [µs, cores]",
             r.rate_hz
         );
         row("timer floor", &r.timer_floor);
@@ -131,9 +131,13 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         row("threads", &r.threads_loop);
         row("one process", &r.full_loop_one_process);
         row("library floor", &r.library_floor);
+        row("lib. floor, one proc.", &r.library_floor_one_process);
         println!(
-            "  p99 ratios: full / library floor = {:.2}, full / IPC floor = {:.2}, IPC floor / timer floor = {:.2}",
-            r.full_over_library_floor_p99, r.full_over_ipc_floor_p99, r.ipc_floor_over_timer_floor_p99
+            "  p99 ratios: full / library floor = {:.2}, one process / library floor with one process = {:.2}, full / IPC floor = {:.2}, IPC floor / timer floor = {:.2}",
+            r.full_over_library_floor_p99,
+            r.one_process_over_library_floor_p99,
+            r.full_over_ipc_floor_p99,
+            r.ipc_floor_over_timer_floor_p99
         );
     }
     println!(
@@ -143,25 +147,39 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         report.lockstep.lockstep_inprocess_ticks_per_s
     );
     let opt = |x: Option<f64>| x.map_or("–".to_string(), |v| format!("{v:.1}"));
-    println!("lockstep per tick          ticks/s   cpu [µs]  ctx switches  syscalls");
+    let n = report.lockstep.ticks;
+    println!(
+        "lockstep per steady-state tick ({n} − {} ticks, median of {rounds} interleaved rounds)\n                           ticks/s   cpu [µs]  ctx switches  syscalls",
+        (n / 10).max(10)
+    );
     for (name, p) in [
         ("full loop", &report.lockstep.full_loop),
+        ("threads", &report.lockstep.threads_loop),
         ("one process", &report.lockstep.full_loop_one_process),
         ("library floor", &report.library_floor.per_tick),
+        ("lib. floor, one proc.", &report.library_floor.one_process),
     ] {
         println!(
-            "  {name:<20} {:>10.0} {:>10.2} {:>13.2} {:>9}",
+            "  {name:<21} {:>10.0} {:>10.2} {:>13.2} {:>9}",
             p.lockstep_ticks_per_s,
             p.cpu_us_per_tick,
             p.ctx_switches_per_tick,
             opt(p.syscalls_per_tick)
         );
     }
-    println!(
-        "  full / library floor: lockstep {:.2} (target ≥ 0.95), cpu {:.2} (target ≤ 1.10), 1 kHz p99 {} (target ≤ 1.10); syscalls: {}",
-        report.full_over_library_floor_lockstep,
-        report.full_over_library_floor_cpu,
-        report.full_over_library_floor_p99_1khz.map_or("–".into(), |v| format!("{v:.2}")),
-        report.library_floor.perf
-    );
+    let list = |v: &[f64]| v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(", ");
+    // One process is measured against the floor with one sail process.
+    for (name, r) in
+        [("full", &report.full_over_library_floor), ("one process", &report.one_process_over_library_floor)]
+    {
+        println!(
+            "  {name} / library floor: lockstep {:.2} (rounds {}; target ≥ 0.95), cpu {:.2} (rounds {}; target ≤ 1.10), 1 kHz p99 {} (target ≤ 1.10)",
+            r.lockstep,
+            list(&r.per_round_lockstep),
+            r.cpu,
+            list(&r.per_round_cpu),
+            r.p99_1khz.map_or("–".into(), |v| format!("{v:.2}")),
+        );
+    }
+    println!("  syscalls: {}", report.library_floor.perf);
 }

@@ -55,12 +55,15 @@ impl Percentiles {
     }
 }
 
-/// A cumulative histogram and its current one-second interval.
+/// A histogram recorded by interval: a value goes into the current
+/// interval only (one write per value on the tick thread), and the
+/// intervals are folded into the total as they are written
+/// ([`Recorder::fold`], or the plant's writer thread).
 #[derive(Debug, Clone)]
 pub struct Recorder {
     /// Tag in the interval log and file stem of the .hgrm.
     pub tag: String,
-    /// Everything so far.
+    /// Every interval folded so far.
     pub total: Histogram<u64>,
     /// Since the last interval was written.
     pub interval: Histogram<u64>,
@@ -75,16 +78,22 @@ impl Recorder {
 
     /// Record a value [ns] (clamped to the histogram's range).
     pub fn record(&mut self, ns: u64) {
-        self.total.saturating_record(ns.max(1));
         self.interval.saturating_record(ns.max(1));
     }
 
     /// Record a value [ns] with coordinated-omission correction for the
     /// expected interval between samples [ns].
     pub fn record_correct(&mut self, ns: u64, expected_interval_ns: u64) {
-        let v = ns.clamp(1, self.total.high());
-        let _ = self.total.record_correct(v, expected_interval_ns);
+        let v = ns.clamp(1, self.interval.high());
         let _ = self.interval.record_correct(v, expected_interval_ns);
+    }
+
+    /// Fold the current interval into the total and start a new one.
+    pub fn fold(&mut self) {
+        if !self.interval.is_empty() {
+            let _ = self.total.add(&self.interval);
+            self.interval.reset();
+        }
     }
 }
 
@@ -227,11 +236,15 @@ mod tests {
         for v in 1..=1000u64 {
             r.record(v * 1000);
         }
+        assert!(r.total.is_empty(), "a value goes into the interval only");
+        r.fold();
+        assert!(r.interval.is_empty());
         let p = Percentiles::of(&r.total);
         assert_eq!(p.count, 1000);
         assert!((p.p50_us - 500.0).abs() <= 1.0 && (p.max_us - 1000.0).abs() <= 1.0);
         let mut c = Recorder::new("y");
         c.record_correct(10_000_000, 1_000_000); // one 10 ms stall at a 1 ms interval
+        c.fold();
         assert_eq!(c.total.len(), 10);
     }
 
@@ -245,11 +258,12 @@ mod tests {
         let mut w = HlogWriter::new(Vec::new(), t0, "test", 1.0).unwrap();
         let tags = [a.tag.clone(), b.tag.clone()];
         w.interval_hists(&tags, &mut [a.interval.clone(), b.interval.clone()], t0, Duration::from_secs(1)).unwrap();
-        a.interval.reset();
-        b.interval.reset();
+        a.fold();
+        b.fold();
         a.record(130_000);
         let next = t0 + Duration::from_secs(1);
         w.interval_hists(&tags, &mut [a.interval.clone(), b.interval.clone()], next, Duration::from_secs(1)).unwrap();
+        a.fold();
         let bytes = w.into_inner();
         let text = String::from_utf8(bytes.clone()).unwrap();
         assert!(text.contains("#[Histogram log format version 1.3]"));
@@ -276,6 +290,7 @@ mod tests {
         for v in 1..=100u64 {
             r.record(v * 1000);
         }
+        r.fold();
         let text = hgrm(&r.total);
         assert!(text.contains("#[Max     ="));
         let last_total: u64 = text

@@ -307,11 +307,13 @@ impl SailPort for IpcSailPort {
         // Wait for a wake-up (or a poll period), drain them; then the
         // subscriber is polled whatever woke us.
         wait_listener(&self.listener, POLL_MS);
+        // Keep the newest sample (an older one is released as it is
+        // replaced) and copy its 1592 B out once.
         let mut newest = None;
         while let Some(s) = ipc(self.sub.receive(), || format!("receive on {}", self.st_name))? {
-            newest = Some(*s);
+            newest = Some(s);
         }
-        Ok(newest)
+        Ok(newest.map(|s| *s))
     }
 
     fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {

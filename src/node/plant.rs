@@ -318,8 +318,9 @@ impl PlantRun {
     {
         let k = self.tick.k();
         pacing.published(t_pub_ns);
+        // One drain per wake-up: each one reads every control subscriber.
+        self.inbox.drain(port, k, &mut self.flights, &mut self.counts, &mut self.meas)?;
         loop {
-            self.inbox.drain(port, k, &mut self.flights, &mut self.counts, &mut self.meas)?;
             if self.inbox.all() || pacing.wait(port)? == Next::Deadline {
                 return Ok(false);
             }

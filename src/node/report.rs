@@ -97,7 +97,7 @@ struct Snapshot {
 pub struct Reporter {
     full_tx: Option<crossbeam_channel::Sender<Snapshot>>,
     free_rx: crossbeam_channel::Receiver<Snapshot>,
-    thread: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+    thread: Option<std::thread::JoinHandle<(Vec<Histogram<u64>>, std::io::Result<()>)>>,
     report_ns: u64,
     last_report_ns: u64,
     last_interval_ns: u64,
@@ -145,29 +145,32 @@ impl Reporter {
                 at: IntervalCounts::default(),
             });
         }
-        // The writer also keeps the round trip so far for the status line,
-        // and empties every histogram before the snapshot goes back.
-        let thread = std::thread::spawn(move || -> std::io::Result<()> {
+        // The writer folds each interval into the run's totals (the tick
+        // thread records a value once), shows the round trip so far on the
+        // status line, and empties every histogram before the snapshot
+        // goes back.
+        let thread = std::thread::spawn(move || -> (Vec<Histogram<u64>>, std::io::Result<()>) {
             // Compressing the interval log is a burst of CPU once a report
             // period: off the CPUs the loop needs (a refusal only costs timing).
             let _ = crate::rt::background_thread();
             let mut result = Ok(());
             let mut prev = IntervalCounts::default();
-            let mut rtt_so_far = new_histogram();
+            let mut totals: Vec<Histogram<u64>> = (0..tags.len()).map(|_| new_histogram()).collect();
             for mut snap in full_rx {
-                if let Some(rtt) = snap.hists.first() {
-                    if result.is_ok() {
-                        let q = |x: f64| rtt.value_at_quantile(x) as f64 / 1e3;
-                        let p = (!rtt.is_empty()).then(|| (q(0.5), q(0.99), rtt.max() as f64 / 1e3));
-                        result =
-                            write_interval_row(&mut intervals, snap.t_s, snap.len.as_secs_f64(), &snap.at, &prev, p)
-                                .map_err(|e| std::io::Error::other(format!("intervals.csv: {e}")));
-                    }
-                    let _ = rtt_so_far.add(rtt);
+                if let Some(rtt) = snap.hists.first()
+                    && result.is_ok()
+                {
+                    let q = |x: f64| rtt.value_at_quantile(x) as f64 / 1e3;
+                    let p = (!rtt.is_empty()).then(|| (q(0.5), q(0.99), rtt.max() as f64 / 1e3));
+                    result = write_interval_row(&mut intervals, snap.t_s, snap.len.as_secs_f64(), &snap.at, &prev, p)
+                        .map_err(|e| std::io::Error::other(format!("intervals.csv: {e}")));
+                }
+                for (t, h) in totals.iter_mut().zip(&snap.hists) {
+                    let _ = t.add(h);
                 }
                 prev = snap.at;
-                if let Some(planned) = status {
-                    print_status(&snap, planned, &rtt_so_far);
+                if let (Some(planned), Some(rtt_so_far)) = (status, totals.first()) {
+                    print_status(&snap, planned, rtt_so_far);
                 }
                 if result.is_ok() {
                     result = hlog.interval_hists(&tags, &mut snap.hists, snap.from, snap.len);
@@ -180,7 +183,7 @@ impl Reporter {
             if status.is_some() {
                 eprintln!();
             }
-            result
+            (totals, result)
         });
         Ok(Self {
             full_tx: Some(full_tx),
@@ -227,7 +230,9 @@ impl Reporter {
         }
     }
 
-    /// The last interval, then wait for the writer to finish.
+    /// The last interval, then wait for the writer to finish; `meas`'s
+    /// totals are then the whole run's (an interval the writer never got is
+    /// folded in here).
     ///
     /// # Errors
     /// The writer's first error (latency.hlog or intervals.csv).
@@ -237,11 +242,20 @@ impl Reporter {
         }
         self.full_tx = None;
         let fe = |source| crate::runfolder::FileError { what: "latency.hlog".into(), source };
-        match self.thread.take().map(std::thread::JoinHandle::join) {
-            Some(Ok(r)) => r.map_err(fe),
+        let result = match self.thread.take().map(std::thread::JoinHandle::join) {
+            Some(Ok((totals, r))) => {
+                for (rec, t) in meas.all().zip(totals) {
+                    rec.total = t;
+                }
+                r.map_err(fe)
+            }
             Some(Err(_)) => Err(fe(std::io::Error::other("writer thread panicked"))),
             None => Ok(()),
+        };
+        for rec in meas.all() {
+            rec.fold();
         }
+        result
     }
 }
 

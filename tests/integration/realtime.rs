@@ -127,6 +127,20 @@ fn bench_passes_realtime_settings_to_its_runs() {
         // SCHED_OTHER: the slack asked for is in force.
         assert_eq!(p["timer_slack_ns"], 20000, "{p}");
     }
+    // The library floor and the ratios to it (issue 13), each lockstep
+    // figure with one entry per round.
+    let lf = &j["library_floor"];
+    for key in ["lockstep_ticks_per_s", "cpu_us_per_tick", "ctx_switches_per_tick"] {
+        assert!(lf[key].as_f64().is_some_and(|x| x > 0.0), "library_floor.{key}: {lf}");
+        assert!(lf["one_process"][key].as_f64().is_some_and(|x| x > 0.0), "library_floor.one_process.{key}: {lf}");
+    }
+    assert!(lf["round_trip_1khz"]["p99_us"].as_f64().is_some_and(|x| x > 0.0), "{lf}");
+    assert_eq!(lf["per_round_ticks_per_s"].as_array().map(Vec::len), Some(1), "{lf}");
+    for key in ["full_over_library_floor_lockstep", "full_over_library_floor_cpu", "full_over_library_floor_p99_1khz"] {
+        assert!(j[key].as_f64().is_some_and(|x| x > 0.0), "{key}: {}", j[key]);
+    }
+    assert!(j["one_process_over_library_floor"]["cpu"].as_f64().is_some_and(|x| x > 0.0));
+    assert_eq!(j["lockstep"]["full_loop"]["per_round_cpu_us_per_tick"].as_array().map(Vec::len), Some(1));
     let run = read_json(&d.join("runs/full-1000-0/summary.json"));
     assert_eq!(run["realtime_settings"]["requested"]["timer_slack_ns"], 20000);
     assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());

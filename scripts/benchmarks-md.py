@@ -1,0 +1,248 @@
+#!/usr/bin/env python3
+"""Writes BENCHMARKS.md from the files scripts/bench.sh leaves in its
+output folder. Every sentence that states a figure is made here from the
+bench JSON (or the other measured files) of that run; the fixed text only
+explains what is measured and how.
+
+Usage: benchmarks-md.py OUT_DIR DURATION_S RT_FLAGS ONE_FLAGS > BENCHMARKS.md
+"""
+import datetime
+import json
+import re
+import subprocess
+import sys
+
+out, dur, rt_flags, one_flags = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
+
+
+def load(name):
+    with open(f"{out}/{name}") as f:
+        return json.load(f)
+
+
+def text(name):
+    try:
+        with open(f"{out}/{name}") as f:
+            return f.read().rstrip("\n")
+    except FileNotFoundError:
+        return f"({name} was not written)"
+
+
+benches = [
+    ("default scheduling", "bench", ""),
+    ("SCHED_FIFO", "bench-rt", rt_flags),
+    ("everything on CPU 1", "bench-one-cpu", one_flags),
+]
+b = {key: load(f"{key}.json") for _, key, _ in benches}
+sim = load("sim.json")
+layouts = load("layouts/where-time-goes.json")
+crit = text("criterion.txt")
+alloc = text("alloc.txt")
+rustc = subprocess.run(["rustc", "--version"], capture_output=True, text=True).stdout.strip()
+today = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")
+
+
+def rate(bb, hz):
+    return next((r for r in bb["rates"] if r["rate_hz"] == hz), None)
+
+
+def verdict(ok):
+    return "met" if ok else "**not met**"
+
+
+def f2(x):
+    return "–" if x is None else f"{x:.2f}"
+
+
+def pct(x):
+    return f"{100 * x:.2f} %"
+
+
+def rounds(v, fmt="{:.2f}"):
+    return ", ".join(fmt.format(x) for x in v)
+
+
+def crit_ms(name):
+    # The median of a criterion line "name time: [lo unit mid unit hi unit]", in ms.
+    m = re.search(re.escape(name) + r"\s+time:\s+\[\S+ \S+ (\S+) (\S+)", crit)
+    if not m:
+        return None
+    return float(m.group(1)) * {"ns": 1e-6, "µs": 1e-3, "us": 1e-3, "ms": 1.0, "s": 1e3}[m.group(2)]
+
+
+# ---- the targets -----------------------------------------------------------
+rows = []
+for label, key, _ in benches:
+    bb = b[key]
+    for who, r in (("6 sail processes", bb["full_over_library_floor"]), ("one sail process", bb["one_process_over_library_floor"])):
+        rows.append((f"lockstep ticks/s ≥ 0.95 × the library floor, {who} ({label})",
+                     f"{f2(r['lockstep'])} × (rounds: {rounds(r['per_round_lockstep'])})", verdict(r["lockstep"] >= 0.95)))
+        rows.append((f"CPU per lockstep tick ≤ 1.10 × the library floor, {who} ({label})",
+                     f"{f2(r['cpu'])} × (rounds: {rounds(r['per_round_cpu'])})", verdict(r["cpu"] <= 1.10)))
+        p = r["p99_1khz"]
+        rows.append((f"1 kHz uncensored round-trip p99 ≤ 1.10 × the library floor's, {who} ({label})",
+                     f"{f2(p)} ×", verdict(p is not None and p <= 1.10)))
+for label, key, _ in benches:
+    bb = b[key]
+    x = rate(bb, 1000.0)
+    if x:
+        rows.append((f"1 kHz full loop: ≥ 99.9 % of ticks complete ({label})", pct(x["full_loop"]["complete_fraction"]),
+                     verdict(x["full_loop"]["complete_fraction"] >= 0.999)))
+    x = rate(bb, 10000.0)
+    if x:
+        rows.append((f"10 kHz full loop: ≥ 99.5 % of ticks complete ({label})", pct(x["full_loop"]["complete_fraction"]),
+                     verdict(x["full_loop"]["complete_fraction"] >= 0.995)))
+    l = bb["lockstep"]["lockstep_ipc_ticks_per_s"]
+    rows.append((f"lockstep over iceoryx2, 6 sail processes: ≥ 30,000 ticks/s ({label})", f"{l:.0f} ticks/s", verdict(l >= 30000)))
+c = crit_ms("sim/loose_2_days_6_sails_full")
+s = sim["sail_steps_per_s"]
+if c is not None:
+    cs = sim["sail_steps"] / (c * 1e-3)
+    rows.append(("in-process simulation: ≥ 5 million sail-steps/s (full, RK4, one core)",
+                 f"{cs / 1e6:.2f} M sail-steps/s (criterion, the simulation alone); {s / 1e6:.2f} M with `sailtow sim` writing its files (median of 5)",
+                 verdict(cs >= 5e6)))
+else:
+    rows.append(("in-process simulation: ≥ 5 million sail-steps/s (full, RK4, one core)",
+                 f"{s / 1e6:.2f} M sail-steps/s (`sailtow sim`, median of 5)", verdict(s >= 5e6)))
+v = crit_ms("deflection_8y_daily_output")
+rows.append(("8-year deflection: ≤ 20 ms", "not measured" if v is None else f"{v:.1f} ms (daily output)",
+             verdict(v is not None and v <= 20.0)))
+counts = re.findall(r"((?:lockstep|realtime)[^:]*): heap allocations in (\d+) steady-state ticks: plant (\d+), sail (\d+)", alloc, re.M)
+if counts:
+    zero = all(p == "0" and q == "0" for _, _, p, q in counts)
+    rows.append(("0 heap allocations in a steady-state tick of the plant and of a sail",
+                 "; ".join(f"{m}: plant {p}, sail {q} in {n} ticks" for m, n, p, q in counts), verdict(zero)))
+else:
+    rows.append(("0 heap allocations in a steady-state tick of the plant and of a sail", "the test did not run", verdict(False)))
+
+# ---- sentences from the default run ---------------------------------------
+d = b["bench"]
+ls, lf = d["lockstep"], d["library_floor"]
+full, one, thr = ls["full_loop"], ls["full_loop_one_process"], ls["threads_loop"]
+fl, fl1 = lf, lf["one_process"]
+n_ticks = ls["ticks"]
+short = max(n_ticks // 10, 10)
+sys_s = lambda x: "–" if x is None else f"{x:.1f}"
+reading = [
+    f"In the default-scheduling run, one lockstep tick of the full loop with 6 sail processes took "
+    f"{full['cpu_us_per_tick']:.1f} µs of CPU over all its processes, {full['ctx_switches_per_tick']:.2f} context switches "
+    f"and {sys_s(full['syscalls_per_tick'])} syscalls; the library floor, with the same processes and messages, took "
+    f"{fl['cpu_us_per_tick']:.1f} µs, {fl['ctx_switches_per_tick']:.2f} switches and {sys_s(fl['syscalls_per_tick'])} syscalls.",
+    f"With one sail process for all six sails, the full loop took {one['cpu_us_per_tick']:.1f} µs, "
+    f"{one['ctx_switches_per_tick']:.2f} switches and {sys_s(one['syscalls_per_tick'])} syscalls per tick, and the floor in "
+    f"that layout {fl1['cpu_us_per_tick']:.1f} µs, {fl1['ctx_switches_per_tick']:.2f} switches and {sys_s(fl1['syscalls_per_tick'])} syscalls.",
+    f"The same full loop on threads over crossbeam in one process took {thr['cpu_us_per_tick']:.1f} µs and "
+    f"ran {thr['lockstep_ticks_per_s']:.0f} ticks/s, against {full['lockstep_ticks_per_s']:.0f} ticks/s over iceoryx2 with 6 sail processes "
+    f"and {one['lockstep_ticks_per_s']:.0f} with one.",
+]
+x1 = rate(d, 1000.0)
+if x1:
+    rt1 = rate(b["bench-rt"], 1000.0)
+    reading.append(
+        f"At 1 kHz the bare timer's wake-up lateness had a p99 of {x1['timer_floor']['p99_us']:.1f} µs under the default "
+        f"scheduling" + (f" and {rt1['timer_floor']['p99_us']:.1f} µs under SCHED_FIFO" if rt1 else "")
+        + f"; the library floor's round trip had a p99 of {x1['library_floor']['p99_us']:.1f} µs and the full loop's "
+        f"{x1['full_loop']['p99_us']:.1f} µs ({x1['full_over_library_floor_p99']:.2f} ×)."
+    )
+best = max(layouts, key=lambda r: r["realtime_10khz"]["complete_fraction"])
+reading.append(
+    "Of the four layouts in [Where a tick's time goes](#where-a-ticks-time-goes), the one with the most complete "
+    f"10 kHz ticks was {best['layout']}: {pct(best['realtime_10khz']['complete_fraction'])}."
+)
+
+# ---- the file ---------------------------------------------------------------
+o = []
+w = o.append
+w("# sailtow benchmarks")
+w("")
+w(f"Regenerate with `scripts/bench.sh [DURATION_S]` (this file, `docs/img/bench*.svg`, `target/bench/`). "
+  f"Measured on {today} with {rustc}, {dur} s per measurement and rate. Every figure in the text below is "
+  "written by `scripts/benchmarks-md.py` from that run's JSON. The machine is shared and noisy: compare "
+  "figures only within one run, which is why `sailtow bench` interleaves its measurements and turns their "
+  "order each round.")
+w("")
+w("## The machine")
+w("")
+w("```text")
+w(text("host.txt"))
+w("```")
+w("")
+w("## Targets")
+w("")
+w("| target | measured | |")
+w("|---|---|---|")
+for a, m, v in rows:
+    w(f"| {a} | {m} | {v} |")
+w("")
+w("## What is measured")
+w("")
+w("- **Round trip**: state published → the last control of the tick seen by the plant, for every tick whose "
+  "controls all came (uncensored; a tick with a control that never came is counted as `censored`). A tick is "
+  "complete when every control was sent by its deadline (`t_send_ns ≤ deadline_ns`) and seen before the plant "
+  "decided the tick (docs/ICD.md, \"Counts\").")
+w("- **The library floor** (`sailtow-floor`, `src/floor.rs`) is a minimal loop written directly on iceoryx2: "
+  "the same message types and sizes, the same processes (a plant and a process per sail, or with "
+  "`--one-process` one for all), and the cheapest wait the library allows (poll(2) on the listener, then "
+  "`try_wait`). No sailtow node code is on its path. It is judged like the plant: every tick's round trip, "
+  "complete when every control was sent by the deadline.")
+w("- **Lockstep per tick**: each round runs every loop for N and for N/10 ticks; CPU (user + system, getrusage "
+  "of the loop's processes: the kernel's own accounting of each process, as /proc shows it), context switches "
+  "and syscalls (`perf stat -e raw_syscalls:sys_enter` over all the processes) are the difference between "
+  "the two runs divided by the extra ticks, which leaves out what a run costs once (start-up, connection, "
+  "the final files). Ticks/s is the loop's own rate in the N-tick run. The figures are medians over the "
+  "rounds, and each ratio is the median of the rounds' ratios of neighbouring runs.")
+w("- The **timer floor** is the bare periodic timerfd's wake-up lateness; the **IPC floor** is sailtow's own "
+  "processes with trivial compute.")
+w("- Every table prints the deadline, the scheduling policy and the process layout it ran with.")
+w("")
+w("## Reading the figures")
+w("")
+for r in reading:
+    w(r)
+    w("")
+for label, key, flags in benches:
+    w(f"## The loop against its floors: {label}")
+    w("")
+    w(f"`target/release/sailtow bench --rate-hz 1000,10000 --duration-s {dur} --rounds 2 --lockstep-ticks 50000"
+      + (f" {flags}" if flags else "") + f" --json target/bench/{key}.json --plot docs/img/{key}.svg`")
+    w("")
+    w("```text")
+    w(text(f"{key}.txt"))
+    w("```")
+    w("")
+    w(f"![round trip against its floors, {label}](docs/img/{key}.svg)")
+    w("")
+w("## Where a tick's time goes")
+w("")
+w("`scripts/where-time-goes.py target/release/sailtow target/bench/layouts 30000 30000`: the default scenario in "
+  "lockstep (30,000 ticks) and at 10 kHz (30,000 ticks, default scheduling), in four process layouts. CPU and "
+  "context switches are those of all the run's processes per tick, from getrusage(RUSAGE_CHILDREN), start-up "
+  "and final writes included.")
+w("")
+w(text("layouts.md"))
+w("")
+w("## In-process simulation")
+w("")
+runs = ", ".join(f"{x:.3e}" for x in sim["runs"])
+w(f"`target/release/sailtow sim` (the 2-day loose example, full dynamics, RK4, 6 sails, one core, writing its "
+  f"trajectory, events and plots): {sim['sail_steps_per_s']:.3e} sail-steps/s, the median of 5 runs of "
+  f"{sim['sail_steps']} sail-steps (all: {runs}).")
+w("")
+w("## Zero allocation")
+w("")
+w("`cargo test --release --test alloc -- --nocapture`: a counting global allocator around the plant's and a "
+  "sail's loops (threads of one process over real iceoryx2 shared memory), counting over the steady-state "
+  "ticks it names.")
+w("")
+w("```text")
+w(alloc)
+w("```")
+w("")
+w("## Criterion benches of the pure core")
+w("")
+w("`cargo bench --bench core` (median with the 95 % interval):")
+w("")
+w("```text")
+w(crit)
+w("```")
+print("\n".join(o))
