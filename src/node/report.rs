@@ -92,12 +92,16 @@ struct Snapshot {
     at: IntervalCounts,
 }
 
+/// What the writer thread ends with: the run's totals (in [`Meas::all`]'s
+/// order) and its first error.
+type WriterEnd = (Vec<Histogram<u64>>, std::io::Result<()>);
+
 /// The report side of the plant: a pool of preallocated snapshots and the
 /// thread that writes them.
 pub struct Reporter {
     full_tx: Option<crossbeam_channel::Sender<Snapshot>>,
     free_rx: crossbeam_channel::Receiver<Snapshot>,
-    thread: Option<std::thread::JoinHandle<(Vec<Histogram<u64>>, std::io::Result<()>)>>,
+    thread: Option<std::thread::JoinHandle<WriterEnd>>,
     report_ns: u64,
     last_report_ns: u64,
     last_interval_ns: u64,
@@ -149,7 +153,7 @@ impl Reporter {
         // thread records a value once), shows the round trip so far on the
         // status line, and empties every histogram before the snapshot
         // goes back.
-        let thread = std::thread::spawn(move || -> (Vec<Histogram<u64>>, std::io::Result<()>) {
+        let thread = std::thread::spawn(move || -> WriterEnd {
             // Compressing the interval log is a burst of CPU once a report
             // period: off the CPUs the loop needs (a refusal only costs timing).
             let _ = crate::rt::background_thread();
