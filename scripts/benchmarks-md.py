@@ -51,14 +51,14 @@ def verdict(ok):
 
 
 def f2(x):
-    return "–" if x is None else f"{x:.2f}"
+    return "–" if x is None else f"{x:.3f}"
 
 
 def pct(x):
     return f"{100 * x:.2f} %"
 
 
-def rounds(v, fmt="{:.2f}"):
+def rounds(v, fmt="{:.3f}"):
     return ", ".join(fmt.format(x) for x in v)
 
 

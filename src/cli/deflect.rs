@@ -122,15 +122,16 @@ fn extreme(runs: &[DeflectSummary], max: bool) -> DeflectSummary {
 fn write_csv(path: &PathBuf, r: &DeflectResult) -> anyhow::Result<()> {
     let f = std::fs::File::create(path).with_context(|| format!("cannot create CSV file {}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
-    writeln!(w, "t_day,dr_m,radial_m,along_m,normal_m,dv_m_s,int_at_m_s,at_m_s2,a_tow_m_s2")?;
+    writeln!(w, "t_day,dr_m,radial_m,along_m,transverse_m,normal_m,dv_m_s,int_at_m_s,at_m_s2,a_tow_m_s2")?;
     for s in &r.samples {
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{}",
             s.t_s / DAY_S,
             s.dr_m,
             s.radial_m,
             s.along_m,
+            s.transverse_m,
             s.normal_m,
             s.dv_m_s,
             s.int_at_m_s,
@@ -152,7 +153,8 @@ fn write_plot(path: &PathBuf, a: &DeflectArgs, r: &DeflectResult) -> anyhow::Res
     );
     p.add(Series::new("|Δr|", r.samples.iter().map(|s| (s.t_s / DAY_S, s.dr_m * 1e-3)).collect()));
     p.add(
-        Series::new("along-track Δr", r.samples.iter().map(|s| (s.t_s / DAY_S, s.along_m * 1e-3)).collect()).dashed(),
+        Series::new("along-track Δr (along v̂)", r.samples.iter().map(|s| (s.t_s / DAY_S, s.along_m * 1e-3)).collect())
+            .dashed(),
     );
     p.add(Series::new("radial Δr", r.samples.iter().map(|s| (s.t_s / DAY_S, s.radial_m * 1e-3)).collect()).dashed());
     std::fs::write(path, p.render()).with_context(|| format!("cannot write plot {}", path.display()))
@@ -206,7 +208,12 @@ pub fn run(a: &DeflectArgs) -> anyhow::Result<()> {
         s.deflection_tow_end_m * 1e-3,
         s.deflection_end_m * 1e-3
     );
-    println!("  along-track Δr         {:>12.3} km        {:>12.3} km", s.along_tow_end_m * 1e-3, s.along_end_m * 1e-3);
+    println!("  along-track Δr (v̂)     {:>12.3} km        {:>12.3} km", s.along_tow_end_m * 1e-3, s.along_end_m * 1e-3);
+    println!(
+        "  transverse Δr (ĥ×r̂)    {:>12.3} km        {:>12.3} km",
+        s.transverse_tow_end_m * 1e-3,
+        s.transverse_end_m * 1e-3
+    );
     println!("  |Δv|                   {:>12.4} mm/s      {:>12.4} mm/s", s.dv_tow_end_m_s * 1e3, s.dv_end_m_s * 1e3);
     println!(
         "  ∫ a·v̂ dt               {:>12.4} mm/s      (3∫ a·v̂ dt = {:.4} mm/s)",

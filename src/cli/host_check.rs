@@ -125,10 +125,10 @@ fn notes(h: &HostCheck) -> Vec<String> {
     let mut notes = Vec::new();
     let n = &mut notes;
     if h.preempt_model != "PREEMPT_RT" {
-        n.push(format!("kernel preemption {}: expect wake-up tails of hundreds of µs to ms (cyclictest on these machines: p99.9 ≈ 84 µs, max ≈ 5 ms under SCHED_OTHER)", h.preempt_model));
+        n.push(format!("kernel preemption {}: expect wake-up tails of hundreds of µs to ms; `sailtow bench` measures this machine's timer floor", h.preempt_model));
     }
     if h.cpus_usable <= 2 {
-        n.push(format!("{} CPUs for 1 plant + N sail processes: wake-ups serialize (≈ 8 µs each); 10 kHz is marginal, lockstep and 1 kHz are comfortable", h.cpus_usable));
+        n.push(format!("{} CPUs for 1 plant + N sail processes: their wake-ups serialize; `loop.sail_processes = \"one\"` wakes 2 processes per tick instead of N + 1", h.cpus_usable));
     }
     if h.isolated_cpus.is_empty() {
         n.push(
@@ -154,7 +154,7 @@ fn notes(h: &HostCheck) -> Vec<String> {
     }
     if h.kdamonds_running > 0 {
         n.push(format!(
-            "{} DAMON kdamond thread(s) running: one wakes about every 0.5 s and runs up to ~1 ms on a CPU, which on these machines made a late tick every 0.5 s or so at 1 kHz; as root, `echo off > /sys/kernel/mm/damon/admin/kdamonds/0/state` for the run (`on` after)",
+            "{} DAMON kdamond thread(s) running: a kernel thread that wakes periodically and takes a CPU for a while, which can make ticks late; as root, `echo off > /sys/kernel/mm/damon/admin/kdamonds/0/state` for the run (`on` after)",
             h.kdamonds_running
         ));
     }

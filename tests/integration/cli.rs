@@ -68,6 +68,8 @@ fn deflect_json_csv_and_plot() {
         "deflection_end_m",
         "along_tow_end_m",
         "along_end_m",
+        "transverse_tow_end_m",
+        "transverse_end_m",
         "int_at_tow_end_m_s",
         "dv_tow_end_m_s",
         "impulse_per_sail_n_s",

@@ -206,8 +206,13 @@ pub struct DeflectSample {
     pub dr_m: f64,
     /// Δr along the reference orbit's radial direction r̂ [m].
     pub radial_m: f64,
-    /// Δr along the reference orbit's along-track direction ĥ × r̂ [m].
+    /// Δr along the reference orbit's velocity direction v̂: the
+    /// along-track deflection, as deflection studies project it [m].
     pub along_m: f64,
+    /// Δr along the reference orbit's transverse direction ĥ × r̂ (RTN);
+    /// it differs from `along_m` by the flight-path angle, zero at
+    /// perihelion and aphelion [m].
+    pub transverse_m: f64,
     /// Δr along the reference orbit's normal ĥ [m].
     pub normal_m: f64,
     /// |Δv| [m/s].
@@ -229,10 +234,14 @@ pub struct DeflectSummary {
     pub deflection_tow_end_m: f64,
     /// |Δr| at the end of the coast [m].
     pub deflection_end_m: f64,
-    /// Along-track Δr at the end of the tow (negative: behind) [m].
+    /// Along-track Δr (along v̂) at the end of the tow (negative: behind) [m].
     pub along_tow_end_m: f64,
-    /// Along-track Δr at the end [m].
+    /// Along-track Δr (along v̂) at the end [m].
     pub along_end_m: f64,
+    /// Transverse Δr (along ĥ × r̂) at the end of the tow [m].
+    pub transverse_tow_end_m: f64,
+    /// Transverse Δr (along ĥ × r̂) at the end [m].
+    pub transverse_end_m: f64,
     /// ∫ a·v̂ dt over the tow [m/s].
     pub int_at_tow_end_m_s: f64,
     /// 3∫ a·v̂ dt: the along-track drift rate of the linearised
@@ -400,7 +409,8 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
             t_s: t,
             dr_m: dr.norm(),
             radial_m: dr.dot(&rhat),
-            along_m: dr.dot(&that),
+            along_m: dr.dot(&vk.normalize()),
+            transverse_m: dr.dot(&that),
             normal_m: dr.dot(&hhat),
             dv_m_s: dv.norm(),
             int_at_m_s: x[6],
@@ -441,6 +451,8 @@ pub fn deflect(p: &DeflectParams) -> Result<DeflectResult, GbsError> {
         deflection_end_m: end.dr_m,
         along_tow_end_m: tow_end.along_m,
         along_end_m: end.along_m,
+        transverse_tow_end_m: tow_end.transverse_m,
+        transverse_end_m: end.transverse_m,
         int_at_tow_end_m_s: int_at,
         three_int_at_tow_end_m_s: 3.0 * int_at,
         dv_tow_end_m_s: tow_end.dv_m_s,

@@ -57,6 +57,44 @@ fn val_circular_limit_constant_along_track_accel() {
 }
 
 #[test]
+fn val_along_track_is_along_the_velocity_and_differs_from_transverse_by_the_flight_path_angle() {
+    // v̂ = cos φ t̂ + sin φ r̂, with the flight-path angle of the reference
+    // Kepler orbit tan φ = e sin ν / (1 + e cos ν) (ν from M = M0 + n t,
+    // solved here by Newton's method): along = cos φ · transverse + sin φ ·
+    // radial. At perihelion and aphelion φ = 0 and the two agree.
+    let e = 0.19104;
+    let mut p = params(e, TowMagnitude::Fixed(1e-9), TowDirection::Vector, 6);
+    p.m0_rad = 0.0;
+    let n = (MU_SUN_M3_S2 / p.asteroid.elements.a_m.powi(3)).sqrt();
+    let period_s = std::f64::consts::TAU / n;
+    p.output_step_s = period_s / 100.0;
+    p.tow_s = 1.5 * period_s;
+    p.coast_s = 0.0;
+    let r = deflect(&p).unwrap();
+    let mut differs = 0.0_f64;
+    for s in r.samples.iter().skip(5) {
+        let m = n * s.t_s;
+        let mut big_e = m;
+        for _ in 0..50 {
+            big_e -= (big_e - e * big_e.sin() - m) / (1.0 - e * big_e.cos());
+        }
+        let nu = 2.0 * ((1.0 + e).sqrt() * (big_e / 2.0).sin()).atan2((1.0 - e).sqrt() * (big_e / 2.0).cos());
+        let phi = (e * nu.sin()).atan2(1.0 + e * nu.cos());
+        let along = phi.cos() * s.transverse_m + phi.sin() * s.radial_m;
+        assert!((s.along_m - along).abs() <= 1e-9 * s.dr_m, "t={} along {} expected {along}", s.t_s, s.along_m);
+        differs = differs.max((s.along_m - s.transverse_m).abs() / s.dr_m);
+    }
+    // Aphelion (t = P/2) and perihelion (t = P): the same within round-off.
+    for k in [50, 100] {
+        let s = &r.samples[k];
+        assert!((s.t_s / period_s - k as f64 / 100.0).abs() < 1e-12);
+        assert!((s.along_m - s.transverse_m).abs() <= 1e-9 * s.dr_m, "k={k}: {} vs {}", s.along_m, s.transverse_m);
+    }
+    // Elsewhere on this e = 0.19 orbit they differ measurably.
+    assert!(differs > 1e-3, "largest relative difference {differs}");
+}
+
+#[test]
 fn val_station_keeping_impulse_on_a_circular_orbit() {
     let p = params(0.0, TowMagnitude::Zgrav, TowDirection::Vector, 6);
     let r = deflect(&p).unwrap();
