@@ -499,14 +499,16 @@ impl Bench {
         }
         let [full, threads, one, floor, floor_one] = &samples;
         let sys = self.syscalls(&self.cfg.dir.join("perf"))?;
+        let (full_loop, threads_loop, one_loop) =
+            (PerTick::of(full, sys.full), PerTick::of(threads, None), PerTick::of(one, sys.one));
         let lockstep = Lockstep {
-            lockstep_ipc_ticks_per_s: median(full.iter().map(|x| x.ticks_per_s)),
-            lockstep_inprocess_ticks_per_s: median(threads.iter().map(|x| x.ticks_per_s)),
-            lockstep_ipc_one_process_ticks_per_s: median(one.iter().map(|x| x.ticks_per_s)),
+            lockstep_ipc_ticks_per_s: full_loop.lockstep_ticks_per_s,
+            lockstep_inprocess_ticks_per_s: threads_loop.lockstep_ticks_per_s,
+            lockstep_ipc_one_process_ticks_per_s: one_loop.lockstep_ticks_per_s,
             ticks: n,
-            full_loop: PerTick::of(full, sys.full),
-            threads_loop: PerTick::of(threads, None),
-            full_loop_one_process: PerTick::of(one, sys.one),
+            full_loop,
+            threads_loop,
+            full_loop_one_process: one_loop,
         };
         let at_1k = self.rates.iter().find(|r| r.rate_hz == 1000.0);
         let lib = LibraryFloor {
