@@ -59,7 +59,7 @@ def pct(x):
 
 
 def rounds(v, fmt="{:.3f}"):
-    return ", ".join(fmt.format(x) for x in v)
+    return ", ".join("–" if x is None else fmt.format(x) for x in v)
 
 
 def crit_ms(name):
@@ -76,9 +76,9 @@ for label, key, _ in benches:
     bb = b[key]
     for who, r in (("6 sail processes", bb["full_over_library_floor"]), ("one sail process", bb["one_process_over_library_floor"])):
         rows.append((f"lockstep ticks/s ≥ 0.95 × the library floor, {who} ({label})",
-                     f"{f2(r['lockstep'])} × (rounds: {rounds(r['per_round_lockstep'])})", verdict(r["lockstep"] >= 0.95)))
+                     f"{f2(r['lockstep'])} × (rounds: {rounds(r['per_round_lockstep'])})", verdict(r["lockstep"] is not None and r["lockstep"] >= 0.95)))
         rows.append((f"CPU per lockstep tick ≤ 1.10 × the library floor, {who} ({label})",
-                     f"{f2(r['cpu'])} × (rounds: {rounds(r['per_round_cpu'])})", verdict(r["cpu"] <= 1.10)))
+                     f"{f2(r['cpu'])} × (rounds: {rounds(r['per_round_cpu'])})", verdict(r["cpu"] is not None and r["cpu"] <= 1.10)))
         p = r["p99_1khz"]
         rows.append((f"1 kHz uncensored round-trip p99 ≤ 1.10 × the library floor's, {who} ({label})",
                      f"{f2(p)} ×", verdict(p is not None and p <= 1.10)))

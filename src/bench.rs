@@ -112,7 +112,8 @@ pub struct PerTick {
     pub syscalls_per_tick: Option<f64>,
     /// Each round's ticks/s, in order.
     pub per_round_ticks_per_s: Vec<f64>,
-    /// Each round's CPU per tick [µs], in order.
+    /// Each round's CPU per tick [µs], in order (null: that round did
+    /// not resolve it).
     pub per_round_cpu_us_per_tick: Vec<f64>,
 }
 
@@ -137,9 +138,10 @@ impl PerTick {
     }
 }
 
-/// The median (NaN for none).
+/// The median of the finite values (NaN, written as null, for none: a
+/// round whose figure was not resolved does not count).
 fn median(xs: impl Iterator<Item = f64>) -> f64 {
-    let mut v: Vec<f64> = xs.collect();
+    let mut v: Vec<f64> = xs.filter(|x| x.is_finite()).collect();
     v.sort_by(f64::total_cmp);
     match v.len() {
         0 => f64::NAN,
@@ -161,7 +163,7 @@ pub struct Ratios {
     pub p99_1khz: Option<f64>,
     /// Each round's lockstep ratio.
     pub per_round_lockstep: Vec<f64>,
-    /// Each round's CPU ratio.
+    /// Each round's CPU ratio (null: that round did not resolve it).
     pub per_round_cpu: Vec<f64>,
 }
 
@@ -683,10 +685,24 @@ impl Bench {
             at[k] = (cpu1 - cpu0, ctx1 - ctx0, rate);
         }
         let extra = (n - short) as f64;
+        // A longer run that cost no more than the shorter one has not
+        // resolved the per-tick cost at this N (its start-up varied by
+        // more than the extra ticks cost): no figure, and say so.
+        let per = |what: &str, long: f64, short_: f64, scale: f64| {
+            if long > short_ {
+                (long - short_) * scale / extra
+            } else {
+                eprintln!(
+                    "bench: warning: {} round {round}: the {n}-tick run's {what} ({long}) is not above the {short}-tick run's ({short_}); no per-tick {what} from this round (raise --lockstep-ticks)",
+                    which.name()
+                );
+                f64::NAN
+            }
+        };
         Ok(Steady {
             ticks_per_s: at[1].2,
-            cpu_us_per_tick: (at[1].0 - at[0].0) * 1e6 / extra,
-            ctx_switches_per_tick: (at[1].1 - at[0].1) / extra,
+            cpu_us_per_tick: per("CPU [s]", at[1].0, at[0].0, 1e6),
+            ctx_switches_per_tick: per("context switches", at[1].1, at[0].1, 1.0),
         })
     }
 

@@ -112,7 +112,7 @@ fn bench_passes_realtime_settings_to_its_runs() {
     let d = scratch("rt-bench");
     let json = d.join("bench.json");
     let o = Command::new(env!("CARGO_BIN_EXE_sailtow"))
-        .args(["bench", "--rate-hz", "1000", "--duration-s", "0.3", "--rounds", "1", "--lockstep-ticks", "300"])
+        .args(["bench", "--rate-hz", "1000", "--duration-s", "0.3", "--rounds", "1", "--lockstep-ticks", "5000"])
         .args(["--set", "sail.count=2", "--timer-slack-ns", "20000", "--cpu-affinity", "0-1"])
         .args(["--out", d.join("runs").to_str().unwrap(), "--json", json.to_str().unwrap()])
         .output()
