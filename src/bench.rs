@@ -582,8 +582,11 @@ impl Bench {
             extra_args: if trivial { vec!["--trivial".into()] } else { Vec::new() },
             plant_extra_args: Vec::new(),
             rt: self.cfg.rt.clone(),
-            on_sail_exit: crate::scenario::OnSailExit::Abort,
-            max_restarts: 0,
+            supervision: crate::scenario::SupervisionSection {
+                on_sail_exit: crate::scenario::OnSailExit::Abort,
+                max_restarts: 0,
+                ..self.s.supervision.clone()
+            },
             peer_timeout_s: 5.0,
         };
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

@@ -11,7 +11,7 @@ pub mod plots;
 
 use crate::metrics::FormationSummary;
 use crate::orchestrate::{RunOptions, RunOutcome};
-use crate::runfolder::{LoopSummary, SUMMARY_FILE, SUPERVISION_HEADER, read_summary};
+use crate::runfolder::{EndedBy, LoopSummary, SUMMARY_FILE, SUPERVISION_HEADER, read_summary};
 use crate::scenario::{ControlMode, LoopMode, Scenario};
 use crate::sim::Setup;
 use anyhow::Context;
@@ -59,6 +59,13 @@ pub fn augment_summary(
     out: &RunOutcome,
 ) -> anyhow::Result<Option<LoopSummary>> {
     let Ok(mut summary) = read_summary(dir) else { return Ok(None) };
+    // The plant saw a SIGTERM; the orchestrator knows it sent it because a
+    // sail process failed for good.
+    if out.sail_failed && summary.ended_by == EndedBy::Interrupted && !out.interrupted {
+        summary.ended_by = EndedBy::SailFailed;
+        summary.interrupted = false;
+        summary.error = out.failures.first().cloned();
+    }
     let m = &mut summary.extra;
     m.insert("restarts".into(), serde_json::json!(out.restarts));
     m.insert("supervision_events".into(), serde_json::to_value(&out.events)?);
@@ -185,6 +192,8 @@ mod tests {
             wall_s: 0.0,
             achieved_rate_hz: f64::NAN,
             interrupted: false,
+            ended_by: crate::runfolder::EndedBy::Completed,
+            error: None,
             counts: crate::tick::Counts { ticks: 300, late_per_sail: vec![1, 2], ..Default::default() },
             injected: crate::tick::InjectedCounts::default(),
             round_trip: percentiles(60.5),
@@ -224,6 +233,7 @@ mod tests {
             failures: vec!["sail 1 exited".into()],
             cleanups: 1,
             interrupted: false,
+            sail_failed: false,
             restarts: vec![0, 1],
             events: vec![crate::orchestrate::SupervisionEvent {
                 t_wall_s: 0.5,

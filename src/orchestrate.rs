@@ -5,7 +5,7 @@
 use crate::node::{catch_termination, cleanup_dead_nodes, create_node, termination_requested};
 use crate::procfs::ProcRt;
 use crate::rt::RtSettings;
-use crate::scenario::OnSailExit;
+use crate::scenario::{OnSailExit, SupervisionSection};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -37,10 +37,8 @@ pub struct RunOptions {
     pub plant_extra_args: Vec<String>,
     /// Real-time settings every process applies to itself.
     pub rt: RtSettings,
-    /// What to do when a sail dies.
-    pub on_sail_exit: OnSailExit,
-    /// Restarts allowed per sail.
-    pub max_restarts: u64,
+    /// What to do when a sail dies: restart (how often, how soon) or stop.
+    pub supervision: SupervisionSection,
     /// How long sails may take to notice a dead plant [s].
     pub peer_timeout_s: f64,
 }
@@ -71,8 +69,7 @@ impl RunOptions {
             extra_args: Vec::new(),
             plant_extra_args: Vec::new(),
             rt: rt.clone(),
-            on_sail_exit: s.supervision.on_sail_exit,
-            max_restarts: s.supervision.max_restarts,
+            supervision: s.supervision.clone(),
             peer_timeout_s: s.run_loop.peer_timeout_s,
         })
     }
@@ -85,7 +82,7 @@ pub struct SupervisionEvent {
     pub t_wall_s: f64,
     /// Which process: "plant" or "sail <i>".
     pub process: String,
-    /// "exit", "restart", "killed".
+    /// "exit", "backoff" (the wait before a restart), "restart", "killed".
     pub event: &'static str,
     /// Exit status or reason.
     pub detail: String,
@@ -128,6 +125,9 @@ pub struct RunOutcome {
     pub cleanups: u64,
     /// SIGINT/SIGTERM reached the orchestrator.
     pub interrupted: bool,
+    /// The orchestrator stopped the plant because a sail process failed
+    /// and was not restarted (summary.json `ended_by = "sail_failed"`).
+    pub sail_failed: bool,
     /// Restarts per sail.
     pub restarts: Vec<u64>,
     /// What happened to the processes.
@@ -272,8 +272,17 @@ struct Supervision<'a> {
     sail_status: Vec<Option<ExitStatus>>,
     failures: Vec<String>,
     interrupted: bool,
+    sail_failed: bool,
     /// Restarts per sail process (each of its sails counts them).
     group_restarts: Vec<u64>,
+    /// Per sail process: restarts in a row, each after an incarnation
+    /// that ran less than `restart_backoff_max_s` (sets the next wait).
+    streak: Vec<u64>,
+    /// Per sail process: when its current incarnation started [s].
+    born_s: Vec<f64>,
+    /// Per sail process: when a restart that is waiting out its backoff
+    /// is due [s since the run started].
+    restart_due_s: Vec<Option<f64>>,
     events: Vec<SupervisionEvent>,
     cleanups: u64,
     /// Slot k: the plant (0) or sail process k − 1.
@@ -312,7 +321,11 @@ impl<'a> Supervision<'a> {
             sail_status: vec![None; o.sails],
             failures: Vec::new(),
             interrupted: false,
+            sail_failed: false,
             group_restarts: vec![0; n],
+            streak: vec![0; n],
+            born_s: vec![0.0; n],
+            restart_due_s: vec![None; n],
             events: Vec::new(),
             cleanups,
             realtime: vec![None; n + 1],
@@ -342,8 +355,26 @@ impl<'a> Supervision<'a> {
             {
                 self.sail_exited(gi, st)?;
             }
+            if self.restart_due_s[gi].is_some_and(|due| self.start.elapsed_s() >= due) && !self.interrupted {
+                self.restart_due_s[gi] = None;
+                self.restart(gi)?;
+            }
         }
         Ok(None)
+    }
+
+    /// Start sail process `gi` again (its backoff waited out).
+    fn restart(&mut self, gi: usize) -> anyhow::Result<()> {
+        let o = self.o;
+        for i in &self.groups[gi] {
+            self.sail_status[*i] = None;
+        }
+        let args = sail_args(&self.common, &self.groups[gi]);
+        self.procs[gi] = Some(spawn(&o.exe, "sail", &args, self.group_restarts[gi])?);
+        self.born_s[gi] = self.start.elapsed_s();
+        let detail = format!("restart {} of {}", self.group_restarts[gi], o.supervision.max_restarts);
+        self.event(self.names[gi].clone(), "restart", detail);
+        Ok(())
     }
 
     /// Sail process `gi` exited with `st` while the plant runs.
@@ -359,23 +390,36 @@ impl<'a> Supervision<'a> {
         if self.interrupted || st.success() {
             return Ok(());
         }
-        let o = self.o;
-        if o.on_sail_exit == OnSailExit::Restart && self.group_restarts[gi] < o.max_restarts {
+        let sv = &self.o.supervision;
+        if sv.on_sail_exit == OnSailExit::Restart && self.group_restarts[gi] < sv.max_restarts {
             self.group_restarts[gi] += 1;
-            for i in &self.groups[gi] {
-                self.sail_status[*i] = None;
-            }
-            let args = sail_args(&self.common, &self.groups[gi]);
-            self.procs[gi] = Some(spawn(&o.exe, "sail", &args, self.group_restarts[gi])?);
-            let detail = format!("restart {} of {}", self.group_restarts[gi], o.max_restarts);
-            self.event(self.names[gi].clone(), "restart", detail);
+            // Exponential backoff: a process that keeps dying soon after it
+            // started waits twice as long each time.
+            let now_s = self.start.elapsed_s();
+            let ran_s = now_s - self.born_s[gi];
+            self.streak[gi] = if ran_s >= sv.restart_backoff_max_s { 1 } else { self.streak[gi] + 1 };
+            let wait_s = sv.backoff_s(self.streak[gi]);
+            self.event(
+                self.names[gi].clone(),
+                "backoff",
+                format!("{wait_s:.3} s before restart {}", self.group_restarts[gi]),
+            );
+            self.restart_due_s[gi] = Some(now_s + wait_s);
         } else {
+            let why = if st.code() == Some(i32::from(crate::node::SLOT_HELD_EXIT_CODE)) {
+                ": another process holds one of its iceoryx2 ports (its message above names the service and the holder)"
+            } else {
+                ""
+            };
             self.failures.push(format!(
-                "{} exited with {st} before the plant finished ({} restarts of {} allowed)",
-                self.names[gi], self.group_restarts[gi], o.max_restarts
+                "{} exited with {st} before the plant finished ({} restarts of {} allowed){why}",
+                self.names[gi], self.group_restarts[gi], sv.max_restarts
             ));
             // Stop the plant so it writes what it measured.
-            terminate(&mut self.plant);
+            if !self.sail_failed {
+                self.sail_failed = true;
+                terminate(&mut self.plant);
+            }
         }
         Ok(())
     }
@@ -452,6 +496,7 @@ impl<'a> Supervision<'a> {
             failures: self.failures,
             cleanups: self.cleanups,
             interrupted: self.interrupted,
+            sail_failed: self.sail_failed,
             restarts,
             events: self.events,
             realtime: self.realtime.into_iter().flatten().collect(),

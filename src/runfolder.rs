@@ -363,6 +363,61 @@ impl<'de, T> Deserialize<'de> for Echo<T> {
     }
 }
 
+/// How a loop run ended (summary.json `ended_by`, docs/ICD.md "How a run
+/// ends"). The plant writes every value but `sail_failed`, which the
+/// orchestrator writes over `interrupted` when it stopped the plant
+/// because a sail process failed for good.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndedBy {
+    /// Every planned tick ran.
+    Completed,
+    /// SIGINT or SIGTERM before the last tick.
+    Interrupted,
+    /// A sail spoke another message version (plant exit 2).
+    VersionMismatch,
+    /// A sail process exited and was not restarted (`[supervision]`): the
+    /// orchestrator stopped the plant.
+    SailFailed,
+    /// Lockstep: a sail sent no control within `loop.peer_timeout_s`
+    /// (plant exit 4).
+    Timeout,
+    /// The sails did not connect within `loop.connect_timeout_s`; no tick
+    /// ran (plant exit 4).
+    ConnectFailed,
+    /// An iceoryx2 or file error (plant exit 1).
+    Error,
+}
+
+impl EndedBy {
+    /// The name summary.json gives it.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Completed => "completed",
+            Self::Interrupted => "interrupted",
+            Self::VersionMismatch => "version_mismatch",
+            Self::SailFailed => "sail_failed",
+            Self::Timeout => "timeout",
+            Self::ConnectFailed => "connect_failed",
+            Self::Error => "error",
+        }
+    }
+
+    /// How a plant that failed with `e` ended.
+    #[must_use]
+    pub fn of(e: &crate::node::LoopError) -> Self {
+        use crate::node::LoopError as E;
+        match e {
+            E::Version(_) => Self::VersionMismatch,
+            E::Timeout(_) => Self::Timeout,
+            E::Protocol(_) | E::SlotHeld(_) | E::PlantGone(_) | E::InjectedCrash(_) | E::Ipc { .. } | E::Io { .. } => {
+                Self::Error
+            }
+        }
+    }
+}
+
 /// summary.json of a loop run (the plant's part; `sailtow run` and soak
 /// add the orchestrator's keys, which [`read_summary`] keeps in `extra`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -383,6 +438,11 @@ pub struct LoopSummary {
     pub achieved_rate_hz: f64,
     /// Ended by SIGINT/SIGTERM before the last tick.
     pub interrupted: bool,
+    /// How the run ended.
+    pub ended_by: EndedBy,
+    /// What went wrong, in words (None: completed or interrupted).
+    #[serde(default)]
+    pub error: Option<String>,
     /// The counts.
     pub counts: Counts,
     /// What the injectors did (faults.csv by kind).
@@ -586,6 +646,26 @@ pub fn read_late_rows(path: &Path) -> Result<Vec<(u64, usize)>, FileError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ended_by_is_written_under_the_name_it_prints_and_each_plant_error_has_one() {
+        use crate::node::LoopError as E;
+        for e in [
+            EndedBy::Completed,
+            EndedBy::Interrupted,
+            EndedBy::VersionMismatch,
+            EndedBy::SailFailed,
+            EndedBy::Timeout,
+            EndedBy::ConnectFailed,
+            EndedBy::Error,
+        ] {
+            assert_eq!(serde_json::to_value(e).unwrap(), serde_json::json!(e.as_str()));
+            assert_eq!(serde_json::from_value::<EndedBy>(serde_json::json!(e.as_str())).unwrap(), e);
+        }
+        assert_eq!(EndedBy::of(&E::Version("v2".into())), EndedBy::VersionMismatch);
+        assert_eq!(EndedBy::of(&E::Timeout("t".into())), EndedBy::Timeout);
+        assert_eq!(EndedBy::of(&E::Ipc { what: "w".into(), detail: "d".into() }), EndedBy::Error);
+    }
 
     #[test]
     fn late_rows_are_read_sorted_and_a_bad_file_is_named_with_its_line() {

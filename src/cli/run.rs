@@ -5,7 +5,7 @@ use super::sim::{ScenarioArgs, run_dir};
 use crate::finish::finish_run;
 pub use crate::orchestrate::run_id_or_new;
 use crate::orchestrate::{RunOptions, RunOutcome, orchestrate};
-use crate::runfolder::LoopSummary;
+use crate::runfolder::{EndedBy, LoopSummary};
 use crate::scenario::LoopMode;
 use anyhow::bail;
 use clap::Args;
@@ -47,7 +47,11 @@ pub fn print_table(s: &LoopSummary) {
         c.ticks,
         s.wall_s,
         s.achieved_rate_hz,
-        if s.interrupted { " — INTERRUPTED" } else { "" }
+        if s.ended_by == EndedBy::Completed {
+            String::new()
+        } else {
+            format!(" — {}", s.ended_by.as_str().to_uppercase())
+        }
     );
     println!(
         "  {:<24} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",

@@ -15,11 +15,10 @@ use super::transport::{POLL_NS, PlantPort, SailPort};
 use super::{IpcService, LoopError, create_node, io, ipc, service_name, termination_requested};
 use crate::clock::{Clock, Epoll, Monotonic, TimerFd};
 use crate::msg::{PlantState, SailControl, control_event, control_service, state_service};
-use crate::scenario::SailProcesses;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
 use iceoryx2::prelude::*;
 
 type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<IpcService, T, ()>;
@@ -39,6 +38,25 @@ fn wait_listener(listener: &Listener<IpcService>, timeout_ms: i32) {
     // SAFETY: one valid pollfd; EINTR just ends the wait early.
     unsafe { libc::poll(&mut p, 1, timeout_ms) };
     let _ = listener.try_wait(|_| {});
+}
+
+/// The processes behind the nodes `ids`, in words: "pid 1234 (sailtow)",
+/// or "pid 99 (not running: a dead node not cleaned up yet)".
+fn holders(ids: &[iceoryx2::identifiers::UniqueNodeId]) -> String {
+    if ids.is_empty() {
+        return "no process iceoryx2 can name".into();
+    }
+    let one = |id: &iceoryx2::identifiers::UniqueNodeId| match id.pid::<IpcService>() {
+        Ok(pid) => {
+            let pid = pid.value();
+            match std::fs::read_to_string(format!("/proc/{pid}/comm")) {
+                Ok(comm) => format!("pid {pid} ({})", comm.trim()),
+                Err(_) => format!("pid {pid} (not running: a dead node not cleaned up yet)"),
+            }
+        }
+        Err(e) => format!("node {id} (pid unknown: {e:?})"),
+    };
+    ids.iter().map(one).collect::<Vec<_>>().join(", ")
 }
 
 /// The plant's ports on iceoryx2.
@@ -140,30 +158,53 @@ impl IpcPlantPort {
         })
     }
 
-    /// Wait until every sail is connected (a publisher on its control
-    /// service, and a subscriber on the state per sail process), at most
-    /// `timeout_s`. Returns at once on SIGINT/SIGTERM (the caller then
-    /// writes an empty run folder).
+    /// Wait until every sail is connected, at most `timeout_s`: the
+    /// process that holds sail i's control publisher also subscribes to the
+    /// state (one node, so a monitor that only subscribes is not taken for
+    /// a sail). Returns at once on SIGINT/SIGTERM (the caller then writes an
+    /// empty run folder).
     ///
     /// # Errors
     /// [`LoopError::Timeout`] naming the sails that did not connect.
-    pub fn wait_connected(&self, run: &str, layout: SailProcesses, timeout_s: f64) -> Result<(), LoopError> {
-        let n = self.ctl_services.len();
+    pub fn wait_connected(&self, run: &str, timeout_s: f64) -> Result<(), LoopError> {
         let t0 = self.clock.now_ns();
-        let subs_wanted = match layout {
-            SailProcesses::PerSail => n,
-            SailProcesses::One => 1,
-        };
+        let mut subscribers = Vec::new();
         loop {
-            let missing: Vec<usize> =
-                (0..n).filter(|i| self.ctl_services[*i].1.dynamic_config().number_of_publishers() == 0).collect();
-            let subs = self.state.dynamic_config().number_of_subscribers();
-            if (missing.is_empty() && subs >= subs_wanted) || termination_requested() {
+            subscribers.clear();
+            self.state.dynamic_config().list_subscribers(|d| {
+                subscribers.push(d.node_id);
+                CallbackProgression::Continue
+            });
+            let mut missing = Vec::new();
+            let mut half = Vec::new();
+            for (i, (_, svc)) in self.ctl_services.iter().enumerate() {
+                let mut publisher = None;
+                svc.dynamic_config().list_publishers(|d| {
+                    publisher = Some(d.node_id);
+                    CallbackProgression::Stop
+                });
+                match publisher {
+                    Some(id) if subscribers.contains(&id) => {}
+                    Some(_) => half.push(i),
+                    None => missing.push(i),
+                }
+            }
+            if (missing.is_empty() && half.is_empty()) || termination_requested() {
                 return Ok(());
             }
             if (self.clock.now_ns() - t0) as f64 > timeout_s * 1e9 {
+                let mut why = Vec::new();
+                if !missing.is_empty() {
+                    why.push(format!("no process took the control publisher of sails {missing:?}"));
+                }
+                if !half.is_empty() {
+                    why.push(format!("the processes of sails {half:?} hold their control publishers but do not subscribe to the state"));
+                }
                 return Err(LoopError::Timeout(format!(
-                    "sails {missing:?} did not connect within {timeout_s} s ({subs} of {subs_wanted} sail processes subscribed to the state; run id '{run}')"
+                    "sails {:?} did not connect within {timeout_s} s: {} ({} subscriber(s) on the state; run id '{run}')",
+                    [missing, half].concat(),
+                    why.join("; "),
+                    subscribers.len()
                 )));
             }
             wait_listener(&self.listener, 10);
@@ -282,13 +323,38 @@ impl IpcSailPort {
                 }
             }
         };
-        let sub = ipc(state.subscriber_builder().create(), || format!("subscriber on {st_name}"))?;
+        let sub = match state.subscriber_builder().create() {
+            Err(SubscriberCreateError::ExceedsMaxSupportedSubscribers) => {
+                let mut ids = Vec::new();
+                state.dynamic_config().list_subscribers(|d| {
+                    ids.push(d.node_id);
+                    CallbackProgression::Continue
+                });
+                return Err(LoopError::SlotHeld(format!(
+                    "{label}: every one of the {} subscriber slots of {st_name} is taken, by {}: a sail needs one (monitors may take the spare ones)",
+                    ids.len(),
+                    holders(&ids)
+                )));
+            }
+            r => ipc(r, || format!("subscriber on {st_name}"))?,
+        };
         let listener = ipc(state_ev.listener_builder().create(), || format!("listener on {st_name}"))?;
         let mut publishers = Vec::with_capacity(sails.len());
         for ((sail, ctl), ctl_name) in sails.iter().zip(&ctls).zip(ctl_names) {
-            let publisher = ipc(ctl.publisher_builder().create(), || {
-                format!("publisher on {ctl_name} (is another process already playing sail {sail}?)")
-            })?;
+            let publisher = match ctl.publisher_builder().create() {
+                Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+                    let mut ids = Vec::new();
+                    ctl.dynamic_config().list_publishers(|d| {
+                        ids.push(d.node_id);
+                        CallbackProgression::Continue
+                    });
+                    return Err(LoopError::SlotHeld(format!(
+                        "sail {sail}: its control slot {ctl_name} is held by {}: another process is playing sail {sail} in run '{run}'",
+                        holders(&ids)
+                    )));
+                }
+                r => ipc(r, || format!("publisher on {ctl_name}"))?,
+            };
             publishers.push((ctl_name, publisher));
         }
         let notifier = ipc(ctl_ev.notifier_builder().create(), || format!("notifier on {ev_name}"))?;

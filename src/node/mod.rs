@@ -40,10 +40,17 @@ pub enum LoopError {
         /// The library's error.
         detail: String,
     },
+    /// A port this process needs is held by another process (a sail's
+    /// control publisher, or every subscriber slot of the state).
+    #[error("{0}")]
+    SlotHeld(String),
     /// A peer did not show up in time.
     #[error("{0}")]
     Timeout(String),
-    /// A peer broke the protocol (another message version, a bad run id).
+    /// A peer speaks another message version.
+    #[error("{0}")]
+    Version(String),
+    /// A peer broke the protocol (a bad run id, a sail that does not exist).
     #[error("{0}")]
     Protocol(String),
     /// The plant stopped publishing.
@@ -67,14 +74,19 @@ impl LoopError {
     #[must_use]
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Protocol(_) => 2,
+            Self::Version(_) | Self::Protocol(_) => 2,
             Self::PlantGone(_) => 3,
             Self::Timeout(_) => 4,
             Self::InjectedCrash(_) => crate::inject::CRASH_EXIT_CODE,
+            Self::SlotHeld(_) => SLOT_HELD_EXIT_CODE,
             Self::Ipc { .. } | Self::Io { .. } => 1,
         }
     }
 }
+
+/// Exit status of a process that found one of its ports held by another
+/// process ([`LoopError::SlotHeld`]).
+pub const SLOT_HELD_EXIT_CODE: u8 = 6;
 
 impl From<crate::runfolder::FileError> for LoopError {
     fn from(e: crate::runfolder::FileError) -> Self {

@@ -18,7 +18,7 @@ use super::{LoopError, catch_termination, termination_requested};
 use crate::clock::Clock;
 use crate::measure::hgrm;
 use crate::msg::{FLAG_FINAL, FLAG_STOP, MAX_SAILS, PlantState, SailControl, WIRE_VERSION};
-use crate::runfolder::{Echo, LoopSummary, RunFiles, host_facts, write_summary};
+use crate::runfolder::{Echo, EndedBy, LoopSummary, RunFiles, host_facts, write_summary};
 use crate::scenario::{LoopMode, LoopSection, Scenario};
 use crate::sim::Setup;
 use crate::tick::{Counts, Tick};
@@ -107,8 +107,8 @@ pub fn run_plant_with(o: &PlantOptions, hooks: &mut impl LoopHooks) -> Result<Lo
     let setup = Setup::from_scenario(&o.scenario);
     let lc = &o.loop_cfg;
     let mut port = IpcPlantPort::create(&o.run_id, setup.initial.len())?;
-    port.wait_connected(&o.run_id, lc.sail_processes, lc.connect_timeout_s)?;
-    Ok(run_paced(&mut port, &setup, o, hooks)?.0)
+    let connected = port.wait_connected(&o.run_id, lc.connect_timeout_s);
+    Ok(run_paced_after(&mut port, &setup, o, hooks, connected)?.0)
 }
 
 /// [`run_loop`] with the pacing of `o.loop_cfg.mode`.
@@ -124,14 +124,31 @@ pub fn run_paced<P: PlantPort>(
 where
     P::Clock: Clone,
 {
+    run_paced_after(port, setup, o, hooks, Ok(()))
+}
+
+/// [`run_loop_after`] with the pacing of `o.loop_cfg.mode`.
+///
+/// # Errors
+/// As [`run_loop_after`].
+pub fn run_paced_after<P: PlantPort>(
+    port: &mut P,
+    setup: &Setup,
+    o: &PlantOptions,
+    hooks: &mut impl LoopHooks,
+    connected: Result<(), LoopError>,
+) -> Result<(LoopSummary, Meas), LoopError>
+where
+    P::Clock: Clone,
+{
     let lc = &o.loop_cfg;
     match lc.mode {
-        LoopMode::Lockstep => run_loop(port, |_| Lockstep::new(lc.peer_timeout_s), setup, o, hooks),
+        LoopMode::Lockstep => run_loop_after(port, |_| Lockstep::new(lc.peer_timeout_s), setup, o, hooks, connected),
         LoopMode::Realtime => {
             let period_ns = (1e9 / lc.rate_hz).round() as u64;
             // The first tick 2 ms after the loop is ready.
             let pace = |now_ns: u64| Realtime::new(now_ns + 2_000_000, period_ns, lc.deadline_fraction);
-            run_loop(port, pace, setup, o, hooks)
+            run_loop_after(port, pace, setup, o, hooks, connected)
         }
     }
 }
@@ -167,7 +184,7 @@ impl Inbox {
         port.drain(|i, c: &SailControl| {
             let now = clock.now_ns();
             if c.version != WIRE_VERSION {
-                return Err(LoopError::Protocol(format!(
+                return Err(LoopError::Version(format!(
                     "sail {i} speaks message version {}, the plant speaks version {WIRE_VERSION}: refusing",
                     c.version
                 )));
@@ -359,25 +376,27 @@ impl PlantRun {
         }
     }
 
-    /// The final row (the controls at the final state, not applied; the
-    /// last accepted command of a sail that did not answer), then stop the
-    /// sails.
+    /// The final row (after a completed run, the controls at the final
+    /// state, not applied; the last accepted command of a sail that did not
+    /// answer), then stop the sails (STOP goes out in every case).
     fn finish<P: PlantPort>(&mut self, port: &mut P, interrupted: bool, peer_timeout_s: f64) -> Result<(), LoopError>
     where
         P::Clock: Clone,
     {
         let mut commands = self.tick.applied().to_vec();
+        let mut asked = Ok(());
         if !interrupted {
-            finish_controls(port, self, peer_timeout_s)?;
+            asked = finish_controls(port, self, peer_timeout_s);
             for (i, c) in commands.iter_mut().enumerate() {
                 *c = if self.inbox.got[i] { self.inbox.ctrl[i] } else { self.tick.last_command(i) };
             }
         }
         self.tick.final_row(&commands, &mut self.files);
+        // STOP goes out whatever happened before.
         let (k, t) = (self.tick.k(), self.tick.t_s());
         state_msg(&mut self.msg, k, t, self.tick.plant.states(), FLAG_STOP);
         let _ = send(port, &mut self.msg, &mut self.seq);
-        Ok(())
+        asked
     }
 
     /// summary.json and the .hgrm files.
@@ -386,7 +405,8 @@ impl PlantRun {
         o: &PlantOptions,
         ticks_planned: u64,
         wall_s: f64,
-        interrupted: bool,
+        ended_by: EndedBy,
+        error: Option<String>,
     ) -> Result<(LoopSummary, Meas), LoopError> {
         let (mut meas, counts, lc) = (self.meas, self.counts, &o.loop_cfg);
         let formation = self.tick.summary();
@@ -397,7 +417,9 @@ impl PlantRun {
             ticks_planned,
             wall_s,
             achieved_rate_hz: counts.ticks as f64 / wall_s.max(1e-9),
-            interrupted,
+            interrupted: ended_by == EndedBy::Interrupted,
+            ended_by,
+            error,
             trajectory_hash: formation.trajectory_hash.clone(),
             round_trip: Meas::percentiles(&meas.round_trip),
             round_trip_co_corrected: Meas::percentiles(&meas.round_trip_co),
@@ -430,13 +452,36 @@ impl PlantRun {
 /// Returns the summary it wrote and the whole run's histograms.
 ///
 /// # Errors
-/// A protocol mismatch, a silent sail in lockstep, transport or file errors.
+/// A protocol mismatch, a silent sail in lockstep, transport or file errors
+/// (the run folder is written all the same: [`run_loop_after`]).
 pub fn run_loop<P: PlantPort, Pc: Pacing>(
     port: &mut P,
     make_pacing: impl FnOnce(u64) -> Pc,
     setup: &Setup,
     o: &PlantOptions,
     hooks: &mut impl LoopHooks,
+) -> Result<(LoopSummary, Meas), LoopError>
+where
+    P::Clock: Clone,
+{
+    run_loop_after(port, make_pacing, setup, o, hooks, Ok(()))
+}
+
+/// [`run_loop`] once the wait for the sails ended as `connected`. Every
+/// end, a failure too, sends STOP and writes the whole run folder with
+/// summary.json's `ended_by` ([`EndedBy`]) and `error`; then the first
+/// error is returned. When `connected` failed no tick runs: the sails that
+/// did connect are stopped, and the run says `connect_failed`.
+///
+/// # Errors
+/// `connected`'s error; as [`run_loop`].
+pub fn run_loop_after<P: PlantPort, Pc: Pacing>(
+    port: &mut P,
+    make_pacing: impl FnOnce(u64) -> Pc,
+    setup: &Setup,
+    o: &PlantOptions,
+    hooks: &mut impl LoopHooks,
+    connected: Result<(), LoopError>,
 ) -> Result<(LoopSummary, Meas), LoopError>
 where
     P::Clock: Clone,
@@ -475,30 +520,72 @@ where
     )?;
     let mut pacing = make_pacing(clock.now_ns());
     run.flights.set_period(pacing.period_ns());
-    let mut interrupted = false;
-    while run.tick.k() < ticks_planned {
-        hooks.tick(run.tick.k());
-        let Some(start) = run.start(port, &mut pacing)? else {
-            interrupted = true;
-            break;
-        };
-        let t_pub_ns = run.publish(port, &start)?;
-        if run.collect(port, &mut pacing, t_pub_ns, lc.peer_timeout_s)? {
-            interrupted = true;
-            break;
+    let ended = match connected {
+        Err(e) => Err((EndedBy::ConnectFailed, e)),
+        Ok(()) => {
+            run.ticks(port, &mut pacing, &mut reporter, ticks_planned, o, hooks).map_err(|e| (EndedBy::of(&e), e))
         }
-        run.settle(o.trivial);
-        // Step 6: once a report period: an interval to the writer thread.
-        if !o.trivial && reporter.tick(clock.now_ns(), || clock.wall_now(), &mut run.meas, &run.counts) {
-            run.files.flush()?;
-        }
-    }
+    };
     let wall_s = (clock.now_ns() - reporter.loop_start_ns()) as f64 / 1e9;
-    run.finish(port, interrupted, lc.peer_timeout_s)?;
-    run.tick_log_dropped = run.flights.finish(&mut run.counts)?;
-    reporter.finish(clock.now_ns(), &mut run.meas, &run.counts)?;
-    run.files.finish()?;
-    run.summary(o, ticks_planned, wall_s, interrupted)
+    let (ended_by, failure) = match ended {
+        Ok(false) => (EndedBy::Completed, None),
+        Ok(true) => (EndedBy::Interrupted, None),
+        Err((by, e)) => (by, Some(e)),
+    };
+    // Each step runs whatever failed before it; the first error is kept.
+    let mut first: Result<(), LoopError> = Ok(());
+    let mut keep = |r: Result<(), LoopError>| {
+        if first.is_ok() {
+            first = r;
+        }
+    };
+    keep(run.finish(port, ended_by != EndedBy::Completed, lc.peer_timeout_s));
+    keep(run.flights.finish(&mut run.counts).map(|dropped| run.tick_log_dropped = dropped).map_err(Into::into));
+    keep(reporter.finish(clock.now_ns(), &mut run.meas, &run.counts).map_err(Into::into));
+    keep(run.files.finish().map_err(Into::into));
+    let error = failure.as_ref().map(ToString::to_string);
+    let summary = run.summary(o, ticks_planned, wall_s, ended_by, error);
+    match failure {
+        Some(e) => Err(e),
+        None => first.and(summary),
+    }
+}
+
+impl PlantRun {
+    /// The ticks until the last planned one or SIGINT/SIGTERM (true).
+    ///
+    /// # Errors
+    /// What a tick's steps return.
+    fn ticks<P: PlantPort, Pc: Pacing>(
+        &mut self,
+        port: &mut P,
+        pacing: &mut Pc,
+        reporter: &mut Reporter,
+        ticks_planned: u64,
+        o: &PlantOptions,
+        hooks: &mut impl LoopHooks,
+    ) -> Result<bool, LoopError>
+    where
+        P::Clock: Clone,
+    {
+        let clock = port.clock().clone();
+        while self.tick.k() < ticks_planned {
+            hooks.tick(self.tick.k());
+            let Some(start) = self.start(port, pacing)? else {
+                return Ok(true);
+            };
+            let t_pub_ns = self.publish(port, &start)?;
+            if self.collect(port, pacing, t_pub_ns, o.loop_cfg.peer_timeout_s)? {
+                return Ok(true);
+            }
+            self.settle(o.trivial);
+            // Step 6: once a report period: an interval to the writer thread.
+            if !o.trivial && reporter.tick(clock.now_ns(), || clock.wall_now(), &mut self.meas, &self.counts) {
+                self.files.flush()?;
+            }
+        }
+        Ok(false)
+    }
 }
 
 /// Ask for the controls at the final state (flag FINAL; nothing is
@@ -729,11 +816,18 @@ mod tests {
             panic!("a lockstep timeout, got {:?}", r.result.as_ref().err())
         };
         assert_eq!(e, "lockstep: sails [0] sent no control for tick 1 within 1 s");
-        let tick1: Vec<&PlantState> = r.port.published.iter().filter(|s| s.tick == 1).collect();
+        let tick1: Vec<&PlantState> =
+            r.port.published.iter().filter(|s| s.tick == 1 && s.flags & FLAG_STOP == 0).collect();
         // Polls every 10 ms; republished after 100 ms without progress, then
         // after 200, 300, … ms; the run ends once 1 s has passed.
         assert_eq!(tick1.len(), 1 + 10, "published once and republished ten times");
         assert!(tick1.iter().skip(1).all(|s| s.deadline_ns == 0 && s.seq > tick1[0].seq));
+        // Then STOP, and the run folder written, saying why it ended.
+        assert!(r.port.published.last().is_some_and(|s| s.flags & FLAG_STOP != 0), "STOP goes out last");
         assert!(r.file("faults.csv").starts_with("tick,sail,kind,value"), "what was measured is flushed");
+        let sum: serde_json::Value = serde_json::from_str(&r.file("summary.json")).unwrap();
+        assert_eq!(sum["ended_by"], "timeout");
+        assert_eq!(sum["error"], e.as_str());
+        assert_eq!(sum["counts"]["ticks"], 1, "tick 0 ran");
     }
 }

@@ -120,6 +120,9 @@ pub fn sail_loop<P: SailPort, C: Controller>(
     // each (tick, flags) once.
     let mut answered: Option<(u64, u32)> = None;
     let mut last_rx_ns = port.clock().now_ns();
+    // Until the first state the plant may still be waiting for the other
+    // sails to connect (`loop.connect_timeout_s`); then `peer_timeout_s`.
+    let mut patience_s = o.connect_timeout_s + o.peer_timeout_s;
     let mut report = SailReport { controls: 0 };
     loop {
         let newest = port.next_state()?;
@@ -128,15 +131,16 @@ pub fn sail_loop<P: SailPort, C: Controller>(
         }
         let now = port.clock().now_ns();
         let Some(st) = newest.filter(|s| s.seq != last_seq) else {
-            if (now - last_rx_ns) as f64 > o.peer_timeout_s * 1e9 {
-                return Err(LoopError::PlantGone(o.peer_timeout_s));
+            if (now - last_rx_ns) as f64 > patience_s * 1e9 {
+                return Err(LoopError::PlantGone(patience_s));
             }
             continue;
         };
         last_seq = st.seq;
         last_rx_ns = now;
+        patience_s = o.peer_timeout_s;
         if st.version != WIRE_VERSION {
-            return Err(LoopError::Protocol(format!(
+            return Err(LoopError::Version(format!(
                 "{label}: the plant speaks message version {}, this sail speaks version {WIRE_VERSION}: refusing",
                 st.version
             )));

@@ -305,6 +305,29 @@ pub struct SupervisionSection {
     pub on_sail_exit: OnSailExit,
     /// Restarts allowed per sail.
     pub max_restarts: u64,
+    /// Wait before a sail process's first restart [s]; it doubles with
+    /// each further restart ([`SupervisionSection::backoff_s`]).
+    pub restart_backoff_s: f64,
+    /// The longest wait [s]; a process that ran this long without dying
+    /// starts again from `restart_backoff_s`.
+    pub restart_backoff_max_s: f64,
+}
+
+impl SupervisionSection {
+    /// The wait before restart number `streak` (1: the first since the
+    /// process last ran `restart_backoff_max_s`) [s]: `restart_backoff_s`
+    /// doubled `streak − 1` times, at most `restart_backoff_max_s`.
+    ///
+    /// ```
+    /// let s = sailtow::scenario::parse("[supervision]\nrestart_backoff_s = 0.1\nrestart_backoff_max_s = 0.5\n", "b").unwrap();
+    /// let waits: Vec<f64> = (1..=5).map(|n| s.supervision.backoff_s(n)).collect();
+    /// assert_eq!(waits, [0.1, 0.2, 0.4, 0.5, 0.5]);
+    /// ```
+    #[must_use]
+    pub fn backoff_s(&self, streak: u64) -> f64 {
+        let doublings = streak.saturating_sub(1).min(62) as i32;
+        (self.restart_backoff_s * 2f64.powi(doublings)).min(self.restart_backoff_max_s)
+    }
 }
 
 /// `[noise]`: what each sail is sent is the true state plus this (eq 5's

@@ -468,6 +468,20 @@ pub const SCHEMA: &[KeySpec] = &[
         "start a dead sail again, or stop the run",
     ),
     key("supervision.max_restarts", KeyKind::Int { min: 0, max: 1_000_000 }, I(10), "", "restarts allowed per sail"),
+    key(
+        "supervision.restart_backoff_s",
+        KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(60.0) },
+        F(0.05),
+        "s",
+        "wait before a dead sail process's first restart; it doubles with each further restart",
+    ),
+    key(
+        "supervision.restart_backoff_max_s",
+        KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(3600.0) },
+        F(2.0),
+        "s",
+        "longest wait before a restart; a process that ran this long starts again from restart_backoff_s",
+    ),
     // [noise]
     key("noise.seed", KeyKind::Seed, S(1), "", "seed of the sensor-noise generator"),
     key("noise.position_sigma_m", GE0, F(0.0), "m", "σ of the Gaussian noise on each position component"),

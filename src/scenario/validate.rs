@@ -552,6 +552,16 @@ fn cross_check(c: &Checked, problems: &mut Vec<Problem>) {
         ));
     }
     cross_check_injection(c, problems);
+    if let (Some(Val::Float(first)), Some(Val::Float(max))) =
+        (c.vals.get("supervision.restart_backoff_s"), c.vals.get("supervision.restart_backoff_max_s"))
+        && max < first
+    {
+        problems.push(Problem::new(
+            "supervision.restart_backoff_max_s",
+            fmt_num(*max),
+            format!("must be ≥ supervision.restart_backoff_s = {}", fmt_num(*first)),
+        ));
+    }
     if let (Some(Val::Float(every)), Some(Val::Float(dt))) =
         (c.vals.get("run.output_every_s"), c.vals.get("dynamics.dt_s"))
         && every < dt
@@ -827,6 +837,8 @@ fn build_supervision(c: &Checked) -> SupervisionSection {
             w => unknown_word("supervision.on_sail_exit", w),
         },
         max_restarts: c.int("supervision.max_restarts") as u64,
+        restart_backoff_s: c.float("supervision.restart_backoff_s"),
+        restart_backoff_max_s: c.float("supervision.restart_backoff_max_s"),
     }
 }
 

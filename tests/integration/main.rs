@@ -41,6 +41,12 @@ pub fn scratch(name: &str) -> PathBuf {
     d
 }
 
+/// A JSON file, with its path in the panic message if it cannot be read.
+pub fn read_json(p: &std::path::Path) -> serde_json::Value {
+    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&t).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
 /// Parse stdout as JSON, with the output in the panic message otherwise.
 pub fn json(o: &Output) -> serde_json::Value {
     assert!(

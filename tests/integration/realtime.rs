@@ -3,16 +3,10 @@
 //! allows, and recorded as /proc shows them. Harmless values: priority 1,
 //! short runs.
 
-use super::{ipc_lock, scratch, shm_leftovers};
+use super::{ipc_lock, read_json, scratch, shm_leftovers};
 use serde_json::Value;
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn read_json(p: &Path) -> Value {
-    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    serde_json::from_str(&t).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
 
 /// (policy number, rt_priority, Cpus_allowed_list) of a live process, read
 /// here independently of sailtow's own /proc reader.

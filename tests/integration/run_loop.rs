@@ -1,6 +1,6 @@
 //! The real-time loop with real processes and real shared memory.
 
-use super::{ipc_lock, json, sailtow, scratch, shm_leftovers};
+use super::{ipc_lock, json, read_json, sailtow, scratch, shm_leftovers};
 use std::process::{Command, Stdio};
 
 fn summary(dir: &std::path::Path) -> serde_json::Value {
@@ -145,22 +145,40 @@ fn a_sail_with_another_message_version_is_refused_naming_both() {
     let scenario_sets = ["loop.mode=lockstep", "loop.peer_timeout_s=1", "run.duration_s=100"];
     let bad = super::misbehaving_sail(&id, 2, &scenario_sets, sailtow::node::testing::Misbehave::Version(2));
     // The plant refuses the first control of version 2, naming both, with
-    // status 2; the sails then notice the plant is gone.
+    // status 2; it sends STOP and writes the run folder, so every sail,
+    // the bad one too, ends within 2 s of it.
     let p = plant.wait_with_output().unwrap();
+    let plant_end = std::time::Instant::now();
     let pe = String::from_utf8_lossy(&p.stderr);
     assert_eq!(p.status.code(), Some(2), "{pe}");
     assert!(pe.contains("sail 2 speaks message version 2, the plant speaks version 1"), "{pe}");
-    for s in sails {
-        let o = s.wait_with_output().unwrap();
-        assert_eq!(
-            o.status.code(),
-            Some(3),
-            "a sail notices the plant is gone: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+    let mut sails: Vec<_> = sails.into_iter().map(Some).collect();
+    while sails.iter().any(Option::is_some) && plant_end.elapsed().as_secs_f64() < 2.0 {
+        for s in &mut sails {
+            if let Some(c) = s
+                && let Some(st) = c.try_wait().unwrap()
+            {
+                let mut err = String::new();
+                let _ = std::io::Read::read_to_string(c.stderr.as_mut().unwrap(), &mut err);
+                assert_eq!(st.code(), Some(0), "a sail ends on STOP: {err}");
+                *s = None;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    let e = bad.join().unwrap().unwrap_err();
-    assert_eq!(e.exit_code(), 3, "{e}");
+    let left = sails.iter().filter(|s| s.is_some()).count();
+    for c in sails.iter_mut().flatten() {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+    assert_eq!(left, 0, "sail processes still running 2 s after the plant ended");
+    bad.join().unwrap().expect("the bad sail ends on STOP too");
+    assert!(plant_end.elapsed().as_secs_f64() < 2.0, "the bad sail took {:?}", plant_end.elapsed());
+    let sum = read_json(&d.join("summary.json"));
+    assert_eq!(sum["ended_by"], "version_mismatch", "{sum}");
+    assert_eq!(sum["interrupted"], false);
+    assert!(sum["error"].as_str().is_some_and(|e| e.contains("sail 2 speaks message version 2")), "{sum}");
+    assert!(sum["counts"]["ticks"].as_u64().is_some(), "{sum}");
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -179,6 +197,82 @@ fn a_second_plant_on_the_same_run_id_fails_clearly() {
     assert!(e.contains("another plant") && e.contains(&id), "{e}");
     let st = first.wait().unwrap();
     assert_eq!(st.code(), Some(4), "the first plant times out waiting for sails");
+    // It still writes its run folder: no tick, ended by the connection.
+    let sum = read_json(&d.join("a/summary.json"));
+    assert_eq!(sum["ended_by"], "connect_failed", "{sum}");
+    assert!(sum["error"].as_str().is_some_and(|e| e.contains("did not connect")), "{sum}");
+    assert_eq!(sum["counts"]["ticks"], 0, "{sum}");
+    assert!(!d.join("b/summary.json").exists(), "the refused plant writes nothing");
     let _ = json; // shared helpers
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_held_control_slot_is_named_with_its_holder_and_a_monitor_is_not_taken_for_a_sail() {
+    use iceoryx2::prelude::*;
+    use sailtow::msg::{PlantState, SailControl, control_service, state_service};
+    use sailtow::node::{IpcService, create_node, service_name};
+    let _g = ipc_lock();
+    let d = scratch("slot");
+    let id = format!("slot-{}", std::process::id());
+    let sets = ["--set", "sail.count=3", "--set", "loop.mode=lockstep"];
+    let timeouts = ["--set", "loop.connect_timeout_s=3", "--set", "loop.peer_timeout_s=1"];
+    let plant = Command::new(bin("sailtow-plant"))
+        .args(sets)
+        .args(timeouts)
+        .args(["--run-id", &id, "--out", d.to_str().unwrap()])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // This test process takes sail 2's control publisher on one node and
+    // subscribes to the state on another, as a monitor would.
+    let holder = create_node(&format!("test-holder-{id}")).unwrap();
+    let ctl_name = service_name(&control_service(&id, 2)).unwrap();
+    let t = std::time::Instant::now();
+    let ctl = loop {
+        match holder.service_builder(&ctl_name).publish_subscribe::<SailControl>().open() {
+            Ok(s) => break s,
+            Err(e) => assert!(t.elapsed().as_secs() < 10, "the plant's services did not appear: {e:?}"),
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let held = ctl.publisher_builder().create().unwrap();
+    let watcher = create_node(&format!("test-monitor-{id}")).unwrap();
+    let st = watcher
+        .service_builder(&service_name(&state_service(&id)).unwrap())
+        .publish_subscribe::<PlantState>()
+        .open()
+        .unwrap();
+    let monitor = st.subscriber_builder().create().unwrap();
+    let sail = |i: usize| {
+        let mut c = Command::new(bin("sailtow-sail"));
+        c.args(sets).args(timeouts).args(["--run-id", &id, "--sail", &i.to_string()]).stderr(Stdio::piped());
+        c
+    };
+    let good: Vec<_> = [0, 1].map(|i| sail(i).spawn().unwrap()).into();
+    // The sail process for sail 2 finds its slot held: its own status and
+    // a message naming the service and this process.
+    let third = sail(2).output().unwrap();
+    let e = String::from_utf8_lossy(&third.stderr);
+    assert_eq!(third.status.code(), Some(i32::from(sailtow::node::SLOT_HELD_EXIT_CODE)), "{e}");
+    assert!(e.contains(ctl_name.as_str()) && e.contains(&format!("pid {}", std::process::id())), "{e}");
+    assert!(e.contains("another process is playing sail 2"), "{e}");
+    // The plant does not start: sail 2's publisher is not on a node that
+    // subscribes to the state, and the monitor is no sail. It stops the
+    // two sails and writes why.
+    let p = plant.wait_with_output().unwrap();
+    let pe = String::from_utf8_lossy(&p.stderr);
+    assert_eq!(p.status.code(), Some(4), "{pe}");
+    assert!(pe.contains("sails [2] did not connect") && pe.contains("do not subscribe to the state"), "{pe}");
+    for c in good {
+        let o = c.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(0), "a connected sail ends on STOP: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let sum = read_json(&d.join("summary.json"));
+    assert_eq!(sum["ended_by"], "connect_failed", "{sum}");
+    assert_eq!(sum["counts"]["ticks"], 0);
+    assert!(monitor.receive().unwrap().is_some_and(|s| s.flags & sailtow::msg::FLAG_STOP != 0), "the monitor saw STOP");
+    drop((monitor, st, watcher, held, ctl, holder));
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
     std::fs::remove_dir_all(d).unwrap();
 }

@@ -1,16 +1,11 @@
 //! `sailtow soak` with real processes and shared memory: the report files,
 //! the verdict's exit statuses, interruption, bad durations.
 
-use super::{ipc_lock, scratch, shm_leftovers};
+use super::{ipc_lock, read_json, scratch, shm_leftovers};
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn read_json(p: &Path) -> Value {
-    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    serde_json::from_str(&t).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
 
 fn u(v: &Value) -> u64 {
     v.as_u64().unwrap_or_else(|| panic!("not a count: {v}"))
