@@ -102,6 +102,76 @@ fn killed_sails_are_restarted_and_the_plant_keeps_every_tick() {
     assert_eq!(rows as u64, (ticks / 60 + 1) * 6);
     let sup = std::fs::read_to_string(d.join("supervision.csv")).unwrap();
     assert_eq!(sup.lines().filter(|l| l.contains(",restart,")).count(), 20);
+    assert_backoff(&sup, 0.05, 2.0);
+    assert_eq!(s["ended_by"], "completed");
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+/// Every restart in supervision.csv came after its backoff, and each
+/// backoff is the one `[supervision]` asks for (first, doubled while the
+/// process kept dying within `max_s`, at most `max_s`).
+fn assert_backoff(sup: &str, first_s: f64, max_s: f64) {
+    let rows: Vec<(f64, String, String, String)> = sup
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.splitn(4, ',').collect();
+            (f[0].parse().unwrap(), f[1].to_string(), f[2].to_string(), f[3].trim_matches('"').to_string())
+        })
+        .collect();
+    let mut checked = 0;
+    for (k, (t, who, what, detail)) in rows.iter().enumerate() {
+        if what != "backoff" {
+            continue;
+        }
+        let wait_s: f64 = detail.split(' ').next().unwrap().parse().unwrap();
+        // The incarnation that died: its start (the previous restart of this
+        // process, or the run's start) to its exit (the row before this).
+        let born = rows[..k].iter().rev().find(|r| &r.1 == who && r.2 == "restart").map_or(0.0, |r| r.0);
+        let prev_wait = rows[..k]
+            .iter()
+            .rev()
+            .find(|r| &r.1 == who && r.2 == "backoff")
+            .map(|r| r.3.split(' ').next().unwrap().parse::<f64>().unwrap());
+        let died = rows[..k].iter().rev().find(|r| &r.1 == who && r.2 == "exit").unwrap().0;
+        let expected = match prev_wait {
+            Some(w) if died - born < max_s - 0.002 => (2.0 * w).min(max_s),
+            _ => first_s,
+        };
+        if (died - born - max_s).abs() > 0.01 {
+            assert!((wait_s - expected).abs() < 1.5e-3, "{who}: backoff {wait_s} s, expected {expected} s\n{sup}");
+        }
+        let restart = rows[k + 1..].iter().find(|r| &r.1 == who && r.2 == "restart").expect("restarted");
+        assert!(restart.0 >= t + wait_s - 0.002, "{who} restarted at {} before its backoff {t} + {wait_s}\n{sup}", restart.0);
+        checked += 1;
+    }
+    assert!(checked > 0, "no backoff in\n{sup}");
+}
+
+#[test]
+fn a_sail_that_dies_for_good_ends_the_run_as_sail_failed_with_everything_written() {
+    let _g = ipc_lock();
+    let d = scratch("sailfail");
+    let id = format!("sf-{}", std::process::id());
+    let run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000", "supervision.max_restarts=0"]);
+    wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
+    std::thread::sleep(Duration::from_millis(1000));
+    let victim = pids_with(&["sailtow sail ", &id, "--sail 4 "]);
+    kill(victim[0], libc::SIGKILL);
+    let out = run.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("sail 4 exited with signal: 9") && err.contains("0 restarts of 0 allowed"), "{err}");
+    let s = summary(&d);
+    assert_eq!(s["ended_by"], "sail_failed", "{s}");
+    assert_eq!(s["interrupted"], false);
+    assert!(s["error"].as_str().is_some_and(|e| e.contains("sail 4 exited")), "{s}");
+    let ticks = u(&s["counts"]["ticks"]);
+    assert!(ticks > 500, "{ticks} ticks before the sail died");
+    let rows = std::fs::read_to_string(d.join("trajectory.csv")).unwrap().lines().count() as u64 - 1;
+    assert!(rows >= (ticks / 60) * 6, "{rows} rows for {ticks} ticks");
+    assert!(pids_with(&[&id]).is_empty());
     assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
     std::fs::remove_dir_all(d).unwrap();
 }
@@ -169,6 +239,7 @@ fn sigint_flushes_everything_and_marks_the_summary_interrupted() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("interrupted"));
     let s = summary(&d);
     assert_eq!(s["interrupted"], true);
+    assert_eq!(s["ended_by"], "interrupted");
     let ticks = u(&s["counts"]["ticks"]);
     assert!(ticks > 1000, "{ticks} ticks before the interrupt");
     let rows = std::fs::read_to_string(d.join("trajectory.csv")).unwrap().lines().count() as u64 - 1;
