@@ -143,7 +143,11 @@ fn assert_backoff(sup: &str, first_s: f64, max_s: f64) {
             assert!((wait_s - expected).abs() < 1.5e-3, "{who}: backoff {wait_s} s, expected {expected} s\n{sup}");
         }
         let restart = rows[k + 1..].iter().find(|r| &r.1 == who && r.2 == "restart").expect("restarted");
-        assert!(restart.0 >= t + wait_s - 0.002, "{who} restarted at {} before its backoff {t} + {wait_s}\n{sup}", restart.0);
+        assert!(
+            restart.0 >= t + wait_s - 0.002,
+            "{who} restarted at {} before its backoff {t} + {wait_s}\n{sup}",
+            restart.0
+        );
         checked += 1;
     }
     assert!(checked > 0, "no backoff in\n{sup}");

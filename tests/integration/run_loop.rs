@@ -276,3 +276,44 @@ fn a_held_control_slot_is_named_with_its_holder_and_a_monitor_is_not_taken_for_a
     assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
     std::fs::remove_dir_all(d).unwrap();
 }
+
+#[test]
+fn every_state_slot_taken_by_monitors_is_named_by_the_sail_that_cannot_subscribe() {
+    use iceoryx2::prelude::*;
+    use sailtow::msg::{PlantState, state_service};
+    use sailtow::node::{create_node, service_name};
+    let _g = ipc_lock();
+    let d = scratch("slots-full");
+    let id = format!("full-{}", std::process::id());
+    let sets = ["--set", "sail.count=1", "--set", "loop.connect_timeout_s=2"];
+    let plant = Command::new(bin("sailtow-plant"))
+        .args(sets)
+        .args(["--run-id", &id, "--out", d.to_str().unwrap()])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let watcher = create_node(&format!("test-monitors-{id}")).unwrap();
+    let name = service_name(&state_service(&id)).unwrap();
+    let t = std::time::Instant::now();
+    let st = loop {
+        match watcher.service_builder(&name).publish_subscribe::<PlantState>().open() {
+            Ok(s) => break s,
+            Err(e) => assert!(t.elapsed().as_secs() < 10, "the plant's services did not appear: {e:?}"),
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    // One sail: 1 + 4 slots, all taken here.
+    let monitors: Vec<_> = (0..5).map(|_| st.subscriber_builder().create().unwrap()).collect();
+    assert!(st.subscriber_builder().create().is_err(), "the service has 5 subscriber slots");
+    let o = Command::new(bin("sailtow-sail")).args(sets).args(["--run-id", &id, "--sail", "0"]).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(i32::from(sailtow::node::SLOT_HELD_EXIT_CODE)), "{e}");
+    assert!(e.contains("every one of the 5 subscriber slots") && e.contains(name.as_str()), "{e}");
+    assert_eq!(e.matches(&format!("pid {}", std::process::id())).count(), 5, "each holder named: {e}");
+    let p = plant.wait_with_output().unwrap();
+    assert_eq!(p.status.code(), Some(4), "{}", String::from_utf8_lossy(&p.stderr));
+    assert_eq!(read_json(&d.join("summary.json"))["ended_by"], "connect_failed");
+    drop((monitors, st, watcher));
+    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    std::fs::remove_dir_all(d).unwrap();
+}
