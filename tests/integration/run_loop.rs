@@ -209,9 +209,8 @@ fn a_second_plant_on_the_same_run_id_fails_clearly() {
 
 #[test]
 fn a_held_control_slot_is_named_with_its_holder_and_a_monitor_is_not_taken_for_a_sail() {
-    use iceoryx2::prelude::*;
     use sailtow::msg::{PlantState, SailControl, control_service, state_service};
-    use sailtow::node::{IpcService, create_node, service_name};
+    use sailtow::node::{create_node, service_name};
     let _g = ipc_lock();
     let d = scratch("slot");
     let id = format!("slot-{}", std::process::id());
@@ -279,7 +278,6 @@ fn a_held_control_slot_is_named_with_its_holder_and_a_monitor_is_not_taken_for_a
 
 #[test]
 fn every_state_slot_taken_by_monitors_is_named_by_the_sail_that_cannot_subscribe() {
-    use iceoryx2::prelude::*;
     use sailtow::msg::{PlantState, state_service};
     use sailtow::node::{create_node, service_name};
     let _g = ipc_lock();
