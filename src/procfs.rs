@@ -148,6 +148,33 @@ pub fn realtime(pid: u32) -> Option<ProcRt> {
     })
 }
 
+/// How long the main thread of `pid` (0: the calling thread) has waited
+/// on a run queue, runnable but not running, since it started [ns]
+/// (`/proc/<pid>/schedstat`, second field). Reads without allocating, so
+/// a tick loop may call it; None when the process is gone or the kernel
+/// keeps no schedstats.
+#[must_use]
+pub fn run_delay_ns(pid: i32) -> Option<u64> {
+    use std::io::Write;
+    let mut path = [0u8; 48];
+    let mut w = &mut path[..];
+    let written = if pid == 0 { write!(w, "/proc/thread-self/schedstat") } else { write!(w, "/proc/{pid}/schedstat") };
+    written.ok()?;
+    // The array is zeroed and longer than either path: it ends in NUL.
+    // SAFETY: a NUL-terminated path; the descriptor is closed below.
+    let fd = unsafe { libc::open(path.as_ptr().cast(), libc::O_RDONLY | libc::O_CLOEXEC) };
+    if fd < 0 {
+        return None;
+    }
+    let mut buf = [0u8; 96];
+    // SAFETY: our descriptor and a buffer of its length.
+    let n = unsafe { libc::read(fd, buf.as_mut_ptr().cast(), buf.len()) };
+    // SAFETY: closing the descriptor opened above.
+    unsafe { libc::close(fd) };
+    let text = std::str::from_utf8(buf.get(..usize::try_from(n).ok()?)?).ok()?;
+    text.split_ascii_whitespace().nth(1)?.parse().ok()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -180,6 +207,21 @@ mod tests {
         assert!(!r.cpus_allowed_list.is_empty());
         assert_ne!(r.policy, "unknown");
         assert_eq!(sample(u32::MAX), None);
+    }
+
+    #[test]
+    fn the_run_queue_delay_reads_back_for_this_thread_and_this_process() {
+        // Busy for a while so that the scheduler has accounted something.
+        let t = std::time::Instant::now();
+        while t.elapsed().as_millis() < 20 {
+            std::hint::spin_loop();
+        }
+        let own = run_delay_ns(0).expect("schedstats of this thread");
+        let main = run_delay_ns(std::process::id() as i32).expect("schedstats of this process");
+        let again = run_delay_ns(0).unwrap();
+        assert!(again >= own, "cumulative: {again} < {own}");
+        let _ = main;
+        assert_eq!(run_delay_ns(i32::MAX), None, "no such process");
     }
 
     #[test]

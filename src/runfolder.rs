@@ -23,6 +23,7 @@ use crate::scenario::{LoopMode, Scenario};
 use crate::tick::{Counts, InjectedCounts, TickSink};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
+use std::fmt;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -96,6 +97,122 @@ pub fn write_trajectory_rows(
         )?;
     }
     Ok(())
+}
+
+/// The header of stalls.csv.
+pub const STALLS_HEADER: &str =
+    "stall,tick,sail,published_ns,republished,received_ns,sent_ns,seen_ns,noticed_ns,sail_queued_ns,plant_queued_ns";
+
+/// One row of stalls.csv: a sail's control that ended a lockstep stall
+/// (a wait of more than a poll period without a control), with the
+/// stamps that say where the time went (CLOCK_MONOTONIC, one clock for
+/// every process): `received_ns − published_ns` is the state's way to the
+/// sail (delivery, the sail's wake-up and scheduling), `sent_ns −
+/// received_ns` the sail's compute, `seen_ns − sent_ns` the control's way
+/// back (delivery, the plant's wake-up and scheduling).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StallRow {
+    /// Which stall of the run (1, 2, …: `counts.stalls` when it ended).
+    pub stall: u64,
+    /// The tick.
+    pub tick: u64,
+    /// The sail whose control ended the stall.
+    pub sail: usize,
+    /// When the tick's state first went out.
+    pub published_ns: u64,
+    /// How often the state had been published again by then.
+    pub republished: u64,
+    /// When the sail received the state (its stamp).
+    pub received_ns: u64,
+    /// When the sail sent the control (its stamp).
+    pub sent_ns: u64,
+    /// When the plant drained it.
+    pub seen_ns: u64,
+    /// When the plant noticed the stall (a poll period without a control;
+    /// None: it ended at the first wake-up after that).
+    pub noticed_ns: Option<u64>,
+    /// From `noticed_ns` to `seen_ns`: how long the sail's process was
+    /// runnable but waiting for a CPU (/proc/PID/schedstat; None: not
+    /// noticed, or not readable). Near the whole window: scheduling; near
+    /// 0 with `seen − sent` or `received − published` of about one poll
+    /// period: a wake-up that did not come.
+    pub sail_queued_ns: Option<u64>,
+    /// The same for the plant's tick thread.
+    pub plant_queued_ns: Option<u64>,
+}
+
+/// A number, or nothing for None (a CSV field), written without allocating.
+struct Blank(Option<u64>);
+
+impl fmt::Display for Blank {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            Some(x) => write!(f, "{x}"),
+            None => Ok(()),
+        }
+    }
+}
+
+/// stalls.csv of a lockstep run, a row per control that ended a stall
+/// ([`StallRow`]); written on the tick thread, which only stalls rarely,
+/// without allocating. A write error is kept and reported by `finish`.
+#[derive(Debug)]
+pub struct StallLog {
+    w: BufWriter<File>,
+    err: Option<std::io::Error>,
+}
+
+impl StallLog {
+    /// Create `dir`/stalls.csv with its header.
+    ///
+    /// # Errors
+    /// When it cannot be created or written.
+    pub fn create(dir: &Path) -> Result<Self, FileError> {
+        let mut w = create(dir, "stalls.csv")?;
+        writeln!(w, "{STALLS_HEADER}").map_err(err("stalls.csv"))?;
+        Ok(Self { w, err: None })
+    }
+
+    /// Append a row.
+    pub fn row(&mut self, r: &StallRow) {
+        let res = writeln!(
+            self.w,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            r.stall,
+            r.tick,
+            r.sail,
+            r.published_ns,
+            r.republished,
+            r.received_ns,
+            r.sent_ns,
+            r.seen_ns,
+            Blank(r.noticed_ns),
+            Blank(r.sail_queued_ns),
+            Blank(r.plant_queued_ns)
+        );
+        if let Err(e) = res {
+            self.err.get_or_insert(e);
+        }
+    }
+
+    /// Flush what is buffered.
+    ///
+    /// # Errors
+    /// The first write error.
+    pub fn flush(&mut self) -> Result<(), FileError> {
+        if let Some(source) = self.err.take() {
+            return Err(FileError { what: "stalls.csv".into(), source });
+        }
+        self.w.flush().map_err(err("stalls.csv"))
+    }
+
+    /// Flush everything; the first write error, if any.
+    ///
+    /// # Errors
+    /// The first write error.
+    pub fn finish(&mut self) -> Result<(), FileError> {
+        self.flush()
+    }
 }
 
 /// trajectory.csv, events.csv and (for loop runs) faults.csv of a run,

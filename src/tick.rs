@@ -84,6 +84,11 @@ pub struct Counts {
     pub stalls: u64,
     /// Longest wait without progress in lockstep [µs].
     pub max_stall_us: u64,
+    /// Lockstep waits that ended by their poll period, not by the event,
+    /// and then found a control: a wake-up that did not come (the stall it
+    /// made is a row of stalls.csv).
+    #[serde(default)]
+    pub lost_wakeups: u64,
     /// States published again in lockstep because a sail went silent
     /// (e.g. restarted) and may have missed it.
     pub republished: u64,

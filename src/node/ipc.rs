@@ -30,14 +30,16 @@ const POLL_MS: i32 = (POLL_NS / 1_000_000) as i32;
 pub const EVENT_ID_MAX: usize = 0;
 
 /// Wait until `listener`'s socket is readable or `timeout_ms` passed, then
-/// drain its wake-ups without blocking.
-fn wait_listener(listener: &Listener<IpcService>, timeout_ms: i32) {
+/// drain its wake-ups without blocking. Returns true when the socket was
+/// not readable (the timeout, or a signal).
+fn wait_listener(listener: &Listener<IpcService>, timeout_ms: i32) -> bool {
     // SAFETY: reading the number of a descriptor the listener keeps open.
     let fd = unsafe { listener.file_descriptor().native_handle() };
     let mut p = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
     // SAFETY: one valid pollfd; EINTR just ends the wait early.
-    unsafe { libc::poll(&mut p, 1, timeout_ms) };
+    let ready = unsafe { libc::poll(&mut p, 1, timeout_ms) };
     let _ = listener.try_wait(|_| {});
+    ready <= 0
 }
 
 /// The processes behind the nodes `ids`, in words: "pid 1234 (sailtow)",
@@ -76,6 +78,7 @@ pub struct IpcPlantPort {
     epoll: Epoll,
     wake: TimerFd,
     armed_ns: u64,
+    timed_out: bool,
 }
 
 impl IpcPlantPort {
@@ -155,6 +158,7 @@ impl IpcPlantPort {
             epoll,
             wake,
             armed_ns: u64::MAX / 2,
+            timed_out: false,
         })
     }
 
@@ -207,7 +211,7 @@ impl IpcPlantPort {
                     subscribers.len()
                 )));
             }
-            wait_listener(&self.listener, 10);
+            let _ = wait_listener(&self.listener, 10);
         }
     }
 }
@@ -239,8 +243,9 @@ impl PlantPort for IpcPlantPort {
     }
 
     fn wait(&mut self, wake_at_ns: Option<u64>) -> Result<(), LoopError> {
+        self.timed_out = false;
         match wake_at_ns {
-            None => wait_listener(&self.listener, POLL_MS),
+            None => self.timed_out = wait_listener(&self.listener, POLL_MS),
             Some(at) => {
                 if at != self.armed_ns {
                     io(self.wake.arm_once(at), || "arm the wake timer".into())?;
@@ -252,6 +257,24 @@ impl PlantPort for IpcPlantPort {
             }
         }
         Ok(())
+    }
+
+    fn last_wait_timed_out(&self) -> bool {
+        self.timed_out
+    }
+
+    fn run_delays_ns(&self, out: &mut [Option<u64>]) {
+        for (d, (_, svc)) in out.iter_mut().zip(&self.ctl_services) {
+            let mut pid = None;
+            svc.dynamic_config().list_publishers(|p| {
+                pid = p.node_id.pid::<IpcService>().ok().map(|x| x.value());
+                CallbackProgression::Stop
+            });
+            *d = pid.and_then(crate::procfs::run_delay_ns);
+        }
+        if let Some(own) = out.get_mut(self.ctl_services.len()) {
+            *own = crate::procfs::run_delay_ns(0);
+        }
     }
 }
 
@@ -372,7 +395,7 @@ impl SailPort for IpcSailPort {
     fn next_state(&mut self) -> Result<Option<PlantState>, LoopError> {
         // Wait for a wake-up (or a poll period), drain them; then the
         // subscriber is polled whatever woke us.
-        wait_listener(&self.listener, POLL_MS);
+        let _ = wait_listener(&self.listener, POLL_MS);
         // Keep the newest sample (an older one is released as it is
         // replaced) and copy its 1592 B out once.
         let mut newest = None;

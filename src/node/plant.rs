@@ -153,10 +153,21 @@ where
     }
 }
 
+/// What the plant knows of one accepted control (for stalls.csv).
+#[derive(Debug, Clone, Copy, Default)]
+struct Answer {
+    recv_ns: u64,
+    send_ns: u64,
+    seen_ns: u64,
+}
+
 /// The controls of the tick being collected.
 struct Inbox {
     got: Vec<bool>,
     ctrl: Vec<Vector3<f64>>,
+    /// Per sail, of the control accepted for this tick: its receive and
+    /// send stamps, and when the plant saw it [ns].
+    answer: Vec<Answer>,
     arrived: Vec<Option<Vector3<f64>>>,
     late: Vec<bool>,
     max_u: f64,
@@ -201,6 +212,7 @@ impl Inbox {
                     Arrival::OnTime => {
                         self.got[i] = true;
                         self.ctrl[i] = u;
+                        self.answer[i] = Answer { recv_ns: c.t_recv_ns, send_ns: c.t_send_ns, seen_ns: now };
                         accepted += 1;
                     }
                     Arrival::Stale => {
@@ -267,6 +279,99 @@ fn send<P: PlantPort>(port: &mut P, m: &mut PlantState, seq: &mut u64) -> Result
     Ok(m.t_pub_ns)
 }
 
+/// Lockstep stalls as they happen (stalls.csv): when a wait has gone a
+/// poll period without a control, how long each process has queued for a
+/// CPU so far is read; when a control ends the stall, again, and a row per
+/// sail that ended it says where the time went.
+struct StallTrace {
+    log: crate::runfolder::StallLog,
+    /// Who had answered before the current drain.
+    got_before: Vec<bool>,
+    published_ns: u64,
+    /// The seq the tick's state first went out with.
+    seq0: u64,
+    last_progress_ns: u64,
+    /// When the stall was noticed (0: none open).
+    noticed_ns: u64,
+    /// Run-queue delays [ns] when it was noticed and when it ended: one
+    /// per sail, then the plant's.
+    at_notice: Vec<Option<u64>>,
+    at_end: Vec<Option<u64>>,
+}
+
+impl StallTrace {
+    fn new(dir: &std::path::Path, n: usize) -> Result<Self, LoopError> {
+        Ok(Self {
+            log: crate::runfolder::StallLog::create(dir)?,
+            got_before: vec![false; n],
+            published_ns: 0,
+            seq0: 0,
+            last_progress_ns: 0,
+            noticed_ns: 0,
+            at_notice: vec![None; n + 1],
+            at_end: vec![None; n + 1],
+        })
+    }
+
+    fn published(&mut self, t_pub_ns: u64, seq: u64) {
+        (self.published_ns, self.seq0, self.last_progress_ns, self.noticed_ns) = (t_pub_ns, seq, t_pub_ns, 0);
+    }
+
+    fn before_drain(&mut self, got: &[bool]) {
+        self.got_before.copy_from_slice(got);
+    }
+
+    /// After a drain at `now_ns` of tick `k` (the state's last seq `seq`):
+    /// notice a stall, or write the rows of the one that ended (`ended`:
+    /// its number).
+    fn after_drain<P: PlantPort>(
+        &mut self,
+        port: &P,
+        (k, seq): (u64, u64),
+        now_ns: u64,
+        progressed: bool,
+        ended: Option<u64>,
+        inbox: &Inbox,
+    ) {
+        if !progressed {
+            if self.noticed_ns == 0 && now_ns - self.last_progress_ns > super::pacing::STALL_NS {
+                self.noticed_ns = now_ns;
+                port.run_delays_ns(&mut self.at_notice);
+            }
+            return;
+        }
+        if let Some(stall) = ended {
+            let n = self.got_before.len();
+            let noticed = self.noticed_ns != 0;
+            if noticed {
+                port.run_delays_ns(&mut self.at_end);
+            }
+            let queued = |j: usize| match (noticed, self.at_notice[j], self.at_end[j]) {
+                (true, Some(a), Some(b)) if b >= a => Some(b - a),
+                _ => None,
+            };
+            for i in (0..n).filter(|i| inbox.got[*i] && !self.got_before[*i]) {
+                let a = inbox.answer[i];
+                self.log.row(&crate::runfolder::StallRow {
+                    stall,
+                    tick: k,
+                    sail: i,
+                    published_ns: self.published_ns,
+                    republished: seq - self.seq0,
+                    received_ns: a.recv_ns,
+                    sent_ns: a.send_ns,
+                    seen_ns: a.seen_ns,
+                    noticed_ns: noticed.then_some(self.noticed_ns),
+                    sail_queued_ns: queued(i),
+                    plant_queued_ns: queued(n),
+                });
+            }
+        }
+        self.last_progress_ns = now_ns;
+        self.noticed_ns = 0;
+    }
+}
+
 /// The plant's state over a run: the tick's rules, the counts, the
 /// controls being collected, the histograms, the files and the message.
 struct PlantRun {
@@ -279,6 +384,8 @@ struct PlantRun {
     msg: PlantState,
     seq: u64,
     tick_log_dropped: u64,
+    /// Lockstep: stalls.csv, who ended each stall and where its time went.
+    stalls: Option<StallTrace>,
 }
 
 impl PlantRun {
@@ -313,6 +420,9 @@ impl PlantRun {
         self.msg.deadline_ns = start.deadline_ns;
         self.inbox.got.copy_from_slice(self.tick.silent());
         let t_pub_ns = send(port, &mut self.msg, &mut self.seq)?;
+        if let Some(st) = &mut self.stalls {
+            st.published(t_pub_ns, self.msg.seq);
+        }
         let who = (self.tick.silent(), self.tick.forced());
         self.flights.open(k, (start.scheduled_ns, t_pub_ns, start.deadline_ns), who, &mut self.counts);
         Ok(t_pub_ns)
@@ -344,8 +454,21 @@ impl PlantRun {
             if termination_requested() {
                 return Ok(true);
             }
+            if let Some(st) = &mut self.stalls {
+                st.before_drain(&self.inbox.got);
+            }
             let progressed = self.inbox.drain(port, k, &mut self.flights, &mut self.counts, &mut self.meas)? > 0;
-            match pacing.after_wait(port.clock().now_ns(), progressed, &mut self.counts) {
+            if progressed && port.last_wait_timed_out() {
+                self.counts.lost_wakeups += 1;
+            }
+            let stalls = self.counts.stalls;
+            let now_ns = port.clock().now_ns();
+            let next = pacing.after_wait(now_ns, progressed, &mut self.counts);
+            if let Some(st) = &mut self.stalls {
+                let ended = (self.counts.stalls > stalls).then_some(self.counts.stalls);
+                st.after_drain(port, (k, self.seq - 1), now_ns, progressed, ended, &self.inbox);
+            }
+            match next {
                 Next::Republish => {
                     self.msg.deadline_ns = 0;
                     let _ = send(port, &mut self.msg, &mut self.seq)?;
@@ -496,9 +619,14 @@ where
         inbox: Inbox {
             got: vec![false; n],
             ctrl: vec![Vector3::zeros(); n],
+            answer: vec![Answer::default(); n],
             arrived: vec![None; n],
             late: vec![false; n],
             max_u: lc.max_control_m_s2,
+        },
+        stalls: match lc.mode {
+            LoopMode::Lockstep => Some(StallTrace::new(&o.out_dir, n)?),
+            LoopMode::Realtime => None,
         },
         flights: Flights::new(o.tick_log.then_some(o.out_dir.as_path()))?,
         meas: Meas::new(n),
@@ -543,6 +671,9 @@ where
     keep(run.flights.finish(&mut run.counts).map(|dropped| run.tick_log_dropped = dropped).map_err(Into::into));
     keep(reporter.finish(clock.now_ns(), &mut run.meas, &run.counts).map_err(Into::into));
     keep(run.files.finish().map_err(Into::into));
+    if let Some(st) = &mut run.stalls {
+        keep(st.log.finish().map_err(Into::into));
+    }
     let error = failure.as_ref().map(ToString::to_string);
     let summary = run.summary(o, ticks_planned, wall_s, ended_by, error);
     match failure {
@@ -582,6 +713,9 @@ impl PlantRun {
             // Step 6: once a report period: an interval to the writer thread.
             if !o.trivial && reporter.tick(clock.now_ns(), || clock.wall_now(), &mut self.meas, &self.counts) {
                 self.files.flush()?;
+                if let Some(st) = &mut self.stalls {
+                    st.log.flush()?;
+                }
             }
         }
         Ok(false)

@@ -46,6 +46,21 @@ pub trait PlantPort {
     /// # Errors
     /// The transport's failure.
     fn wait(&mut self, wake_at_ns: Option<u64>) -> Result<(), LoopError>;
+
+    /// Whether the last `wait(None)` ended by its poll period, with no
+    /// wake-up from a sail (false where the transport cannot tell).
+    fn last_wait_timed_out(&self) -> bool {
+        false
+    }
+
+    /// Into `out` (one slot per sail, then the plant's own): how long each
+    /// process has waited on a run queue so far [ns]
+    /// ([`crate::procfs::run_delay_ns`]); None where it cannot be read.
+    /// Called when a lockstep stall begins and ends, to tell scheduling
+    /// from a lost wake-up (stalls.csv).
+    fn run_delays_ns(&self, out: &mut [Option<u64>]) {
+        out.iter_mut().for_each(|d| *d = None);
+    }
 }
 
 /// A sail process's side: take the newest state, send controls.

@@ -332,5 +332,34 @@ fn a_million_lockstep_ticks_without_a_long_stall() {
     // A republish (after 100 ms without progress) is itself a stall, so it
     // is always among the counted ones. On a loaded machine a few happen.
     assert!(u(&c["republished"]) <= stalls, "republished {} > stalls {stalls}", c["republished"]);
+    // A lost wake-up is a stall the plant's poll period ended.
+    assert!(u(&c["lost_wakeups"]) <= stalls, "lost wake-ups {} > stalls {stalls}", c["lost_wakeups"]);
+    // stalls.csv traces every stall: each has a row per sail that ended
+    // it, and the stamps of one clock are in order.
+    let log = std::fs::read_to_string(d.join("stalls.csv")).unwrap();
+    let mut lines = log.lines();
+    assert_eq!(lines.next(), Some(sailtow::runfolder::STALLS_HEADER));
+    let mut seen = std::collections::BTreeSet::new();
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let n = |k: usize| f[k].parse::<u64>().unwrap_or_else(|e| panic!("field {k} of {l}: {e}"));
+        seen.insert(n(0));
+        let (published, received, sent, observed) = (n(3), n(5), n(6), n(7));
+        assert!(published <= received && received <= sent && sent <= observed, "stamps out of order: {l}");
+        assert!(n(2) < 2, "a sail of the run: {l}");
+        if !f[8].is_empty() {
+            assert!(n(8) >= published && n(8) <= observed, "noticed within the stall: {l}");
+        }
+        // A stall longer than two poll periods is the scheduler's: the sail
+        // or the plant waited for a CPU for all of it but those periods
+        // (every wait polls, so a lost wake-up costs one period at most).
+        // Without the poll, a lost wake-up would sleep to the republish.
+        if !f[8].is_empty() && !f[9].is_empty() && !f[10].is_empty() {
+            let delay = (received - published).max(observed - sent);
+            let poll = sailtow::node::transport::POLL_NS;
+            assert!(n(9) + n(10) + 2 * poll >= delay, "a {delay} ns stall that no run-queue wait explains: {l}");
+        }
+    }
+    assert_eq!(seen, (1..=stalls).collect(), "one or more rows per stall, numbered 1..={stalls}");
     std::fs::remove_dir_all(d).unwrap();
 }
