@@ -2,8 +2,10 @@
 //! - `cli`: the `sailtow` command line as a user runs it (exit codes,
 //!   JSON keys, files written, error texts).
 //! - `run_loop`: the real-time loop with real processes and iceoryx2 shared
-//!   memory (serialized by [`ipc_lock`] so the /dev/shm checks see only
-//!   their own runs).
+//!   memory (serialized by [`ipc_lock`]).
+//! - `leaks`: the leak check every such test ends with ([`leaks::Owned`]:
+//!   only the test's own services, nodes and segments, found through
+//!   iceoryx2's listing, so it passes while other iceoryx2 programs run).
 //! - `scenario`: scenario files, good and bad, through `sailtow scenario check`.
 //! - `inject`: noise, actuator, perturbation and fault injection end to end, and replay.
 //! - `soak`: `sailtow soak` (intervals.csv, procs.csv, soak.json, the
@@ -16,6 +18,7 @@
 
 mod cli;
 mod inject;
+mod leaks;
 mod python;
 mod realtime;
 mod regress;
@@ -86,9 +89,26 @@ pub fn misbehaving_sail(
 static IPC: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Serialize the tests that run iceoryx2 processes: each still runs its
-/// own processes concurrently, but the /dev/shm checks see only theirs.
+/// own processes concurrently. The leak check needs no lock (it looks at
+/// the test's own objects only); the lock keeps realtime runs from sharing
+/// the two cores with each other, and keeps any node creation away from
+/// the tests that look at a dead node before anything cleans it up
+/// (iceoryx2 cleans every dead node when a node is created).
 pub fn ipc_lock() -> std::sync::MutexGuard<'static, ()> {
     IPC.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Run the `sailtow` binary with `args`, and add its process to `owned`:
+/// every run id it picks (`r<pid>-…`) and everything it creates.
+pub fn sailtow_owned(owned: &mut leaks::Owned, args: &[&str]) -> Output {
+    let child = Command::new(env!("CARGO_BIN_EXE_sailtow"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("sailtow runs");
+    *owned = std::mem::take(owned).process(child.id());
+    child.wait_with_output().expect("sailtow runs")
 }
 
 /// iceoryx2 entries in /dev/shm other than the per-prefix global_mgmt
@@ -102,4 +122,10 @@ pub fn shm_leftovers() -> Vec<String> {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+/// Fail, naming each, if anything of `owned` is left in iceoryx2.
+pub fn assert_no_leftovers(owned: &leaks::Owned) {
+    let left = owned.leftovers();
+    assert!(left.is_empty(), "left in iceoryx2: {left:#?}");
 }
