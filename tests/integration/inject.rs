@@ -2,7 +2,8 @@
 //! lockstep with every injector equals `sim` bit for bit, a realtime run
 //! replays bit for bit, and bad injection input is refused by name.
 
-use super::{ipc_lock, sailtow, scratch, shm_leftovers};
+use super::leaks::Owned;
+use super::{assert_no_leftovers, ipc_lock, sailtow, sailtow_owned, scratch};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -19,14 +20,17 @@ fn with_sets<'a>(mut args: Vec<&'a str>, sets: &[&'a str]) -> Vec<&'a str> {
 }
 
 /// `sailtow run` and `sailtow sim` with `sets` into `d/run` and `d/sim`;
-/// both must succeed. Returns the two folders.
-fn run_and_sim(d: &Path, sets: &[&str]) -> (std::path::PathBuf, std::path::PathBuf) {
+/// both must succeed. Returns the two folders and what the run owns in
+/// iceoryx2.
+fn run_and_sim(d: &Path, sets: &[&str]) -> (std::path::PathBuf, std::path::PathBuf, Owned) {
     let (run, sim) = (d.join("run"), d.join("sim"));
+    let mut owned = Owned::new();
     for (cmd, out) in [("run", &run), ("sim", &sim)] {
-        let o = sailtow(&with_sets(vec![cmd, "--quiet", "--out", out.to_str().unwrap()], sets));
+        let o = sailtow_owned(&mut owned, &with_sets(vec![cmd, "--quiet", "--out", out.to_str().unwrap()], sets));
         assert!(o.status.success(), "{cmd}: {}", String::from_utf8_lossy(&o.stderr));
     }
-    (run, sim)
+    let owned = owned.folder(&run);
+    (run, sim, owned)
 }
 
 /// faults.csv rows as (tick, sail, kind).
@@ -76,7 +80,7 @@ const ALL: [&str; 18] = [
 fn lockstep_with_every_injector_equals_sim_and_counts_what_it_logs() {
     let _g = ipc_lock();
     let d = scratch("inject-lockstep");
-    let (run, sim) = run_and_sim(&d, &ALL);
+    let (run, sim, owned) = run_and_sim(&d, &ALL);
     let (r, s) = (summary(&run), summary(&sim));
     assert_eq!(r["trajectory_hash"], s["trajectory_hash"]);
     assert!(std::fs::read(run.join("trajectory.csv")).unwrap() == std::fs::read(sim.join("trajectory.csv")).unwrap());
@@ -111,8 +115,8 @@ fn lockstep_with_every_injector_equals_sim_and_counts_what_it_logs() {
         assert!(b["min_pair_distance_m"]["delta"].is_number(), "{b}");
         assert_ne!(b["baseline_trajectory_hash"], v["trajectory_hash"]);
     }
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
 }
 
 #[test]
@@ -124,7 +128,7 @@ fn one_process_for_every_sail_equals_sim_and_a_crash_restarts_them_all() {
     let d = scratch("inject-one-process");
     let mut sets = ALL.to_vec();
     sets.push("loop.sail_processes=\"one\"");
-    let (run, sim) = run_and_sim(&d, &sets);
+    let (run, sim, owned) = run_and_sim(&d, &sets);
     let (r, s) = (summary(&run), summary(&sim));
     assert_eq!(r["trajectory_hash"], s["trajectory_hash"]);
     let c = &r["counts"];
@@ -142,8 +146,8 @@ fn one_process_for_every_sail_equals_sim_and_a_crash_restarts_them_all() {
         .map(|p| p["process"].as_str().unwrap())
         .collect();
     assert_eq!(procs, ["plant", "sails 0–2"]);
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
 }
 
 #[test]
@@ -151,6 +155,7 @@ fn a_realtime_run_with_timing_faults_replays_bit_for_bit() {
     let _g = ipc_lock();
     let d = scratch("inject-replay");
     let (run, rep) = (d.join("run"), d.join("replay"));
+    let mut owned = Owned::new();
     let sets = [
         "sail.count=3",
         "loop.ticks=1500",
@@ -162,7 +167,7 @@ fn a_realtime_run_with_timing_faults_replays_bit_for_bit() {
         "faults.clock_jitter_us=50",
         "actuator.scale_sigma=0.05",
     ];
-    let o = sailtow(&with_sets(vec!["run", "--quiet", "--out", run.to_str().unwrap()], &sets));
+    let o = sailtow_owned(&mut owned, &with_sets(vec!["run", "--quiet", "--out", run.to_str().unwrap()], &sets));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r = summary(&run);
     let k = by_kind(&fault_rows(&run));
@@ -172,7 +177,7 @@ fn a_realtime_run_with_timing_faults_replays_bit_for_bit() {
     let late = r["injected"]["late"].as_u64().unwrap();
     assert!(late > 100, "late {late}");
     assert_eq!(late, k["late"]);
-    let o = sailtow(&["replay", run.to_str().unwrap(), "--quiet", "--out", rep.to_str().unwrap()]);
+    let o = sailtow_owned(&mut owned, &["replay", run.to_str().unwrap(), "--quiet", "--out", rep.to_str().unwrap()]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.contains("bit-identical"), "{out}");
@@ -191,8 +196,8 @@ fn a_realtime_run_with_timing_faults_replays_bit_for_bit() {
     assert_eq!(rows(&run), rows(&rep));
     // A realtime run is compared with its lockstep baseline.
     assert!(r["baseline"]["dv_total_m_s"]["delta"].is_number());
+    assert_no_leftovers(&owned.folder(&run).folder(&rep));
     std::fs::remove_dir_all(d).unwrap();
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
 }
 
 #[test]
@@ -230,11 +235,12 @@ fn montecarlo_over_the_full_loop_equals_the_in_process_one_in_lockstep() {
     let d = scratch("mc-loop");
     let sets = ["loop.mode=lockstep", "sail.count=3", "run.duration_s=800", "noise.position_sigma_m=1"];
     let mut csv = Vec::new();
+    let mut owned = Owned::new();
     for (name, extra) in [("loop", Some("--loop")), ("sim", None)] {
         let out = d.join(name);
         let mut args = vec!["montecarlo", "--seeds", "2", "--out", out.to_str().unwrap()];
         args.extend(extra);
-        let o = sailtow(&with_sets(args, &sets));
+        let o = sailtow_owned(&mut owned, &with_sets(args, &sets));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let text = std::fs::read_to_string(out.join("montecarlo.csv")).unwrap();
         assert_eq!(text.lines().count(), 3, "{text}");
@@ -247,6 +253,6 @@ fn montecarlo_over_the_full_loop_equals_the_in_process_one_in_lockstep() {
     let hashes: std::collections::BTreeSet<&str> =
         csv[0].lines().skip(1).map(|l| l.rsplit(',').next().unwrap()).collect();
     assert_eq!(hashes.len(), 2, "the noise seed changes the run");
+    assert_no_leftovers(&owned.folder(&d.join("loop/seed-1")).folder(&d.join("loop/seed-2")));
     std::fs::remove_dir_all(d).unwrap();
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
 }

@@ -111,19 +111,6 @@ pub fn sailtow_owned(owned: &mut leaks::Owned, args: &[&str]) -> Output {
     child.wait_with_output().expect("sailtow runs")
 }
 
-/// iceoryx2 entries in /dev/shm other than the per-prefix global_mgmt
-/// file that the library keeps for good.
-pub fn shm_leftovers() -> Vec<String> {
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.filter_map(Result::ok)
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with("iox2_") && !n.ends_with("global_mgmt"))
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
 /// Fail, naming each, if anything of `owned` is left in iceoryx2.
 pub fn assert_no_leftovers(owned: &leaks::Owned) {
     let left = owned.leftovers();

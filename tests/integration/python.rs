@@ -8,7 +8,8 @@
 //! `iceoryx2==0.10.0` from PyPI. Without python3 or without PyPI it fails
 //! with a message saying so; it never skips.
 
-use super::{ipc_lock, scratch, shm_leftovers};
+use super::leaks::Owned;
+use super::{assert_no_leftovers, ipc_lock, scratch};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -212,6 +213,7 @@ fn lockstep_run_with_a_python_sail(name: &str, extra: &[&str]) -> serde_json::Va
 
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
     let run_id = format!("py-{}-{nanos}", std::process::id());
+    let owned = Owned::new().run(&run_id);
     let bin = Path::new(env!("CARGO_BIN_EXE_sailtow"));
     let with_sets = |c: &mut Command| {
         for s in SETS.iter().chain(extra) {
@@ -278,8 +280,8 @@ fn lockstep_run_with_a_python_sail(name: &str, extra: &[&str]) -> serde_json::Va
     }
     eprintln!("largest position difference run vs sim: {worst} m over {} rows", a.len());
 
-    let left = shm_leftovers();
-    assert!(left.is_empty(), "iceoryx2 left shared memory behind: {left:?}");
+    let owned = procs.procs.iter().fold(owned, |o, (_, child, _)| o.pid(child.id()));
+    assert_no_leftovers(&owned);
     let poisoned: Vec<String> = std::fs::read_dir("/dev/shm")
         .map(|r| r.filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
         .unwrap_or_default();

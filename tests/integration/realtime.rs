@@ -3,7 +3,8 @@
 //! allows, and recorded as /proc shows them. Harmless values: priority 1,
 //! short runs.
 
-use super::{ipc_lock, read_json, scratch, shm_leftovers};
+use super::leaks::Owned;
+use super::{assert_no_leftovers, ipc_lock, read_json, scratch};
 use serde_json::Value;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -37,6 +38,7 @@ fn realtime_settings_reach_every_process_and_summary_json_records_what_proc_says
     let _g = ipc_lock();
     let d = scratch("rt");
     let id = format!("rt-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let child = Command::new(env!("CARGO_BIN_EXE_sailtow"))
         .args(["run", "--quiet", "--out", d.to_str().unwrap(), "--run-id", &id])
         .args(["--set", "sail.count=2", "--set", "loop.ticks=3000"])
@@ -45,6 +47,7 @@ fn realtime_settings_reach_every_process_and_summary_json_records_what_proc_says
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    let owned = owned.pid(child.id());
     // What /proc says about the plant while it runs, read by this test.
     let t = Instant::now();
     let mut live = None;
@@ -96,7 +99,7 @@ fn realtime_settings_reach_every_process_and_summary_json_records_what_proc_says
     for w in err.lines().filter(|l| l.contains("warning:")) {
         assert!(w.contains("not applied") && w.contains("failed with E"), "warning names the setting and errno: {w}");
     }
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    assert_no_leftovers(&owned.folder(&d));
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -105,12 +108,19 @@ fn bench_passes_realtime_settings_to_its_runs() {
     let _g = ipc_lock();
     let d = scratch("rt-bench");
     let json = d.join("bench.json");
-    let o = Command::new(env!("CARGO_BIN_EXE_sailtow"))
+    let owned = Owned::new();
+    let child = Command::new(env!("CARGO_BIN_EXE_sailtow"))
         .args(["bench", "--rate-hz", "1000", "--duration-s", "0.3", "--rounds", "1", "--lockstep-ticks", "5000"])
         .args(["--set", "sail.count=2", "--timer-slack-ns", "20000", "--cpu-affinity", "0-1"])
         .args(["--out", d.join("runs").to_str().unwrap(), "--json", json.to_str().unwrap()])
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
+    // Every run id of the bench's loops (full loop and library floor) is
+    // the bench process's: `r<pid>-…`.
+    let owned = owned.process(child.id());
+    let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j = read_json(&json);
     let rs = &j["realtime_settings"];
@@ -137,7 +147,7 @@ fn bench_passes_realtime_settings_to_its_runs() {
     assert_eq!(j["lockstep"]["full_loop"]["per_round_cpu_us_per_tick"].as_array().map(Vec::len), Some(1));
     let run = read_json(&d.join("runs/full-1000-0/summary.json"));
     assert_eq!(run["realtime_settings"]["requested"]["timer_slack_ns"], 20000);
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    assert_no_leftovers(&owned.folder(&d.join("runs/full-1000-0")));
     std::fs::remove_dir_all(d).unwrap();
 }
 

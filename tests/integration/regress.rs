@@ -21,7 +21,8 @@
 //! alters the physics, the integrator or the injection draws; the README,
 //! "Golden regression tests", says when.
 
-use super::{ipc_lock, sailtow, scratch, shm_leftovers};
+use super::leaks::Owned;
+use super::{assert_no_leftovers, ipc_lock, sailtow, scratch};
 use serde_json::{Map, Value};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -325,6 +326,7 @@ fn lockstep_case(case: &Case) {
     let _g = ipc_lock();
     let d = scratch(&format!("regress-{}", case.name));
     let (run_dir, sim_dir) = (d.join("run"), d.join("sim"));
+    let owned = Owned::new();
     let r = case.run(&run_dir);
     let s = run_summary("sim", case.scenario, case.sets, &sim_dir);
     assert_eq!(r["trajectory_hash"], s["trajectory_hash"], "{}: lockstep over processes differs from sim", case.name);
@@ -332,9 +334,8 @@ fn lockstep_case(case: &Case) {
         assert!(same(v, &s[k]), "{}: formation.{k} = {v} in lockstep, {} in sim", case.name, s[k]);
     }
     check_golden(case, &r, &run_dir);
+    assert_no_leftovers(&owned.folder(&run_dir));
     std::fs::remove_dir_all(d).unwrap();
-    let left = shm_leftovers();
-    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
 }
 
 #[test]

@@ -1,7 +1,8 @@
 //! Reliability with real processes: dead peers, restarts, bad messages,
 //! stalls, interruption. Each test holds the IPC lock.
 
-use super::{ipc_lock, misbehaving_sail, scratch, shm_leftovers};
+use super::leaks::Owned;
+use super::{assert_no_leftovers, ipc_lock, misbehaving_sail, sailtow_owned, scratch};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -58,11 +59,6 @@ fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
     }
 }
 
-fn cleanup_dead_nodes() {
-    let node = sailtow::node::create_node(&format!("test-cleanup-{}", std::process::id())).unwrap();
-    let _ = sailtow::node::cleanup_dead_nodes(&node);
-}
-
 #[test]
 fn killed_sails_are_restarted_and_the_plant_keeps_every_tick() {
     let _g = ipc_lock();
@@ -70,7 +66,9 @@ fn killed_sails_are_restarted_and_the_plant_keeps_every_tick() {
     let id = format!("kill-{}", std::process::id());
     let ticks = 6000;
     let tick_set = format!("loop.ticks={ticks}");
+    let mut owned = Owned::new().run(&id);
     let mut run = start_run(&d, &id, &[&tick_set, "supervision.max_restarts=20"]);
+    owned = owned.pid(run.id());
     wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
     // Kill a seeded-random sail every 150 ms, 20 times.
     let mut rng = sailtow::rng::Rng::new(2024);
@@ -81,6 +79,7 @@ fn killed_sails_are_restarted_and_the_plant_keeps_every_tick() {
         let pids = pids_with(&["sailtow sail ", &id, &format!("--sail {i} ")]);
         if let Some(p) = pids.first() {
             kill(*p, libc::SIGKILL);
+            owned = owned.pid(*p as u32);
             kills += 1;
             // Let it be restarted before the next one.
             wait_for("the restart", Duration::from_secs(10), || {
@@ -104,7 +103,8 @@ fn killed_sails_are_restarted_and_the_plant_keeps_every_tick() {
     assert_eq!(sup.lines().filter(|l| l.contains(",restart,")).count(), 20);
     assert_backoff(&sup, 0.05, 2.0);
     assert_eq!(s["ended_by"], "completed");
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    // What the killed sails left, sailtow cleaned up.
+    assert_no_leftovers(&owned.folder(&d));
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -158,10 +158,12 @@ fn a_sail_that_dies_for_good_ends_the_run_as_sail_failed_with_everything_written
     let _g = ipc_lock();
     let d = scratch("sailfail");
     let id = format!("sf-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000", "supervision.max_restarts=0"]);
     wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
     std::thread::sleep(Duration::from_millis(1000));
     let victim = pids_with(&["sailtow sail ", &id, "--sail 4 "]);
+    let owned = owned.pid(run.id()).pid(victim[0] as u32);
     kill(victim[0], libc::SIGKILL);
     let out = run.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
@@ -176,7 +178,8 @@ fn a_sail_that_dies_for_good_ends_the_run_as_sail_failed_with_everything_written
     let rows = std::fs::read_to_string(d.join("trajectory.csv")).unwrap().lines().count() as u64 - 1;
     assert!(rows >= (ticks / 60) * 6, "{rows} rows for {ticks} ticks");
     assert!(pids_with(&[&id]).is_empty());
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    // What the killed sail left, sailtow cleaned up.
+    assert_no_leftovers(&owned.folder(&d));
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -185,11 +188,13 @@ fn a_killed_plant_is_noticed_by_every_sail_and_reported() {
     let _g = ipc_lock();
     let d = scratch("plantkill");
     let id = format!("pk-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000", "loop.peer_timeout_s=1"]);
     wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
     std::thread::sleep(Duration::from_millis(500));
     let plant = pids_with(&["sailtow plant ", &id]);
     assert_eq!(plant.len(), 1);
+    let owned = owned.pid(run.id()).pid(plant[0] as u32);
     kill(plant[0], libc::SIGKILL);
     let out = run.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
@@ -207,7 +212,8 @@ fn a_killed_plant_is_noticed_by_every_sail_and_reported() {
         "{sup}"
     );
     assert!(pids_with(&[&id]).is_empty());
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    // What the killed plant left, the orchestrator cleaned up.
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -216,7 +222,9 @@ fn a_killed_orchestrator_takes_its_children_with_it() {
     let _g = ipc_lock();
     let d = scratch("orchkill");
     let id = format!("ok-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let mut run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000"]);
+    let orchestrator = run.id();
     wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
     kill(run.id() as i32, libc::SIGKILL);
     let _ = run.wait();
@@ -224,8 +232,18 @@ fn a_killed_orchestrator_takes_its_children_with_it() {
     // The plant saw SIGTERM (parent-death signal) and wrote what it had.
     wait_for("summary.json", Duration::from_secs(5), || d.join("summary.json").exists());
     assert_eq!(summary(&d)["interrupted"], true);
-    cleanup_dead_nodes();
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    // Only the killed orchestrator's own node can be left (dead: nothing
+    // of sailtow outlives it to clean it up; iceoryx2 removes it when any
+    // node is created or dropped, as the children's were). The test
+    // removes it, and nothing else.
+    let owned = owned.pid(orchestrator).folder(&d);
+    let node = format!("sailtow-orchestrator-{id}");
+    let left = owned.leftovers();
+    let its = |l: &String| l.contains(&node) || l.ends_with(&format!("(made by pid {orchestrator})"));
+    assert!(left.iter().all(its), "only the orchestrator's node may be left: {left:#?}");
+    let removed = owned.remove_dead_nodes();
+    assert!(removed.iter().all(|n| n == &node), "{removed:?}");
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -234,7 +252,9 @@ fn sigint_flushes_everything_and_marks_the_summary_interrupted() {
     let _g = ipc_lock();
     let d = scratch("sigint");
     let id = format!("int-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let run = start_run(&d, &id, &["loop.ticks=1000000", "run.duration_s=1000000"]);
+    let owned = owned.pid(run.id());
     wait_for("the six sails", Duration::from_secs(20), || pids_with(&["sailtow sail ", &id]).len() == 6);
     std::thread::sleep(Duration::from_millis(2500));
     kill(run.id() as i32, libc::SIGINT);
@@ -251,7 +271,7 @@ fn sigint_flushes_everything_and_marks_the_summary_interrupted() {
     let hlog = std::fs::read_to_string(d.join("latency.hlog")).unwrap();
     assert!(hlog.matches("Tag=round_trip,").count() >= 2, "one interval per second");
     assert!(pids_with(&[&id]).is_empty());
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    assert_no_leftovers(&owned.folder(&d));
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -260,6 +280,7 @@ fn bad_controls_are_discarded_counted_and_never_integrated() {
     let _g = ipc_lock();
     let d = scratch("badmsg");
     let id = format!("bad-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let ticks = 1200u64;
     let dur = format!("run.duration_s={ticks}");
     let sets = ["--set", "loop.mode=lockstep", "--set", &dur];
@@ -303,7 +324,7 @@ fn bad_controls_are_discarded_counted_and_never_integrated() {
     assert!((ticks - 1..=ticks + 1).contains(&dup_or_stale), "duplicate + stale {dup_or_stale}");
     // None of them reached the dynamics.
     assert_eq!(s["trajectory_hash"], summary(&sim)["trajectory_hash"]);
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    assert_no_leftovers(&owned.pid(plant.id()).pid(good.id()));
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -311,13 +332,18 @@ fn bad_controls_are_discarded_counted_and_never_integrated() {
 fn a_million_lockstep_ticks_without_a_long_stall() {
     let _g = ipc_lock();
     let d = scratch("million");
-    let o = Command::new(env!("CARGO_BIN_EXE_sailtow"))
-        .args(["run", "--quiet", "--out", d.to_str().unwrap()])
-        .args(["--set", "loop.mode=lockstep", "--set", "sail.count=2", "--set", "loop.ticks=1000000"])
-        .args(["--set", "run.duration_s=1000000", "--set", "run.output_every_s=100000"])
-        .output()
-        .unwrap();
+    let mut owned = Owned::new();
+    let o = sailtow_owned(
+        &mut owned,
+        &[
+            ["run", "--quiet", "--out", d.to_str().unwrap()].as_slice(),
+            &["--set", "loop.mode=lockstep", "--set", "sail.count=2", "--set", "loop.ticks=1000000"],
+            &["--set", "run.duration_s=1000000", "--set", "run.output_every_s=100000"],
+        ]
+        .concat(),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_no_leftovers(&owned.folder(&d));
     let s = summary(&d);
     let c = &s["counts"];
     assert_eq!(u(&c["ticks"]), 1_000_000);

@@ -1,6 +1,7 @@
 //! The real-time loop with real processes and real shared memory.
 
-use super::{ipc_lock, json, read_json, sailtow, scratch, shm_leftovers};
+use super::leaks::Owned;
+use super::{assert_no_leftovers, ipc_lock, json, read_json, sailtow, sailtow_owned, scratch};
 use std::process::{Command, Stdio};
 
 fn summary(dir: &std::path::Path) -> serde_json::Value {
@@ -34,8 +35,10 @@ fn lockstep_with_six_sail_processes_reproduces_sim_bit_for_bit() {
     let d = scratch("lockstep");
     let (sim_dir, run_dir) = (d.join("sim"), d.join("run"));
     let h = sim_hash(&sim_dir, &LOCKSTEP);
-    let o = sailtow(&run_args(run_dir.to_str().unwrap(), &LOCKSTEP));
+    let mut owned = Owned::new();
+    let o = sailtow_owned(&mut owned, &run_args(run_dir.to_str().unwrap(), &LOCKSTEP));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_no_leftovers(&owned.folder(&run_dir));
     let s = summary(&run_dir);
     assert_eq!(s["trajectory_hash"].as_str().unwrap(), h);
     assert_eq!(s["counts"]["ticks"], 1500);
@@ -54,8 +57,10 @@ fn lockstep_with_six_sail_processes_reproduces_sim_bit_for_bit() {
 fn realtime_run_completes_and_its_counts_add_up() {
     let _g = ipc_lock();
     let d = scratch("realtime");
-    let o = sailtow(&run_args(d.to_str().unwrap(), &["loop.ticks=1500", "loop.rate_hz=1000"]));
+    let mut owned = Owned::new();
+    let o = sailtow_owned(&mut owned, &run_args(d.to_str().unwrap(), &["loop.ticks=1500", "loop.rate_hz=1000"]));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_no_leftovers(&owned.folder(&d));
     let s = summary(&d);
     let c = &s["counts"];
     let u = |v: &serde_json::Value| v.as_u64().unwrap();
@@ -97,6 +102,7 @@ fn two_runs_at_once_do_not_interfere_and_leave_no_shared_memory() {
     let d = scratch("twoatonce");
     let h = sim_hash(&d.join("sim"), &LOCKSTEP);
     let exe = env!("CARGO_BIN_EXE_sailtow");
+    let owned = Owned::new();
     let spawn = |name: &str| {
         let dir = d.join(name);
         Command::new(exe)
@@ -110,8 +116,7 @@ fn two_runs_at_once_do_not_interfere_and_leave_no_shared_memory() {
     assert_eq!(summary(&d.join("a"))["trajectory_hash"].as_str().unwrap(), h);
     assert_eq!(summary(&d.join("b"))["trajectory_hash"].as_str().unwrap(), h);
     assert_ne!(summary(&d.join("a"))["run_id"], summary(&d.join("b"))["run_id"]);
-    let left = shm_leftovers();
-    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+    assert_no_leftovers(&owned.process(a.id()).process(b.id()).folder(&d.join("a")).folder(&d.join("b")));
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -124,6 +129,7 @@ fn a_sail_with_another_message_version_is_refused_naming_both() {
     let _g = ipc_lock();
     let d = scratch("version");
     let id = format!("ver-{}", std::process::id());
+    let mut owned = Owned::new().run(&id);
     let sets = ["--set", "loop.mode=lockstep", "--set", "loop.peer_timeout_s=1", "--set", "run.duration_s=100"];
     let plant = Command::new(bin("sailtow-plant"))
         .args(sets)
@@ -131,6 +137,7 @@ fn a_sail_with_another_message_version_is_refused_naming_both() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    owned = owned.pid(plant.id());
     // Sail 2 is a thread of this test whose port sends every control in
     // message version 2; the others are sail processes. (A sail refusing
     // a state of another version: node::sail's unit tests.)
@@ -142,6 +149,9 @@ fn a_sail_with_another_message_version_is_refused_naming_both() {
             c.spawn().unwrap()
         })
         .collect();
+    for s in &sails {
+        owned = owned.pid(s.id());
+    }
     let scenario_sets = ["loop.mode=lockstep", "loop.peer_timeout_s=1", "run.duration_s=100"];
     let bad = super::misbehaving_sail(&id, 2, &scenario_sets, sailtow::node::testing::Misbehave::Version(2));
     // The plant refuses the first control of version 2, naming both, with
@@ -187,6 +197,7 @@ fn a_second_plant_on_the_same_run_id_fails_clearly() {
     let _g = ipc_lock();
     let d = scratch("twoplants");
     let id = format!("dup-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let args = ["--set", "loop.connect_timeout_s=3", "--run-id", &id, "--out"];
     let mut first =
         Command::new(bin("sailtow-plant")).args(args).arg(d.join("a")).stderr(Stdio::null()).spawn().unwrap();
@@ -197,6 +208,7 @@ fn a_second_plant_on_the_same_run_id_fails_clearly() {
     assert!(e.contains("another plant") && e.contains(&id), "{e}");
     let st = first.wait().unwrap();
     assert_eq!(st.code(), Some(4), "the first plant times out waiting for sails");
+    assert_no_leftovers(&owned.pid(first.id()));
     // It still writes its run folder: no tick, ended by the connection.
     let sum = read_json(&d.join("a/summary.json"));
     assert_eq!(sum["ended_by"], "connect_failed", "{sum}");
@@ -214,6 +226,7 @@ fn a_held_control_slot_is_named_with_its_holder_and_a_monitor_is_not_taken_for_a
     let _g = ipc_lock();
     let d = scratch("slot");
     let id = format!("slot-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let sets = ["--set", "sail.count=3", "--set", "loop.mode=lockstep"];
     let timeouts = ["--set", "loop.connect_timeout_s=3", "--set", "loop.peer_timeout_s=1"];
     let plant = Command::new(bin("sailtow-plant"))
@@ -249,6 +262,7 @@ fn a_held_control_slot_is_named_with_its_holder_and_a_monitor_is_not_taken_for_a
         c
     };
     let good: Vec<_> = [0, 1].map(|i| sail(i).spawn().unwrap()).into();
+    let owned = good.iter().fold(owned.pid(plant.id()), |o, c| o.pid(c.id()));
     // The sail process for sail 2 finds its slot held: its own status and
     // a message naming the service and this process.
     let third = sail(2).output().unwrap();
@@ -272,7 +286,7 @@ fn a_held_control_slot_is_named_with_its_holder_and_a_monitor_is_not_taken_for_a
     assert_eq!(sum["counts"]["ticks"], 0);
     assert!(monitor.receive().unwrap().is_some_and(|s| s.flags & sailtow::msg::FLAG_STOP != 0), "the monitor saw STOP");
     drop((monitor, st, watcher, held, ctl, holder));
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -283,6 +297,7 @@ fn every_state_slot_taken_by_monitors_is_named_by_the_sail_that_cannot_subscribe
     let _g = ipc_lock();
     let d = scratch("slots-full");
     let id = format!("full-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let sets = ["--set", "sail.count=1", "--set", "loop.connect_timeout_s=2"];
     let plant = Command::new(bin("sailtow-plant"))
         .args(sets)
@@ -308,10 +323,11 @@ fn every_state_slot_taken_by_monitors_is_named_by_the_sail_that_cannot_subscribe
     assert_eq!(o.status.code(), Some(i32::from(sailtow::node::SLOT_HELD_EXIT_CODE)), "{e}");
     assert!(e.contains("every one of the 5 subscriber slots") && e.contains(name.as_str()), "{e}");
     assert_eq!(e.matches(&format!("pid {}", std::process::id())).count(), 5, "each holder named: {e}");
+    let owned = owned.pid(plant.id());
     let p = plant.wait_with_output().unwrap();
     assert_eq!(p.status.code(), Some(4), "{}", String::from_utf8_lossy(&p.stderr));
     assert_eq!(read_json(&d.join("summary.json"))["ended_by"], "connect_failed");
     drop((monitors, st, watcher));
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
 }

@@ -4,11 +4,10 @@
 //! world-writable, and nothing of a run is left behind, not even after
 //! SIGKILL (dead-node cleanup).
 
-use super::{ipc_lock, scratch, shm_leftovers};
-use iceoryx2::node::NodeView;
+use super::leaks::Owned;
+use super::{assert_no_leftovers, ipc_lock, scratch};
 use iceoryx2::prelude::*;
 use sailtow::msg::{PlantState, SailControl, control_service, state_service};
-use std::collections::BTreeSet;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -83,93 +82,14 @@ fn open_state(
     }
 }
 
-/// The iceoryx2 services of run `id` that still exist.
-fn services_of(id: &str) -> Vec<String> {
-    let prefix = format!("sailtow/{id}/");
-    let mut names = Vec::new();
-    ipc::Service::list(&Config::default(), |d| {
-        let n = d.static_details.name().to_string();
-        if n.starts_with(&prefix) {
-            names.push(n);
-        }
-        CallbackProgression::Continue
-    })
-    .expect("list the iceoryx2 services");
-    names
-}
-
-/// The iceoryx2 nodes (alive or dead) whose name ends with `-<id>`.
-fn nodes_of(id: &str) -> Vec<String> {
-    let suffix = format!("-{id}");
-    let mut names = Vec::new();
-    Node::<ipc::Service>::list(&Config::default(), |state| {
-        let details = match &state {
-            NodeState::Alive(v) => v.details().clone(),
-            NodeState::Dead(v) => v.details().clone(),
-            NodeState::Inaccessible(_) | NodeState::Undefined(_) => None,
-        };
-        if let Some(d) = details
-            && d.name().to_string().ends_with(&suffix)
-        {
-            names.push(d.name().to_string());
-        }
-        CallbackProgression::Continue
-    })
-    .expect("list the iceoryx2 nodes");
-    names
-}
-
-/// Live iceoryx2 nodes of other processes (other test binaries, a
-/// developer's run): while there are any, /dev/shm is not ours alone.
-fn others_alive() -> Vec<String> {
-    let me = std::process::id();
-    let mut names = Vec::new();
-    Node::<ipc::Service>::list(&Config::default(), |state| {
-        if let NodeState::Alive(v) = &state
-            && let Some(d) = v.details()
-            && d.process_id().value() as u32 != me
-        {
-            names.push(format!("{} (pid {})", d.name(), d.process_id().value()));
-        }
-        CallbackProgression::Continue
-    })
-    .expect("list the iceoryx2 nodes");
-    names
-}
-
-/// Nothing of run `id` is left: no service, no node; and no iceoryx2
-/// segment at all in /dev/shm. /dev/shm is shared with every process of
-/// the machine: it gets a few seconds to drain, and if iceoryx2 nodes of
-/// other processes are alive (another test binary, a developer's run), its
-/// segments cannot be told from theirs and only the run's own services and
-/// nodes count.
-fn assert_nothing_left(id: &str) {
-    let services = services_of(id);
-    assert!(services.is_empty(), "services of run {id} left: {services:?}");
-    let nodes = nodes_of(id);
-    assert!(nodes.is_empty(), "nodes of run {id} left: {nodes:?}");
-    let t0 = Instant::now();
-    let mut left = shm_leftovers();
-    while !left.is_empty() && t0.elapsed() < Duration::from_secs(10) {
-        std::thread::sleep(Duration::from_millis(100));
-        left = shm_leftovers();
-    }
-    let others = others_alive();
-    if left.is_empty() || !others.is_empty() {
-        if !left.is_empty() {
-            eprintln!("note: {} iceoryx2 segments in /dev/shm belong to other live nodes: {others:?}", left.len());
-        }
-        return;
-    }
-    panic!("left in /dev/shm: {left:?}");
-}
-
 #[test]
 fn only_the_plant_publishes_state_and_only_one_process_per_sail_publishes_control() {
     let _g = ipc_lock();
     let d = scratch("sec-slots");
     let id = format!("sec-slots-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let mut plant = start_plant(&id, &d.join("run"), &["loop.mode=lockstep", "loop.connect_timeout_s=5"]);
+    let mut owned = owned.pid(plant.id());
     let t_plant = Instant::now();
     std::thread::sleep(Duration::from_millis(300));
     {
@@ -198,6 +118,7 @@ fn only_the_plant_publishes_state_and_only_one_process_per_sail_publishes_contro
             .stderr(Stdio::piped())
             .spawn()
             .expect("sailtow-sail starts");
+        owned = owned.pid(sail.id());
         let st = wait_for(&mut sail, Duration::from_secs(15), "sailtow-sail 0");
         let err = stderr_of(&mut sail);
         assert!(!st.success(), "sail 0 must fail while another process holds its slot: {err}");
@@ -210,34 +131,27 @@ fn only_the_plant_publishes_state_and_only_one_process_per_sail_publishes_contro
     assert_eq!(st.code(), Some(4), "the plant times out waiting for its sails: {perr}");
     assert!(perr.contains("did not connect"), "{perr}");
     assert!(t_plant.elapsed() >= Duration::from_secs(4), "the plant waited its connect timeout");
-    assert_nothing_left(&id);
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
 }
 
-/// Every entry under `dir` (recursively), with its mode and owner.
-fn entries(dir: &Path, out: &mut Vec<(PathBuf, u32, u32)>) {
-    let Ok(rd) = std::fs::read_dir(dir) else { return };
-    for e in rd.filter_map(Result::ok) {
-        let p = e.path();
-        let Ok(m) = std::fs::symlink_metadata(&p) else { continue };
-        out.push((p.clone(), m.permissions().mode(), m.uid()));
-        if m.is_dir() {
-            entries(&p, out);
+/// Live iceoryx2 nodes of other processes (other test binaries, a
+/// developer's run): while there are any, a dead node may be cleaned up by
+/// them (iceoryx2 cleans every dead node when a node is created).
+fn others_alive() -> Vec<String> {
+    let me = std::process::id();
+    let mut names = Vec::new();
+    Node::<ipc::Service>::list(&Config::default(), |state| {
+        if let NodeState::Alive(v) = &state
+            && let Some(d) = iceoryx2::node::NodeView::details(v)
+            && d.process_id().value() as u32 != me
+        {
+            names.push(format!("{} (pid {})", d.name(), d.process_id().value()));
         }
-    }
-}
-
-/// The iceoryx2 entries in /dev/shm and under its root path /tmp/iceoryx2.
-fn iox2_entries() -> Vec<(PathBuf, u32, u32)> {
-    let mut shm = Vec::new();
-    entries(Path::new("/dev/shm"), &mut shm);
-    shm.retain(|(p, _, _)| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("iox2_")));
-    let root = Path::new("/tmp/iceoryx2");
-    if let Ok(m) = std::fs::symlink_metadata(root) {
-        shm.push((root.to_path_buf(), m.permissions().mode(), m.uid()));
-    }
-    entries(root, &mut shm);
-    shm
+        CallbackProgression::Continue
+    })
+    .expect("list the iceoryx2 nodes");
+    names
 }
 
 #[test]
@@ -245,7 +159,7 @@ fn shared_memory_of_a_running_loop_is_private_to_its_user_and_cleaned_after_sigk
     let _g = ipc_lock();
     let d = scratch("sec-perms");
     let id = format!("sec-perms-{}", std::process::id());
-    let before: BTreeSet<PathBuf> = iox2_entries().into_iter().map(|(p, _, _)| p).collect();
+    let owned = Owned::new().run(&id);
     // A realtime loop with one sail, long enough to be looked at running.
     let sets = ["sail.count=1", "loop.ticks=20000", "loop.rate_hz=1000", "loop.connect_timeout_s=5"];
     let mut plant = start_plant(&id, &d.join("run"), &sets);
@@ -257,6 +171,7 @@ fn shared_memory_of_a_running_loop_is_private_to_its_user_and_cleaned_after_sigk
         c.args(["--run-id", &id, "--sail", "0"]).stdout(Stdio::null()).stderr(Stdio::null());
         c.spawn().expect("sailtow-sail starts")
     };
+    let owned = owned.pid(plant.id()).pid(sail.id());
     {
         let node = test_node();
         let state = open_state(&node, &id, Duration::from_secs(4));
@@ -272,49 +187,49 @@ fn shared_memory_of_a_running_loop_is_private_to_its_user_and_cleaned_after_sigk
     }
     // SAFETY: geteuid has no preconditions.
     let uid = unsafe { libc::geteuid() };
-    let now = iox2_entries();
-    let new: Vec<_> = now.iter().filter(|(p, _, _)| !before.contains(p)).collect();
+    // The run's own files: those named after an id its two processes
+    // made, and the static config of its services. Other programs' files
+    // (another run, another iceoryx2 program) are not looked at.
+    let mine = owned.entries();
     assert!(
-        new.iter().any(|(p, _, _)| p.starts_with("/dev/shm")),
-        "the running loop created no iceoryx2 segment in /dev/shm: {now:?}"
+        mine.iter().any(|(p, _)| p.starts_with("/dev/shm")),
+        "the running loop created no iceoryx2 segment in /dev/shm: {mine:?}"
     );
-    for (p, mode, owner) in &new {
-        let name = p.file_name().unwrap_or_default().to_string_lossy();
-        // The per-library-version node counter (16 bytes, no data of any
-        // run) is created world-accessible by iceoryx2 on first use.
-        if name.ends_with("global_mgmt") {
-            continue;
-        }
+    assert!(mine.iter().any(|(p, _)| p.to_string_lossy().ends_with(".service")), "its static configs: {mine:?}");
+    for (p, _) in &mine {
+        let Ok(m) = std::fs::symlink_metadata(p) else { continue };
+        let mode = m.permissions().mode();
         assert_eq!(mode & 0o002, 0, "{} is world-writable (mode {mode:o})", p.display());
-        assert_eq!(*owner, uid, "{} belongs to uid {owner}, not to this user ({uid})", p.display());
-    }
-    let root = Path::new("/tmp/iceoryx2");
-    if let Some((_, mode, _)) = now.iter().find(|(p, _, _)| p == root) {
-        assert_eq!(mode & 0o002, 0, "{} is world-writable (mode {mode:o})", root.display());
-    }
-    for (p, mode, _) in now.iter().filter(|(p, _, _)| p.starts_with("/dev/shm")) {
-        let name = p.file_name().unwrap_or_default().to_string_lossy();
-        if !name.ends_with("global_mgmt") {
+        assert_eq!(m.uid(), uid, "{} belongs to uid {}, not to this user ({uid})", p.display(), m.uid());
+        if p.starts_with("/dev/shm") {
             assert_eq!(mode & 0o077, 0, "{} is open to group or others (mode {mode:o})", p.display());
         }
     }
+    let root = Path::new("/tmp/iceoryx2");
+    if let Ok(m) = std::fs::symlink_metadata(root) {
+        let mode = m.permissions().mode();
+        assert_eq!(mode & 0o002, 0, "{} is world-writable (mode {mode:o})", root.display());
+    }
 
-    // SIGKILL both: nothing runs their cleanup. A node of the test cleans
-    // up after the dead ones.
+    // SIGKILL both: nothing runs their cleanup.
     plant.kill().expect("SIGKILL the plant");
     sail.kill().expect("SIGKILL the sail");
     let (pst, sst) = (plant.wait().unwrap(), sail.wait().unwrap());
     assert!(!pst.success() && !sst.success(), "both were killed: {pst:?} {sst:?}");
-    // Until someone cleans up, the services stay (unless a node of another
-    // process, created meanwhile, has cleaned up already).
+    // Until someone cleans up, the services and the dead nodes stay
+    // (unless a node of another process, created meanwhile, has cleaned
+    // up already).
     if others_alive().is_empty() {
-        let left = services_of(&id);
-        assert!(!left.is_empty(), "a SIGKILLed run leaves its services until someone cleans up");
+        let left = owned.leftovers();
+        for node in [format!("sailtow-plant-{id}"), format!("sailtow-sail-0-{id}")] {
+            assert!(left.iter().any(|l| l.starts_with(&format!("dead node {node} "))), "{node}: {left:#?}");
+        }
+        assert!(left.iter().any(|l| l.starts_with("service ")), "a SIGKILLed run leaves its services: {left:#?}");
     }
-    // Creating a node cleans up dead nodes; try_cleanup_dead_nodes as well.
-    let node = test_node();
-    let _ = node.try_cleanup_dead_nodes();
-    drop(node);
-    assert_nothing_left(&id);
+    // iceoryx2's dead-node cleanup (sailtow's orchestrator runs it at
+    // start and after each child's exit) removes all of it; here for this
+    // run's nodes only.
+    let _ = owned.remove_dead_nodes();
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
 }

@@ -1,7 +1,8 @@
 //! `sailtow soak` with real processes and shared memory: the report files,
 //! the verdict's exit statuses, interruption, bad durations.
 
-use super::{ipc_lock, read_json, scratch, shm_leftovers};
+use super::leaks::Owned;
+use super::{assert_no_leftovers, ipc_lock, read_json, sailtow_owned, scratch};
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
@@ -11,12 +12,12 @@ fn u(v: &Value) -> u64 {
     v.as_u64().unwrap_or_else(|| panic!("not a count: {v}"))
 }
 
-fn soak(dir: &Path, id: &str, extra: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sailtow"))
-        .args(["soak", "--quiet", "--out", dir.to_str().unwrap(), "--run-id", id, "--set", "sail.count=2"])
-        .args(extra)
-        .output()
-        .expect("sailtow soak runs")
+/// `sailtow soak` of run `id` into `dir`, and what it owns in iceoryx2.
+fn soak(dir: &Path, id: &str, extra: &[&str]) -> (Output, Owned) {
+    let mut owned = Owned::new().run(id);
+    let args = ["soak", "--quiet", "--out", dir.to_str().unwrap(), "--run-id", id, "--set", "sail.count=2"];
+    let o = sailtow_owned(&mut owned, &[args.as_slice(), extra].concat());
+    (o, owned.folder(dir))
 }
 
 fn text(o: &Output) -> String {
@@ -59,7 +60,7 @@ fn a_short_soak_writes_intervals_procs_and_a_passing_verdict() {
     let _g = ipc_lock();
     let d = scratch("soak-short");
     let id = format!("soak-{}", std::process::id());
-    let o =
+    let (o, owned) =
         soak(&d, &id, &["--duration", "2s", "--report-every", "0.5s", "--max-miss-rate", "1", "--max-p99-us", "1e9"]);
     let out = text(&o);
     assert_eq!(o.status.code(), Some(0), "{out}");
@@ -121,7 +122,7 @@ fn a_short_soak_writes_intervals_procs_and_a_passing_verdict() {
     for f in ["trajectory.csv", "events.csv", "supervision.csv", "latency.svg", "round_trip.hgrm"] {
         assert!(d.join(f).exists(), "{f}");
     }
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -130,7 +131,7 @@ fn a_p99_above_the_threshold_exits_4() {
     let _g = ipc_lock();
     let d = scratch("soak-p99");
     let id = format!("soakp99-{}", std::process::id());
-    let o =
+    let (o, owned) =
         soak(&d, &id, &["--duration", "1s", "--report-every", "0.5s", "--max-p99-us", "0.001", "--max-miss-rate", "1"]);
     assert_eq!(o.status.code(), Some(4), "{}", text(&o));
     let j = read_json(&d.join("soak.json"));
@@ -138,7 +139,7 @@ fn a_p99_above_the_threshold_exits_4() {
     assert_eq!(j["exit_code"], 4);
     assert!(j["measured"]["round_trip_p99_us"].as_f64().unwrap() > 0.001);
     assert!(String::from_utf8_lossy(&o.stdout).contains("soak p99_exceeded"));
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -160,14 +161,14 @@ fn injected_delays_give_the_miss_rate_exit_statuses_3_and_5() {
         for s in delay.iter().chain(&["faults.delay_sails=[0]"]) {
             extra.extend(["--set", s]);
         }
-        let o = soak(&d, &id, &extra);
+        let (o, owned) = soak(&d, &id, &extra);
         assert_eq!(o.status.code(), Some(code), "{name}: {}", text(&o));
         let j = read_json(&d.join("soak.json"));
         assert_eq!(j["verdict"], verdict, "{j}");
         assert_eq!(j["exit_code"], code);
         assert!(j["measured"]["miss_rate"].as_f64().unwrap() > 0.5, "{j}");
         assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("soak {verdict}")));
-        assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+        assert_no_leftovers(&owned);
         std::fs::remove_dir_all(d).unwrap();
     }
 }
@@ -177,6 +178,7 @@ fn sigterm_mid_soak_exits_130_with_everything_written() {
     let _g = ipc_lock();
     let d = scratch("soak-term");
     let id = format!("soakterm-{}", std::process::id());
+    let owned = Owned::new().run(&id);
     let mut child = Command::new(env!("CARGO_BIN_EXE_sailtow"))
         .args(["soak", "--quiet", "--out", d.to_str().unwrap(), "--run-id", &id, "--set", "sail.count=2"])
         .args(["--duration", "1h", "--report-every", "0.2s"])
@@ -195,6 +197,7 @@ fn sigterm_mid_soak_exits_130_with_everything_written() {
     unsafe {
         libc::kill(child.id() as i32, libc::SIGTERM);
     }
+    let child_pid = child.id();
     let o = child.wait_with_output().unwrap();
     assert_eq!(o.status.code(), Some(130), "{}", text(&o));
     assert!(String::from_utf8_lossy(&o.stderr).contains("interrupted"));
@@ -213,7 +216,7 @@ fn sigterm_mid_soak_exits_130_with_everything_written() {
     assert!(prow.len() >= 3, "{} procs.csv rows", prow.len());
     assert!(d.join("latency.hlog").exists() && d.join("trajectory.csv").exists());
     assert!(pids_with(&id).is_empty(), "processes of {id} left");
-    assert!(shm_leftovers().is_empty(), "{:?}", shm_leftovers());
+    assert_no_leftovers(&owned.pid(child_pid).folder(&d));
     std::fs::remove_dir_all(d).unwrap();
 }
 
