@@ -11,11 +11,12 @@
 //!   (`sailtow/<run>/…`, `sailtow-floor/<run>/…`: src/msg, src/floor.rs),
 //!   from `Service::list`;
 //! - **nodes**, alive, dead, inaccessible or undefined, whose name ends with
-//!   one of the test's run ids (`sailtow-plant-<run>`,
+//!   `-` and one of the test's run ids (`sailtow-plant-<run>`,
 //!   `sailtow-sail-<i>-<run>`, `sailtow-orchestrator-<run>`,
 //!   `sailtow-pysail-<i>-<run>`, `floor-…-<run>`: src/node/ipc.rs,
-//!   src/orchestrate.rs, src/floor.rs, examples/python) or that a process
-//!   of the test created, from `Node::list`. A dead node is a leak: sailtow
+//!   src/orchestrate.rs, src/floor.rs, examples/python; a test's own
+//!   `test-…-<run>`) or that a process of the test created, from
+//!   `Node::list`. A dead node is a leak: sailtow
 //!   cleans up after its dead processes, so one that is still listed was
 //!   not cleaned;
 //! - **raw entries** in /dev/shm and under the root path that the listing
@@ -126,12 +127,12 @@ impl Owned {
         matches!(parts.next(), Some("sailtow" | "sailtow-floor")) && parts.next().is_some_and(|run| self.owns_run(run))
     }
 
-    /// Whether node `name` belongs to one of the runs: a sailtow node
-    /// name whose last part is the run id (run ids hold `-`, so every
+    /// Whether node `name` belongs to one of the runs: a node name whose
+    /// last part, after a `-`, is the run id (sailtow's nodes, and a
+    /// test's own nodes named after its run; run ids hold `-`, so every
     /// split is tried).
     fn owns_node_name(&self, name: &str) -> bool {
-        (name.starts_with("sailtow-") || name.starts_with("floor-"))
-            && name.match_indices('-').any(|(i, _)| self.owns_run(&name[i + 1..]))
+        name.match_indices('-').any(|(i, _)| self.owns_run(&name[i + 1..]))
     }
 
     /// Whether the id was made by a process of the test since it began.
@@ -382,16 +383,13 @@ mod tests {
             "sailtow-orchestrator-r4242-k2",
             "sailtow-pysail-3-ab-1",
             "floor-sail-0-ab-1",
+            "test-holder-ab-1",
         ] {
             assert!(o.owns_node_name(n), "{n}");
         }
-        for n in [
-            "sailtow-plant-ab-12",
-            "sailtow-plant-xab-1",
-            "my-app-ab-1",
-            "sailtow-plant-r4242-",
-            "sailtow-plant-r42421-k",
-        ] {
+        for n in
+            ["sailtow-plant-ab-12", "sailtow-plant-xab-1", "ab-1", "sailtow-plant-r4242-", "sailtow-plant-r42421-k"]
+        {
             assert!(!o.owns_node_name(n), "{n}");
         }
     }
