@@ -121,8 +121,13 @@ fn only_the_plant_publishes_state_and_only_one_process_per_sail_publishes_contro
         owned = owned.pid(sail.id());
         let st = wait_for(&mut sail, Duration::from_secs(15), "sailtow-sail 0");
         let err = stderr_of(&mut sail);
-        assert!(!st.success(), "sail 0 must fail while another process holds its slot: {err}");
-        assert!(err.contains("sail 0") && err.contains("publisher"), "{err}");
+        assert_eq!(
+            st.code(),
+            Some(i32::from(sailtow::node::SLOT_HELD_EXIT_CODE)),
+            "sail 0 must fail while another process holds its slot: {err}"
+        );
+        let holder = format!("held by pid {}", std::process::id());
+        assert!(err.contains(&format!("control slot {ctl_name}")) && err.contains(&holder), "{err}");
         drop((first, reader, ctl, state, node));
     }
     // No sail connected: the plant gives up after connect_timeout_s.
