@@ -18,9 +18,13 @@ case "$policy" in
   *) echo "scripts/soak-1h.sh: policy must be other or fifo, got '$policy'" >&2; exit 2 ;;
 esac
 cargo build --locked --release --quiet
-rm -rf "$out"
+rm -rf "$out" "$out.bin"
+# A copy of the binary, so that a rebuild during the hour cannot touch the
+# processes it starts (a restarted sail included).
+mkdir -p "$out.bin"
+cp target/release/sailtow "$out.bin/sailtow"
 set +e
-target/release/sailtow soak --duration "$dur" --report-every 60s --out "$out" "${rt[@]}"
+"$out.bin/sailtow" soak --duration "$dur" --report-every 60s --out "$out" "${rt[@]}"
 code=$?
 set -e
 python3 scripts/soak-report.py "$out"
