@@ -18,14 +18,18 @@ case "$policy" in
   *) echo "scripts/soak-1h.sh: policy must be other or fifo, got '$policy'" >&2; exit 2 ;;
 esac
 cargo build --locked --release --quiet
-rm -rf "$out" "$out.bin"
+rm -rf "$out" "$out.bin" "$out.load.csv"
 # A copy of the binary, so that a rebuild during the hour cannot touch the
 # processes it starts (a restarted sail included).
 mkdir -p "$out.bin"
 cp target/release/sailtow "$out.bin/sailtow"
+# What else the machine ran meanwhile: /proc/loadavg once a minute.
+(while sleep 60; do echo "$(date +%s),$(cut -d' ' -f1-3 /proc/loadavg | tr ' ' ',')"; done) > "$out.load.csv" &
+sampler=$!
 set +e
 "$out.bin/sailtow" soak --duration "$dur" --report-every 60s --out "$out" "${rt[@]}"
 code=$?
 set -e
+kill "$sampler" 2>/dev/null || true
 python3 scripts/soak-report.py "$out"
 exit "$code"

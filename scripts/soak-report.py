@@ -46,7 +46,19 @@ def run(d: Path):
         "peak RSS [kB]": ", ".join(f"{k} {v}" for k, v in peak.items()),
         "lost wake-ups / stalls": f"{summ['counts'].get('lost_wakeups', 0)} / {summ['counts'].get('stalls', 0)}",
         "host": f"{summ['host']['kernel']}, {summ['host']['cpus']} CPUs",
+        "load average (1 min) while it ran, min / median / max": load(d),
     }
+
+
+def load(d: Path):
+    # scripts/soak-1h.sh writes DIR.load.csv: unix time, 1, 5, 15 min loads.
+    p = Path(str(d) + ".load.csv")
+    if not p.exists():
+        return "not sampled"
+    v = sorted(float(r[1]) for r in csv.reader(open(p)) if len(r) == 4)
+    if not v:
+        return "not sampled"
+    return f"{v[0]:.2f} / {v[len(v) // 2]:.2f} / {v[-1]:.2f} ({len(v)} samples)"
 
 
 def main(argv):
