@@ -110,32 +110,85 @@ fn deflect_sweep_reports_min_and_max() {
     assert_eq!(v["sweep"]["max"]["deflection_end_m"].as_f64().unwrap(), hi);
 }
 
+/// `sailtow paper --json`: every row has the fields of issue 17, a verdict
+/// that follows from its numbers, and no row says reproduced outside its
+/// tolerance.
 #[test]
-fn paper_report_has_a_row_per_claim() {
+fn paper_report_rows_carry_their_numbers_and_verdicts_follow_them() {
     let v = json(&sailtow(&["paper", "--json", "--sweep-m0-step-deg", "90"]));
     let rows = v.as_array().unwrap();
     let ids: Vec<&str> = rows.iter().map(|r| r["id"].as_str().unwrap()).collect();
     for id in [
         "srp_force",
+        "srp_cancels_gravity",
         "omega3_ratio",
         "gamma_opt",
+        "eq4",
         "eq19",
         "eq20",
         "eq31",
         "deflection_5y",
         "dv_5y",
         "deflection_8y",
+        "ratio_to_wie",
         "wie_single_sail",
         "propellant",
-        "linear_in_sails",
+        "propellant_per_year",
+        "loose_jumps",
         "tight_b",
+        "tight_ring_radius",
+        "steady_control_z",
+        "steady_control_along_z",
+        "linear_in_sails",
     ] {
         assert!(ids.contains(&id), "missing row {id}");
     }
+    let mut distinct = ids.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    assert_eq!(distinct.len(), ids.len(), "duplicate row ids: {ids:?}");
     for r in rows {
-        let v = r["verdict"].as_str().unwrap();
-        assert!(["reproduced", "reproduced_under_reading", "not_reproduced"].contains(&v));
-        assert!(!r["reason"].as_str().unwrap().is_empty());
+        let id = r["id"].as_str().unwrap();
+        for key in ["id", "claim", "paper_value", "computed_value", "unit", "tolerance", "verdict", "reading"] {
+            assert!(r.get(key).is_some(), "{id}: no {key}");
+        }
+        assert!(!r["claim"].as_str().unwrap().is_empty(), "{id}: empty claim");
+        assert!(!r["reading"].as_str().unwrap().is_empty(), "{id}: empty reading");
+        assert!(!r["unit"].as_str().unwrap().is_empty(), "{id}: empty unit");
+        let paper = r["paper_value"].as_f64().unwrap_or_else(|| panic!("{id}: paper_value not a number"));
+        let tol = r["tolerance"].as_f64().unwrap_or_else(|| panic!("{id}: tolerance not a number"));
+        assert!(tol >= 0.0, "{id}: tolerance {tol}");
+        let verdict = r["verdict"].as_str().unwrap();
+        assert!(
+            ["reproduced", "reproduced_under_reading", "explained_by", "not_reproduced"].contains(&verdict),
+            "{id}: verdict {verdict}"
+        );
+        let kind = r["reading_kind"].as_str().unwrap();
+        match r["computed_value"].as_f64() {
+            None => {
+                assert!(r["computed_value"].is_null(), "{id}: computed_value neither a number nor null");
+                assert_eq!(verdict, "not_reproduced", "{id}: nothing computed, yet {verdict}");
+                assert!(!r["note"].as_str().unwrap().is_empty(), "{id}: not computable without a reason");
+            }
+            Some(c) => {
+                let err = ((c - paper) / paper).abs();
+                let within = err <= tol;
+                let expected = match (within, kind) {
+                    (false, _) => "not_reproduced",
+                    (true, "literal") => "reproduced",
+                    (true, "a_priori") => "reproduced_under_reading",
+                    (true, "solved_from_paper") => "explained_by",
+                    (true, k) => panic!("{id}: reading kind {k} with a computed value"),
+                };
+                assert_eq!(verdict, expected, "{id}: computed {c}, paper {paper}, rel. err {err:e}, tol {tol:e}");
+                if verdict.starts_with("reproduced") {
+                    assert!(err <= tol, "{id}: says {verdict} at rel. err {err:e} > tol {tol:e}");
+                }
+            }
+        }
+        for a in r["alternatives"].as_array().unwrap() {
+            assert!(!a["reading"].as_str().unwrap().is_empty(), "{id}: an alternative without a reading");
+        }
     }
 }
 
