@@ -313,36 +313,64 @@ pub fn run_scenario(toml: &str, name: &str, overrides: &[String]) -> Result<RunC
     Ok(cap)
 }
 
+/// `f` over `items` on `jobs` threads, each taking the next item as it
+/// finishes one; results in the order of the items.
+fn par_map<T: Sync, R: Send>(items: &[T], jobs: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    std::thread::scope(|s| {
+        for _ in 0..jobs.clamp(1, items.len().max(1)) {
+            s.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(item) = items.get(k) else { break };
+                    let r = f(item);
+                    out.lock().expect("no thread panicked holding it")[k] = Some(r);
+                }
+            });
+        }
+    });
+    out.into_inner().expect("no thread panicked holding it").into_iter().map(|r| r.expect("every item ran")).collect()
+}
+
+/// One in-process run the rows need.
+#[derive(Debug, Clone, Copy)]
+enum ExampleRun {
+    /// The loose example (§5.4, the embedded default scenario, two days)
+    /// with this `initial.velocity` and seed.
+    Loose(&'static str, u64),
+    /// The tight example (§6.3, config/tight.toml, one day) with this b.
+    Tight(&'static str),
+}
+
+impl ExampleRun {
+    fn run(self) -> Result<RunCapture, ScenarioError> {
+        match self {
+            Self::Loose(velocity, seed) => {
+                let o = [format!("initial.seed={seed}"), format!("initial.velocity={velocity}")];
+                run_scenario(DEFAULT_SCENARIO_TOML, DEFAULT_SCENARIO_NAME, &o)
+            }
+            Self::Tight(b) => run_scenario(
+                TIGHT_SCENARIO_TOML,
+                "config/tight.toml (compiled in)",
+                &[format!("controller.tight.b={b}")],
+            ),
+        }
+    }
+}
+
 /// The loose example (§5.4, the embedded default scenario, two days) with
 /// `initial.velocity = velocity` for each seed, on `jobs` threads:
 /// the avoidance events of each run, in the order of the seeds.
 ///
 /// # Errors
 /// When the scenario does not validate.
-pub fn loose_avoidance_events(velocity: &str, seeds: &[u64], jobs: usize) -> Result<Vec<u64>, ScenarioError> {
-    let jobs = jobs.clamp(1, seeds.len().max(1));
-    let chunk = seeds.len().div_ceil(jobs).max(1);
-    let results: Vec<Result<Vec<u64>, ScenarioError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = seeds
-            .chunks(chunk)
-            .map(|c| {
-                s.spawn(move || {
-                    c.iter()
-                        .map(|seed| {
-                            let o = [format!("initial.seed={seed}"), format!("initial.velocity={velocity}")];
-                            run_scenario(DEFAULT_SCENARIO_TOML, DEFAULT_SCENARIO_NAME, &o).map(|r| r.avoidance_events)
-                        })
-                        .collect()
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().expect("loose run thread panicked")).collect()
-    });
-    let mut out = Vec::with_capacity(seeds.len());
-    for r in results {
-        out.extend(r?);
-    }
-    Ok(out)
+pub fn loose_avoidance_events(velocity: &'static str, seeds: &[u64], jobs: usize) -> Result<Vec<u64>, ScenarioError> {
+    par_map(seeds, jobs, |seed| ExampleRun::Loose(velocity, *seed).run().map(|r| r.avoidance_events))
+        .into_iter()
+        .collect()
 }
 
 /// The median of counts (the mean of the middle two for an even number).
@@ -358,14 +386,6 @@ pub fn median(counts: &[u64]) -> f64 {
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     }
-}
-
-/// The tight example (§6.3, config/tight.toml: one day) with `b`.
-///
-/// # Errors
-/// When the scenario does not validate.
-pub fn tight_run(b: &str) -> Result<RunCapture, ScenarioError> {
-    run_scenario(TIGHT_SCENARIO_TOML, "config/tight.toml (compiled in)", &[format!("controller.tight.b={b}")])
 }
 
 /// The steady control the paper predicts (§6.3, §7, MODEL.md §9): the
@@ -386,22 +406,51 @@ struct Inputs {
     mu: f64,
     /// The six-sail example under the a-priori reading (physical tow, m0 = 0°).
     six: DeflectSummary,
+    /// The same tow over the initial mean anomaly (informational ranges).
+    six_sweep: Vec<DeflectSummary>,
     /// Wie's sail under the a-priori reading (centre 510 m, m0 = 0°).
     wie: DeflectSummary,
     /// The tight example with the paper's b.
     tight: RunCapture,
     /// The tight example with the b of eq 41.
     tight_consistent: RunCapture,
+    /// Avoidance events of the loose example per seed of [`LOOSE_SEEDS`],
+    /// zero initial velocity (the literal reading).
+    loose_literal: Vec<u64>,
+    /// The same with the drift-free initial velocity.
+    loose_drift_free: Vec<u64>,
 }
 
 impl Inputs {
     fn new(sweep_step_deg: f64, jobs: usize) -> Result<Self, PaperError> {
         let mu = Asteroid::apophis().mu_m3_s2();
-        let six = deflect(&paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, DEFLECT_M0_DEG))?.summary;
+        let physical = paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, DEFLECT_M0_DEG);
+        let six = deflect(&physical)?.summary;
+        let six_sweep = sweep_m0(&physical, sweep_step_deg, jobs)?;
         let wie = deflect(&wie_deflect_params(340.0 + APOPHIS_RADIUS_M, DEFLECT_M0_DEG))?.summary;
-        let tight = tight_run("0.0171")?;
-        let tight_consistent = tight_run("consistent")?;
-        Ok(Self { sweep_step_deg, jobs, mu, six, wie, tight, tight_consistent })
+        // The in-process runs, the longest first, on every thread.
+        let mut runs = vec![ExampleRun::Tight("0.0171"), ExampleRun::Tight("consistent")];
+        for velocity in ["zero", "drift_free"] {
+            runs.extend(LOOSE_SEEDS.iter().map(|s| ExampleRun::Loose(velocity, *s)));
+        }
+        let mut done = par_map(&runs, jobs, |r| r.run()).into_iter().collect::<Result<Vec<_>, _>>()?.into_iter();
+        let mut take = || done.next().expect("one capture per run");
+        let (tight, tight_consistent) = (take(), take());
+        let n = LOOSE_SEEDS.len();
+        let loose_literal = (0..n).map(|_| take().avoidance_events).collect();
+        let loose_drift_free = (0..n).map(|_| take().avoidance_events).collect();
+        Ok(Self {
+            sweep_step_deg,
+            jobs,
+            mu,
+            six,
+            six_sweep,
+            wie,
+            tight,
+            tight_consistent,
+            loose_literal,
+            loose_drift_free,
+        })
     }
 }
 
@@ -668,18 +717,17 @@ fn six_sail_basis() -> String {
 
 /// The range of a figure over the initial mean anomaly, as an alternative.
 fn m0_range(
-    p: &DeflectParams,
-    inp: &Inputs,
+    sweep: &[DeflectSummary],
+    step_deg: f64,
     (scale, unit): (f64, &str),
     fig: fn(&DeflectSummary) -> f64,
-) -> Result<Alternative, PaperError> {
-    let s = sweep_m0(p, inp.sweep_step_deg, inp.jobs)?;
-    let (lo, hi) = s.iter().map(fig).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-    Ok(alt(
-        format!("same tow, m0 over 0–360° in {}° steps", inp.sweep_step_deg),
+) -> Alternative {
+    let (lo, hi) = sweep.iter().map(fig).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    alt(
+        format!("same tow, m0 over 0–360° in {step_deg}° steps"),
         None,
         format!("{:.4} to {:.4} {unit}", lo * scale, hi * scale),
-    ))
+    )
 }
 
 /// The six-sail figure under other tow readings at the same m0.
@@ -699,8 +747,7 @@ fn tow_alternatives(scale: f64, fig: fn(&DeflectSummary) -> f64) -> Result<Vec<A
 /// §2, Fig. 2b: 95.6 km after 5 years of towing.
 fn deflection_5y_row(inp: &Inputs) -> Result<PaperRow, PaperError> {
     let fig: fn(&DeflectSummary) -> f64 = |s| s.deflection_tow_end_m;
-    let mut alternatives =
-        vec![m0_range(&paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, 0.0), inp, (1e-3, "km"), fig)?];
+    let mut alternatives = vec![m0_range(&inp.six_sweep, inp.sweep_step_deg, (1e-3, "km"), fig)];
     alternatives.extend(tow_alternatives(1e-3, fig)?);
     Ok(RowSpec {
         id: "deflection_5y",
@@ -730,7 +777,7 @@ fn dv_5y_row(inp: &Inputs) -> Result<PaperRow, PaperError> {
             Some(inp.six.three_int_at_tow_end_m_s * 1e3),
             "MODEL.md §8 found this reading by matching 2.453 mm/s: an explained_by reading, not a verdict",
         ),
-        m0_range(&paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, 0.0), inp, (1e3, "mm/s"), fig)?,
+        m0_range(&inp.six_sweep, inp.sweep_step_deg, (1e3, "mm/s"), fig),
     ];
     alternatives.extend(tow_alternatives(1e3, fig)?);
     Ok(RowSpec {
@@ -764,7 +811,7 @@ fn deflection_8y_row(inp: &Inputs) -> Result<PaperRow, PaperError> {
             Some(linear),
             "built from the paper's own figures: explained_by, not a verdict",
         ),
-        m0_range(&paper_deflect_params(TowMagnitude::Zgrav, TowDirection::Vector, 0.0), inp, (1e-3, "km"), fig)?,
+        m0_range(&inp.six_sweep, inp.sweep_step_deg, (1e-3, "km"), fig),
     ];
     alternatives.extend(tow_alternatives(1e-3, fig)?);
     Ok(RowSpec {
@@ -839,7 +886,12 @@ fn wie_single_sail_row(inp: &Inputs) -> Result<PaperRow, PaperError> {
         note: "|Δr| at the end of the coast".into(),
         alternatives: vec![
             alt("centre distance 340 m", Some(fig(&centre340) * 1e-3), ""),
-            m0_range(&wie_deflect_params(340.0 + APOPHIS_RADIUS_M, 0.0), inp, (1e-3, "km"), fig)?,
+            m0_range(
+                &sweep_m0(&wie_deflect_params(340.0 + APOPHIS_RADIUS_M, 0.0), inp.sweep_step_deg, inp.jobs)?,
+                inp.sweep_step_deg,
+                (1e-3, "km"),
+                fig,
+            ),
         ],
     }
     .row())
@@ -1103,15 +1155,14 @@ fn eq31_row(inp: &Inputs) -> Result<PaperRow, PaperError> {
 /// §5.4: "one sail jumps once from the plane to avoid the collision;
 /// other sails vibrate … without any collision warning".
 fn loose_jumps_row(inp: &Inputs) -> Result<PaperRow, PaperError> {
-    let literal = loose_avoidance_events("zero", &LOOSE_SEEDS, inp.jobs)?;
-    let drift_free = loose_avoidance_events("drift_free", &LOOSE_SEEDS, inp.jobs)?;
+    let (literal, drift_free) = (&inp.loose_literal, &inp.loose_drift_free);
     Ok(RowSpec {
         id: "loose_jumps",
         claim: "§5.4, Fig. 5: in the loose example one sail jumps once out of the plane; the others never trigger \
                 avoidance",
         paper_value: 1.0,
         paper_text: "1",
-        computed_value: Some(median(&literal)),
+        computed_value: Some(median(literal)),
         unit: "events",
         tolerance: 0.0,
         tolerance_basis: "a count".into(),
@@ -1126,7 +1177,7 @@ fn loose_jumps_row(inp: &Inputs) -> Result<PaperRow, PaperError> {
         note: format!("avoidance events per seed: {literal:?}"),
         alternatives: vec![alt(
             "drift-free initial velocity (MODEL.md §6), same seeds",
-            Some(median(&drift_free)),
+            Some(median(drift_free)),
             format!("avoidance events per seed: {drift_free:?}"),
         )],
     }
