@@ -366,3 +366,89 @@ fn loose_jumps_is_the_median_of_the_literal_seeds() {
     assert!(drift_free.iter().sum::<u64>() < per_seed.iter().sum::<u64>());
     assert_eq!(r.verdict, Verdict::NotReproduced);
 }
+
+/// The loose law (eq 29 with eqs 32/33, rule: the higher index of a pair
+/// is lifted) on the simplified plant (eq 18), by an RK4 written here with
+/// the law at every stage, dt = 1 s; eq 29 cancels a_s(t) and the z
+/// gravity, leaving z̈ = −2λz ż − λz²(z − z0) + f_a. The avoidance events:
+/// pairs entering d < L, looked at the start of each step.
+fn rk4_loose_events(initial: &[SailState], t_end_s: f64) -> u64 {
+    let (rho0, z0, lz, w, l): (f64, f64, f64, f64, f64) = (206.0, 146.0, 2e-4, 1e-5, 100.0);
+    let w3 = (mu_a() / (rho0 * rho0 + z0 * z0).powf(1.5)).sqrt();
+    let n = initial.len();
+    let accel = |r: &[Vector3<f64>], v: &[Vector3<f64>]| -> Vec<Vector3<f64>> {
+        let mut a: Vec<Vector3<f64>> = (0..n)
+            .map(|i| {
+                let (p, q) = (r[i], v[i]);
+                let g = mu_a() / p.norm().powi(3);
+                Vector3::new(
+                    2.0 * w3 * q.y + w3 * w3 * p.x - g * p.x,
+                    -2.0 * w3 * q.x + w3 * w3 * p.y - g * p.y,
+                    -2.0 * lz * q.z - lz * lz * (p.z - z0),
+                )
+            })
+            .collect();
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = (r[i] - r[j]).norm();
+                if d < l {
+                    a[j].z += w * (l - d);
+                }
+            }
+        }
+        a
+    };
+    let mut r: Vec<Vector3<f64>> = initial.iter().map(|s| s.r_m).collect();
+    let mut v: Vec<Vector3<f64>> = initial.iter().map(|s| s.v_m_s).collect();
+    let mut inside = vec![false; n * n];
+    let mut events = 0;
+    let h = 1.0;
+    for _ in 0..(t_end_s / h).round() as u64 {
+        for i in 0..n {
+            for j in i + 1..n {
+                let now = (r[i] - r[j]).norm() < l;
+                if now && !inside[i * n + j] {
+                    events += 1;
+                }
+                inside[i * n + j] = now;
+            }
+        }
+        let shift = |x: &[Vector3<f64>], k: &[Vector3<f64>], s: f64| -> Vec<Vector3<f64>> {
+            x.iter().zip(k).map(|(a, b)| a + s * b).collect()
+        };
+        let (k1r, k1v) = (v.clone(), accel(&r, &v));
+        let (r2, v2) = (shift(&r, &k1r, h / 2.0), shift(&v, &k1v, h / 2.0));
+        let (k2r, k2v) = (v2.clone(), accel(&r2, &v2));
+        let (r3, v3) = (shift(&r, &k2r, h / 2.0), shift(&v, &k2v, h / 2.0));
+        let (k3r, k3v) = (v3.clone(), accel(&r3, &v3));
+        let (r4, v4) = (shift(&r, &k3r, h), shift(&v, &k3v, h));
+        let (k4r, k4v) = (v4.clone(), accel(&r4, &v4));
+        for i in 0..n {
+            r[i] += h / 6.0 * (k1r[i] + 2.0 * k2r[i] + 2.0 * k3r[i] + k4r[i]);
+            v[i] += h / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i]);
+        }
+    }
+    events
+}
+
+/// The machinery behind `loose_jumps` (the scenario, the loose law, the
+/// event count of [`RunCapture`]) against the integration above, on the
+/// simplified plant with the law at every stage, where the two must agree
+/// event for event: the literal start of each seed and one drift-free start.
+#[test]
+fn loose_event_counts_against_an_independent_rk4_integration() {
+    let cases: Vec<(&str, u64)> = LOOSE_SEEDS.iter().map(|s| ("zero", *s)).chain([("drift_free", 1)]).collect();
+    for (velocity, seed) in cases {
+        let o = [
+            format!("initial.seed={seed}"),
+            format!("initial.velocity={velocity}"),
+            "dynamics.model=simplified".to_string(),
+            "controller.control=continuous".to_string(),
+        ];
+        let s = parse_with_overrides(DEFAULT_SCENARIO_TOML, DEFAULT_SCENARIO_NAME, &o).expect("valid");
+        let setup = Setup::from_scenario(&s);
+        let code = run_scenario(DEFAULT_SCENARIO_TOML, DEFAULT_SCENARIO_NAME, &o).expect("runs").avoidance_events;
+        let here = rk4_loose_events(&setup.initial, s.run.duration_s);
+        assert_eq!(code, here, "{velocity}, seed {seed}");
+    }
+}
