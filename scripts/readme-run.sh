@@ -17,7 +17,7 @@ rm -rf "$out"
 mkdir -p "$out"
 "$bin" run --run-id readme --out "$out/run" > "$out/run.txt"
 cp "$out/run/latency.svg" docs/img/latency.svg
-one=(--set loop.sail_processes=one --set loop.rate_hz=10000 --set loop.ticks=50000 --cpu-affinity 1)
+one=(--set loop.sail_processes=one --set loop.rate_hz=10000 --set run.duration_s=50000 --cpu-affinity 1)
 "$bin" run --run-id readme-one "${one[@]}" --out "$out/one" > "$out/one.txt"
 soak_args=(--duration "$soak" --report-every 15s --max-miss-rate 0.01 --max-p99-us 500)
 { echo "\$ sailtow soak ${soak_args[*]} --out $out/soak"; "$bin" soak "${soak_args[@]}" --out "$out/soak" 2>&1 || echo "\$ echo \$?"$'\n'"$?"; } > "$out/soak.txt"

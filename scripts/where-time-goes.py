@@ -48,7 +48,7 @@ def measure(name, processes, flags, sets):
 
 rows = []
 for k, (label, processes, flags) in enumerate(layouts):
-    ls = measure(f"lockstep-{k}", processes, flags, ["loop.mode=lockstep", f"loop.ticks={lockstep_ticks}"])
+    ls = measure(f"lockstep-{k}", processes, flags, ["loop.mode=lockstep", f"loop.ticks={lockstep_ticks}", f"run.duration_s={lockstep_ticks}"])
     rt = measure(
         f"rt10k-{k}",
         processes,

@@ -435,7 +435,8 @@ impl Bench {
         }
         let rounds = self.rounds();
         let per = self.cfg.duration_s / f64::from(rounds);
-        let ticks = ((per * rate).round() as u64).max(10);
+        // `sailtow bench` refuses fewer than 10 ticks per round.
+        let ticks = (per * rate).round() as u64;
         let sets = vec![
             "loop.mode=realtime".to_string(),
             format!("loop.rate_hz={rate}"),
@@ -489,7 +490,7 @@ impl Bench {
     /// # Errors
     /// Failed runs; no rate measured.
     pub fn finish(self) -> anyhow::Result<BenchReport> {
-        let n = self.cfg.lockstep_ticks.max(20);
+        let n = self.cfg.lockstep_ticks;
         let mut samples: [Vec<Steady>; 5] = Default::default();
         for round in 0..self.rounds() {
             // Interleaved, the order turned each round so that no loop
@@ -729,7 +730,7 @@ impl Bench {
     /// for N/10 and N ticks; and why not, where perf does not run.
     fn syscalls(&self, dir: &Path) -> anyhow::Result<Syscalls> {
         std::fs::create_dir_all(dir)?;
-        let n = self.cfg.lockstep_ticks.max(20);
+        let n = self.cfg.lockstep_ticks;
         let short = (n / 10).max(10);
         let run = |one: bool, ticks: u64| -> anyhow::Result<std::process::Command> {
             let mut c = std::process::Command::new(this_exe()?);

@@ -164,6 +164,7 @@ mod tests {
             min_pair_distance_m: f64::INFINITY,
             min_pair_distance_t_s: 0.0,
             min_pair: [0, 0],
+            min_pair_distance_null_reason: None,
             avoidance_triggers: 2,
             close_approaches: 0,
             dv_ctrl_m_s: vec![0.1, 0.2],

@@ -43,8 +43,8 @@ struct Common {
     /// Run id (service names are under sailtow-floor/<run id>/).
     #[arg(long)]
     run_id: String,
-    /// Number of sails.
-    #[arg(long)]
+    /// Number of sails, 1 to 32.
+    #[arg(long, value_parser = sail_count)]
     sails: usize,
 }
 
@@ -68,22 +68,22 @@ enum Role {
     Sail {
         #[command(flatten)]
         c: Common,
-        /// Which sail (repeat it for one process playing several).
-        #[arg(long, required = true)]
+        /// Which sail, 0 to 31 (repeat it for one process playing several).
+        #[arg(long, required = true, value_parser = sail_index)]
         sail: Vec<usize>,
     },
 }
 
 #[derive(Debug, Clone, clap::Args)]
 struct PlantArgs {
-    /// Ticks to run.
-    #[arg(long)]
+    /// Ticks to run, 1 to 10^9.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=crate::scenario::MAX_TICKS))]
     ticks: u64,
-    /// Realtime rate [Hz]; without it, lockstep.
-    #[arg(long)]
+    /// Realtime rate [Hz], in (0, 100000]; without it, lockstep.
+    #[arg(long, value_parser = floor_rate_hz)]
     rate_hz: Option<f64>,
-    /// Controls are due this fraction of a period after the slot.
-    #[arg(long, default_value_t = 0.9)]
+    /// Controls are due this fraction of a period after the slot, in (0, 1].
+    #[arg(long, default_value_t = 0.9, value_parser = floor_deadline_fraction)]
     deadline_fraction: f64,
     /// Folder for floor.json and latency.hlog.
     #[arg(long)]
@@ -92,6 +92,38 @@ struct PlantArgs {
     /// "one"`), instead of one process per sail.
     #[arg(long)]
     one_process: bool,
+}
+
+/// `--sails`: 1 ..= [`crate::scenario::MAX_SAILS`].
+fn sail_count(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=crate::scenario::MAX_SAILS).contains(&n) => Ok(n),
+        _ => Err(format!("must be a whole number of sails from 1 to {}, got {s}", crate::scenario::MAX_SAILS)),
+    }
+}
+
+/// `--sail`: 0 ..= [`crate::scenario::MAX_SAILS`] − 1.
+fn sail_index(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n < crate::scenario::MAX_SAILS => Ok(n),
+        _ => Err(format!("must be a sail index from 0 to {}, got {s}", crate::scenario::MAX_SAILS - 1)),
+    }
+}
+
+/// `--rate-hz`: (0, 100000].
+fn floor_rate_hz(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(r) if r.is_finite() && r > 0.0 && r <= 100_000.0 => Ok(r),
+        _ => Err(format!("must be a finite number in (0, 100000], got {s}")),
+    }
+}
+
+/// `--deadline-fraction`: (0, 1].
+fn floor_deadline_fraction(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(f) if f.is_finite() && f > 0.0 && f <= 1.0 => Ok(f),
+        _ => Err(format!("must be a finite number in (0, 1], got {s}")),
+    }
 }
 
 /// floor.json.

@@ -26,3 +26,27 @@ pub fn load_scenario(path: Option<&Path>, set: &[String]) -> anyhow::Result<Scen
     };
     parse_with_overrides(&text, &name, set).map_err(|e| BadScenario(e.to_string()).into())
 }
+
+/// Refuse a scenario that the process loop (`sailtow run`, `soak`,
+/// `bench`, `replay`, `montecarlo --loop`, `sailtow-plant`, `sailtow-sail`)
+/// cannot honour, with the reason, rather than run it differently.
+///
+/// `controller.control = "continuous"` evaluates the law at every RK4
+/// stage; the loop sends one state per tick and applies the control that
+/// comes back over the whole step: it samples by construction.
+///
+/// # Errors
+/// [`BadScenario`] (status 2) naming the key, its value and why `command`
+/// cannot run it.
+pub fn refuse_in_loop(s: &Scenario, command: &str) -> Result<(), BadScenario> {
+    if s.controller.control == crate::scenario::ControlMode::Continuous {
+        return Err(BadScenario(format!(
+            "scenario {}: controller.control = \"continuous\" cannot run in {command}: the process loop sends one \
+             state per tick and holds the control that comes back over the step, so it samples by construction; \
+             set controller.control = \"sampled\", or run the continuous law in `sailtow sim` (or `sailtow montecarlo` \
+             without --loop)",
+            s.name
+        )));
+    }
+    Ok(())
+}

@@ -138,6 +138,10 @@ pub struct FormationSummary {
     pub min_pair_distance_t_s: f64,
     /// Which pair.
     pub min_pair: [usize; 2],
+    /// Why `min_pair_distance_m` is null (JSON has no ∞) and `min_pair`
+    /// means nothing: one sail has no pair. Absent when there are pairs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_pair_distance_null_reason: Option<String>,
     /// Times a pair came closer than L.
     pub avoidance_triggers: u64,
     /// Times a pair came closer than `run.close_approach_m`.
@@ -280,6 +284,8 @@ impl FormationMetrics {
             min_pair_distance_m: self.min_pair_m,
             min_pair_distance_t_s: self.min_pair_t_s,
             min_pair: [self.min_pair.0, self.min_pair.1],
+            min_pair_distance_null_reason: (self.n < 2)
+                .then(|| format!("{} sail: no pair of sails, so no smallest pair distance", self.n)),
             avoidance_triggers: self.avoidance_triggers,
             close_approaches: self.close_approaches,
             dv_ctrl_m_s: self.dv_m_s.clone(),

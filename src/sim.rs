@@ -29,7 +29,7 @@ pub struct Setup {
     pub initial: Vec<SailState>,
     /// Step [s].
     pub dt_s: f64,
-    /// Number of steps.
+    /// Number of steps: [`Scenario::run_ticks`], the run length of every command.
     pub n_steps: u64,
     /// Output every this many steps.
     pub output_every_steps: u64,
@@ -165,7 +165,7 @@ impl Setup {
             targets,
             initial,
             dt_s,
-            n_steps: (s.run.duration_s / dt_s).round().max(1.0) as u64,
+            n_steps: s.run_ticks(),
             output_every_steps: (s.run.output_every_s / dt_s).round().max(1.0) as u64,
             mode: s.controller.control,
             metrics,

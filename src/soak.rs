@@ -8,7 +8,7 @@ use crate::load::BadScenario;
 use crate::orchestrate::{LiveProcesses, RunOptions, RunOutcome};
 use crate::procfs::ProcSample;
 use crate::runfolder::{INTERVALS_HEADER, LoopSummary, PROCS_HEADER, SOAK_FILE};
-use crate::scenario::Scenario;
+use crate::scenario::{MAX_TICKS, Scenario};
 use anyhow::{Context, bail};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -23,12 +23,12 @@ pub const FORCED_KEYS: [&str; 3] = ["loop.mode", "loop.ticks", "run.duration_s"]
 /// overrides that make the run a soak of that length.
 ///
 /// # Errors
-/// [`BadScenario`] (status 2) beyond 10^12 ticks.
+/// [`BadScenario`] (status 2) beyond [`MAX_TICKS`] ticks.
 pub fn plan(base: &Scenario, duration_s: f64) -> anyhow::Result<(u64, Vec<String>)> {
     let ticks = (duration_s * base.run_loop.rate_hz).round().max(1.0);
-    if ticks > 1e12 {
+    if ticks > MAX_TICKS as f64 {
         bail!(BadScenario(format!(
-            "invalid value for '--duration': {} s at loop.rate_hz = {} Hz is {ticks:.0} ticks; at most 1e12 are allowed",
+            "invalid value for '--duration': {} s at loop.rate_hz = {} Hz is {ticks:.0} ticks; a run has at most {MAX_TICKS}",
             duration_s, base.run_loop.rate_hz
         )));
     }

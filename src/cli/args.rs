@@ -1,8 +1,53 @@
 //! Value parsers: every bad value names the flag (clap adds it), the value
 //! and the allowed range, and exits with status 2.
 
+use crate::scenario::schema::{Bound, KeyKind};
+
 fn number(s: &str) -> Result<f64, String> {
     s.trim().parse::<f64>().map_err(|_| format!("'{s}' is not a number"))
+}
+
+/// A finite number within `lo` .. `hi`; the message says the range as the
+/// scenario keys do ("a finite number in (0, 3600]").
+fn ranged(s: &str, lo: Bound, hi: Bound) -> Result<f64, String> {
+    let v = number(s)?;
+    let kind = KeyKind::Float { lo, hi };
+    if kind.admits(v) { Ok(v) } else { Err(format!("must be {}, got {s}", kind.allowed())) }
+}
+
+/// A tick rate in (0, 100000] Hz (the range of `loop.rate_hz`).
+pub fn rate_hz(s: &str) -> Result<f64, String> {
+    ranged(s, Bound::Excl(0.0), Bound::Incl(100_000.0))
+}
+
+/// A wall time of a measurement in (0, 3600] s.
+pub fn measure_s(s: &str) -> Result<f64, String> {
+    ranged(s, Bound::Excl(0.0), Bound::Incl(3600.0))
+}
+
+/// A deadline fraction in (0, 1] (the range of `loop.deadline_fraction`).
+pub fn deadline_fraction(s: &str) -> Result<f64, String> {
+    ranged(s, Bound::Excl(0.0), Bound::Incl(1.0))
+}
+
+/// A report period in (0, 86400] s.
+pub fn period_s(s: &str) -> Result<f64, String> {
+    ranged(s, Bound::Excl(0.0), Bound::Incl(86_400.0))
+}
+
+/// A time in Julian years in [0, 100].
+pub fn years(s: &str) -> Result<f64, String> {
+    ranged(s, Bound::Incl(0.0), Bound::Incl(100.0))
+}
+
+/// An output spacing in (0, 36525] days (at most 100 years).
+pub fn step_days(s: &str) -> Result<f64, String> {
+    ranged(s, Bound::Excl(0.0), Bound::Incl(36_525.0))
+}
+
+/// A mean anomaly in [−360°, 360°].
+pub fn anomaly_deg(s: &str) -> Result<f64, String> {
+    ranged(s, Bound::Incl(-360.0), Bound::Incl(360.0))
 }
 
 /// A finite number > 0.
@@ -43,13 +88,13 @@ pub fn sun_angle_deg(s: &str) -> Result<f64, String> {
     }
 }
 
-/// A sweep step in (0°, 360°].
+/// A sweep step in [0.1°, 360°]: at most 3600 runs.
 pub fn sweep_step_deg(s: &str) -> Result<f64, String> {
     let v = number(s)?;
-    if v.is_finite() && v > 0.0 && v <= 360.0 {
+    if v.is_finite() && (0.1..=360.0).contains(&v) {
         Ok(v)
     } else {
-        Err(format!("must be a step in (0, 360] degrees, got {s}"))
+        Err(format!("must be a step in [0.1, 360] degrees (at most 3600 runs), got {s}"))
     }
 }
 
@@ -108,7 +153,7 @@ pub fn duration_s(s: &str) -> Result<f64, String> {
 /// A message naming the value and what is allowed.
 pub fn report_every_s(s: &str) -> Result<f64, String> {
     let v = duration_s(s)?;
-    if v >= 0.1 { Ok(v) } else { Err(format!("must be at least 0.1 s (100ms), got '{s}'")) }
+    if (0.1..=86_400.0).contains(&v) { Ok(v) } else { Err(format!("must be from 0.1 s (100ms) to 24h, got '{s}'")) }
 }
 
 /// A fraction in [0, 1].
@@ -144,7 +189,8 @@ mod tests {
             let e = duration_s(bad).unwrap_err();
             assert!(e.contains("90s, 10m, 1h, 1h30m") && e.contains(&format!("'{bad}'")), "{bad}: {e}");
         }
-        assert!(report_every_s("0.05s").unwrap_err().contains("at least 0.1 s"));
+        assert!(report_every_s("0.05s").unwrap_err().contains("from 0.1 s"));
+        assert!(report_every_s("25h").is_err());
         assert_eq!(report_every_s("0.5s"), Ok(0.5));
         assert_eq!(fraction("1"), Ok(1.0));
         assert!(fraction("1.5").is_err() && fraction("-0.1").is_err());

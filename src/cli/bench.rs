@@ -4,8 +4,10 @@
 //! crossbeam channels, the full loop with one controller process for every
 //! sail, and lockstep throughput. The measurements are `crate::bench`'s.
 
+use super::args;
 use super::sim::{ScenarioArgs, run_dir};
 use crate::bench::{Bench, BenchConfig, BenchReport, Measured};
+use crate::load::BadScenario;
 use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
@@ -15,21 +17,22 @@ use std::path::PathBuf;
 pub struct BenchArgs {
     #[command(flatten)]
     pub input: ScenarioArgs,
-    /// Tick rates to measure [Hz], comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "1000,10000")]
+    /// Tick rates to measure [Hz], comma-separated: 1 to 16 rates, each in (0, 100000].
+    #[arg(long, value_delimiter = ',', default_value = "1000,10000", value_parser = args::rate_hz, allow_negative_numbers = true)]
     pub rate_hz: Vec<f64>,
-    /// Wall time of each measurement at each rate, split over the rounds [s].
-    #[arg(long, default_value_t = 10.0)]
+    /// Wall time of each measurement at each rate, split over the rounds [s], in (0, 3600];
+    /// each round's share must be at least 10 ticks at every rate.
+    #[arg(long, default_value_t = 10.0, value_parser = args::measure_s, allow_negative_numbers = true)]
     pub duration_s: f64,
-    /// Rounds: the five measurements are interleaved this many times.
-    #[arg(long, default_value_t = 2)]
+    /// Rounds: the five measurements are interleaved this many times (1 to 100).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub rounds: u32,
-    /// Controls are due this fraction of a period after the slot (default:
+    /// Controls are due this fraction of a period after the slot, in (0, 1] (default:
     /// the scenario's loop.deadline_fraction, as a run has it).
-    #[arg(long)]
+    #[arg(long, value_parser = args::deadline_fraction, allow_negative_numbers = true)]
     pub deadline_fraction: Option<f64>,
-    /// Ticks of each lockstep throughput measurement.
-    #[arg(long, default_value_t = 50_000)]
+    /// Ticks of each lockstep throughput measurement (20 to 10^8; a round also runs a tenth of them).
+    #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(20..=100_000_000))]
     pub lockstep_ticks: u64,
     /// Write the results as JSON.
     #[arg(long, value_name = "FILE")]
@@ -60,12 +63,39 @@ fn row(name: &str, m: &Measured) {
     );
 }
 
+/// The most rates one bench measures.
+const MAX_RATES: usize = 16;
+
+/// Flags that are each in range but do not fit together: too many rates,
+/// or a round's share of `--duration-s` under 10 ticks at some rate.
+fn check_sizes(a: &BenchArgs) -> Result<(), BadScenario> {
+    if a.rate_hz.is_empty() || a.rate_hz.len() > MAX_RATES {
+        return Err(BadScenario(format!(
+            "invalid value for '--rate-hz': {} rates given; 1 to {MAX_RATES} are allowed",
+            a.rate_hz.len()
+        )));
+    }
+    for r in &a.rate_hz {
+        let ticks = (a.duration_s / f64::from(a.rounds) * r).round();
+        if ticks < 10.0 {
+            return Err(BadScenario(format!(
+                "--duration-s {} over --rounds {} at --rate-hz {r} is {ticks} ticks per round; at least 10 are needed \
+                 (raise --duration-s or lower --rounds)",
+                a.duration_s, a.rounds
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Run `sailtow bench`.
 ///
 /// # Errors
 /// Scenario problems, failed runs, file errors.
 pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
     let s = a.input.load()?;
+    crate::load::refuse_in_loop(&s, "sailtow bench")?;
+    check_sizes(a)?;
     // The in-process measurements (timer floor, threads) run here.
     let refused = a.rt.apply("sailtow bench");
     let dir = run_dir(a.out.as_deref(), "bench")?;

@@ -37,25 +37,25 @@ pub struct DeflectArgs {
     /// Tow direction: vector (e3) | along_proj ((e3·v̂)v̂) | along_sin (sin γ v̂) | along_full (v̂).
     #[arg(long, value_name = "KIND", default_value = "vector", value_parser = direction)]
     pub tow_direction: TowDirection,
-    /// Initial mean anomaly of the asteroid [deg].
-    #[arg(long, value_name = "DEG", default_value_t = 0.0, value_parser = args::finite, allow_negative_numbers = true)]
+    /// Initial mean anomaly of the asteroid [deg], in [−360, 360].
+    #[arg(long, value_name = "DEG", default_value_t = 0.0, value_parser = args::anomaly_deg, allow_negative_numbers = true)]
     pub m0_deg: f64,
-    /// Towing time [Julian years] (≥ 0).
-    #[arg(long, value_name = "YEARS", default_value_t = 5.0, value_parser = args::non_negative, allow_negative_numbers = true)]
+    /// Towing time [Julian years], in [0, 100].
+    #[arg(long, value_name = "YEARS", default_value_t = 5.0, value_parser = args::years, allow_negative_numbers = true)]
     pub tow_years: f64,
-    /// Coasting time after the tow [Julian years] (≥ 0).
-    #[arg(long, value_name = "YEARS", default_value_t = 3.0, value_parser = args::non_negative, allow_negative_numbers = true)]
+    /// Coasting time after the tow [Julian years], in [0, 100].
+    #[arg(long, value_name = "YEARS", default_value_t = 3.0, value_parser = args::years, allow_negative_numbers = true)]
     pub coast_years: f64,
     /// Specific impulse of the station-keeping thrusters [s] (> 0).
     #[arg(long, value_name = "S", value_parser = args::positive, allow_negative_numbers = true)]
     pub isp_s: Option<f64>,
-    /// Spacing of the time series [days] (> 0).
-    #[arg(long, value_name = "DAYS", default_value_t = 1.0, value_parser = args::positive, allow_negative_numbers = true)]
+    /// Spacing of the time series [days], in (0, 36525]; at most 200000 samples over tow + coast.
+    #[arg(long, value_name = "DAYS", default_value_t = 1.0, value_parser = args::step_days, allow_negative_numbers = true)]
     pub output_step_days: f64,
-    /// Also sweep the initial mean anomaly from 0 to 360° in steps of K degrees.
+    /// Also sweep the initial mean anomaly from 0 to 360° in steps of K degrees, K in [0.1, 360].
     #[arg(long, value_name = "K", value_parser = args::sweep_step_deg, allow_negative_numbers = true)]
     pub sweep_m0_step_deg: Option<f64>,
-    /// Threads for the sweep (default: the CPUs available).
+    /// Threads for the sweep, 1 to 256 (default: the CPUs available); only with --sweep-m0-step-deg.
     #[arg(long, value_name = "N", value_parser = args::jobs)]
     pub jobs: Option<usize>,
     /// Print JSON instead of a table.
@@ -160,11 +160,34 @@ fn write_plot(path: &PathBuf, a: &DeflectArgs, r: &DeflectResult) -> anyhow::Res
     std::fs::write(path, p.render()).with_context(|| format!("cannot write plot {}", path.display()))
 }
 
+/// The most samples of one deflection's time series (80 bytes each, in
+/// memory; each sweep thread holds one series).
+pub const MAX_SAMPLES: f64 = 200_000.0;
+
+/// Flags that are each in range but not together.
+fn check_sizes(a: &DeflectArgs) -> Result<(), crate::load::BadScenario> {
+    let samples = ((a.tow_years + a.coast_years) * YEAR_S / (a.output_step_days * DAY_S)).ceil() + 1.0;
+    if samples > MAX_SAMPLES {
+        return Err(crate::load::BadScenario(format!(
+            "--output-step-days {} over --tow-years {} + --coast-years {} is {samples:.0} samples; at most {MAX_SAMPLES} \
+             are allowed (raise --output-step-days)",
+            a.output_step_days, a.tow_years, a.coast_years
+        )));
+    }
+    if let (Some(j), None) = (a.jobs, a.sweep_m0_step_deg) {
+        return Err(crate::load::BadScenario(format!(
+            "--jobs {j} is only used by the sweep: give --sweep-m0-step-deg too, or leave --jobs out"
+        )));
+    }
+    Ok(())
+}
+
 /// Run `sailtow deflect`.
 ///
 /// # Errors
 /// When the integration fails or an output cannot be written.
 pub fn run(a: &DeflectArgs) -> anyhow::Result<()> {
+    check_sizes(a)?;
     let p = params(a);
     let r = deflect(&p).context("deflection integration failed")?;
     if let Some(path) = &a.csv {

@@ -23,7 +23,7 @@ pub struct MonteCarloArgs {
     #[arg(long, default_value_t = 1)]
     pub first_seed: u64,
     /// Threads (default: the CPUs available).
-    #[arg(long)]
+    #[arg(long, value_parser = super::args::jobs)]
     pub jobs: Option<usize>,
     /// Run folder (default: runs/montecarlo-<unix time>).
     #[arg(long, value_name = "DIR")]
@@ -40,6 +40,15 @@ pub struct MonteCarloArgs {
 /// Scenario problems and file errors.
 pub fn run_mc(a: &MonteCarloArgs) -> anyhow::Result<()> {
     let base = a.input.load()?;
+    if a.full_loop {
+        crate::load::refuse_in_loop(&base, "sailtow montecarlo --loop")?;
+        if let Some(j) = a.jobs {
+            return Err(crate::load::BadScenario(format!(
+                "--jobs {j} cannot be used with --loop: the loop runs one after another (each is a plant and its sail processes)"
+            ))
+            .into());
+        }
+    }
     crate::montecarlo::check(&base, a.first_seed, a.seeds)?;
     let dir = run_dir(a.out.as_deref(), "montecarlo")?;
     let seeds: Vec<u64> = (0..a.seeds).map(|k| a.first_seed + k).collect();

@@ -40,7 +40,7 @@ pub struct PlantCli {
     #[arg(long, hide = true, value_name = "FILE")]
     pub replay_late: Option<PathBuf>,
     /// Length of one latency.hlog interval and one intervals.csv row [s] (set by `sailtow soak`).
-    #[arg(long, hide = true, default_value_t = 1.0, value_parser = super::args::positive)]
+    #[arg(long, hide = true, default_value_t = 1.0, value_parser = super::args::period_s)]
     pub report_every_s: f64,
     #[command(flatten)]
     pub rt: crate::rt::RtSettings,
@@ -123,6 +123,10 @@ pub fn plant(a: PlantCli) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
+    if let Err(e) = crate::load::refuse_in_loop(&s, "sailtow-plant") {
+        eprintln!("sailtow-plant: error: {e}");
+        return ExitCode::from(2);
+    }
     // Before any thread starts: threads inherit the settings.
     let _ = a.rt.apply("sailtow-plant");
     if let Err(e) = std::fs::create_dir_all(&a.out) {
@@ -177,6 +181,10 @@ pub fn sail(a: SailCli) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
+    if let Err(e) = crate::load::refuse_in_loop(&s, "sailtow-sail") {
+        eprintln!("sailtow-sail: error: {e}");
+        return ExitCode::from(2);
+    }
     if let Some(bad) = a.sail.iter().find(|i| **i >= s.sail.count) {
         eprintln!(
             "sailtow-sail: error: invalid value '{bad}' for '--sail': the scenario has {} sails (0 to {})",

@@ -55,6 +55,7 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     set.push("loop.mode=lockstep".into());
     set.push(format!("loop.ticks={ticks}"));
     let s = crate::scenario::parse_with_overrides(text, name, &set).map_err(|e| BadScenario(e.to_string()))?;
+    crate::load::refuse_in_loop(&s, "sailtow replay")?;
     let dir = run_dir(a.out.as_deref(), "replay")?;
     if dir.canonicalize().ok() == src.canonicalize().ok() {
         return Err(BadScenario("--out must not be the recorded run folder itself".into()).into());

@@ -147,6 +147,7 @@ pub fn loop_options(
 /// Scenario problems (status 2), failed processes, file errors.
 pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     let s = a.input.load()?;
+    crate::load::refuse_in_loop(&s, "sailtow run")?;
     let dir = run_dir(a.out.as_deref(), "run")?;
     let run_id = run_id_or_new(a.run_id.as_deref())?;
     let mut o = loop_options(&a.input, &s, &dir, run_id, &a.rt)?;

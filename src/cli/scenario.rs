@@ -97,7 +97,7 @@ pub fn summary(s: &Scenario) -> String {
     let r = &s.run;
     format!(
         "scenario {} is valid: {kind} controller ({control}; {law}); {} sails of {} kg, {} m side, γ {}°; \
-         displaced orbit ρ0 {} m, z0 {} m; {model} model, rk4, dt {} s; {} s ({:.2} days), output every {} s; \
+         displaced orbit ρ0 {} m, z0 {} m; {model} model, rk4, dt {} s; {} s ({:.2} days), {} ticks in every command, output every {} s; \
          start {start}, {velocity}",
         s.name,
         s.sail.count,
@@ -109,6 +109,7 @@ pub fn summary(s: &Scenario) -> String {
         s.dynamics.dt_s,
         r.duration_s,
         r.duration_s / 86400.0,
+        s.run_ticks(),
         r.output_every_s,
     ) + &injection_text(s)
 }

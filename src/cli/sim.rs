@@ -196,8 +196,15 @@ pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "sim: {} — {:?} law, {} sails, {:?} dynamics, {:?} control, dt = {} s, {} s simulated",
-        s.name, s.controller.kind, sails, s.dynamics.model, s.controller.control, s.dynamics.dt_s, s.run.duration_s
+        "sim: {} — {:?} law, {} sails, {:?} dynamics, {:?} control, dt = {} s, {} s simulated ({} ticks)",
+        s.name,
+        s.controller.kind,
+        sails,
+        s.dynamics.model,
+        s.controller.control,
+        s.dynamics.dt_s,
+        setup.n_steps as f64 * s.dynamics.dt_s,
+        setup.n_steps
     );
     if let Some(b) = setup.tight_b {
         println!("  avoid gain b           {b:>12.6}");

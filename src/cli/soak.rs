@@ -128,6 +128,14 @@ impl ProgressLine {
 /// Bad input ([`crate::load::BadScenario`], status 2), processes that fail, file errors.
 pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     let base = a.input.load()?;
+    crate::load::refuse_in_loop(&base, "sailtow soak")?;
+    if a.report_every > a.duration {
+        return Err(crate::load::BadScenario(format!(
+            "invalid value for '--report-every': {} s is longer than --duration {} s: there would be no report",
+            a.report_every, a.duration
+        ))
+        .into());
+    }
     let (ticks, sets) = crate::soak::plan(&base, a.duration)?;
     let mut input = a.input.clone();
     for s in &a.input.set {

@@ -444,7 +444,8 @@ where
     let clock = port.clock().clone();
     let n = setup.initial.len();
     let lc = &o.loop_cfg;
-    let ticks_planned = lc.ticks.unwrap_or(setup.n_steps).min(setup.n_steps).max(1);
+    // The run's length is the scenario's (`Scenario::run_ticks`, as in `sim`).
+    let ticks_planned = setup.n_steps;
     let mut run = PlantRun {
         tick: Tick::new(setup, o.replay_late.clone().unwrap_or_default()),
         counts: Counts::new(n),

@@ -20,6 +20,15 @@ pub const DEFAULT_SCENARIO_NAME: &str = "loose (embedded)";
 /// Maximum number of sails (fixed-size arrays in messages).
 pub const MAX_SAILS: usize = 32;
 
+/// The most ticks a run may have (`run.duration_s / dynamics.dt_s`, and so
+/// `loop.ticks` too): 10^9, 11.6 days at 1 kHz, 4.6 h of a 6-sail `sim`.
+pub const MAX_TICKS: u64 = 1_000_000_000;
+
+/// The most trajectory rows a run may write (one per sail per output
+/// instant, the instant t = 0 included): every command that plots keeps
+/// them in memory (about 80 bytes each) and trajectory.csv holds them.
+pub const MAX_TRAJECTORY_ROWS: u64 = 2_000_000;
+
 /// `[dynamics] model`.
 pub use crate::model::ModelKind;
 
@@ -254,6 +263,13 @@ pub enum OnLate {
     Zero,
 }
 
+/// `duration_s / dt_s` rounded to whole ticks, at least 1 (the length of a
+/// run without `loop.ticks`; validation keeps it at most [`MAX_TICKS`]).
+#[must_use]
+pub fn duration_ticks(duration_s: f64, dt_s: f64) -> u64 {
+    (duration_s / dt_s).round().clamp(1.0, MAX_TICKS as f64) as u64
+}
+
 /// `[loop]`: the real-time loop of `sailtow run`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct LoopSection {
@@ -265,7 +281,8 @@ pub struct LoopSection {
     pub deadline_fraction: f64,
     /// Policy for a late control.
     pub on_late: OnLate,
-    /// Run at most this many ticks (default: run.duration_s / dt_s).
+    /// Run only the first this many ticks of `run.duration_s / dt_s`
+    /// (validation refuses more); see [`Scenario::run_ticks`].
     pub ticks: Option<u64>,
     /// How long the plant waits for every sail to connect [s].
     pub connect_timeout_s: f64,
@@ -558,6 +575,16 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// The run's length in ticks, the one rule of every command (`sim`,
+    /// `run`, `soak`, `replay`, `montecarlo`, `bench`): `loop.ticks` when
+    /// given, else `run.duration_s / dynamics.dt_s` rounded (at least 1).
+    /// Validation refuses a `loop.ticks` above that, so `loop.ticks` only
+    /// ever shortens the run, and the same for every command.
+    #[must_use]
+    pub fn run_ticks(&self) -> u64 {
+        self.run_loop.ticks.unwrap_or_else(|| duration_ticks(self.run.duration_s, self.dynamics.dt_s))
+    }
+
     /// Whether any injector is on.
     #[must_use]
     pub fn has_injection(&self) -> bool {

@@ -11,7 +11,7 @@
 
 use std::fmt::Write as _;
 
-use super::MAX_SAILS;
+use super::{MAX_SAILS, MAX_TICKS};
 
 /// One end of a range of numbers.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -267,7 +267,10 @@ const GE0: KeyKind = KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Unbounded
 const FINITE: KeyKind = KeyKind::Float { lo: Bound::Unbounded, hi: Bound::Unbounded };
 const PROB: KeyKind = KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(1.0) };
 const SAILS: KeyKind = KeyKind::IntList { min: 0, max: MAX_SAILS as i64 - 1 };
-const TICK: KeyKind = KeyKind::Int { min: 0, max: 1_000_000_000_000 };
+const TICK: KeyKind = KeyKind::Int { min: 0, max: MAX_TICKS as i64 };
+/// A wait of the loop: up to an hour, so every conversion to a
+/// `Duration` or to nanoseconds stays far from overflow.
+const WAIT_S: KeyKind = KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Incl(3600.0) };
 
 const fn key(path: &'static str, kind: KeyKind, default: KeyDefault, unit: &'static str, doc: &'static str) -> KeySpec {
     KeySpec { path, kind, default, unit, doc }
@@ -315,7 +318,13 @@ pub const SCHEMA: &[KeySpec] = &[
         "",
         "full (eq 10) or simplified (eqs 17/18) equations of motion",
     ),
-    key("dynamics.integrator", KeyKind::Enum(&["rk4"]), W("rk4"), "", "fixed-step integrator"),
+    key(
+        "dynamics.integrator",
+        KeyKind::Enum(&["rk4"]),
+        W("rk4"),
+        "",
+        "fixed-step integrator: RK4, the only one (sim and the plant step it)",
+    ),
     key(
         "dynamics.dt_s",
         KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Incl(600.0) },
@@ -336,7 +345,7 @@ pub const SCHEMA: &[KeySpec] = &[
         KeyKind::Enum(&["continuous", "sampled"]),
         W("sampled"),
         "",
-        "law evaluated at every RK4 stage, or once per step and held",
+        "law evaluated at every RK4 stage (sim and in-process montecarlo only), or once per step and held",
     ),
     // [controller.loose]
     key("controller.loose.lambda_z", GT0, F(2e-4), "1/s", "altitude gain λz of eq 29"),
@@ -389,8 +398,20 @@ pub const SCHEMA: &[KeySpec] = &[
         "zero velocity in oxyz, or the tangential −2ω3·δρ that removes the drift",
     ),
     // [run]
-    key("run.duration_s", GT0, F(172_800.0), "s", "simulated duration (172800 s = 2 days)"),
-    key("run.output_every_s", GT0, F(60.0), "s", "output spacing, ≥ dynamics.dt_s (rounded to whole steps)"),
+    key(
+        "run.duration_s",
+        GT0,
+        F(172_800.0),
+        "s",
+        "simulated duration (172800 s = 2 days): every command runs duration_s / dynamics.dt_s ticks (at most 1e9), or loop.ticks of them",
+    ),
+    key(
+        "run.output_every_s",
+        GT0,
+        F(60.0),
+        "s",
+        "output spacing, ≥ dynamics.dt_s (rounded to whole steps); at most 2e6 trajectory rows (outputs × sails)",
+    ),
     key("run.isp_s", GT0, F(3000.0), "s", "specific impulse, for propellant figures"),
     key("run.close_approach_m", GE0, F(50.0), "m", "a pair closer than this is logged as a close approach"),
     key(
@@ -438,15 +459,15 @@ pub const SCHEMA: &[KeySpec] = &[
     ),
     key(
         "loop.ticks",
-        KeyKind::Int { min: 1, max: 1_000_000_000_000 },
+        KeyKind::Int { min: 1, max: MAX_TICKS as i64 },
         Optional,
         "",
-        "run at most this many ticks (default: run.duration_s / dynamics.dt_s)",
+        "run only the first this many ticks of run.duration_s / dynamics.dt_s, in every command (sim too); more is refused",
     ),
-    key("loop.connect_timeout_s", GT0, F(20.0), "s", "how long the plant waits for every sail to connect"),
+    key("loop.connect_timeout_s", WAIT_S, F(20.0), "s", "how long the plant waits for every sail to connect"),
     key(
         "loop.peer_timeout_s",
-        GT0,
+        WAIT_S,
         F(5.0),
         "s",
         "no state (sail) or no control in lockstep (plant) for this long: the peer is gone",

@@ -27,6 +27,7 @@ use super::{
     ModelKind, NoiseSection, OnLate, OnSailExit, OrbitSection, PerturbationKind, PerturbationSection, RandomShape,
     RunSection, SailProcesses, SailSection, Scenario, SupervisionSection, TightSection,
 };
+use super::{MAX_TICKS, MAX_TRAJECTORY_ROWS};
 
 /// One thing wrong with a scenario.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -560,6 +561,95 @@ fn cross_check(c: &Checked, problems: &mut Vec<Problem>) {
             "run.output_every_s",
             fmt_num(*every),
             format!("must be ≥ dynamics.dt_s = {}", fmt_num(*dt)),
+        ));
+    }
+    cross_check_run_length(c, problems);
+    cross_check_tight(c, problems);
+}
+
+/// The run's length, one rule for every command: `run.duration_s /
+/// dynamics.dt_s` ticks (at most [`MAX_TICKS`]), or the first `loop.ticks`
+/// of them (never more); its trajectory rows at most [`MAX_TRAJECTORY_ROWS`].
+fn cross_check_run_length(c: &Checked, problems: &mut Vec<Problem>) {
+    let (Some(Val::Float(duration)), Some(Val::Float(dt))) =
+        (c.vals.get("run.duration_s"), c.vals.get("dynamics.dt_s"))
+    else {
+        return;
+    };
+    let ticks = (duration / dt).round().max(1.0);
+    if ticks > MAX_TICKS as f64 {
+        problems.push(Problem::new(
+            "run.duration_s",
+            fmt_num(*duration),
+            format!(
+                "is {} ticks of dynamics.dt_s = {} s; a run has at most {} ticks (raise dynamics.dt_s or shorten the run)",
+                fmt_num(ticks),
+                fmt_num(*dt),
+                fmt_num(MAX_TICKS as f64)
+            ),
+        ));
+        return;
+    }
+    let mut ticks = ticks as u64;
+    if let Some(Val::Int(n)) = c.vals.get("loop.ticks") {
+        let n = u64::try_from(*n).unwrap_or(0);
+        if n > ticks {
+            problems.push(Problem::new(
+                "loop.ticks",
+                n.to_string(),
+                format!(
+                    "is more than the run's run.duration_s / dynamics.dt_s = {} s / {} s = {ticks} ticks: \
+                     loop.ticks only shortens a run (every command runs the same ticks); lower it or raise run.duration_s",
+                    fmt_num(*duration),
+                    fmt_num(*dt)
+                ),
+            ));
+            return;
+        }
+        ticks = n;
+    }
+    if let (Some(Val::Float(every)), Some(Val::Int(sails))) =
+        (c.vals.get("run.output_every_s"), c.vals.get("sail.count"))
+    {
+        let every_steps = (every / dt).round().max(1.0) as u64;
+        let rows = (ticks / every_steps + 1).saturating_mul(u64::try_from(*sails).unwrap_or(0));
+        if rows > MAX_TRAJECTORY_ROWS {
+            problems.push(Problem::new(
+                "run.output_every_s",
+                fmt_num(*every),
+                format!(
+                    "gives {rows} trajectory rows ({ticks} ticks, an output every {every_steps}, {sails} sails); \
+                     at most {} are allowed (raise run.output_every_s or shorten the run)",
+                    fmt_num(MAX_TRAJECTORY_ROWS as f64)
+                ),
+            ));
+        }
+    }
+}
+
+/// The tight law needs a ring: its targets sit on radius `orbit.rho0_m`,
+/// and eq 39's avoidance divides by the distance between them; eq 41
+/// balances the neighbours' avoidance, which one sail does not have.
+fn cross_check_tight(c: &Checked, problems: &mut Vec<Problem>) {
+    if c.vals.get("controller.kind") != Some(&Val::Word("tight".into())) {
+        return;
+    }
+    if let Some(Val::Float(rho0)) = c.vals.get("orbit.rho0_m")
+        && *rho0 <= 0.0
+    {
+        problems.push(Problem::new(
+            "orbit.rho0_m",
+            fmt_num(*rho0),
+            "must be > 0 with controller.kind = \"tight\": its targets are a ring of this radius, and at 0 they coincide (eq 39 divides by their distance)",
+        ));
+    }
+    if let Some(Val::Int(1)) = c.vals.get("sail.count")
+        && c.vals.get("controller.tight.b") == Some(&Val::Word("consistent".into()))
+    {
+        problems.push(Problem::new(
+            "controller.tight.b",
+            "\"consistent\"",
+            "needs sail.count ≥ 2: eq 41 balances the other sails' avoidance, and one sail has none (give a number)",
         ));
     }
 }

@@ -153,7 +153,7 @@ fn bad_values_name_flag_value_and_range_with_status_2() {
         (vec!["deflect", "--sails", "0"], vec!["--sails", "1 to 1000"]),
         (vec!["deflect", "--gamma-deg", "90"], vec!["--gamma-deg", "[0, 90)"]),
         (vec!["deflect", "--tow-years", "inf"], vec!["--tow-years", "inf"]),
-        (vec!["deflect", "--sweep-m0-step-deg", "0"], vec!["--sweep-m0-step-deg", "(0, 360]"]),
+        (vec!["deflect", "--sweep-m0-step-deg", "0"], vec!["--sweep-m0-step-deg", "[0.1, 360]"]),
         (vec!["deflect", "--isp-s", "abc"], vec!["--isp-s", "abc", "not a number"]),
         (vec!["design", "--z0-m", "146"], vec!["--rho0-m"]),
         (vec!["deflect", "--no-such-flag"], vec!["--no-such-flag"]),
@@ -168,6 +168,71 @@ fn bad_values_name_flag_value_and_range_with_status_2() {
         for n in needles {
             assert!(e.contains(n), "{args:?}: stderr lacks {n:?}:\n{e}");
         }
+    }
+}
+
+/// The inputs of issue 16 that panicked, aborted, ran without end or were
+/// accepted and then ignored: each exits 2 at once, naming the key or
+/// flag, the value and what is allowed (or why the mode cannot honour it).
+#[test]
+fn out_of_range_runs_and_choices_a_mode_cannot_honour_exit_2() {
+    let tight_at_0 = ["controller.kind=tight", "controller.tight.b=consistent", "orbit.rho0_m=0"];
+    let continuous = "controller.control=continuous";
+    for (args, needles) in [
+        (vec!["run", "--set", "loop.peer_timeout_s=1e20"], vec!["loop.peer_timeout_s", "(0, 3600]"]),
+        (vec!["sim", "--set", "loop.connect_timeout_s=inf"], vec!["loop.connect_timeout_s", "inf"]),
+        (vec!["deflect", "--output-step-days", "1e-6"], vec!["--output-step-days", "at most 200000"]),
+        (vec!["deflect", "--tow-years", "1e300"], vec!["--tow-years", "1e300", "[0, 100]"]),
+        (vec!["deflect", "--coast-years", "101"], vec!["--coast-years", "101", "[0, 100]"]),
+        (vec!["deflect", "--sweep-m0-step-deg", "1e-9"], vec!["--sweep-m0-step-deg", "1e-9", "3600 runs"]),
+        (vec!["deflect", "--jobs", "2"], vec!["--jobs", "--sweep-m0-step-deg"]),
+        (vec!["sim", "--set", "dynamics.dt_s=1e-9"], vec!["run.duration_s", "2e13 ticks", "at most 1e9"]),
+        (vec!["sim", "--set", "run.duration_s=1e30"], vec!["run.duration_s", "1e30", "at most 1e9"]),
+        (vec!["sim", "--set", "loop.ticks=20001"], vec!["loop.ticks", "20001", "20000 ticks"]),
+        (
+            vec!["sim", "--set", "run.output_every_s=1", "--set", "run.duration_s=1e6"],
+            vec!["run.output_every_s", "6000006 trajectory rows", "2e6"],
+        ),
+        (
+            vec!["sim", "--set", tight_at_0[0], "--set", tight_at_0[1], "--set", tight_at_0[2]],
+            vec!["orbit.rho0_m", "tight"],
+        ),
+        (
+            vec![
+                "sim",
+                "--set",
+                "controller.kind=tight",
+                "--set",
+                "controller.tight.b=consistent",
+                "--set",
+                "sail.count=1",
+            ],
+            vec!["controller.tight.b", "sail.count ≥ 2"],
+        ),
+        (vec!["bench", "--duration-s", "-1"], vec!["--duration-s", "-1", "(0, 3600]"]),
+        (vec!["bench", "--duration-s", "nan"], vec!["--duration-s", "nan", "(0, 3600]"]),
+        (vec!["bench", "--duration-s", "0.001"], vec!["--duration-s", "at least 10"]),
+        (vec!["bench", "--rounds", "0"], vec!["--rounds", "1..=100"]),
+        (vec!["bench", "--deadline-fraction", "2"], vec!["--deadline-fraction", "2", "(0, 1]"]),
+        (vec!["bench", "--lockstep-ticks", "0"], vec!["--lockstep-ticks", "20..=100000000"]),
+        (vec!["bench", "--rate-hz", "1000,0"], vec!["--rate-hz", "(0, 100000]"]),
+        (vec!["run", "--set", continuous], vec!["controller.control", "sailtow run", "samples by construction"]),
+        (vec!["soak", "--duration", "1s", "--set", continuous], vec!["controller.control", "sailtow soak"]),
+        (vec!["bench", "--set", continuous], vec!["controller.control", "sailtow bench"]),
+        (vec!["montecarlo", "--loop", "--set", continuous], vec!["controller.control", "montecarlo --loop"]),
+        (vec!["montecarlo", "--loop", "--jobs", "2"], vec!["--jobs", "--loop"]),
+        (vec!["plant", "--run-id", "r1", "--out", "/nonexistent-x", "--set", continuous], vec!["sailtow-plant"]),
+        (vec!["soak", "--duration", "10s", "--report-every", "20s"], vec!["--report-every", "--duration"]),
+        (vec!["soak", "--duration", "1e12"], vec!["--duration", "at most 1000000000"]),
+    ] {
+        let t0 = std::time::Instant::now();
+        let o = sailtow(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        let e = stderr(&o);
+        for n in needles {
+            assert!(e.contains(n), "{args:?}: stderr lacks {n:?}:\n{e}");
+        }
+        assert!(t0.elapsed() < std::time::Duration::from_secs(5), "{args:?} took {:?}", t0.elapsed());
     }
 }
 

@@ -50,6 +50,31 @@ fn lockstep_with_six_sail_processes_reproduces_sim_bit_for_bit() {
     std::fs::remove_dir_all(d).unwrap();
 }
 
+/// One run length for every command: the default scenario as typed (only
+/// the loop's mode changed) runs the same ticks in `sim` and in a lockstep
+/// `sailtow run`, and so the same trajectory, bit for bit.
+#[test]
+fn default_scenario_as_typed_lockstep_run_equals_sim() {
+    let _g = ipc_lock();
+    let d = scratch("as-typed");
+    let (sim_dir, run_dir) = (d.join("sim"), d.join("run"));
+    let h = sim_hash(&sim_dir, &[]);
+    let o = sailtow(&run_args(run_dir.to_str().unwrap(), &["loop.mode=lockstep"]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (sim, run) = (summary(&sim_dir), summary(&run_dir));
+    assert_eq!(sim["steps"], run["counts"]["ticks"], "sim and run ran different lengths");
+    assert_eq!(run["counts"]["ticks"], 20_000);
+    assert_eq!(run["trajectory_hash"].as_str().unwrap(), h);
+    let a = std::fs::read(sim_dir.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(run_dir.join("trajectory.csv")).unwrap();
+    assert!(a == b, "trajectory.csv of run and sim differ");
+    // loop.ticks shortens sim as it shortens the loop.
+    let short = sim_hash(&d.join("sim-short"), &["loop.ticks=500"]);
+    assert_eq!(summary(&d.join("sim-short"))["steps"], 500);
+    assert_ne!(short, h);
+    std::fs::remove_dir_all(d).unwrap();
+}
+
 #[test]
 fn realtime_run_completes_and_its_counts_add_up() {
     let _g = ipc_lock();

@@ -41,7 +41,8 @@ fn shipped_loose_scenario_is_the_paper_example() {
     assert_eq!((l.lambda_z, l.w, l.l_m, l.rule), (2e-4, 1e-5, 100.0, AvoidRule::Index));
     assert_eq!(s.initial.offsets, InitialOffsets::Random { radius_m: 10.0, seed: 1, shape: RandomShape::Disc });
     assert_eq!(s.initial.velocity, InitialVelocity::Zero);
-    assert_eq!(s.run.duration_s, 2.0 * 86400.0);
+    // One run length for every command: 20000 ticks of 1 s, sim and loop alike.
+    assert_eq!((s.run.duration_s, s.run_loop.ticks, s.run_ticks()), (20_000.0, None, 20_000));
     assert_eq!(parse(DEFAULT_SCENARIO_TOML, "d").map(|d| d.controller), Ok(s.controller));
 }
 
@@ -294,4 +295,50 @@ fn edit_distance_counts_edits() {
     assert_eq!(edit_distance("count", "cont"), 1);
     assert_eq!(edit_distance("", "abc"), 3);
     assert_eq!(edit_distance("kitten", "sitting"), 3);
+}
+
+/// One run length for every command, and limits on it: `loop.ticks` may
+/// shorten a run but never lengthen it; the ticks and the trajectory rows
+/// are bounded (an endless run or an absurd allocation is refused).
+#[test]
+fn run_length_is_one_rule_with_limits() {
+    let s = ok_set("", &["run.duration_s=100", "loop.ticks=40"]);
+    assert_eq!(s.run_ticks(), 40);
+    assert_eq!(ok_set("", &["run.duration_s=100", "dynamics.dt_s=0.5"]).run_ticks(), 200);
+    assert_eq!(ok_set("", &["run.duration_s=0.1"]).run_ticks(), 1);
+    let p = only(&err_set("", &["run.duration_s=100", "loop.ticks=101"])).clone();
+    assert_eq!((p.key.as_str(), p.value.as_str()), ("loop.ticks", "101"));
+    assert!(p.message.contains("100 ticks") && p.message.contains("only shortens"), "{}", p.message);
+    for sets in [
+        &["dynamics.dt_s=1e-9"][..],
+        &["run.duration_s=1e30"],
+        &["run.duration_s=1e300", "dynamics.dt_s=600", "run.output_every_s=600"],
+    ] {
+        let p = only(&err_set("", sets)).clone();
+        assert_eq!(p.key, "run.duration_s", "{sets:?}");
+        assert!(p.message.contains("at most 1e9 ticks"), "{}", p.message);
+    }
+    let ok = ok_set("", &["run.duration_s=1e9", "run.output_every_s=6000"]);
+    assert_eq!(ok.run_ticks(), MAX_TICKS);
+    let p = only(&err_set("", &["run.duration_s=1e6", "run.output_every_s=1", "sail.count=32"])).clone();
+    assert_eq!(p.key, "run.output_every_s");
+    assert!(p.message.contains("32000032 trajectory rows") && p.message.contains("2e6"), "{}", p.message);
+    let p = only(&err_set("", &["loop.peer_timeout_s=1e20"])).clone();
+    assert_eq!((p.key.as_str(), p.message.as_str()), ("loop.peer_timeout_s", "must be a finite number in (0, 3600]"));
+    assert_eq!(only(&err_set("", &["loop.connect_timeout_s=3601"])).key, "loop.connect_timeout_s");
+}
+
+/// The tight law needs a ring of radius > 0, and eq 41 needs neighbours.
+#[test]
+fn tight_law_refuses_a_ring_it_cannot_form() {
+    let tight = ["controller.kind=tight", "controller.tight.b=consistent"];
+    let p = only(&err_set("", &[&tight[..], &["orbit.rho0_m=0"]].concat())).clone();
+    assert_eq!((p.key.as_str(), p.value.as_str()), ("orbit.rho0_m", "0"));
+    assert!(p.message.contains("controller.kind = \"tight\""), "{}", p.message);
+    let p = only(&err_set("", &[&tight[..], &["sail.count=1"]].concat())).clone();
+    assert_eq!(p.key, "controller.tight.b");
+    assert!(p.message.contains("sail.count ≥ 2"), "{}", p.message);
+    // The loose law hovers on a point, and one tight sail with a given b is fine.
+    ok_set("", &["orbit.rho0_m=0", "sail.count=1"]);
+    ok_set("", &["controller.kind=tight", "sail.count=1", "controller.tight.b=0.01"]);
 }
