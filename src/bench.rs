@@ -428,10 +428,10 @@ impl Bench {
     /// `on_round(k)` before round k (0-based).
     ///
     /// # Errors
-    /// A rate out of (0, 100000] ([`BadScenario`]), failed runs, file errors.
+    /// A rate out of [1, 100000] ([`BadScenario`]), failed runs, file errors.
     pub fn measure_rate(&mut self, rate: f64, on_round: &mut dyn FnMut(u32)) -> anyhow::Result<()> {
-        if !(rate.is_finite() && rate > 0.0 && rate <= 100_000.0) {
-            bail!(BadScenario(format!("--rate-hz {rate}: must be in (0, 100000]")));
+        if !(rate.is_finite() && (1.0..=100_000.0).contains(&rate)) {
+            bail!(BadScenario(format!("--rate-hz {rate}: must be in [1, 100000]")));
         }
         let rounds = self.rounds();
         let per = self.cfg.duration_s / f64::from(rounds);

@@ -79,7 +79,7 @@ struct PlantArgs {
     /// Ticks to run, 1 to 10^9.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=crate::scenario::MAX_TICKS))]
     ticks: u64,
-    /// Realtime rate [Hz], in (0, 100000]; without it, lockstep.
+    /// Realtime rate [Hz], in [1, 100000]; without it, lockstep.
     #[arg(long, value_parser = floor_rate_hz)]
     rate_hz: Option<f64>,
     /// Controls are due this fraction of a period after the slot, in (0, 1].
@@ -110,11 +110,11 @@ fn sail_index(s: &str) -> Result<usize, String> {
     }
 }
 
-/// `--rate-hz`: (0, 100000].
+/// `--rate-hz`: [1, 100000] (`loop.rate_hz`'s range).
 fn floor_rate_hz(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
-        Ok(r) if r.is_finite() && r > 0.0 && r <= 100_000.0 => Ok(r),
-        _ => Err(format!("must be a finite number in (0, 100000], got {s}")),
+        Ok(r) if r.is_finite() && (1.0..=100_000.0).contains(&r) => Ok(r),
+        _ => Err(format!("must be a finite number in [1, 100000], got {s}")),
     }
 }
 

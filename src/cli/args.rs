@@ -15,9 +15,9 @@ fn ranged(s: &str, lo: Bound, hi: Bound) -> Result<f64, String> {
     if kind.admits(v) { Ok(v) } else { Err(format!("must be {}, got {s}", kind.allowed())) }
 }
 
-/// A tick rate in (0, 100000] Hz (the range of `loop.rate_hz`).
+/// A tick rate in [1, 100000] Hz (the range of `loop.rate_hz`).
 pub fn rate_hz(s: &str) -> Result<f64, String> {
-    ranged(s, Bound::Excl(0.0), Bound::Incl(100_000.0))
+    ranged(s, Bound::Incl(1.0), Bound::Incl(100_000.0))
 }
 
 /// A wall time of a measurement in (0, 3600] s.
@@ -95,6 +95,17 @@ pub fn sweep_step_deg(s: &str) -> Result<f64, String> {
         Ok(v)
     } else {
         Err(format!("must be a step in [0.1, 360] degrees (at most 3600 runs), got {s}"))
+    }
+}
+
+/// The paper report's sweep step in [1°, 360°]: at most 360 anomalies,
+/// each a set of deflection runs (about 5 s in a release build at 1°).
+pub fn paper_sweep_step_deg(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if v.is_finite() && (1.0..=360.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("must be a step in [1, 360] degrees (at most 360 anomalies), got {s}"))
     }
 }
 

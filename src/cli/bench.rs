@@ -17,7 +17,7 @@ use std::path::PathBuf;
 pub struct BenchArgs {
     #[command(flatten)]
     pub input: ScenarioArgs,
-    /// Tick rates to measure [Hz], comma-separated: 1 to 16 rates, each in (0, 100000].
+    /// Tick rates to measure [Hz], comma-separated: 1 to 16 rates, each in [1, 100000].
     #[arg(long, value_delimiter = ',', default_value = "1000,10000", value_parser = args::rate_hz, allow_negative_numbers = true)]
     pub rate_hz: Vec<f64>,
     /// Wall time of each measurement at each rate, split over the rounds [s], in (0, 3600];

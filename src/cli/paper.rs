@@ -11,8 +11,8 @@ pub struct PaperArgs {
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
-    /// Spacing of the initial mean anomalies tried for the deflection rows [deg].
-    #[arg(long, value_name = "K", default_value_t = 30.0, value_parser = args::sweep_step_deg, allow_negative_numbers = true)]
+    /// Spacing of the initial mean anomalies tried for the deflection rows [deg], in [1, 360].
+    #[arg(long, value_name = "K", default_value_t = 30.0, value_parser = args::paper_sweep_step_deg, allow_negative_numbers = true)]
     pub sweep_m0_step_deg: f64,
     /// Threads (default: the CPUs available).
     #[arg(long, value_name = "N", value_parser = args::jobs)]

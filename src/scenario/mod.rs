@@ -24,6 +24,9 @@ pub const MAX_SAILS: usize = 32;
 /// `loop.ticks` too): 10^9, 11.6 days at 1 kHz, 4.6 h of a 6-sail `sim`.
 pub const MAX_TICKS: u64 = 1_000_000_000;
 
+/// The longest wall time of a realtime run, ticks / `loop.rate_hz`: 30 days.
+pub const MAX_REALTIME_S: f64 = 30.0 * 86_400.0;
+
 /// The most trajectory rows a run may write (one per sail per output
 /// instant, the instant t = 0 included): every command that plots keeps
 /// them in memory (about 80 bytes each) and trajectory.csv holds them.

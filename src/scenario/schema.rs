@@ -438,10 +438,10 @@ pub const SCHEMA: &[KeySpec] = &[
     ),
     key(
         "loop.rate_hz",
-        KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Incl(100_000.0) },
+        KeyKind::Float { lo: Bound::Incl(1.0), hi: Bound::Incl(100_000.0) },
         F(1000.0),
         "Hz",
-        "tick rate in realtime mode",
+        "tick rate in realtime mode; its period must be shorter than peer_timeout_s, and the run at most 30 days of wall time",
     ),
     key(
         "loop.deadline_fraction",

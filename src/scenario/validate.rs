@@ -27,7 +27,7 @@ use super::{
     ModelKind, NoiseSection, OnLate, OnSailExit, OrbitSection, PerturbationKind, PerturbationSection, RandomShape,
     RunSection, SailProcesses, SailSection, Scenario, SupervisionSection, TightSection,
 };
-use super::{MAX_TICKS, MAX_TRAJECTORY_ROWS};
+use super::{MAX_REALTIME_S, MAX_TICKS, MAX_TRAJECTORY_ROWS};
 
 /// One thing wrong with a scenario.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -608,6 +608,7 @@ fn cross_check_run_length(c: &Checked, problems: &mut Vec<Problem>) {
         }
         ticks = n;
     }
+    cross_check_realtime(c, ticks, problems);
     if let (Some(Val::Float(every)), Some(Val::Int(sails))) =
         (c.vals.get("run.output_every_s"), c.vals.get("sail.count"))
     {
@@ -624,6 +625,43 @@ fn cross_check_run_length(c: &Checked, problems: &mut Vec<Problem>) {
                 ),
             ));
         }
+    }
+}
+
+/// A realtime run: a period shorter than the sails' `loop.peer_timeout_s`
+/// (else they take the plant for gone between two ticks), and at most
+/// [`MAX_REALTIME_S`] of wall time.
+fn cross_check_realtime(c: &Checked, ticks: u64, problems: &mut Vec<Problem>) {
+    let (Some(Val::Word(mode)), Some(Val::Float(rate)), Some(Val::Float(peer))) =
+        (c.vals.get("loop.mode"), c.vals.get("loop.rate_hz"), c.vals.get("loop.peer_timeout_s"))
+    else {
+        return;
+    };
+    if mode != "realtime" {
+        return;
+    }
+    if 1.0 / rate >= *peer {
+        problems.push(Problem::new(
+            "loop.rate_hz",
+            fmt_num(*rate),
+            format!(
+                "its period {} s is not shorter than loop.peer_timeout_s = {} s: the sails would take the plant for gone between two ticks",
+                fmt_num(1.0 / rate),
+                fmt_num(*peer)
+            ),
+        ));
+    }
+    let wall_s = ticks as f64 / rate;
+    if wall_s > MAX_REALTIME_S {
+        problems.push(Problem::new(
+            "loop.rate_hz",
+            fmt_num(*rate),
+            format!(
+                "{ticks} ticks at this rate take {} s of wall time; a realtime run lasts at most {} s (30 days): raise the rate or shorten the run",
+                fmt_num(wall_s),
+                fmt_num(MAX_REALTIME_S)
+            ),
+        ));
     }
 }
 

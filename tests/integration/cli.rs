@@ -215,7 +215,16 @@ fn out_of_range_runs_and_choices_a_mode_cannot_honour_exit_2() {
         (vec!["bench", "--rounds", "0"], vec!["--rounds", "1..=100"]),
         (vec!["bench", "--deadline-fraction", "2"], vec!["--deadline-fraction", "2", "(0, 1]"]),
         (vec!["bench", "--lockstep-ticks", "0"], vec!["--lockstep-ticks", "20..=100000000"]),
-        (vec!["bench", "--rate-hz", "1000,0"], vec!["--rate-hz", "(0, 100000]"]),
+        (vec!["bench", "--rate-hz", "1000,0"], vec!["--rate-hz", "[1, 100000]"]),
+        (vec!["run", "--set", "loop.rate_hz=0.1"], vec!["loop.rate_hz", "0.1", "[1, 100000]"]),
+        (
+            vec!["run", "--set", "loop.peer_timeout_s=0.01", "--set", "loop.rate_hz=10"],
+            vec!["loop.rate_hz", "peer_timeout_s"],
+        ),
+        (
+            vec!["run", "--set", "run.duration_s=1e9", "--set", "run.output_every_s=1e4", "--set", "loop.rate_hz=1"],
+            vec!["loop.rate_hz", "30 days"],
+        ),
         (vec!["run", "--set", continuous], vec!["controller.control", "sailtow run", "samples by construction"]),
         (vec!["soak", "--duration", "1s", "--set", continuous], vec!["controller.control", "sailtow soak"]),
         (vec!["bench", "--set", continuous], vec!["controller.control", "sailtow bench"]),

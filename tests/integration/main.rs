@@ -10,11 +10,15 @@
 //!   verdict's exit statuses, SIGTERM, bad durations).
 //! - `realtime`: `--rt-priority`, `--cpu-affinity`, `--mlockall`,
 //!   `--timer-slack-ns` on run, bench and soak, read back from /proc.
+//! - `garbage`: every subcommand, flag (from clap) and scenario key (from
+//!   the schema) with extreme and garbage values: each case ends in time,
+//!   with no panic, abort or signal, and a documented exit status.
 //! - `regress`: golden files (tests/data/regress): the trajectory hash and
 //!   key figures of the loose, tight and rehearsal examples, sim and
 //!   lockstep; `SAILTOW_REGEN=1` rewrites them (README).
 
 mod cli;
+mod garbage;
 mod inject;
 mod python;
 mod realtime;

@@ -326,6 +326,13 @@ fn run_length_is_one_rule_with_limits() {
     let p = only(&err_set("", &["loop.peer_timeout_s=1e20"])).clone();
     assert_eq!((p.key.as_str(), p.message.as_str()), ("loop.peer_timeout_s", "must be a finite number in (0, 3600]"));
     assert_eq!(only(&err_set("", &["loop.connect_timeout_s=3601"])).key, "loop.connect_timeout_s");
+    // Realtime: a period shorter than the peer timeout, at most 30 days of wall time.
+    let p = only(&err_set("", &["loop.rate_hz=1", "loop.peer_timeout_s=1"])).clone();
+    assert!(p.key == "loop.rate_hz" && p.message.contains("peer_timeout_s"), "{p}");
+    ok_set("", &["loop.rate_hz=1", "loop.peer_timeout_s=1", "loop.mode=lockstep"]);
+    let sets = ["run.duration_s=3e6", "run.output_every_s=100", "loop.rate_hz=1"];
+    assert!(only(&err_set("", &sets)).message.contains("30 days"));
+    ok_set("", &[&sets[..], &["loop.mode=lockstep"]].concat());
 }
 
 /// The tight law needs a ring of radius > 0, and eq 41 needs neighbours.
