@@ -177,6 +177,7 @@ mod tests {
             min_asteroid_distance_m: 250.0,
             steps: 300,
             trajectory_hash: "e3b3e47de4645a0c".into(),
+            not_finite: None,
         };
         LoopSummary {
             run_id: "r1-x".into(),

@@ -198,10 +198,11 @@ pub fn main(cli: FloorCli) -> anyhow::Result<()> {
 
 fn run(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe().context("the floor's executable")?;
-    let common = ["--run-id".to_string(), c.run_id.clone(), "--sails".into(), c.sails.to_string()];
+    // `--flag=value`: a value that starts with '-' (a folder "-1") stays a value.
+    let common = [format!("--run-id={}", c.run_id), format!("--sails={}", c.sails)];
     let mut args: Vec<String> = vec!["plant".into()];
     args.extend(common.iter().cloned());
-    args.extend(["--ticks".into(), p.ticks.to_string(), "--out".into(), p.out.display().to_string()]);
+    args.extend([format!("--ticks={}", p.ticks), format!("--out={}", p.out.display())]);
     args.extend(["--deadline-fraction".into(), p.deadline_fraction.to_string()]);
     if let Some(r) = p.rate_hz {
         args.extend(["--rate-hz".into(), r.to_string()]);
@@ -223,6 +224,10 @@ fn run(c: &Common, p: &PlantArgs) -> anyhow::Result<()> {
     }
     let st = plant.wait()?;
     for mut s in sails {
+        // A plant that failed never sends STOP: its sails would wait 20 s.
+        if !st.success() {
+            let _ = s.kill();
+        }
         let _ = s.wait();
     }
     if !st.success() {

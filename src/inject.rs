@@ -171,7 +171,9 @@ impl Injector {
             DelayKind::None => 0.0,
             DelayKind::Fixed => f.delay_us,
             DelayKind::Uniform => g.uniform_in(f.delay_us, f.delay_max_us),
-            DelayKind::Lognormal => f.delay_us * (f.delay_log_sigma * g.normal()).exp(),
+            DelayKind::Lognormal => {
+                (f.delay_us * (f.delay_log_sigma * g.normal()).exp()).min(crate::scenario::MAX_DELAY_US)
+            }
         };
         SailFault::Answer { delay_ns: (us * 1e3).round().max(0.0) as u64 }
     }

@@ -127,6 +127,29 @@ pub struct FormationMetrics {
     min_asteroid_distance2_m2: f64,
     steps: u64,
     hash: TrajectoryHash,
+    not_finite: Option<NotFinite>,
+}
+
+/// The first step whose state or control was not finite (NaN or ±inf):
+/// the scenario's magnitudes overflowed the model or made it unstable.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct NotFinite {
+    /// The step's time [s].
+    pub t_s: f64,
+    /// The first sail with a value that is not finite.
+    pub sail: usize,
+    /// `"state"` (position or velocity) or `"control"`.
+    pub what: NotFiniteWhat,
+}
+
+/// Which value of a step was not finite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NotFiniteWhat {
+    /// Position or velocity.
+    State,
+    /// The applied control.
+    Control,
 }
 
 /// The formation figures of a run.
@@ -167,6 +190,28 @@ pub struct FormationSummary {
     pub steps: u64,
     /// FNV-1a hash of every step (t, r, ṙ, control bits).
     pub trajectory_hash: String,
+    /// The first step with a state or control that is not finite; absent
+    /// when every value was finite. The commands fail (exit 1) when set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub not_finite: Option<NotFinite>,
+}
+
+impl FormationSummary {
+    /// The error text of a run whose trajectory is not finite, if it is not.
+    #[must_use]
+    pub fn not_finite_error(&self) -> Option<String> {
+        self.not_finite.map(|nf| {
+            let what = match nf.what {
+                NotFiniteWhat::State => "state",
+                NotFiniteWhat::Control => "control",
+            };
+            format!(
+                "the trajectory is not finite from t = {} s on (sail {}'s {what} is NaN or infinite): the scenario's \
+                 magnitudes overflow the model or make the control unstable (summary.json: not_finite)",
+                nf.t_s, nf.sail
+            )
+        })
+    }
 }
 
 fn pair_index(n: usize, i: usize, j: usize) -> usize {
@@ -194,7 +239,14 @@ impl FormationMetrics {
             min_asteroid_distance2_m2: f64::INFINITY,
             steps: 0,
             hash: TrajectoryHash::default(),
+            not_finite: None,
         }
+    }
+
+    /// Record that the state at `t_s` is not finite (sail `sail` first),
+    /// unless an earlier step already was: the run ends there.
+    pub fn mark_not_finite(&mut self, t_s: f64, sail: usize) {
+        self.not_finite.get_or_insert(NotFinite { t_s, sail, what: NotFiniteWhat::State });
     }
 
     fn target_error_m(&self, r: &Vector3<f64>) -> f64 {
@@ -219,6 +271,19 @@ impl FormationMetrics {
     ) {
         self.steps += 1;
         self.hash.step(t_s, states, ctrl);
+        if self.not_finite.is_none() {
+            let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+            let bad = states.iter().zip(ctrl).enumerate().find_map(|(i, (s, u))| {
+                if !(finite(&s.r_m) && finite(&s.v_m_s)) {
+                    Some((i, NotFiniteWhat::State))
+                } else if !finite(u) {
+                    Some((i, NotFiniteWhat::Control))
+                } else {
+                    None
+                }
+            });
+            self.not_finite = bad.map(|(sail, what)| NotFinite { t_s, sail, what });
+        }
         let n = self.n;
         // The largest nearest-target error², its √ taken once (as above).
         let mut worst2 = 0.0_f64;
@@ -298,6 +363,7 @@ impl FormationMetrics {
             min_asteroid_distance_m: self.min_asteroid_distance2_m2.sqrt(),
             steps: self.steps,
             trajectory_hash: self.hash.hex(),
+            not_finite: self.not_finite,
         }
     }
 }

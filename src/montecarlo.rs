@@ -180,6 +180,9 @@ pub fn sim_runs(scenario: Option<&Path>, set: &[String], seeds: &[u64], jobs: us
                             set.extend(seed_sets(*seed));
                             let s = load_scenario(scenario, &set)?;
                             let f = run(&Setup::from_scenario(&s), &mut Quiet);
+                            if let Some(e) = f.not_finite_error() {
+                                bail!("seed {seed}: {e}");
+                            }
                             Ok(McRow::of(*seed, &f))
                         })
                         .collect::<anyhow::Result<Vec<_>>>()
@@ -221,6 +224,9 @@ pub fn loop_runs(
         let o =
             RunOptions::for_scenario(scenario, set, &s, &sub, run_id_or_new(None)?, &crate::rt::RtSettings::default())?;
         let summary = execute(k, *seed, &sub, &o, &s).with_context(|| format!("seed {seed}"))?;
+        if let Some(e) = summary.formation.not_finite_error() {
+            bail!("seed {seed}: {e}");
+        }
         rows.push(McRow::of(*seed, &summary.formation));
     }
     Ok(rows)

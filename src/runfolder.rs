@@ -469,8 +469,11 @@ fn formation_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<FormationS
         "max_target_error_m",
         "min_asteroid_distance_m",
     ];
+    /// Per-sail figures: a `null` entry (a trajectory that is not finite) reads as NaN.
+    const PER_SAIL: [&str; 3] = ["dv_ctrl_m_s", "propellant_kg", "final_radius_per_sail_m"];
     let mut v = serde_json::Value::deserialize(d)?;
     let mut nulls = Vec::new();
+    let mut entry_nulls = Vec::new();
     if let serde_json::Value::Object(m) = &mut v {
         for k in FIGURES {
             if let Some(x) = m.get_mut(k).filter(|x| x.is_null()) {
@@ -478,8 +481,24 @@ fn formation_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<FormationS
                 nulls.push(k);
             }
         }
+        for k in PER_SAIL {
+            if let Some(serde_json::Value::Array(a)) = m.get_mut(k) {
+                for (i, x) in a.iter_mut().enumerate().filter(|(_, x)| x.is_null()) {
+                    *x = serde_json::json!(0.0);
+                    entry_nulls.push((k, i));
+                }
+            }
+        }
     }
     let mut f: FormationSummary = serde_json::from_value(v).map_err(D::Error::custom)?;
+    for (k, i) in entry_nulls {
+        let list = match k {
+            "dv_ctrl_m_s" => &mut f.dv_ctrl_m_s,
+            "propellant_kg" => &mut f.propellant_kg,
+            _ => &mut f.final_radius_per_sail_m,
+        };
+        list[i] = f64::NAN;
+    }
     for k in nulls {
         *match k {
             "min_pair_distance_m" => &mut f.min_pair_distance_m,

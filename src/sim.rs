@@ -341,6 +341,9 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
     let mut arrived = vec![None; n];
     let progress_every = (setup.n_steps / 200).max(1);
     for k in 0..setup.n_steps {
+        if tick.state_not_finite() {
+            break;
+        }
         match setup.mode {
             ControlMode::Sampled => {
                 // What the controllers see, what they send, what is applied.

@@ -399,6 +399,21 @@ impl Tick {
         sink.output(self.plant.t_s(), self.plant.states(), commands);
     }
 
+    /// Whether the state about to be published is not finite (NaN or
+    /// ±inf: the scenario's magnitudes overflowed the model). It is then
+    /// recorded in the metrics ([`FormationSummary::not_finite`]), and
+    /// every mode ends the run before this tick, so they still agree.
+    pub fn state_not_finite(&mut self) -> bool {
+        let finite = |s: &SailState| s.r_m.iter().chain(s.v_m_s.iter()).all(|x| x.is_finite());
+        match self.plant.states().iter().position(|s| !finite(s)) {
+            Some(sail) => {
+                self.metrics.mark_not_finite(self.plant.t_s(), sail);
+                true
+            }
+            None => false,
+        }
+    }
+
     /// The formation figures at the end.
     #[must_use]
     pub fn summary(&self) -> FormationSummary {

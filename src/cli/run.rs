@@ -182,6 +182,9 @@ pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> an
     let Some(summary) = summary else {
         bail!("the plant wrote no summary ({})", dir.join("summary.json").display());
     };
+    if let Some(e) = summary.formation.not_finite_error() {
+        bail!("run {}: {e}; run folder {}", o.run_id, dir.display());
+    }
     if out.restarts.iter().any(|r| *r > 0) && !quiet {
         println!("  restarts per sail {:?} (supervision.csv)", out.restarts);
     }

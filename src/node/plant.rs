@@ -336,8 +336,12 @@ impl PlantRun {
                 Next::PeerTimeout => {
                     let missing: Vec<usize> = (0..self.inbox.got.len()).filter(|i| !self.inbox.got[*i]).collect();
                     let _ = self.files.flush();
+                    let rejected = match self.counts.rejected {
+                        0 => String::new(),
+                        r => format!(" ({r} rejected so far: NaN, infinite or above loop.max_control_m_s2)"),
+                    };
                     return Err(LoopError::Timeout(format!(
-                        "lockstep: sails {missing:?} sent no control for tick {k} within {peer_timeout_s} s"
+                        "lockstep: sails {missing:?} sent no control for tick {k} within {peer_timeout_s} s{rejected}"
                     )));
                 }
                 Next::Wait | Next::Deadline => {}
@@ -477,7 +481,8 @@ where
     let mut pacing = make_pacing(clock.now_ns());
     run.flights.set_period(pacing.period_ns());
     let mut interrupted = false;
-    while run.tick.k() < ticks_planned {
+    // A state that is not finite ends the run, as in `sim` (summary: not_finite).
+    while run.tick.k() < ticks_planned && !run.tick.state_not_finite() {
         hooks.tick(run.tick.k());
         let Some(start) = run.start(port, &mut pacing)? else {
             interrupted = true;

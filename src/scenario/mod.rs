@@ -24,6 +24,10 @@ pub const MAX_SAILS: usize = 32;
 /// `loop.ticks` too): 10^9, 11.6 days at 1 kHz, 4.6 h of a 6-sail `sim`.
 pub const MAX_TICKS: u64 = 1_000_000_000;
 
+/// The longest injected compute delay of a sail [µs]: 10 s (`faults.delay_us`,
+/// `delay_max_us`, and every lognormal draw, clipped to it).
+pub const MAX_DELAY_US: f64 = 1e7;
+
 /// The longest wall time of a realtime run, ticks / `loop.rate_hz`: 30 days.
 pub const MAX_REALTIME_S: f64 = 30.0 * 86_400.0;
 

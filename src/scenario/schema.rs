@@ -268,6 +268,8 @@ const FINITE: KeyKind = KeyKind::Float { lo: Bound::Unbounded, hi: Bound::Unboun
 const PROB: KeyKind = KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(1.0) };
 const SAILS: KeyKind = KeyKind::IntList { min: 0, max: MAX_SAILS as i64 - 1 };
 const TICK: KeyKind = KeyKind::Int { min: 0, max: MAX_TICKS as i64 };
+/// An injected compute delay: at most 10 s.
+const DELAY_US: KeyKind = KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(super::MAX_DELAY_US) };
 /// A wait of the loop: up to an hour, so every conversion to a
 /// `Duration` or to nanoseconds stays far from overflow.
 const WAIT_S: KeyKind = KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Incl(3600.0) };
@@ -591,9 +593,21 @@ pub const SCHEMA: &[KeySpec] = &[
         "",
         "extra compute delay of a sail before it answers",
     ),
-    key("faults.delay_us", GE0, F(0.0), "µs", "fixed delay; uniform: the lower end; lognormal: the median"),
-    key("faults.delay_max_us", GE0, F(0.0), "µs", "uniform delay: the upper end (≥ delay_us)"),
-    key("faults.delay_log_sigma", GE0, F(0.5), "", "lognormal delay: σ of ln(delay)"),
+    key(
+        "faults.delay_us",
+        DELAY_US,
+        F(0.0),
+        "µs",
+        "fixed delay; uniform: the lower end; lognormal: the median (a draw is at most 1e7 µs = 10 s)",
+    ),
+    key("faults.delay_max_us", DELAY_US, F(0.0), "µs", "uniform delay: the upper end (≥ delay_us)"),
+    key(
+        "faults.delay_log_sigma",
+        KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(3.0) },
+        F(0.5),
+        "",
+        "lognormal delay: σ of ln(delay)",
+    ),
     key("faults.delay_sails", SAILS, Optional, "", "sails that get the delay (none given: all)"),
     key("faults.drop_probability", PROB, F(0.0), "", "probability that a sail's reply is not sent"),
     key("faults.drop_sails", SAILS, Optional, "", "sails whose replies may be dropped (none given: all)"),
@@ -604,7 +618,7 @@ pub const SCHEMA: &[KeySpec] = &[
     key("faults.crash_at_tick", TICK, I(0), "", "the tick on which they exit, before answering"),
     key(
         "faults.clock_jitter_us",
-        GE0,
+        KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(1e6) },
         F(0.0),
         "µs",
         "realtime: each tick's state is published uniform [0, jitter] after the tick",

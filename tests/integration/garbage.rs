@@ -15,7 +15,8 @@
 //!   (134): its status is 0, 1 or 2, or one that its binary documents
 //!   (`soak`'s verdicts 3–5; the plant's and a sail's 3 = peer gone,
 //!   4 = timeout, 5 = injected crash);
-//! - the loop commands leave nothing in /dev/shm.
+//! - the loop commands leave nothing in /dev/shm (nothing that was not
+//!   there before the test: another program's live segments are not ours).
 //!
 //! Deterministic: the values are a fixed list. `sailtow-floor plant` and
 //! `sailtow-floor sail` alone wait 20 s for their peer, so only
@@ -316,6 +317,9 @@ fn run_case(n: usize, c: &Case, dir: &Path) -> (Duration, Option<String>) {
 #[test]
 fn every_flag_and_key_with_garbage_ends_in_time_with_a_documented_status() {
     let _g = ipc_lock();
+    // What others (another suite, a soak) hold in /dev/shm already: only
+    // what this test adds counts as left over.
+    let before = shm_leftovers();
     let d = scratch("garbage");
     // A recorded run for `sailtow replay`.
     let recorded = d.join("recorded");
@@ -396,7 +400,7 @@ fn every_flag_and_key_with_garbage_ends_in_time_with_a_documented_status() {
         cases.len(),
         failures.join("\n  ")
     );
-    let left = shm_leftovers();
+    let left: Vec<String> = shm_leftovers().into_iter().filter(|n| !before.contains(n)).collect();
     assert!(left.is_empty(), "left in /dev/shm: {left:?}");
     std::fs::remove_dir_all(d).unwrap();
 }

@@ -75,6 +75,38 @@ fn default_scenario_as_typed_lockstep_run_equals_sim() {
     std::fs::remove_dir_all(d).unwrap();
 }
 
+/// A state that is not finite (here an f_p of 1e300 m/s²) ends the run at
+/// that tick in `sim` and in the loop alike, with status 1, the moment and
+/// the sail named, and `not_finite` in summary.json (no NaN trajectory
+/// that reads as a result).
+#[test]
+fn a_trajectory_that_is_not_finite_ends_sim_and_loop_alike_with_status_1() {
+    let _g = ipc_lock();
+    let d = scratch("not-finite");
+    let sets = ["sail.count=2", "run.duration_s=200", "perturbation.kind=constant", "perturbation.f_pm_m_s2=1e300"];
+    let mut sim = vec!["sim", "--quiet", "--out", d.to_str().unwrap()];
+    let sim_dir = d.join("sim");
+    sim[3] = sim_dir.to_str().unwrap();
+    let run_dir = d.join("run");
+    let mut run = run_args(run_dir.to_str().unwrap(), &sets);
+    run.extend(["--set", "loop.mode=lockstep"]);
+    for s in &sets {
+        sim.extend(["--set", s]);
+    }
+    for (args, dir) in [(&sim, &sim_dir), (&run, &run_dir)] {
+        let o = sailtow(args);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
+        assert!(e.contains("not finite from t = 1 s on (sail 0's state"), "{args:?}: {e}");
+        let s = summary(dir);
+        let f = if s["formation"].is_object() { &s["formation"] } else { &s };
+        assert_eq!(f["not_finite"], serde_json::json!({"t_s": 1.0, "sail": 0, "what": "state"}), "{args:?}");
+    }
+    assert_eq!(summary(&sim_dir)["trajectory_hash"], summary(&run_dir)["trajectory_hash"]);
+    assert_eq!(summary(&run_dir)["counts"]["ticks"], 1);
+    std::fs::remove_dir_all(d).unwrap();
+}
+
 #[test]
 fn realtime_run_completes_and_its_counts_add_up() {
     let _g = ipc_lock();
