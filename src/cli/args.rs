@@ -206,4 +206,32 @@ mod tests {
         assert_eq!(fraction("1"), Ok(1.0));
         assert!(fraction("1.5").is_err() && fraction("-0.1").is_err());
     }
+
+    /// Every bounded parser: its ends in, just outside out, NaN, ±inf and
+    /// garbage out, and the message names the range and the value.
+    #[test]
+    fn bounded_parsers_take_their_range_and_name_it() {
+        type P = fn(&str) -> Result<f64, String>;
+        let cases: [(P, &str, &str, &[&str], &str); 9] = [
+            (rate_hz, "1", "100000", &["0.99", "100001", "0"], "[1, 100000]"),
+            (measure_s, "1e-9", "3600", &["0", "3600.5", "-1"], "(0, 3600]"),
+            (deadline_fraction, "1e-9", "1", &["0", "1.01"], "(0, 1]"),
+            (years, "0", "100", &["-1e-9", "100.1"], "[0, 100]"),
+            (step_days, "1e-9", "36525", &["0", "36526"], "(0, 36525]"),
+            (anomaly_deg, "-360", "360", &["-361", "360.1"], "[-360, 360]"),
+            (period_s, "1e-9", "86400", &["0", "86401"], "(0, 86400]"),
+            (sweep_step_deg, "0.1", "360", &["0.09", "361"], "[0.1, 360]"),
+            (paper_sweep_step_deg, "1", "360", &["0.5", "361"], "[1, 360]"),
+        ];
+        for (parse, lo, hi, outside, range) in cases {
+            assert!(parse(lo).is_ok() && parse(hi).is_ok(), "{range}: {lo} and {hi} are in");
+            for bad in outside.iter().chain(&["nan", "inf", "-inf", "1e300", "", "x"]) {
+                let e = parse(bad).expect_err(bad);
+                assert!(e.contains(bad), "{range}: {bad}: {e}");
+                if bad.parse::<f64>().is_ok() {
+                    assert!(e.contains(range), "{range}: {bad}: {e}");
+                }
+            }
+        }
+    }
 }

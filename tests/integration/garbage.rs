@@ -230,6 +230,42 @@ fn flag_cases(exe: &'static str, cmd: &clap::Command, path: &mut Vec<String>, re
     }
 }
 
+/// The standalone `sailtow-plant` and `sailtow-sail` binaries: the parsers
+/// of `sailtow plant` and `sailtow sail` (driven in full above), each flag
+/// with NaN, empty and non-UTF-8, from the same valid base.
+fn bin_cases(recorded: &Path, out: &mut Vec<Case>) {
+    let bins: [(&'static str, &str, clap::Command); 2] = [
+        (env!("CARGO_BIN_EXE_sailtow-plant"), "plant", sailtow::cli::procs::PlantCli::command()),
+        (env!("CARGO_BIN_EXE_sailtow-sail"), "sail", sailtow::cli::procs::SailCli::command()),
+    ];
+    let values = [OsString::from("nan"), OsString::from(""), OsString::from_vec(vec![0xff, 0xfe])];
+    for (exe, role, cmd) in bins {
+        let b = base(&[role], recorded);
+        for a in cmd.get_arguments().filter(|a| !matches!(a.get_id().as_str(), "help" | "version")) {
+            let (id, Some(long)) = (a.get_id().as_str(), a.get_long()) else { continue };
+            let keep = b.iter().filter(|(bid, _)| *bid != id || id == "set").map(|(_, tok)| OsString::from(tok));
+            let keep: Vec<OsString> = keep.collect();
+            let tokens: Vec<OsString> = if a.get_action().takes_values() {
+                values
+                    .iter()
+                    .map(|v| {
+                        let mut t = OsString::from(format!("--{long}="));
+                        t.push(v);
+                        t
+                    })
+                    .collect()
+            } else {
+                vec![OsString::from(format!("--{long}"))]
+            };
+            for t in tokens {
+                let name = format!("{} {}", exe_name(exe), short(&t));
+                let args = keep.iter().cloned().chain([t]).collect();
+                out.push(Case { name, exe, args, extra_ok: extra_ok(&[role]) });
+            }
+        }
+    }
+}
+
 /// Every scenario key through `sailtow sim --set KEY=VALUE`.
 fn key_cases(out: &mut Vec<Case>) {
     for k in sailtow::scenario::schema::SCHEMA {
@@ -342,6 +378,7 @@ fn every_flag_and_key_with_garbage_ends_in_time_with_a_documented_status() {
     let floor_exe: &'static str = env!("CARGO_BIN_EXE_sailtow-floor");
     flag_cases(sailtow_exe, &sailtow::cli::Cli::command(), &mut Vec::new(), &recorded, &mut cases);
     flag_cases(floor_exe, &sailtow::floor::FloorCli::command(), &mut vec!["floor".into()], &recorded, &mut cases);
+    bin_cases(&recorded, &mut cases);
     let flag_count = cases.len();
     key_cases(&mut cases);
     // Coverage: the enumeration found the commands and flags of the issue.
@@ -354,6 +391,8 @@ fn every_flag_and_key_with_garbage_ends_in_time_with_a_documented_status() {
         "sailtow replay <run_dir>",
         "sailtow plant --report-every-s=1e300",
         "sailtow-floor run --sails=1e300",
+        "sailtow-plant --report-every-s=nan",
+        "sailtow-sail --sail=",
         "sailtow sim --set loop.peer_timeout_s=1e300",
         "sailtow sim --set initial.offsets_m=[[1e300, 0, 0]]",
     ] {
