@@ -428,14 +428,15 @@ impl Bench {
     /// `on_round(k)` before round k (0-based).
     ///
     /// # Errors
-    /// A rate out of (0, 100000] ([`BadScenario`]), failed runs, file errors.
+    /// A rate out of [1, 100000] ([`BadScenario`]), failed runs, file errors.
     pub fn measure_rate(&mut self, rate: f64, on_round: &mut dyn FnMut(u32)) -> anyhow::Result<()> {
-        if !(rate.is_finite() && rate > 0.0 && rate <= 100_000.0) {
-            bail!(BadScenario(format!("--rate-hz {rate}: must be in (0, 100000]")));
+        if !(rate.is_finite() && (1.0..=100_000.0).contains(&rate)) {
+            bail!(BadScenario(format!("--rate-hz {rate}: must be in [1, 100000]")));
         }
         let rounds = self.rounds();
         let per = self.cfg.duration_s / f64::from(rounds);
-        let ticks = ((per * rate).round() as u64).max(10);
+        // `sailtow bench` refuses fewer than 10 ticks per round.
+        let ticks = (per * rate).round() as u64;
         let sets = vec![
             "loop.mode=realtime".to_string(),
             format!("loop.rate_hz={rate}"),
@@ -489,7 +490,7 @@ impl Bench {
     /// # Errors
     /// Failed runs; no rate measured.
     pub fn finish(self) -> anyhow::Result<BenchReport> {
-        let n = self.cfg.lockstep_ticks.max(20);
+        let n = self.cfg.lockstep_ticks;
         let mut samples: [Vec<Steady>; 5] = Default::default();
         for round in 0..self.rounds() {
             // Interleaved, the order turned each round so that no loop
@@ -732,7 +733,7 @@ impl Bench {
     /// for N/10 and N ticks; and why not, where perf does not run.
     fn syscalls(&self, dir: &Path) -> anyhow::Result<Syscalls> {
         std::fs::create_dir_all(dir)?;
-        let n = self.cfg.lockstep_ticks.max(20);
+        let n = self.cfg.lockstep_ticks;
         let short = (n / 10).max(10);
         let run = |one: bool, ticks: u64| -> anyhow::Result<std::process::Command> {
             let mut c = std::process::Command::new(this_exe()?);

@@ -171,6 +171,7 @@ mod tests {
             min_pair_distance_m: f64::INFINITY,
             min_pair_distance_t_s: 0.0,
             min_pair: [0, 0],
+            min_pair_distance_null_reason: None,
             avoidance_triggers: 2,
             close_approaches: 0,
             dv_ctrl_m_s: vec![0.1, 0.2],
@@ -183,6 +184,7 @@ mod tests {
             min_asteroid_distance_m: 250.0,
             steps: 300,
             trajectory_hash: "e3b3e47de4645a0c".into(),
+            not_finite: None,
         };
         LoopSummary {
             run_id: "r1-x".into(),

@@ -491,6 +491,9 @@ pub enum EndedBy {
     Completed,
     /// SIGINT or SIGTERM before the last tick.
     Interrupted,
+    /// A sail's state stopped being finite (`formation.not_finite` says
+    /// which and when); the run ends as `sim` does (exit 1).
+    NotFinite,
     /// A sail spoke another message version (plant exit 2).
     VersionMismatch,
     /// A sail process exited and was not restarted (`[supervision]`): the
@@ -513,6 +516,7 @@ impl EndedBy {
         match self {
             Self::Completed => "completed",
             Self::Interrupted => "interrupted",
+            Self::NotFinite => "not_finite",
             Self::VersionMismatch => "version_mismatch",
             Self::SailFailed => "sail_failed",
             Self::Timeout => "timeout",
@@ -646,8 +650,11 @@ fn formation_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<FormationS
         "max_target_error_m",
         "min_asteroid_distance_m",
     ];
+    /// Per-sail figures: a `null` entry (a trajectory that is not finite) reads as NaN.
+    const PER_SAIL: [&str; 3] = ["dv_ctrl_m_s", "propellant_kg", "final_radius_per_sail_m"];
     let mut v = serde_json::Value::deserialize(d)?;
     let mut nulls = Vec::new();
+    let mut entry_nulls = Vec::new();
     if let serde_json::Value::Object(m) = &mut v {
         for k in FIGURES {
             if let Some(x) = m.get_mut(k).filter(|x| x.is_null()) {
@@ -655,8 +662,24 @@ fn formation_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<FormationS
                 nulls.push(k);
             }
         }
+        for k in PER_SAIL {
+            if let Some(serde_json::Value::Array(a)) = m.get_mut(k) {
+                for (i, x) in a.iter_mut().enumerate().filter(|(_, x)| x.is_null()) {
+                    *x = serde_json::json!(0.0);
+                    entry_nulls.push((k, i));
+                }
+            }
+        }
     }
     let mut f: FormationSummary = serde_json::from_value(v).map_err(D::Error::custom)?;
+    for (k, i) in entry_nulls {
+        let list = match k {
+            "dv_ctrl_m_s" => &mut f.dv_ctrl_m_s,
+            "propellant_kg" => &mut f.propellant_kg,
+            _ => &mut f.final_radius_per_sail_m,
+        };
+        list[i] = f64::NAN;
+    }
     for k in nulls {
         *match k {
             "min_pair_distance_m" => &mut f.min_pair_distance_m,
@@ -770,6 +793,7 @@ mod tests {
         for e in [
             EndedBy::Completed,
             EndedBy::Interrupted,
+            EndedBy::NotFinite,
             EndedBy::VersionMismatch,
             EndedBy::SailFailed,
             EndedBy::Timeout,

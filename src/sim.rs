@@ -29,7 +29,7 @@ pub struct Setup {
     pub initial: Vec<SailState>,
     /// Step [s].
     pub dt_s: f64,
-    /// Number of steps.
+    /// Number of steps: [`Scenario::run_ticks`], the run length of every command.
     pub n_steps: u64,
     /// Output every this many steps.
     pub output_every_steps: u64,
@@ -165,7 +165,7 @@ impl Setup {
             targets,
             initial,
             dt_s,
-            n_steps: (s.run.duration_s / dt_s).round().max(1.0) as u64,
+            n_steps: s.run_ticks(),
             output_every_steps: (s.run.output_every_s / dt_s).round().max(1.0) as u64,
             mode: s.controller.control,
             metrics,
@@ -341,6 +341,9 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
     let mut arrived = vec![None; n];
     let progress_every = (setup.n_steps / 200).max(1);
     for k in 0..setup.n_steps {
+        if tick.state_not_finite() {
+            break;
+        }
         match setup.mode {
             ControlMode::Sampled => {
                 // What the controllers see, what they send, what is applied.

@@ -151,6 +151,7 @@ pub fn loop_options(
 /// Scenario problems (status 2), failed processes, file errors.
 pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     let s = a.input.load()?;
+    crate::load::refuse_in_loop(&s, "sailtow run")?;
     let dir = run_dir(a.out.as_deref(), "run")?;
     let run_id = run_id_or_new(a.run_id.as_deref())?;
     let mut o = loop_options(&a.input, &s, &dir, run_id, &a.rt)?;
@@ -185,6 +186,9 @@ pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> an
     let Some(summary) = summary else {
         bail!("the plant wrote no summary ({})", dir.join("summary.json").display());
     };
+    if let Some(e) = summary.formation.not_finite_error() {
+        bail!("run {}: {e}; run folder {}", o.run_id, dir.display());
+    }
     if out.restarts.iter().any(|r| *r > 0) && !quiet {
         println!("  restarts per sail {:?} (supervision.csv)", out.restarts);
     }

@@ -191,13 +191,23 @@ pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;
     let plots = write_plots(&dir, &s, &rec.rows, &setup.targets)?;
+    if let Some(e) = summary.not_finite_error() {
+        anyhow::bail!("scenario {}: {e}; run folder {}", s.name, dir.display());
+    }
     if a.quiet {
         println!("{}", dir.display());
         return Ok(());
     }
     println!(
-        "sim: {} — {:?} law, {} sails, {:?} dynamics, {:?} control, dt = {} s, {} s simulated",
-        s.name, s.controller.kind, sails, s.dynamics.model, s.controller.control, s.dynamics.dt_s, s.run.duration_s
+        "sim: {} — {:?} law, {} sails, {:?} dynamics, {:?} control, dt = {} s, {} s simulated ({} ticks)",
+        s.name,
+        s.controller.kind,
+        sails,
+        s.dynamics.model,
+        s.controller.control,
+        s.dynamics.dt_s,
+        setup.n_steps as f64 * s.dynamics.dt_s,
+        setup.n_steps
     );
     if let Some(b) = setup.tight_b {
         println!("  avoid gain b           {b:>12.6}");

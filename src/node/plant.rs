@@ -476,8 +476,12 @@ impl PlantRun {
                 Next::PeerTimeout => {
                     let missing: Vec<usize> = (0..self.inbox.got.len()).filter(|i| !self.inbox.got[*i]).collect();
                     let _ = self.files.flush();
+                    let rejected = match self.counts.rejected {
+                        0 => String::new(),
+                        r => format!(" ({r} rejected so far: NaN, infinite or above loop.max_control_m_s2)"),
+                    };
                     return Err(LoopError::Timeout(format!(
-                        "lockstep: sails {missing:?} sent no control for tick {k} within {peer_timeout_s} s"
+                        "lockstep: sails {missing:?} sent no control for tick {k} within {peer_timeout_s} s{rejected}"
                     )));
                 }
                 Next::Wait | Next::Deadline => {}
@@ -533,6 +537,7 @@ impl PlantRun {
     ) -> Result<(LoopSummary, Meas), LoopError> {
         let (mut meas, counts, lc) = (self.meas, self.counts, &o.loop_cfg);
         let formation = self.tick.summary();
+        let error = error.or_else(|| formation.not_finite_error());
         let summary = LoopSummary {
             run_id: o.run_id.clone(),
             mode: lc.mode,
@@ -612,7 +617,8 @@ where
     let clock = port.clock().clone();
     let n = setup.initial.len();
     let lc = &o.loop_cfg;
-    let ticks_planned = lc.ticks.unwrap_or(setup.n_steps).min(setup.n_steps).max(1);
+    // The run's length is the scenario's (`Scenario::run_ticks`, as in `sim`).
+    let ticks_planned = setup.n_steps;
     let mut run = PlantRun {
         tick: Tick::new(setup, o.replay_late.clone().unwrap_or_default()),
         counts: Counts::new(n),
@@ -656,8 +662,7 @@ where
     };
     let wall_s = (clock.now_ns() - reporter.loop_start_ns()) as f64 / 1e9;
     let (ended_by, failure) = match ended {
-        Ok(false) => (EndedBy::Completed, None),
-        Ok(true) => (EndedBy::Interrupted, None),
+        Ok(by) => (by, None),
         Err((by, e)) => (by, Some(e)),
     };
     // Each step runs whatever failed before it; the first error is kept.
@@ -683,7 +688,8 @@ where
 }
 
 impl PlantRun {
-    /// The ticks until the last planned one or SIGINT/SIGTERM (true).
+    /// The ticks until the last planned one (completed), SIGINT/SIGTERM
+    /// (interrupted) or a state that is not finite (not_finite).
     ///
     /// # Errors
     /// What a tick's steps return.
@@ -695,19 +701,24 @@ impl PlantRun {
         ticks_planned: u64,
         o: &PlantOptions,
         hooks: &mut impl LoopHooks,
-    ) -> Result<bool, LoopError>
+    ) -> Result<EndedBy, LoopError>
     where
         P::Clock: Clone,
     {
         let clock = port.clock().clone();
         while self.tick.k() < ticks_planned {
+            // A state that is not finite ends the run, as in `sim`
+            // (summary.json: formation.not_finite).
+            if self.tick.state_not_finite() {
+                return Ok(EndedBy::NotFinite);
+            }
             hooks.tick(self.tick.k());
             let Some(start) = self.start(port, pacing)? else {
-                return Ok(true);
+                return Ok(EndedBy::Interrupted);
             };
             let t_pub_ns = self.publish(port, &start)?;
             if self.collect(port, pacing, t_pub_ns, o.loop_cfg.peer_timeout_s)? {
-                return Ok(true);
+                return Ok(EndedBy::Interrupted);
             }
             self.settle(o.trivial);
             // Step 6: once a report period: an interval to the writer thread.
@@ -718,7 +729,7 @@ impl PlantRun {
                 }
             }
         }
-        Ok(false)
+        Ok(EndedBy::Completed)
     }
 }
 

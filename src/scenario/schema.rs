@@ -11,7 +11,7 @@
 
 use std::fmt::Write as _;
 
-use super::MAX_SAILS;
+use super::{MAX_SAILS, MAX_TICKS};
 
 /// One end of a range of numbers.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -267,7 +267,12 @@ const GE0: KeyKind = KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Unbounded
 const FINITE: KeyKind = KeyKind::Float { lo: Bound::Unbounded, hi: Bound::Unbounded };
 const PROB: KeyKind = KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(1.0) };
 const SAILS: KeyKind = KeyKind::IntList { min: 0, max: MAX_SAILS as i64 - 1 };
-const TICK: KeyKind = KeyKind::Int { min: 0, max: 1_000_000_000_000 };
+const TICK: KeyKind = KeyKind::Int { min: 0, max: MAX_TICKS as i64 };
+/// An injected compute delay: at most 10 s.
+const DELAY_US: KeyKind = KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(super::MAX_DELAY_US) };
+/// A wait of the loop: up to an hour, so every conversion to a
+/// `Duration` or to nanoseconds stays far from overflow.
+const WAIT_S: KeyKind = KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Incl(3600.0) };
 
 const fn key(path: &'static str, kind: KeyKind, default: KeyDefault, unit: &'static str, doc: &'static str) -> KeySpec {
     KeySpec { path, kind, default, unit, doc }
@@ -315,7 +320,13 @@ pub const SCHEMA: &[KeySpec] = &[
         "",
         "full (eq 10) or simplified (eqs 17/18) equations of motion",
     ),
-    key("dynamics.integrator", KeyKind::Enum(&["rk4"]), W("rk4"), "", "fixed-step integrator"),
+    key(
+        "dynamics.integrator",
+        KeyKind::Enum(&["rk4"]),
+        W("rk4"),
+        "",
+        "fixed-step integrator: RK4, the only one (sim and the plant step it)",
+    ),
     key(
         "dynamics.dt_s",
         KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Incl(600.0) },
@@ -336,7 +347,7 @@ pub const SCHEMA: &[KeySpec] = &[
         KeyKind::Enum(&["continuous", "sampled"]),
         W("sampled"),
         "",
-        "law evaluated at every RK4 stage, or once per step and held",
+        "law evaluated at every RK4 stage (sim and in-process montecarlo only), or once per step and held",
     ),
     // [controller.loose]
     key("controller.loose.lambda_z", GT0, F(2e-4), "1/s", "altitude gain λz of eq 29"),
@@ -389,8 +400,20 @@ pub const SCHEMA: &[KeySpec] = &[
         "zero velocity in oxyz, or the tangential −2ω3·δρ that removes the drift",
     ),
     // [run]
-    key("run.duration_s", GT0, F(172_800.0), "s", "simulated duration (172800 s = 2 days)"),
-    key("run.output_every_s", GT0, F(60.0), "s", "output spacing, ≥ dynamics.dt_s (rounded to whole steps)"),
+    key(
+        "run.duration_s",
+        GT0,
+        F(172_800.0),
+        "s",
+        "simulated duration (172800 s = 2 days): every command runs duration_s / dynamics.dt_s ticks (at most 1e9), or loop.ticks of them",
+    ),
+    key(
+        "run.output_every_s",
+        GT0,
+        F(60.0),
+        "s",
+        "output spacing, ≥ dynamics.dt_s (rounded to whole steps); at most 2e6 trajectory rows (outputs × sails)",
+    ),
     key("run.isp_s", GT0, F(3000.0), "s", "specific impulse, for propellant figures"),
     key("run.close_approach_m", GE0, F(50.0), "m", "a pair closer than this is logged as a close approach"),
     key(
@@ -417,10 +440,10 @@ pub const SCHEMA: &[KeySpec] = &[
     ),
     key(
         "loop.rate_hz",
-        KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Incl(100_000.0) },
+        KeyKind::Float { lo: Bound::Incl(1.0), hi: Bound::Incl(100_000.0) },
         F(1000.0),
         "Hz",
-        "tick rate in realtime mode",
+        "tick rate in realtime mode; its period must be shorter than peer_timeout_s, and the run at most 30 days of wall time",
     ),
     key(
         "loop.deadline_fraction",
@@ -438,15 +461,15 @@ pub const SCHEMA: &[KeySpec] = &[
     ),
     key(
         "loop.ticks",
-        KeyKind::Int { min: 1, max: 1_000_000_000_000 },
+        KeyKind::Int { min: 1, max: MAX_TICKS as i64 },
         Optional,
         "",
-        "run at most this many ticks (default: run.duration_s / dynamics.dt_s)",
+        "run only the first this many ticks of run.duration_s / dynamics.dt_s, in every command (sim too); more is refused",
     ),
-    key("loop.connect_timeout_s", GT0, F(20.0), "s", "how long the plant waits for every sail to connect"),
+    key("loop.connect_timeout_s", WAIT_S, F(20.0), "s", "how long the plant waits for every sail to connect"),
     key(
         "loop.peer_timeout_s",
-        GT0,
+        WAIT_S,
         F(5.0),
         "s",
         "no state (sail) or no control in lockstep (plant) for this long: the peer is gone",
@@ -584,9 +607,21 @@ pub const SCHEMA: &[KeySpec] = &[
         "",
         "extra compute delay of a sail before it answers",
     ),
-    key("faults.delay_us", GE0, F(0.0), "µs", "fixed delay; uniform: the lower end; lognormal: the median"),
-    key("faults.delay_max_us", GE0, F(0.0), "µs", "uniform delay: the upper end (≥ delay_us)"),
-    key("faults.delay_log_sigma", GE0, F(0.5), "", "lognormal delay: σ of ln(delay)"),
+    key(
+        "faults.delay_us",
+        DELAY_US,
+        F(0.0),
+        "µs",
+        "fixed delay; uniform: the lower end; lognormal: the median (a draw is at most 1e7 µs = 10 s)",
+    ),
+    key("faults.delay_max_us", DELAY_US, F(0.0), "µs", "uniform delay: the upper end (≥ delay_us)"),
+    key(
+        "faults.delay_log_sigma",
+        KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(3.0) },
+        F(0.5),
+        "",
+        "lognormal delay: σ of ln(delay)",
+    ),
     key("faults.delay_sails", SAILS, Optional, "", "sails that get the delay (none given: all)"),
     key("faults.drop_probability", PROB, F(0.0), "", "probability that a sail's reply is not sent"),
     key("faults.drop_sails", SAILS, Optional, "", "sails whose replies may be dropped (none given: all)"),
@@ -597,7 +632,7 @@ pub const SCHEMA: &[KeySpec] = &[
     key("faults.crash_at_tick", TICK, I(0), "", "the tick on which they exit, before answering"),
     key(
         "faults.clock_jitter_us",
-        GE0,
+        KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(1e6) },
         F(0.0),
         "µs",
         "realtime: each tick's state is published uniform [0, jitter] after the tick",
