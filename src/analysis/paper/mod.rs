@@ -335,6 +335,12 @@ fn par_map<T: Sync, R: Send>(items: &[T], jobs: usize, f: impl Fn(&T) -> R + Syn
     out.into_inner().expect("no thread panicked holding it").into_iter().map(|r| r.expect("every item ran")).collect()
 }
 
+/// The loose example's run [s]: two days, as §5.4 shows it.
+pub const LOOSE_DURATION_S: f64 = 172_800.0;
+
+/// The tight example's run [s]: one day, as §6.3 shows it.
+pub const TIGHT_DURATION_S: f64 = 86_400.0;
+
 /// One in-process run the rows need.
 #[derive(Debug, Clone, Copy)]
 enum ExampleRun {
@@ -349,13 +355,19 @@ impl ExampleRun {
     fn run(self) -> Result<RunCapture, ScenarioError> {
         match self {
             Self::Loose(velocity, seed) => {
-                let o = [format!("initial.seed={seed}"), format!("initial.velocity={velocity}")];
+                // §5.4's two days (the scenario file runs the main job's
+                // 20000 s).
+                let o = [
+                    format!("initial.seed={seed}"),
+                    format!("initial.velocity={velocity}"),
+                    format!("run.duration_s={LOOSE_DURATION_S}"),
+                ];
                 run_scenario(DEFAULT_SCENARIO_TOML, DEFAULT_SCENARIO_NAME, &o)
             }
             Self::Tight(b) => run_scenario(
                 TIGHT_SCENARIO_TOML,
                 "config/tight.toml (compiled in)",
-                &[format!("controller.tight.b={b}")],
+                &[format!("controller.tight.b={b}"), format!("run.duration_s={TIGHT_DURATION_S}")],
             ),
         }
     }
