@@ -175,6 +175,38 @@ pub fn run_delay_ns(pid: i32) -> Option<u64> {
     text.split_ascii_whitespace().nth(1)?.parse().ok()
 }
 
+/// Time the hypervisor ran something else on this machine's CPUs instead
+/// of them, summed over the CPUs, since boot [ns] (`/proc/stat`, the
+/// `cpu` line's steal field, in clock ticks of 1/`_SC_CLK_TCK` s, so a
+/// resolution of 10 ms at the usual 100 Hz). A guest task waiting for it
+/// is not queued in the guest's view. Reads without allocating; None when
+/// /proc/stat cannot be read.
+#[must_use]
+pub fn steal_ns() -> Option<u64> {
+    // SAFETY: a NUL-terminated literal path; the descriptor is closed below.
+    let fd = unsafe { libc::open(c"/proc/stat".as_ptr(), libc::O_RDONLY | libc::O_CLOEXEC) };
+    if fd < 0 {
+        return None;
+    }
+    let mut buf = [0u8; 256];
+    // SAFETY: our descriptor and a buffer of its length.
+    let n = unsafe { libc::read(fd, buf.as_mut_ptr().cast(), buf.len()) };
+    // SAFETY: closing the descriptor opened above.
+    unsafe { libc::close(fd) };
+    let text = std::str::from_utf8(buf.get(..usize::try_from(n).ok()?)?).ok()?;
+    let line = text.lines().next()?;
+    let mut f = line.split_ascii_whitespace();
+    if f.next()? != "cpu" {
+        return None;
+    }
+    // user nice system idle iowait irq softirq steal
+    let ticks: u64 = f.nth(7)?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    let hz = u64::try_from(hz).ok().filter(|h| *h > 0)?;
+    Some(ticks.saturating_mul(1_000_000_000) / hz)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -222,6 +254,8 @@ mod tests {
         assert!(again >= own, "cumulative: {again} < {own}");
         let _ = main;
         assert_eq!(run_delay_ns(i32::MAX), None, "no such process");
+        let steal = steal_ns().expect("/proc/stat");
+        assert!(steal_ns().unwrap() >= steal, "cumulative");
     }
 
     #[test]

@@ -100,8 +100,7 @@ pub fn write_trajectory_rows(
 }
 
 /// The header of stalls.csv.
-pub const STALLS_HEADER: &str =
-    "stall,tick,sail,published_ns,republished,received_ns,sent_ns,seen_ns,noticed_ns,sail_queued_ns,plant_queued_ns";
+pub const STALLS_HEADER: &str = "stall,tick,sail,published_ns,republished,received_ns,sent_ns,seen_ns,noticed_ns,sail_queued_ns,plant_queued_ns,steal_ns";
 
 /// One row of stalls.csv: a sail's control that ended a lockstep stall
 /// (a wait of more than a poll period without a control), with the
@@ -139,6 +138,10 @@ pub struct StallRow {
     pub sail_queued_ns: Option<u64>,
     /// The same for the plant's tick thread.
     pub plant_queued_ns: Option<u64>,
+    /// From `noticed_ns` to `seen_ns`: time the hypervisor took this
+    /// machine's CPUs, summed over them (/proc/stat steal, 10 ms
+    /// resolution): a wait for it is no run-queue wait in the guest.
+    pub steal_ns: Option<u64>,
 }
 
 /// A number, or nothing for None (a CSV field), written without allocating.
@@ -177,7 +180,7 @@ impl StallLog {
     pub fn row(&mut self, r: &StallRow) {
         let res = writeln!(
             self.w,
-            "{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
             r.stall,
             r.tick,
             r.sail,
@@ -188,7 +191,8 @@ impl StallLog {
             r.seen_ns,
             Blank(r.noticed_ns),
             Blank(r.sail_queued_ns),
-            Blank(r.plant_queued_ns)
+            Blank(r.plant_queued_ns),
+            Blank(r.steal_ns)
         );
         if let Err(e) = res {
             self.err.get_or_insert(e);

@@ -275,6 +275,9 @@ impl PlantPort for IpcPlantPort {
         if let Some(own) = out.get_mut(self.ctl_services.len()) {
             *own = crate::procfs::run_delay_ns(0);
         }
+        if let Some(host) = out.get_mut(self.ctl_services.len() + 1) {
+            *host = crate::procfs::steal_ns();
+        }
     }
 }
 

@@ -294,7 +294,7 @@ struct StallTrace {
     /// When the stall was noticed (0: none open).
     noticed_ns: u64,
     /// Run-queue delays [ns] when it was noticed and when it ended: one
-    /// per sail, then the plant's.
+    /// per sail, then the plant's, then the machine's steal time.
     at_notice: Vec<Option<u64>>,
     at_end: Vec<Option<u64>>,
 }
@@ -308,8 +308,8 @@ impl StallTrace {
             seq0: 0,
             last_progress_ns: 0,
             noticed_ns: 0,
-            at_notice: vec![None; n + 1],
-            at_end: vec![None; n + 1],
+            at_notice: vec![None; n + 2],
+            at_end: vec![None; n + 2],
         })
     }
 
@@ -364,6 +364,7 @@ impl StallTrace {
                     noticed_ns: noticed.then_some(self.noticed_ns),
                     sail_queued_ns: queued(i),
                     plant_queued_ns: queued(n),
+                    steal_ns: queued(n + 1),
                 });
             }
         }

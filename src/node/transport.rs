@@ -53,11 +53,12 @@ pub trait PlantPort {
         false
     }
 
-    /// Into `out` (one slot per sail, then the plant's own): how long each
-    /// process has waited on a run queue so far [ns]
-    /// ([`crate::procfs::run_delay_ns`]); None where it cannot be read.
-    /// Called when a lockstep stall begins and ends, to tell scheduling
-    /// from a lost wake-up (stalls.csv).
+    /// Into `out` (one slot per sail, then the plant's own, then the
+    /// machine's): how long each process has waited on a run queue so far
+    /// ([`crate::procfs::run_delay_ns`]), and how long the hypervisor took
+    /// this machine's CPUs ([`crate::procfs::steal_ns`]) [ns]; None where
+    /// it cannot be read. Called when a lockstep stall begins and ends, to
+    /// tell scheduling from a lost wake-up (stalls.csv).
     fn run_delays_ns(&self, out: &mut [Option<u64>]) {
         out.iter_mut().for_each(|d| *d = None);
     }

@@ -328,6 +328,10 @@ fn bad_controls_are_discarded_counted_and_never_integrated() {
     std::fs::remove_dir_all(d).unwrap();
 }
 
+/// The poll period behind every wait (docs/ICD.md): a lost wake-up costs
+/// at most this.
+const POLL_PERIOD_NS: u64 = 10_000_000;
+
 #[test]
 fn a_million_lockstep_ticks_without_a_long_stall() {
     let _g = ipc_lock();
@@ -376,14 +380,17 @@ fn a_million_lockstep_ticks_without_a_long_stall() {
         if !f[8].is_empty() {
             assert!(n(8) >= published && n(8) <= observed, "noticed within the stall: {l}");
         }
-        // A stall longer than two poll periods is the scheduler's: the sail
-        // or the plant waited for a CPU for all of it but those periods
-        // (every wait polls, so a lost wake-up costs one period at most).
-        // Without the poll, a lost wake-up would sleep to the republish.
-        if !f[8].is_empty() && !f[9].is_empty() && !f[10].is_empty() {
-            let delay = (received - published).max(observed - sent);
-            let poll = sailtow::node::transport::POLL_NS;
-            assert!(n(9) + n(10) + 2 * poll >= delay, "a {delay} ns stall that no run-queue wait explains: {l}");
+        // Once noticed (a poll period without a control), a stall lasts at
+        // most another poll period unless a process could not run: the
+        // sail or the plant waited for a CPU, or the hypervisor took the
+        // CPUs (steal, counted in 10 ms ticks). Every wait polls, so a lost
+        // wake-up costs one period; a longer poll, or a wait without one,
+        // would leave a window that nothing explains.
+        if !f[8].is_empty() && !f[9].is_empty() && !f[10].is_empty() && !f[11].is_empty() {
+            let window = observed - n(8);
+            assert_eq!(sailtow::node::transport::POLL_NS, POLL_PERIOD_NS, "the poll period this bound assumes");
+            let explained = n(9) + n(10) + n(11) + 10_000_000 + POLL_PERIOD_NS;
+            assert!(window <= explained, "a stall {window} ns past its notice that nothing explains: {l}");
         }
     }
     assert_eq!(seen, (1..=stalls).collect(), "one or more rows per stall, numbered 1..={stalls}");
