@@ -248,7 +248,9 @@ fn process_args(o: &RunOptions) -> (Vec<String>, Vec<String>) {
     common.extend(o.extra_args.iter().cloned());
     common.extend(o.rt.to_args());
     let mut plant_args = common.clone();
-    plant_args.extend(["--out".into(), o.out_dir.display().to_string()]);
+    // One argument, so that a folder whose name starts with '-' is not
+    // taken for a flag.
+    plant_args.push(format!("--out={}", o.out_dir.display()));
     plant_args.extend(o.plant_extra_args.iter().cloned());
     if o.status_line {
         plant_args.push("--status".into());
