@@ -89,7 +89,7 @@ pub struct SupervisionEvent {
 }
 
 /// The real-time settings in force for one process, read from /proc while
-/// it ran: the last of the samples taken 0.1, 0.2 and 0.5 s after the
+/// it ran: the last of the samples taken 0, 0.05, 0.1, 0.2 and 0.5 s after the
 /// orchestrator first saw it (a restarted process is sampled anew).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ProcessRt {
@@ -105,12 +105,15 @@ pub struct ProcessRt {
 }
 
 /// When the orchestrator reads back a process's settings [s after it was
-/// first seen]: a few early samples, so that short runs have one and the
-/// last is taken after the process applied its settings (first thing it
-/// does), then no more. A restarted process (a new pid) is sampled anew.
-/// Reading /proc once a second for every process made a late tick about
-/// once a second at 1 kHz on two cores.
-const RT_SAMPLES_S: [f64; 3] = [0.1, 0.2, 0.5];
+/// first seen]: at first sight, so that a process that lives less than a
+/// supervision poll or two (a restarted sail near the end of a short run)
+/// has one, then a few early samples, the last taken after the process
+/// applied its settings (first thing it does), then no more. A sample
+/// replaces the one before, and `sampled_at_s` says when it was taken. A
+/// restarted process (a new pid) is sampled anew. Reading /proc once a
+/// second for every process made a late tick about once a second at 1 kHz
+/// on two cores.
+const RT_SAMPLES_S: [f64; 5] = [0.0, 0.05, 0.1, 0.2, 0.5];
 
 /// How the processes ended.
 #[derive(Debug)]

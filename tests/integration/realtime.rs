@@ -134,16 +134,31 @@ fn bench_passes_realtime_settings_to_its_runs() {
     // The library floor and the ratios to it (issue 13), each lockstep
     // figure with one entry per round.
     let lf = &j["library_floor"];
-    for key in ["lockstep_ticks_per_s", "cpu_us_per_tick", "ctx_switches_per_tick"] {
-        assert!(lf[key].as_f64().is_some_and(|x| x > 0.0), "library_floor.{key}: {lf}");
-        assert!(lf["one_process"][key].as_f64().is_some_and(|x| x > 0.0), "library_floor.one_process.{key}: {lf}");
+    // A per-tick CPU or context-switch figure is the N-tick run's minus
+    // the N/10-tick run's: on a loaded machine a round may not resolve it,
+    // and then it is null and bench says so, naming the loop.
+    let err = String::from_utf8_lossy(&o.stderr);
+    let resolved = |v: &serde_json::Value, loops: &[&str], what: &str| {
+        v.as_f64().is_some_and(|x| x > 0.0)
+            || (v.is_null()
+                && loops
+                    .iter()
+                    .any(|l| err.contains(&format!("bench: warning: {l} round 0: the 5000-tick run's {what}"))))
+    };
+    assert!(lf["lockstep_ticks_per_s"].as_f64().is_some_and(|x| x > 0.0), "{lf}");
+    assert!(lf["one_process"]["lockstep_ticks_per_s"].as_f64().is_some_and(|x| x > 0.0), "{lf}");
+    for (key, what) in [("cpu_us_per_tick", "CPU"), ("ctx_switches_per_tick", "context switches")] {
+        assert!(resolved(&lf[key], &["floor"], what), "library_floor.{key}: {lf}\n{err}");
+        assert!(resolved(&lf["one_process"][key], &["floor-one-process"], what), "one_process.{key}: {lf}\n{err}");
     }
     assert!(lf["round_trip_1khz"]["p99_us"].as_f64().is_some_and(|x| x > 0.0), "{lf}");
     assert_eq!(lf["per_round_ticks_per_s"].as_array().map(Vec::len), Some(1), "{lf}");
-    for key in ["full_over_library_floor_lockstep", "full_over_library_floor_cpu", "full_over_library_floor_p99_1khz"] {
+    for key in ["full_over_library_floor_lockstep", "full_over_library_floor_p99_1khz"] {
         assert!(j[key].as_f64().is_some_and(|x| x > 0.0), "{key}: {}", j[key]);
     }
-    assert!(j["one_process_over_library_floor"]["cpu"].as_f64().is_some_and(|x| x > 0.0));
+    assert!(resolved(&j["full_over_library_floor_cpu"], &["full", "floor"], "CPU"), "{err}");
+    let one_cpu = &j["one_process_over_library_floor"]["cpu"];
+    assert!(resolved(one_cpu, &["one-process", "floor-one-process"], "CPU"), "{one_cpu}\n{err}");
     assert_eq!(j["lockstep"]["full_loop"]["per_round_cpu_us_per_tick"].as_array().map(Vec::len), Some(1));
     let run = read_json(&d.join("runs/full-1000-0/summary.json"));
     assert_eq!(run["realtime_settings"]["requested"]["timer_slack_ns"], 20000);
