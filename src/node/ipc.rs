@@ -79,6 +79,9 @@ pub struct IpcPlantPort {
     wake: TimerFd,
     armed_ns: u64,
     timed_out: bool,
+    /// Per sail, the pid of the process holding its control publisher, as
+    /// last found ([`IpcPlantPort::control_publisher_pid`]).
+    sail_pids: Vec<Option<i32>>,
 }
 
 impl IpcPlantPort {
@@ -159,7 +162,20 @@ impl IpcPlantPort {
             wake,
             armed_ns: u64::MAX / 2,
             timed_out: false,
+            sail_pids: vec![None; n],
         })
+    }
+
+    /// The pid of the process that holds sail `i`'s control publisher
+    /// (None: none does, or iceoryx2 cannot tell). Allocates (iceoryx2
+    /// snapshots the port list).
+    fn control_publisher_pid(&self, i: usize) -> Option<i32> {
+        let mut pid = None;
+        self.ctl_services[i].1.dynamic_config().list_publishers(|p| {
+            pid = p.node_id.pid::<IpcService>().ok().map(|x| x.value());
+            CallbackProgression::Stop
+        });
+        pid
     }
 
     /// Wait until every sail is connected, at most `timeout_s`: the
@@ -170,7 +186,7 @@ impl IpcPlantPort {
     ///
     /// # Errors
     /// [`LoopError::Timeout`] naming the sails that did not connect.
-    pub fn wait_connected(&self, run: &str, timeout_s: f64) -> Result<(), LoopError> {
+    pub fn wait_connected(&mut self, run: &str, timeout_s: f64) -> Result<(), LoopError> {
         let t0 = self.clock.now_ns();
         let mut subscribers = Vec::new();
         loop {
@@ -194,6 +210,8 @@ impl IpcPlantPort {
                 }
             }
             if (missing.is_empty() && half.is_empty()) || termination_requested() {
+                // Before the first tick, where allocating is fine.
+                self.sail_pids = (0..self.ctl_services.len()).map(|i| self.control_publisher_pid(i)).collect();
                 return Ok(());
             }
             if (self.clock.now_ns() - t0) as f64 > timeout_s * 1e9 {
@@ -263,14 +281,16 @@ impl PlantPort for IpcPlantPort {
         self.timed_out
     }
 
-    fn run_delays_ns(&self, out: &mut [Option<u64>]) {
-        for (d, (_, svc)) in out.iter_mut().zip(&self.ctl_services) {
-            let mut pid = None;
-            svc.dynamic_config().list_publishers(|p| {
-                pid = p.node_id.pid::<IpcService>().ok().map(|x| x.value());
-                CallbackProgression::Stop
-            });
-            *d = pid.and_then(crate::procfs::run_delay_ns);
+    fn run_delays_ns(&mut self, out: &mut [Option<u64>]) {
+        for (i, d) in out.iter_mut().take(self.ctl_services.len()).enumerate() {
+            // The pid of sail i's process, found once: iceoryx2's listing
+            // allocates (a snapshot of the port container), so it runs
+            // again only when that process is gone (a restarted sail).
+            *d = self.sail_pids[i].and_then(crate::procfs::run_delay_ns);
+            if d.is_none() {
+                self.sail_pids[i] = self.control_publisher_pid(i);
+                *d = self.sail_pids[i].and_then(crate::procfs::run_delay_ns);
+            }
         }
         if let Some(own) = out.get_mut(self.ctl_services.len()) {
             *own = crate::procfs::run_delay_ns(0);

@@ -326,7 +326,7 @@ impl StallTrace {
     /// its number).
     fn after_drain<P: PlantPort>(
         &mut self,
-        port: &P,
+        port: &mut P,
         (k, seq): (u64, u64),
         now_ns: u64,
         progressed: bool,
@@ -467,7 +467,7 @@ impl PlantRun {
             let next = pacing.after_wait(now_ns, progressed, &mut self.counts);
             if let Some(st) = &mut self.stalls {
                 let ended = (self.counts.stalls > stalls).then_some(self.counts.stalls);
-                st.after_drain(port, (k, self.seq - 1), now_ns, progressed, ended, &self.inbox);
+                st.after_drain(&mut *port, (k, self.seq - 1), now_ns, progressed, ended, &self.inbox);
             }
             match next {
                 Next::Republish => {

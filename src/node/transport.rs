@@ -59,7 +59,7 @@ pub trait PlantPort {
     /// this machine's CPUs ([`crate::procfs::steal_ns`]) [ns]; None where
     /// it cannot be read. Called when a lockstep stall begins and ends, to
     /// tell scheduling from a lost wake-up (stalls.csv).
-    fn run_delays_ns(&self, out: &mut [Option<u64>]) {
+    fn run_delays_ns(&mut self, out: &mut [Option<u64>]) {
         out.iter_mut().for_each(|d| *d = None);
     }
 }
