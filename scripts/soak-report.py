@@ -46,16 +46,18 @@ def run(d: Path):
         "peak RSS [kB]": ", ".join(f"{k} {v}" for k, v in peak.items()),
         "lost wake-ups / stalls": f"{summ['counts'].get('lost_wakeups', 0)} / {summ['counts'].get('stalls', 0)}",
         "host": f"{summ['host']['kernel']}, {summ['host']['cpus']} CPUs",
-        "load average (1 min) while it ran, min / median / max": load(d),
+        "load average (1 min) while it ran, min / median / max": load(d, soak["elapsed_s"]),
     }
 
 
-def load(d: Path):
-    # scripts/soak-1h.sh writes DIR.load.csv: unix time, 1, 5, 15 min loads.
+def load(d: Path, elapsed_s: float):
+    # scripts/soak-1h.sh writes DIR.load.csv: unix time, 1, 5, 15 min loads,
+    # a row a minute from the start; rows after the soak's end do not count.
     p = Path(str(d) + ".load.csv")
     if not p.exists():
         return "not sampled"
-    v = sorted(float(r[1]) for r in csv.reader(open(p)) if len(r) == 4)
+    rows = [r for r in csv.reader(open(p)) if len(r) == 4][: int(elapsed_s // 60)]
+    v = sorted(float(r[1]) for r in rows)
     if not v:
         return "not sampled"
     return f"{v[0]:.2f} / {v[len(v) // 2]:.2f} / {v[-1]:.2f} ({len(v)} samples)"
