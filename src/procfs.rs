@@ -148,6 +148,21 @@ pub fn realtime(pid: u32) -> Option<ProcRt> {
     })
 }
 
+/// The first `buf.len()` bytes of the file at `path`, as text, read with
+/// one open/read/close and no allocation; None when it cannot be read.
+fn read_start<'a>(path: &std::ffi::CStr, buf: &'a mut [u8]) -> Option<&'a str> {
+    // SAFETY: a NUL-terminated path; the descriptor is closed below.
+    let fd = unsafe { libc::open(path.as_ptr(), libc::O_RDONLY | libc::O_CLOEXEC) };
+    if fd < 0 {
+        return None;
+    }
+    // SAFETY: our descriptor and a buffer of its length.
+    let n = unsafe { libc::read(fd, buf.as_mut_ptr().cast(), buf.len()) };
+    // SAFETY: closing the descriptor opened above.
+    unsafe { libc::close(fd) };
+    std::str::from_utf8(buf.get(..usize::try_from(n).ok()?)?).ok()
+}
+
 /// How long the main thread of `pid` (0: the calling thread) has waited
 /// on a run queue, runnable but not running, since it started [ns]
 /// (`/proc/<pid>/schedstat`, second field). Reads without allocating, so
@@ -161,18 +176,9 @@ pub fn run_delay_ns(pid: i32) -> Option<u64> {
     let written = if pid == 0 { write!(w, "/proc/thread-self/schedstat") } else { write!(w, "/proc/{pid}/schedstat") };
     written.ok()?;
     // The array is zeroed and longer than either path: it ends in NUL.
-    // SAFETY: a NUL-terminated path; the descriptor is closed below.
-    let fd = unsafe { libc::open(path.as_ptr().cast(), libc::O_RDONLY | libc::O_CLOEXEC) };
-    if fd < 0 {
-        return None;
-    }
+    let path = std::ffi::CStr::from_bytes_until_nul(&path).ok()?;
     let mut buf = [0u8; 96];
-    // SAFETY: our descriptor and a buffer of its length.
-    let n = unsafe { libc::read(fd, buf.as_mut_ptr().cast(), buf.len()) };
-    // SAFETY: closing the descriptor opened above.
-    unsafe { libc::close(fd) };
-    let text = std::str::from_utf8(buf.get(..usize::try_from(n).ok()?)?).ok()?;
-    text.split_ascii_whitespace().nth(1)?.parse().ok()
+    read_start(path, &mut buf)?.split_ascii_whitespace().nth(1)?.parse().ok()
 }
 
 /// Time the hypervisor ran something else on this machine's CPUs instead
@@ -183,18 +189,8 @@ pub fn run_delay_ns(pid: i32) -> Option<u64> {
 /// /proc/stat cannot be read.
 #[must_use]
 pub fn steal_ns() -> Option<u64> {
-    // SAFETY: a NUL-terminated literal path; the descriptor is closed below.
-    let fd = unsafe { libc::open(c"/proc/stat".as_ptr(), libc::O_RDONLY | libc::O_CLOEXEC) };
-    if fd < 0 {
-        return None;
-    }
     let mut buf = [0u8; 256];
-    // SAFETY: our descriptor and a buffer of its length.
-    let n = unsafe { libc::read(fd, buf.as_mut_ptr().cast(), buf.len()) };
-    // SAFETY: closing the descriptor opened above.
-    unsafe { libc::close(fd) };
-    let text = std::str::from_utf8(buf.get(..usize::try_from(n).ok()?)?).ok()?;
-    let line = text.lines().next()?;
+    let line = read_start(c"/proc/stat", &mut buf)?.lines().next()?;
     let mut f = line.split_ascii_whitespace();
     if f.next()? != "cpu" {
         return None;
