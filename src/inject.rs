@@ -185,6 +185,12 @@ impl Injector {
         self.faults.crashes(i) && k >= self.faults.crash_at_tick
     }
 
+    /// Whether sail i sends its controls without notifying the plant.
+    #[must_use]
+    pub fn loses_notify(&self, i: usize) -> bool {
+        self.faults.loses_notify(i)
+    }
+
     /// Whether the plant's clock jitters.
     #[must_use]
     pub fn has_clock_jitter(&self) -> bool {

@@ -231,7 +231,10 @@ fn answer<P: SailPort, C: Controller>(
         };
         seqs[slot] += 1;
         port.send(slot, &msg)?;
-        unsent = true;
+        // A lost notification (`faults.lost_notify_sails`): the plant's
+        // poll has to find this control.
+        let silent = applied && o.injector.as_ref().is_some_and(|inj| inj.loses_notify(sail));
+        unsent |= !silent;
         sent += 1;
     }
     if unsent {

@@ -535,6 +535,10 @@ pub struct FaultsSection {
     pub crash_at_tick: u64,
     /// Plant clock jitter [µs].
     pub clock_jitter_us: f64,
+    /// Sails whose controls go out without a notification: the plant's
+    /// event never fires for them, so each of their controls is found by
+    /// the plant's poll (a lost wake-up on every tick they answer last).
+    pub lost_notify_sails: Option<Vec<usize>>,
 }
 
 fn listed(v: Option<&Vec<usize>>, i: usize, default: bool) -> bool {
@@ -562,11 +566,17 @@ impl FaultsSection {
     pub fn crashes(&self, i: usize) -> bool {
         listed(self.crash_sails.as_ref(), i, false)
     }
+    /// Whether sail i's notifications are lost.
+    #[must_use]
+    pub fn loses_notify(&self, i: usize) -> bool {
+        listed(self.lost_notify_sails.as_ref(), i, false)
+    }
     /// Whether it changes anything.
     #[must_use]
     pub fn is_active(&self, n: usize) -> bool {
         self.clock_jitter_us > 0.0
-            || (0..n).any(|i| self.delays(i) || self.drops(i) || self.freezes(i) || self.crashes(i))
+            || (0..n)
+                .any(|i| self.delays(i) || self.drops(i) || self.freezes(i) || self.crashes(i) || self.loses_notify(i))
     }
 }
 
@@ -656,6 +666,7 @@ impl Scenario {
             freeze_sails: None,
             crash_sails: None,
             clock_jitter_us: 0.0,
+            lost_notify_sails: None,
             ..s.faults.clone()
         };
         s

@@ -637,6 +637,13 @@ pub const SCHEMA: &[KeySpec] = &[
         "µs",
         "realtime: each tick's state is published uniform [0, jitter] after the tick",
     ),
+    key(
+        "faults.lost_notify_sails",
+        SAILS,
+        Optional,
+        "",
+        "sails whose controls go out without notifying the plant (a lost wake-up: the plant's poll finds them)",
+    ),
 ];
 
 /// The key at `path`, if there is one.

@@ -722,7 +722,13 @@ fn cross_check_injection(c: &Checked, problems: &mut Vec<Problem>) {
             ));
         }
     }
-    for path in ["faults.delay_sails", "faults.drop_sails", "faults.freeze_sails", "faults.crash_sails"] {
+    for path in [
+        "faults.delay_sails",
+        "faults.drop_sails",
+        "faults.freeze_sails",
+        "faults.crash_sails",
+        "faults.lost_notify_sails",
+    ] {
         if let Some(Val::Ints(v)) = c.vals.get(path) {
             for (i, s) in v.iter().enumerate() {
                 if *s >= n {
@@ -1041,6 +1047,7 @@ fn build_faults(c: &Checked) -> FaultsSection {
         crash_sails: c.opt_sails("faults.crash_sails"),
         crash_at_tick: c.tick("faults.crash_at_tick"),
         clock_jitter_us: c.float("faults.clock_jitter_us"),
+        lost_notify_sails: c.opt_sails("faults.lost_notify_sails"),
     }
 }
 

@@ -332,6 +332,57 @@ fn bad_controls_are_discarded_counted_and_never_integrated() {
 /// at most this.
 const POLL_PERIOD_NS: u64 = 10_000_000;
 
+/// Every wait of the plant polls: with both sails' notifications lost
+/// (`faults.lost_notify_sails`), each tick's controls are found only by
+/// the plant's poll, and a lockstep run still completes every tick, each
+/// such wait counted as a lost wake-up. A wait without a poll would end
+/// only at the 100 ms republish, which the sails do not answer again, and
+/// the run would fail at the peer timeout with no lost wake-up counted.
+#[test]
+fn a_lost_notification_is_found_by_the_poll_on_every_tick() {
+    let _g = ipc_lock();
+    assert_eq!(sailtow::node::transport::POLL_NS, POLL_PERIOD_NS, "the poll period the doc assumes");
+    let d = scratch("lostnotify");
+    let mut owned = Owned::new();
+    let ticks = 200_u64;
+    let sets = [
+        "--set",
+        "loop.mode=lockstep",
+        "--set",
+        "sail.count=2",
+        "--set",
+        "loop.ticks=200",
+        "--set",
+        "faults.lost_notify_sails=[0, 1]",
+        // Each control goes out 2 ms after its state, so it is never in by
+        // the plant's first look and the plant always waits.
+        "--set",
+        "faults.delay=fixed",
+        "--set",
+        "faults.delay_us=2000",
+    ];
+    let run = d.join("run");
+    let o = sailtow_owned(&mut owned, &[["run", "--quiet", "--out", run.to_str().unwrap()].as_slice(), &sets].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&run);
+    let c = &s["counts"];
+    assert_eq!(u(&c["ticks"]), ticks);
+    assert_eq!(u(&c["complete"]), ticks);
+    // Every wait the plant made ended by its poll and found the controls.
+    // A control in before the plant's first look needs no wait: only a
+    // plant kept off the CPU for the 2 ms gives one, so most ticks count.
+    let lost = u(&c["lost_wakeups"]);
+    assert!(lost >= ticks / 2 && lost <= ticks, "lost wake-ups {lost} of {ticks} ticks");
+    assert_eq!(s["ended_by"], "completed");
+    // A lost notification changes the timing only, never the trajectory.
+    let sim = d.join("sim");
+    let o = sailtow_owned(&mut owned, &[["sim", "--quiet", "--out", sim.to_str().unwrap()].as_slice(), &sets].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(s["trajectory_hash"], summary(&sim)["trajectory_hash"]);
+    assert_no_leftovers(&owned.folder(&run));
+    std::fs::remove_dir_all(d).unwrap();
+}
+
 #[test]
 fn a_million_lockstep_ticks_without_a_long_stall() {
     let _g = ipc_lock();
@@ -370,6 +421,7 @@ fn a_million_lockstep_ticks_without_a_long_stall() {
     let mut lines = log.lines();
     assert_eq!(lines.next(), Some(sailtow::runfolder::STALLS_HEADER));
     let mut seen = std::collections::BTreeSet::new();
+    let mut unexplained_ns = 0_u64;
     for l in lines {
         let f: Vec<&str> = l.split(',').collect();
         let n = |k: usize| f[k].parse::<u64>().unwrap_or_else(|e| panic!("field {k} of {l}: {e}"));
@@ -380,19 +432,21 @@ fn a_million_lockstep_ticks_without_a_long_stall() {
         if !f[8].is_empty() {
             assert!(n(8) >= published && n(8) <= observed, "noticed within the stall: {l}");
         }
-        // Once noticed (a poll period without a control), a stall lasts at
-        // most another poll period unless a process could not run: the
-        // sail or the plant waited for a CPU, or the hypervisor took the
-        // CPUs (steal, counted in 10 ms ticks). Every wait polls, so a lost
-        // wake-up costs one period; a longer poll, or a wait without one,
-        // would leave a window that nothing explains.
+        // How far past its notice a stall lasted beyond what the run-queue
+        // and steal time in it explain (docs/ICD.md "Stalls"). Reported,
+        // not bounded: a page-in or reclaim (the process blocked, not
+        // queued) on a shared runner shows here too, and a wall-clock
+        // bound on a noisy machine is not a test. That every wait polls is
+        // tested by counts instead (a_lost_notification_is_found_by_the_poll_on_every_tick).
         if !f[8].is_empty() && !f[9].is_empty() && !f[10].is_empty() && !f[11].is_empty() {
             let window = observed - n(8);
-            assert_eq!(sailtow::node::transport::POLL_NS, POLL_PERIOD_NS, "the poll period this bound assumes");
             let explained = n(9) + n(10) + n(11) + 10_000_000 + POLL_PERIOD_NS;
-            assert!(window <= explained, "a stall {window} ns past its notice that nothing explains: {l}");
+            unexplained_ns = unexplained_ns.max(window.saturating_sub(explained));
         }
     }
+    eprintln!(
+        "1e6 lockstep ticks: at most {unexplained_ns} ns of a stall past its notice unexplained by queueing or steal"
+    );
     assert_eq!(seen, (1..=stalls).collect(), "one or more rows per stall, numbered 1..={stalls}");
     std::fs::remove_dir_all(d).unwrap();
 }
