@@ -121,7 +121,7 @@ impl Setup {
             mu_a_m3_s2: mu_a * (1.0 + p.mass_error),
             beta: sail.beta() * p.srp_efficiency * (1.0 + p.beta_error),
         };
-        let model = ControlModel::new(mu_a, omega3, sail.beta(), sail.gamma_rad, orbit);
+        let model = ControlModel::new(mu_a, omega3, sail.beta(), sail.gamma_rad, orbit).with_kind(s.controller.model);
         let n = s.sail.count;
         let targets = crate::design::ring_points(n, s.orbit.rho0_m, s.orbit.z0_m);
         let mut tight_b = None;

@@ -82,13 +82,20 @@ impl Loose {
 
 impl Controller for Loose {
     fn context(&self, t_s: f64) -> CtrlContext {
-        CtrlContext { t_s, a_s_m_s2: self.model.a_s_m_s2(t_s) }
+        self.model.context(t_s)
     }
 
     fn control(&self, ctx: &CtrlContext, i: usize, states: &[SailState]) -> Vector3<f64> {
         let s = &states[i];
-        let fz = altitude_control_m_s2(self.model.mu_a_m3_s2, ctx.a_s_m_s2, self.lambda_z, self.z0_m, &s.r_m, &s.v_m_s)
-            + self.avoidance_m_s2(i, states);
-        Vector3::new(0.0, 0.0, fz)
+        let m = &self.model;
+        let altitude = if ctx.env.is_some() {
+            // controller.model = "full": eq 29 with eq 10's natural z
+            // acceleration in place of −μa z/r³ + a_s(t).
+            let nz = m.natural_accel(ctx, &s.r_m, &s.v_m_s).z;
+            -nz - 2.0 * self.lambda_z * s.v_m_s.z - self.lambda_z * self.lambda_z * (s.r_m.z - self.z0_m)
+        } else {
+            altitude_control_m_s2(m.mu_a_m3_s2, ctx.a_s_m_s2, self.lambda_z, self.z0_m, &s.r_m, &s.v_m_s)
+        };
+        Vector3::new(0.0, 0.0, altitude + self.avoidance_m_s2(i, states))
     }
 }

@@ -44,6 +44,89 @@ fn val_loose_altitude_response_is_critically_damped() {
     assert!(worst < 1e-9 * dz, "altitude off the closed form by {worst:e} m");
 }
 
+/// `controller.model = "full"`: the loose law cancels eq 10's natural z
+/// acceleration, so under the full plant the altitude keeps eq 29's
+/// closed-loop response, z − z0 = δz (1 + λz t) e^{−λz t}, while the
+/// simplified law leaves the full plant's extra z terms (tidal, SRP
+/// direction, frame) uncancelled.
+#[test]
+fn val_loose_full_model_keeps_the_closed_form_under_the_full_plant() {
+    let (m, d) = model_and_dynamics(206.0, 146.0);
+    let full_plant = Dynamics { kind: ModelKind::Full, ..d };
+    let lz = 2e-4;
+    let dz = 5.0;
+    let worst = |c: &Loose| {
+        let mut p = Plant::new(full_plant, &[SailState::new([206.0, 0.0, 146.0 + dz], [0.0; 3])], 1.0);
+        let mut worst = 0.0_f64;
+        for _ in 0..20_000 {
+            p.step_continuous(c);
+            let t = p.t_s();
+            let exact = dz * (1.0 + lz * t) * (-lz * t).exp();
+            worst = worst.max((p.states()[0].r_m.z - 146.0 - exact).abs());
+        }
+        worst
+    };
+    let full = worst(&loose(m.with_kind(ModelKind::Full), 146.0, lz));
+    assert_eq!(m.with_kind(ModelKind::Full).kind(), ModelKind::Full);
+    assert!(full < 1e-9 * dz, "full law under the full plant: altitude off the closed form by {full:e} m");
+    let simplified = worst(&loose(m, 146.0, lz));
+    assert!(
+        simplified > 1e3 * full,
+        "the simplified law under the full plant should leave a mismatch: {simplified:e} m"
+    );
+}
+
+/// The full model's f_g is the plant's eq 10 natural acceleration, bit for
+/// bit, when the controller's beliefs equal the plant's.
+#[test]
+fn full_control_model_cancels_the_plants_natural_acceleration_exactly() {
+    let (m, d) = model_and_dynamics(206.0, 146.0);
+    let plant = Dynamics { kind: ModelKind::Full, ..d };
+    let m = m.with_kind(ModelKind::Full);
+    for (t, r, v) in [
+        (0.0, [206.0, 0.0, 146.0], [0.0; 3]),
+        (1234.5, [-150.0, 80.0, 160.0], [0.01, -0.02, 0.003]),
+        (8.64e4, [10.0, -200.0, 120.0], [-0.1, 0.05, 0.0]),
+    ] {
+        let (r, v) = (Vector3::from(r), Vector3::from(v));
+        let ctx = m.context(t);
+        let env = plant.env(t);
+        assert_eq!(ctx.a_s_m_s2.to_bits(), env.a_s_m_s2.to_bits());
+        let a = m.natural_accel(&ctx, &r, &v);
+        let b = plant.natural_accel(&env, &r, &v);
+        assert_eq!([a.x, a.y, a.z].map(f64::to_bits), [b.x, b.y, b.z].map(f64::to_bits), "t = {t}");
+    }
+}
+
+/// The tight example (§6.3) under the full plant with
+/// `controller.model = "full"` follows the simplified plant's closed loop
+/// to round-off: with continuous control both reduce to r̈ = r̈d +
+/// f_ε sat(σ/φ) (eq 51). The simplified law under the full plant is the
+/// model mismatch: millimetres while the formation gathers.
+#[test]
+fn tight_full_model_under_the_full_plant_equals_the_simplified_closed_loop() {
+    let run = |dynamics: &str, controller: &str| {
+        let sets = [
+            format!("dynamics.model={dynamics}"),
+            format!("controller.model={controller}"),
+            "controller.control=continuous".to_string(),
+            "run.duration_s=1000".to_string(),
+        ];
+        let toml = include_str!("../../config/tight.toml");
+        crate::analysis::paper::run_scenario(toml, "tight", &sets).unwrap().states
+    };
+    let reference = run("simplified", "simplified");
+    let dist = |o: &[SailState]| reference.iter().zip(o).map(|(a, b)| (a.r_m - b.r_m).norm()).fold(0.0, f64::max);
+    let matched = dist(&run("full", "full"));
+    let mismatched = dist(&run("full", "simplified"));
+    // Measured 2026-12-16 over 5000 s: at most 6.6e-13 m (matched) and
+    // 6.8e-3 m (mismatched, largest near t = 960 s); compared here at
+    // t = 1000 s.
+    eprintln!("tight at 1000 s: matched {matched:e} m, mismatched {mismatched:e} m");
+    assert!(matched < 1e-9, "full plant, full law: {matched:e} m from the simplified closed loop");
+    assert!(mismatched > 1e-3, "full plant, simplified law: only {mismatched:e} m from the simplified closed loop");
+}
+
 #[test]
 fn val_loose_in_plane_frequency() {
     // With z held, the in-plane oscillation has frequency √(4 − 3 sin²ϑ) ω3.

@@ -4,7 +4,6 @@
 use super::{ControlModel, Controller, CtrlContext};
 use crate::design::ring_points as ring;
 use crate::model::SailState;
-use crate::model::dynamics::simplified_accel;
 use nalgebra::{DMatrix, Vector3};
 
 /// Gains of the desired velocity field g (eq 40).
@@ -177,8 +176,8 @@ pub fn sat_or_sign(sigma: f64, phi: f64) -> f64 {
 }
 
 /// The tight-formation law: f_c = r̈d − f_g + f_ε sat(σ/φ), σ = ṙd − ṙ
-/// (eq 51), with f_g the natural acceleration of the controller's
-/// simplified model (eqs 17/18).
+/// (eq 51), with f_g the natural acceleration of the controller's model
+/// (eqs 17/18, or eq 10 under `controller.model = "full"`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tight {
     /// The controller's model of the environment.
@@ -217,7 +216,7 @@ fn split(states: &[SailState]) -> ([Vector3<f64>; MAX], [Vector3<f64>; MAX]) {
 
 impl Controller for Tight {
     fn context(&self, t_s: f64) -> CtrlContext {
-        CtrlContext { t_s, a_s_m_s2: self.model.a_s_m_s2(t_s) }
+        self.model.context(t_s)
     }
 
     fn control(&self, ctx: &CtrlContext, i: usize, states: &[SailState]) -> Vector3<f64> {
@@ -226,8 +225,7 @@ impl Controller for Tight {
         let (r, v) = (&r[..n], &v[..n]);
         let rd_dot = self.gains.field(&self.targets, i, r);
         let rd_ddot = self.gains.field_rate(&self.targets, i, r, v);
-        let m = &self.model;
-        let fg = simplified_accel(m.omega3_rad_s, m.mu_a_m3_s2, ctx.a_s_m_s2, &r[i], &v[i]);
+        let fg = self.model.natural_accel(ctx, &r[i], &v[i]);
         let sigma = rd_dot - v[i];
         let s = Vector3::new(
             sat_or_sign(sigma.x, self.phi),

@@ -218,6 +218,9 @@ pub struct ControllerSection {
     pub kind: ControllerKind,
     /// Continuous or sampled.
     pub control: ControlMode,
+    /// The laws' own model of the natural acceleration.
+    #[serde(serialize_with = "ser_model")]
+    pub model: ModelKind,
     /// Loose-law parameters.
     pub loose: LooseSection,
     /// Tight-law parameters.

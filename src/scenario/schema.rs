@@ -349,6 +349,13 @@ pub const SCHEMA: &[KeySpec] = &[
         "",
         "law evaluated at every RK4 stage (sim and in-process montecarlo only), or once per step and held",
     ),
+    key(
+        "controller.model",
+        KeyKind::Enum(&["simplified", "full"]),
+        W("simplified"),
+        "",
+        "the laws' own model of the natural acceleration: eqs 17/18 (a_s(t) along z), or eq 10 with the controller's μa and β",
+    ),
     // [controller.loose]
     key("controller.loose.lambda_z", GT0, F(2e-4), "1/s", "altitude gain λz of eq 29"),
     key("controller.loose.w", GE0, F(1e-5), "1/s²", "avoidance gain w of eq 32"),
@@ -776,7 +783,7 @@ mod tests {
 
     #[test]
     fn allowed_in_lists_keys_then_subsections() {
-        assert_eq!(allowed_in("controller"), ["kind", "control", "[controller.loose]", "[controller.tight]"]);
+        assert_eq!(allowed_in("controller"), ["kind", "control", "model", "[controller.loose]", "[controller.tight]"]);
         assert_eq!(allowed_in("orbit"), ["rho0_m", "z0_m"]);
         assert!(allowed_in("").iter().all(|s| s.starts_with('[')));
     }

@@ -871,6 +871,11 @@ fn build_controller(c: &Checked) -> ControllerSection {
         "sampled" => ControlMode::Sampled,
         w => unknown_word("controller.control", w),
     };
+    let model = match c.word("controller.model") {
+        "simplified" => ModelKind::Simplified,
+        "full" => ModelKind::Full,
+        w => unknown_word("controller.model", w),
+    };
     let rule = match c.word("controller.loose.rule") {
         "index" => AvoidRule::Index,
         "upper" => AvoidRule::Upper,
@@ -897,7 +902,7 @@ fn build_controller(c: &Checked) -> ControllerSection {
         f_eps: c.float("controller.tight.f_eps"),
         phi: c.float("controller.tight.phi"),
     };
-    ControllerSection { kind, control, loose, tight }
+    ControllerSection { kind, control, model, loose, tight }
 }
 
 /// `[initial]`; with neither offsets nor a radius every sail starts at its
