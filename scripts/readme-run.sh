@@ -15,6 +15,7 @@ bin=target/release/sailtow
 out=target/readme
 rm -rf "$out"
 mkdir -p "$out"
+cut -d' ' -f1 /proc/loadavg > "$out/loadavg"
 "$bin" run --run-id readme --out "$out/run" > "$out/run.txt"
 cp "$out/run/latency.svg" docs/img/latency.svg
 one=(--set loop.sail_processes=one --set loop.rate_hz=10000 --set run.duration_s=50000 --cpu-affinity 1)
@@ -37,8 +38,8 @@ c, h, b = s["counts"], s["host"], s.get("baseline", {})
 late, lost = sum(c["late_per_sail"]), sum(c["lost_per_sail"])
 machine = f"this {h['cpus']}-core machine ({datetime.date.today()}, kernel {h['kernel']})"
 blocks = {}
-blocks["readme-run"] = f"""On {machine}, {h['sched_policy']}, nothing else running,
-`scripts/readme-run.sh` printed:
+blocks["readme-run"] = f"""On {machine}, {h['sched_policy']}, with a 1-minute load average of
+{open(f"{out}/loadavg").read().strip()} just before it (/proc/loadavg), `scripts/readme-run.sh` printed:
 
 {block(printed('run.txt'))}
 

@@ -106,6 +106,12 @@ pub fn parse_with_overrides(text: &str, name: &str, overrides: &[String]) -> Res
     let fail = |problems| ScenarioError { name: name.to_owned(), problems };
     let Some(mut table) = table else { return Err(fail(problems)) };
     for (spec, value) in sets {
+        // A table where the schema has a value (`gamma_deg = {a = 1}`)
+        // gives the file keys the schema lacks; a --set of the value does
+        // not make them go away, so the file's table is reported.
+        if let Some(existing) = get_path(&table, spec.path).filter(|v| v.is_table()) {
+            let _ = check_value(spec, existing, &mut problems);
+        }
         set_path(&mut table, spec.path, value);
     }
     let mut checked = Checked::default();
@@ -155,6 +161,16 @@ fn parse_override(raw: &str) -> Result<(&'static KeySpec, Value), Problem> {
 
 /// Put `value` at the dotted `path`, making tables on the way. Where a
 /// section on the way is not a table the walk reports that, so leave it.
+/// The value at dotted `path` in `table`, if there is one.
+fn get_path<'a>(table: &'a Table, path: &str) -> Option<&'a Value> {
+    let (parents, last) = path.rsplit_once('.').unwrap_or(("", path));
+    let mut t = table;
+    for p in parents.split('.').filter(|p| !p.is_empty()) {
+        t = t.get(p)?.as_table()?;
+    }
+    t.get(last)
+}
+
 fn set_path(table: &mut Table, path: &str, value: Value) {
     let mut parts: Vec<&str> = path.split('.').collect();
     let last = parts.pop().unwrap_or(path);

@@ -312,6 +312,32 @@ fn help_and_version_exit_zero() {
     assert!(sailtow(&["deflect", "--help"]).status.success());
 }
 
+/// The main job's default (config/loose.toml, drift-free initial velocity)
+/// holds its formation for the whole 20000 s: no avoidance ever fires. The
+/// literal reading (config/loose-literal.toml, zero velocity) drifts apart.
+#[test]
+fn the_default_formation_holds_and_the_literal_reading_drifts_apart() {
+    let d = scratch("holds");
+    let run = |name: &str, file: Option<&str>| {
+        let dir = d.join(name);
+        let mut args = vec!["sim".to_string(), "--quiet".into(), "--out".into(), dir.display().to_string()];
+        args.extend(file.map(|f| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(f).display().to_string()));
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = sailtow(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+        (s["avoidance_triggers"].as_u64().unwrap(), s["max_target_error_m"].as_f64().unwrap())
+    };
+    // Measured 2026-12-16: 0 triggers and 11.8 m; 1 trigger and 249.2 m.
+    let (triggers, error_m) = run("default", None);
+    assert_eq!(triggers, 0, "the default formation fired avoidance ({error_m} m off target)");
+    assert!(error_m < 20.0, "the default formation strays {error_m} m from its targets");
+    let (triggers, error_m) = run("literal", Some("config/loose-literal.toml"));
+    assert!(triggers >= 1 && error_m > 100.0, "the literal reading: {triggers} triggers, {error_m} m");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
 #[test]
 fn sim_writes_the_run_folder_and_is_deterministic() {
     let d = scratch("sim");

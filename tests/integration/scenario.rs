@@ -35,7 +35,7 @@ fn bad_files() -> Vec<PathBuf> {
 
 #[test]
 fn shipped_scenarios_validate() {
-    for f in ["config/loose.toml", "config/tight.toml", "config/rehearsal.toml"] {
+    for f in ["config/loose.toml", "config/loose-literal.toml", "config/tight.toml", "config/rehearsal.toml"] {
         let o = check(&root().join(f), &[]);
         assert!(o.status.success(), "{f}: {:?}\n{}", o.status, text(&o.stderr));
         let out = text(&o.stdout);

@@ -40,7 +40,12 @@ fn shipped_loose_scenario_is_the_paper_example() {
     let l = &s.controller.loose;
     assert_eq!((l.lambda_z, l.w, l.l_m, l.rule), (2e-4, 1e-5, 100.0, AvoidRule::Index));
     assert_eq!(s.initial.offsets, InitialOffsets::Random { radius_m: 10.0, seed: 1, shape: RandomShape::Disc });
-    assert_eq!(s.initial.velocity, InitialVelocity::Zero);
+    // The drift-free reading of §5.4's unstated velocity (the literal one
+    // is config/loose-literal.toml).
+    assert_eq!(s.initial.velocity, InitialVelocity::DriftFree);
+    let literal = parse(include_str!("../../../config/loose-literal.toml"), "l").unwrap();
+    assert_eq!(literal.initial.velocity, InitialVelocity::Zero);
+    assert_eq!(Scenario { name: s.name.clone(), initial: s.initial.clone(), ..literal }, s);
     // One run length for every command: 20000 ticks of 1 s, sim and loop alike.
     assert_eq!((s.run.duration_s, s.run_loop.ticks, s.run_ticks()), (20_000.0, None, 20_000));
     assert_eq!(parse(DEFAULT_SCENARIO_TOML, "d").map(|d| d.controller), Ok(s.controller));
@@ -212,6 +217,18 @@ fn bad_overrides_are_reported_with_the_rest() {
     assert!(m[3].contains("unknown key in --set; no section [sial]"), "{}", m[3]);
     assert!(m[4].contains("[dynamics] is a section"), "{}", m[4]);
     assert_eq!(m[5], "sail.mass_kg = 0: must be a finite number > 0");
+}
+
+/// A --set replaces a value the file got wrong, but not a table the file
+/// put where a value belongs: its keys are not in the schema (found by
+/// the fuzz test, 2026-12-16).
+#[test]
+fn a_set_does_not_hide_a_table_where_a_value_belongs() {
+    let e = err_set("[sail]\ngamma_deg = {a = 1}\n", &["sail.gamma_deg=35"]);
+    let p = only(&e);
+    assert_eq!(p.key, "sail.gamma_deg", "{p}");
+    assert!(p.to_string().contains("got a table"), "{p}");
+    assert!(parse_with_overrides("[sail]\ngamma_deg = \"x\"\n", "t", &["sail.gamma_deg=35".into()]).is_ok());
 }
 
 #[test]
