@@ -41,6 +41,12 @@ pub struct RunOptions {
     pub supervision: SupervisionSection,
     /// How long sails may take to notice a dead plant [s].
     pub peer_timeout_s: f64,
+    /// Sails played by foreign processes (`sailtow run --external-sails`):
+    /// not started, not supervised; the plant waits for them as for any
+    /// sail (`loop.connect_timeout_s`).
+    pub external_sails: Vec<usize>,
+    /// How long the plant waits for every sail to connect [s].
+    pub connect_timeout_s: f64,
 }
 
 impl RunOptions {
@@ -71,6 +77,8 @@ impl RunOptions {
             rt: rt.clone(),
             supervision: s.supervision.clone(),
             peer_timeout_s: s.run_loop.peer_timeout_s,
+            external_sails: Vec::new(),
+            connect_timeout_s: s.run_loop.connect_timeout_s,
         })
     }
 }
@@ -305,10 +313,15 @@ impl<'a> Supervision<'a> {
         let (common, plant_args) = process_args(o);
         let start = crate::clock::Stopwatch::start();
         let plant = spawn(&o.exe, "plant", &plant_args, 0)?;
+        let ours: Vec<usize> = (0..o.sails).filter(|i| !o.external_sails.contains(i)).collect();
         let groups: Vec<Vec<usize>> = match o.sail_processes {
-            crate::scenario::SailProcesses::PerSail => (0..o.sails).map(|i| vec![i]).collect(),
-            crate::scenario::SailProcesses::One => vec![(0..o.sails).collect()],
+            crate::scenario::SailProcesses::PerSail => ours.iter().map(|i| vec![*i]).collect(),
+            crate::scenario::SailProcesses::One if ours.is_empty() => Vec::new(),
+            crate::scenario::SailProcesses::One => vec![ours],
         };
+        if !o.external_sails.is_empty() {
+            eprintln!("{}", external_instructions(o));
+        }
         let names: Vec<String> = groups.iter().map(|g| crate::node::sail::sails_label(g)).collect();
         let mut procs: Vec<Option<Child>> = Vec::with_capacity(groups.len());
         for g in &groups {
@@ -510,6 +523,49 @@ impl<'a> Supervision<'a> {
 }
 
 /// The arguments of the sail process playing the sails `g`.
+/// What to tell the user about the sails a foreign process must play:
+/// the run id, the deadline and, per sail, the exact command line of
+/// `sailtow sail` and of the Python example with the same scenario and
+/// overrides.
+fn external_instructions(o: &RunOptions) -> String {
+    let label = crate::node::sail::sails_label(&o.external_sails);
+    let mut t = format!(
+        "run {}: {label} external: start a controller for each within {} s (loop.connect_timeout_s), with run id {}.\n\
+         It subscribes to sailtow/{}/state before it takes its control publisher (docs/ICD.md). For example:",
+        o.run_id, o.connect_timeout_s, o.run_id, o.run_id
+    );
+    // The arguments a sail needs: the scenario, the overrides, the run id
+    // (not the orchestrator's --die-with-parent, trivial or RT flags).
+    let mut args: Vec<String> = Vec::new();
+    let mut py: Vec<String> = Vec::new();
+    if let Some(p) = &o.scenario {
+        args.push(shell_word(&p.display().to_string()));
+        py.extend(["--scenario".into(), shell_word(&p.display().to_string())]);
+    }
+    for set in &o.set {
+        for a in [&mut args, &mut py] {
+            a.extend(["--set".into(), shell_word(set)]);
+        }
+    }
+    for a in [&mut args, &mut py] {
+        a.extend(["--run-id".into(), shell_word(&o.run_id)]);
+    }
+    for i in &o.external_sails {
+        t.push_str(&format!("\n  sailtow sail {} --sail {i}", args.join(" ")));
+        t.push_str(&format!("\n  python3 examples/python/sail_controller.py {} --sail {i}", py.join(" ")));
+    }
+    t
+}
+
+/// `w` quoted for a POSIX shell where it needs it.
+fn shell_word(w: &str) -> String {
+    if !w.is_empty() && w.chars().all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c)) {
+        w.to_owned()
+    } else {
+        format!("'{}'", w.replace('\'', "'\\''"))
+    }
+}
+
 fn sail_args(common: &[String], g: &[usize]) -> Vec<String> {
     let mut a = common.to_vec();
     a.extend(["--sail".into(), g.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")]);

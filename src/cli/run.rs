@@ -25,8 +25,35 @@ pub struct RunArgs {
     /// No live status line; print only the run folder.
     #[arg(long)]
     pub quiet: bool,
+    /// Sails to leave to foreign controllers (e.g. 1,3): they are not
+    /// started; the plant waits `loop.connect_timeout_s` for a process to
+    /// play each, and standard error says the command line and run id.
+    #[arg(long, value_name = "LIST", value_delimiter = ',', num_args = 1)]
+    pub external_sails: Vec<usize>,
     #[command(flatten)]
     pub rt: crate::rt::RtSettings,
+}
+
+/// `--external-sails` against the scenario's sails: each exists, once.
+///
+/// # Errors
+/// [`crate::load::BadScenario`] naming the flag, the value and the range.
+pub fn check_external_sails(list: &[usize], n: usize) -> Result<Vec<usize>, crate::load::BadScenario> {
+    let mut out: Vec<usize> = Vec::with_capacity(list.len());
+    for &i in list {
+        if i >= n {
+            return Err(crate::load::BadScenario(format!(
+                "--external-sails {i}: sail {i} does not exist; sail.count = {n}, so sails are 0 to {}",
+                n - 1
+            )));
+        }
+        if out.contains(&i) {
+            return Err(crate::load::BadScenario(format!("--external-sails: sail {i} is listed twice")));
+        }
+        out.push(i);
+    }
+    out.sort_unstable();
+    Ok(out)
 }
 
 /// `loop.mode` as the scenario and summary.json spell it.
@@ -154,8 +181,10 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     crate::load::refuse_in_loop(&s, "sailtow run")?;
     let dir = run_dir(a.out.as_deref(), "run")?;
     let run_id = run_id_or_new(a.run_id.as_deref())?;
+    let external = check_external_sails(&a.external_sails, s.sail.count)?;
     let mut o = loop_options(&a.input, &s, &dir, run_id, &a.rt)?;
     o.status_line = !a.quiet;
+    o.external_sails = external;
     execute(&o, &s, a.quiet).map(|_| ())
 }
 
