@@ -1,15 +1,17 @@
 #!/usr/bin/env python3
 """A sailtow sail controller in Python: plays sail I in place of `sailtow-sail`.
 
-It follows docs/ICD.md: it opens the plant's four iceoryx2 services under
-`sailtow/<run id>/`, answers every new state (`seq`) with a `SailControl` for
-that tick, computed with the loose formation law (eq 29 altitude control +
-eq 32 avoidance, src/control/loose.rs), and exits 0 when the plant says STOP.
-Like `sailtow-sail` it draws its own injected timing faults (`[faults]` and
-`[noise] dropout`, from the same counter-based streams, src/inject.rs): on a
-dropout or a freeze it answers nothing, on a dropped reply it computes and
-sends nothing, on a delay it sleeps before sending, and at its crash tick it
-exits with status 5 (the first process only: SAILTOW_SAIL_INCARNATION).
+It follows docs/ICD.md for the wire and docs/CONTROLLERS.md for the
+arithmetic: it opens the plant's four iceoryx2 services under
+`sailtow/<run id>/`, answers each new state (each `tick` and `flags` once)
+with a `SailControl` for that tick, computed with the law of
+`controller.kind` (loose: eqs 29, 32, 33; tight: eqs 35-51), and exits 0
+when the plant says STOP. Like `sailtow-sail` it draws its own injected
+timing faults (`[faults]` and `[noise] dropout`, from the same counter-based
+streams, src/inject.rs): on a dropout or a freeze it answers nothing, on a
+dropped reply it computes and sends nothing, on a delay it sleeps before
+sending, at its crash tick it exits with status 5 (the first process only:
+SAILTOW_SAIL_INCARNATION).
 
 Requirements: Python >= 3.11 (tomllib) and the iceoryx2 package from PyPI,
 the same version as the Rust crate:
@@ -44,16 +46,17 @@ incompatible types) or a bad scenario; 5 the injected crash; 3 no new state for
 services did not appear within `loop.connect_timeout_s` (default 20 s);
 130 interrupted (SIGINT/SIGTERM); 1 any other iceoryx2 failure.
 
-The arithmetic of a_s(t) and of the law is written in the same order as the
-Rust code (src/model/kepler.rs, src/control/mod.rs, src/control/loose.rs),
-so in lockstep the controls match `sailtow-sail` to the last bit (glibc's
-libm serves both languages).
+The arithmetic of a_s(t) and of both laws follows docs/CONTROLLERS.md step
+by step (each step cites its section), so in lockstep the controls match
+`sailtow-sail` to the last bit and the run's trajectory hash equals
+`sailtow sim`'s (tests/integration/python.rs checks both laws).
 """
 
 from __future__ import annotations
 
 import argparse
 import ctypes
+import ctypes.util
 import math
 import os
 import sys
@@ -128,8 +131,9 @@ def check_layout() -> None:
 
 
 # ---------------------------------------------------------------------------
-# Scenario: the keys the loose law needs, with config/README.md's defaults
-# (they equal config/loose.toml, the embedded default scenario).
+# Scenario: the keys the laws need (docs/CONTROLLERS.md §2), with
+# config/README.md's defaults (they equal config/loose.toml, the embedded
+# default scenario).
 # ---------------------------------------------------------------------------
 
 DEFAULTS: dict[str, dict[str, object]] = {
@@ -147,6 +151,17 @@ DEFAULTS: dict[str, dict[str, object]] = {
     "orbit": {"rho0_m": 206.0, "z0_m": 146.0},
     "controller": {"kind": "loose", "control": "sampled"},
     "controller.loose": {"lambda_z": 2e-4, "w": 1e-5, "l_m": 100.0, "rule": "index"},
+    # b: a number, or "consistent" (eq 41 solved, docs/CONTROLLERS.md §2.6).
+    "controller.tight": {
+        "c": 0.01,
+        "d": 0.03,
+        "b": 0.0171,
+        "k_a": 4e5,
+        "k_d": 3e4,
+        "p": 2.0,
+        "f_eps": 1e-3,
+        "phi": 1e-3,
+    },
     "loop": {"connect_timeout_s": 20.0, "peer_timeout_s": 5.0},
     # The injected timing faults a sail draws for itself (src/inject.rs).
     "noise": {"seed": 1, "dropout": 0.0, "dropout_per_sail": None},
@@ -215,34 +230,68 @@ def load_scenario(path: str | None, sets: list[str]) -> dict[str, dict[str, obje
         sec: dict[str, object] = {}
         for k, default in keys.items():
             v = table.get(k, default)
-            if isinstance(default, float):
+            if section == "controller.tight" and k == "b" and v == "consistent":
+                pass
+            elif isinstance(default, float):
                 if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                     raise BadScenario(f"{section}.{k} = {v!r}: must be a finite number")
                 v = float(v)
             sec[k] = v
         out[section] = sec
-    if out["controller"]["kind"] != "loose":
-        raise BadScenario(
-            f"controller.kind = {out['controller']['kind']!r}: this example implements the loose law only"
-        )
+    ctl, tight = out["controller"], out["controller.tight"]
+    if ctl["kind"] not in ("loose", "tight"):
+        raise BadScenario(f"controller.kind = {ctl['kind']!r}: expected loose | tight")
     if out["controller.loose"]["rule"] not in ("index", "upper"):
         raise BadScenario(f"controller.loose.rule = {out['controller.loose']['rule']!r}: expected index | upper")
     if not 0.0 <= out["mission"]["e"] < 1.0:
         raise BadScenario(f"mission.e = {out['mission']['e']!r}: must be in [0, 1)")
+    for k, positive in (
+        ("c", False),
+        ("d", False),
+        ("b", False),
+        ("k_a", True),
+        ("k_d", True),
+        ("p", True),
+        ("f_eps", True),
+        ("phi", False),
+    ):
+        v = tight[k]
+        if v == "consistent":
+            continue
+        if (positive and not v > 0.0) or (not positive and not v >= 0.0):
+            raise BadScenario(f"controller.tight.{k} = {v!r}: must be a finite number {'>' if positive else '>='} 0")
+    if ctl["kind"] == "tight" and not out["orbit"]["rho0_m"] > 0.0:
+        raise BadScenario(f"orbit.rho0_m = {out['orbit']['rho0_m']!r}: the tight law needs a ring of targets (> 0)")
+    if tight["b"] == "consistent" and out["sail"]["count"] < 2:
+        raise BadScenario("controller.tight.b = \"consistent\" needs at least 2 sails (eq 41)")
     return out
 
 
 # ---------------------------------------------------------------------------
-# The controller's model and the loose law, in the Rust code's order.
+# The controllers, step by step as docs/CONTROLLERS.md specifies them (the
+# section of each step is cited; "§n" below means docs/CONTROLLERS.md §n).
+# Every float operation is written in the order given there, which is the
+# Rust code's: Python evaluates a op b op c left to right as Rust does, and
+# never fuses a multiply and an add.
 # ---------------------------------------------------------------------------
 
-# src/model/constants.rs
+# §2.1: src/model/constants.rs
 G_M3_KG_S2 = 6.674e-11
 MU_SUN_M3_S2 = 1.327_124_400_18e20
 AU_M = 1.495_978_707e11
 P0_N_M2 = 4.56e-6
-TAU = 2.0 * math.pi
-RADS_PER_DEG = math.pi / 180.0  # f64::to_radians multiplies by this
+TAU = 2.0 * math.pi  # std::f64::consts::TAU (doubling is exact)
+RADS_PER_DEG = math.pi / 180.0  # §2.1: f64::to_radians multiplies by this
+
+# §9: C's hypot. CPython's math.hypot is its own algorithm and differs from
+# glibc's in the last bit for some arguments.
+_LIBM = ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6")
+_LIBM.hypot.argtypes = [ctypes.c_double, ctypes.c_double]
+_LIBM.hypot.restype = ctypes.c_double
+
+
+def c_hypot(x: float, y: float) -> float:
+    return _LIBM.hypot(x, y)
 
 
 def to_radians(deg: float) -> float:
@@ -250,41 +299,56 @@ def to_radians(deg: float) -> float:
 
 
 def rem_euclid(x: float, y: float) -> float:
-    """f64::rem_euclid for y > 0 (Python's % differs on -0.0)."""
+    """§3.2: f64::rem_euclid for y > 0 (Python's % differs on -0.0)."""
     r = math.fmod(x, y)
     return r + abs(y) if r < 0.0 else r
 
 
-def eccentric_from_mean(m_rad: float, e: float) -> float:
-    """kepler.rs eccentric_from_mean: Newton on M = E - e sin E."""
+def eccentric_sin_cos_from_mean(m_rad: float, e: float) -> tuple[float, float, float]:
+    """§3: Kepler's equation M = E - e sin E by Newton: (E unwrapped, sin E, cos E)."""
+    # §3.2: reduce M to [0, 2π).
     m = rem_euclid(m_rad, TAU)
+    # §3.3: the starting value.
     if e < 0.8:
         sm, cm = math.sin(m), math.cos(m)
         ea = m + e * sm / max(1.0 - e * cm, 0.2)
     else:
         ea = math.pi
+    s, c = math.sin(ea), math.cos(ea)
+    # §3.4: at most 50 Newton steps.
     for _ in range(50):
-        s, c = math.sin(ea), math.cos(ea)
         d = (ea - e * s - m) / (1.0 - e * c)
         ea -= d
-        if abs(d) < 1e-15 * (1.0 + abs(ea)):
+        # §3.5: sin E and cos E after the step.
+        if abs(d) < 1e-4:
+            d2 = d * d
+            sin_d = d * (1.0 - d2 / 6.0)
+            one_m_cos_d = d2 * (0.5 - d2 / 24.0)
+            s, c = s - (s * one_m_cos_d + c * sin_d), c - (c * one_m_cos_d - s * sin_d)
+        else:
+            s, c = math.sin(ea), math.cos(ea)
+        # §3.6: the stopping rule.
+        if abs(d) < 1e-15 * (1.0 + abs(ea)) or d * d * e < 2e-17 * (1.0 - e) * (1.0 + abs(ea)):
             break
-    return ea + (m_rad - m)
+    # §3.7: keep the winding of the input.
+    return ea + (m_rad - m), s, c
 
 
 def eccentric_from_true(f_rad: float, e: float) -> float:
+    """§2.2: E0 from f0."""
     s, c = math.sin(f_rad / 2.0), math.cos(f_rad / 2.0)
     return 2.0 * math.atan2(math.sqrt(1.0 - e) * s, math.sqrt(1.0 + e) * c)
 
 
 def mean_from_true(f_rad: float, e: float) -> float:
+    """§2.2: M0 from f0."""
     ea = eccentric_from_true(f_rad, e)
     return ea - e * math.sin(ea)
 
 
 @dataclass(frozen=True)
 class KeplerOrbit:
-    """The parts of kepler.rs KeplerOrbit that R(t) needs."""
+    """The parts of kepler.rs KeplerOrbit that R(t) needs (§2.2, §3)."""
 
     a_m: float
     e: float
@@ -293,37 +357,71 @@ class KeplerOrbit:
 
     @staticmethod
     def from_true_anomaly(a_m: float, e: float, mu_m3_s2: float, f0_rad: float) -> KeplerOrbit:
-        a3 = a_m * a_m * a_m  # a_m.powi(3)
+        a3 = a_m * (a_m * a_m)  # §2.2: a_m.powi(3)
         return KeplerOrbit(a_m, e, mean_from_true(f0_rad, e), math.sqrt(mu_m3_s2 / a3))
 
     def mean_anomaly(self, t_s: float) -> float:
+        """§3.1: M(t) = M0 + n t."""
         return self.m0_rad + self.n_rad_s * t_s
 
     def r_at(self, t_s: float) -> float:
-        """anomaly_at(t).r_m = a (1 - e cos E)."""
+        """§3.8: R(t) = a (1 - e cos E), with the cos E of §3.5."""
         e = self.e
-        ea = eccentric_from_mean(self.mean_anomaly(t_s), e)
-        ce = math.cos(ea)
+        _, _, ce = eccentric_sin_cos_from_mean(self.mean_anomaly(t_s), e)
         den = 1.0 - e * ce
         return self.a_m * den
 
 
 @dataclass(frozen=True)
 class ControlModel:
+    """§2.3: the controller's model of the environment (src/control/mod.rs)."""
+
     mu_a_m3_s2: float
+    omega3_rad_s: float
     beta: float
     gamma_rad: float
     orbit: KeplerOrbit
+    a_s_k_m3_s2: float
+
+    @staticmethod
+    def from_scenario(s: dict[str, dict[str, object]]) -> ControlModel:
+        """§2.2 to §2.4, from the scenario's keys (sim.rs Setup::from_scenario)."""
+        m, sl, orb = s["mission"], s["sail"], s["orbit"]
+        a_m = m["a_au"] * AU_M
+        mu_a = G_M3_KG_S2 * m["mass_kg"]
+        orbit = KeplerOrbit.from_true_anomaly(a_m, m["e"], MU_SUN_M3_S2, to_radians(m["f0_deg"]))
+        area = sl["side_m"] * sl["side_m"]
+        beta = 2.0 * P0_N_M2 * area * AU_M * AU_M / (sl["mass_kg"] * MU_SUN_M3_S2)
+        gamma = to_radians(sl["gamma_deg"])
+        c = math.cos(gamma)
+        a_s_k = beta * MU_SUN_M3_S2 * c * c
+        # §2.4: eq 11, ω3 = √(μa / r0³), r0 = hypot(ρ0, z0), r0³ = r0 (r0 r0).
+        r0 = c_hypot(orb["rho0_m"], orb["z0_m"])
+        omega3 = math.sqrt(mu_a / (r0 * (r0 * r0)))
+        return ControlModel(mu_a, omega3, beta, gamma, orbit, a_s_k)
 
     def a_s_m_s2(self, t_s: float) -> float:
-        """a_s(t) = beta mu_s cos^2(gamma) / R(t)^2 (eq 18)."""
+        """§4: a_s(t) = (β μs cos²γ) / R(t)², one Kepler solve."""
         r = self.orbit.r_at(t_s)
-        c = math.cos(self.gamma_rad)
-        return self.beta * MU_SUN_M3_S2 * c * c / (r * r)
+        return self.a_s_k_m3_s2 / (r * r)
+
+
+def norm2(x: float, y: float, z: float) -> float:
+    """§1: |v|² = (x x + y y) + z z."""
+    return x * x + y * y + z * z
+
+
+def gravity(mu_a: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """§1: the asteroid's point-mass gravity -μa r / |r|³ = k r, k = (-μa) / (|r|² √|r|²)."""
+    rsq = norm2(x, y, z)
+    k = -mu_a / (rsq * math.sqrt(rsq))
+    return k * x, k * y, k * z
 
 
 @dataclass(frozen=True)
 class Loose:
+    """§5: the loose law (src/control/loose.rs)."""
+
     model: ControlModel
     z0_m: float
     lambda_z: float
@@ -333,43 +431,189 @@ class Loose:
 
     @staticmethod
     def from_scenario(s: dict[str, dict[str, object]]) -> Loose:
-        """sim.rs Setup::from_scenario, the loose branch."""
-        m, sl, orb, lo = s["mission"], s["sail"], s["orbit"], s["controller.loose"]
-        a_m = m["a_au"] * AU_M
-        mu_a = G_M3_KG_S2 * m["mass_kg"]
-        orbit = KeplerOrbit.from_true_anomaly(a_m, m["e"], MU_SUN_M3_S2, to_radians(m["f0_deg"]))
-        area = sl["side_m"] * sl["side_m"]
-        beta = 2.0 * P0_N_M2 * area * AU_M * AU_M / (sl["mass_kg"] * MU_SUN_M3_S2)
-        model = ControlModel(mu_a, beta, to_radians(sl["gamma_deg"]), orbit)
-        return Loose(model, orb["z0_m"], lo["lambda_z"], lo["w"], lo["l_m"], lo["rule"])
+        lo = s["controller.loose"]
+        return Loose(ControlModel.from_scenario(s), s["orbit"]["z0_m"], lo["lambda_z"], lo["w"], lo["l_m"], lo["rule"])
 
     def lifted(self, i: int, j: int, pos) -> int:
+        """§5.2: which sail of the pair (i, j) eq 32 lifts."""
         a, b = (i, j) if i < j else (j, i)
         if self.rule == "index":
             return b
         return a if pos[a][2] > pos[b][2] else b
 
-    def control(self, t_s: float, i: int, n: int, pos, vel) -> tuple[float, float, float]:
-        """eq 33 = eq 29 + eq 32: (0, 0, f_z) [m/s^2]."""
-        a_s = self.model.a_s_m_s2(t_s)
+    def control(self, a_s: float, i: int, n: int, pos, vel) -> tuple[float, float, float]:
+        """§5: eq 33 = eq 29 + eq 32, (0, 0, f_z) [m/s^2]."""
         x, y, z = pos[i][0], pos[i][1], pos[i][2]
         vz = vel[i][2]
-        # asteroid_gravity(mu_a, r).z = -mu_a / (|r|^2 |r|) * z
-        rsq = x * x + y * y + z * z
-        gz = -self.model.mu_a_m3_s2 / (rsq * math.sqrt(rsq)) * z
+        # §5.1: eq 29.
+        gz = gravity(self.model.mu_a_m3_s2, x, y, z)[2]
         lz = self.lambda_z
         fz = -gz - a_s - 2.0 * lz * vz - lz * lz * (z - self.z0_m)
-        # eq 32: sum over the pairs in which sail i is the lifted one.
+        # §5.2: eq 32, summed over j in index order; √ for the near pairs only.
+        near = self.l_m * (1.0 + 1e-9)
+        near2 = near * near
         f = 0.0
         for j in range(n):
             if j == i:
                 continue
-            dx, dy, dz = x - pos[j][0], y - pos[j][1], z - pos[j][2]
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            d2 = norm2(x - pos[j][0], y - pos[j][1], z - pos[j][2])
+            if d2 >= near2:
+                continue
+            d = math.sqrt(d2)
             if d < self.l_m and self.lifted(i, j, pos) == i:
                 f += self.w * (self.l_m - d)
+        # §5.3
         return (0.0, 0.0, fz + f)
 
+
+def ring_points(n: int, rho0_m: float, z0_m: float) -> list[tuple[float, float, float]]:
+    """§2.5: the targets ξk (src/design ring_points)."""
+    out = []
+    for k in range(n):
+        phi = TAU * float(k) / float(n)
+        out.append((rho0_m * math.cos(phi), rho0_m * math.sin(phi), z0_m))
+    return out
+
+
+@dataclass(frozen=True)
+class FieldGains:
+    """§6.1: the gains of the desired velocity field (src/control/tight.rs)."""
+
+    c: float
+    d: float
+    b: float
+    k_a: float
+    k_d: float
+    p: float
+
+    def pow_p(self, w2: float) -> float:
+        """§6.1: |w|^p from |w|² (§6.6: p = 2 takes no pow)."""
+        return w2 if self.p == 2.0 else math.pow(w2, 0.5 * self.p)
+
+    def field(self, targets, i: int, n: int, pos) -> list[float]:
+        """§6.1: ṙd = g(r, ξ), eqs 35, 37, 39, 40."""
+        rx, ry, rz = pos[i][0], pos[i][1], pos[i][2]
+        g = [0.0, 0.0, 0.0]
+        for xi in targets:
+            u = (xi[0] - rx, xi[1] - ry, xi[2] - rz)
+            de = self.d * math.exp(-norm2(*u) / self.k_d)
+            for k in range(3):
+                g[k] += self.c * u[k] + de * u[k]
+        for j in range(n):
+            if j != i:
+                w = (rx - pos[j][0], ry - pos[j][1], rz - pos[j][2])
+                be = self.b * math.exp(-self.pow_p(norm2(*w)) / self.k_a)
+                for k in range(3):
+                    g[k] += be * w[k]
+        return g
+
+    def field_rate(self, targets, i: int, n: int, pos, vel) -> list[float]:
+        """§6.2: r̈d = (∂g/∂r)·ṙ, analytically."""
+        rx, ry, rz = pos[i][0], pos[i][1], pos[i][2]
+        vx, vy, vz = vel[i][0], vel[i][1], vel[i][2]
+        a = [0.0, 0.0, 0.0]
+        for xi in targets:
+            u = (xi[0] - rx, xi[1] - ry, xi[2] - rz)
+            du = (-vx, -vy, -vz)
+            e = math.exp(-norm2(*u) / self.k_d)
+            s = 2.0 * (u[0] * du[0] + u[1] * du[1] + u[2] * du[2]) / self.k_d
+            de = self.d * e
+            for k in range(3):
+                a[k] += self.c * du[k] + de * (du[k] - s * u[k])
+        for j in range(n):
+            if j != i:
+                w = (rx - pos[j][0], ry - pos[j][1], rz - pos[j][2])
+                dw = (vx - vel[j][0], vy - vel[j][1], vz - vel[j][2])
+                w2 = norm2(*w)
+                e = math.exp(-self.pow_p(w2) / self.k_a)
+                wdw = w[0] * dw[0] + w[1] * dw[1] + w[2] * dw[2]
+                # §6.6: d|w|^p/dt = p |w|^{p-2} (w·ẇ), 2 (w·ẇ) for p = 2.
+                dpow = 2.0 * wdw if self.p == 2.0 else self.p * math.pow(w2, 0.5 * self.p - 1.0) * wdw
+                t = dpow / self.k_a
+                be = self.b * e
+                for k in range(3):
+                    a[k] += be * (dw[k] - t * w[k])
+        return a
+
+
+def consistent_b(n: int, rho0_m: float, z0_m: float, g: FieldGains) -> float:
+    """§2.6: eq 41 for the ring: b = -g0.x / g1.x at sail 0 with every sail on its target."""
+    xi = ring_points(n, rho0_m, z0_m)
+    g0 = FieldGains(g.c, g.d, 0.0, g.k_a, g.k_d, g.p).field(xi, 0, n, xi)
+    gb1 = FieldGains(g.c, g.d, 1.0, g.k_a, g.k_d, g.p).field(xi, 0, n, xi)
+    g1x = gb1[0] - g0[0]
+    return -g0[0] / g1x
+
+
+def sat_or_sign(sigma: float, phi: float) -> float:
+    """§6.4: sat(σ/φ) clipped to [-1, 1]; with φ = 0, sign(σ) (0 at 0)."""
+    if phi > 0.0:
+        x = sigma / phi
+        if x < -1.0:
+            x = -1.0
+        if x > 1.0:
+            x = 1.0
+        return x
+    if sigma > 0.0:
+        return 1.0
+    if sigma < 0.0:
+        return -1.0
+    return 0.0
+
+
+@dataclass(frozen=True)
+class Tight:
+    """§6: the tight law (src/control/tight.rs)."""
+
+    model: ControlModel
+    targets: list
+    gains: FieldGains
+    f_eps: float
+    phi: float
+
+    @staticmethod
+    def from_scenario(s: dict[str, dict[str, object]]) -> Tight:
+        t, orb, count = s["controller.tight"], s["orbit"], s["sail"]["count"]
+        gains = FieldGains(t["c"], t["d"], 0.0, t["k_a"], t["k_d"], t["p"])
+        b = consistent_b(count, orb["rho0_m"], orb["z0_m"], gains) if t["b"] == "consistent" else t["b"]
+        gains = FieldGains(t["c"], t["d"], b, t["k_a"], t["k_d"], t["p"])
+        targets = ring_points(count, orb["rho0_m"], orb["z0_m"])
+        return Tight(ControlModel.from_scenario(s), targets, gains, t["f_eps"], t["phi"])
+
+    def simplified_accel(self, a_s: float, i: int, pos, vel) -> tuple[float, float, float]:
+        """§6.3: f_g of eqs 17/18 (src/model/dynamics.rs simplified_accel)."""
+        m = self.model
+        w3 = m.omega3_rad_s
+        w2 = w3 * w3
+        rx, ry, rz = pos[i][0], pos[i][1], pos[i][2]
+        gx, gy, gz = gravity(m.mu_a_m3_s2, rx, ry, rz)
+        return (
+            2.0 * w3 * vel[i][1] + w2 * rx + gx,
+            -2.0 * w3 * vel[i][0] + w2 * ry + gy,
+            a_s + gz,
+        )
+
+    def control(self, a_s: float, i: int, n: int, pos, vel) -> tuple[float, float, float]:
+        """§6.5: f_c = r̈d - f_g + f_ε sat(σ/φ), σ = ṙd - ṙ (eq 51)."""
+        rd_dot = self.gains.field(self.targets, i, n, pos)
+        rd_ddot = self.gains.field_rate(self.targets, i, n, pos, vel)
+        fg = self.simplified_accel(a_s, i, pos, vel)
+        u = [0.0, 0.0, 0.0]
+        for k in range(3):
+            sigma = rd_dot[k] - vel[i][k]
+            u[k] = rd_ddot[k] - fg[k] + self.f_eps * sat_or_sign(sigma, self.phi)
+        return (u[0], u[1], u[2])
+
+
+def make_law(s: dict[str, dict[str, object]]) -> Loose | Tight:
+    """§2: the law of controller.kind."""
+    return Tight.from_scenario(s) if s["controller"]["kind"] == "tight" else Loose.from_scenario(s)
+
+
+def controls(law: Loose | Tight, t_s: float, sails: list[int], n: int, pos, vel) -> list[tuple[float, float, float]]:
+    """§4: one context (one Kepler solve) per state, then each sail's control."""
+    a_s = law.model.a_s_m_s2(t_s)
+    return [law.control(a_s, i, n, pos, vel) for i in sails]
 
 # ---------------------------------------------------------------------------
 # Injected timing faults (src/rng.rs, src/inject.rs): each sail draws its own
@@ -623,7 +867,13 @@ def open_services(node, run_id: str, sail: int, timeout_s: float):
 
 
 def run_sail(
-    run_id: str, sail: int, law: Loose, faults: Faults, first: bool, connect_timeout_s: float, peer_timeout_s: float
+    run_id: str,
+    sail: int,
+    law: Loose | Tight,
+    faults: Faults,
+    first: bool,
+    connect_timeout_s: float,
+    peer_timeout_s: float,
 ) -> int:
     cfg = iox2.config.default()  # the built-in defaults: no iceoryx2.toml is read
     node = (
@@ -651,7 +901,11 @@ def run_sail(
 
 
 def sail_loop(sail, law, faults, first, peer_timeout_s, sub, listener, publisher, notifier, ws) -> int:
+    """docs/CONTROLLERS.md §7: what the sail does with each state (its steps cited)."""
     last_seq = None
+    # §7 step 3: the plant may republish a state (lockstep, after 100 ms
+    # without progress): answer each (tick, flags) once, as sailtow-sail does.
+    answered = None
     last_rx_ns = monotonic_ns()
     seq = 0
     newest = PlantState()
@@ -672,12 +926,14 @@ def sail_loop(sail, law, faults, first, peer_timeout_s, sub, listener, publisher
             sample.delete()
             got = True
         now = monotonic_ns()
+        # §7 step 1
         if not got or newest.seq == last_seq:
             if now - last_rx_ns > peer_timeout_s * 1e9:
                 raise SailExit(3, f"sail {sail}: no new state for {peer_timeout_s} s: the plant is gone")
             continue
         last_seq = newest.seq
         last_rx_ns = now
+        # §7 step 2
         if newest.version != WIRE_VERSION:
             raise SailExit(
                 2,
@@ -686,24 +942,31 @@ def sail_loop(sail, law, faults, first, peer_timeout_s, sub, listener, publisher
             )
         if newest.flags & FLAG_STOP:
             return 0
+        if answered == (newest.tick, newest.flags):
+            continue
+        answered = (newest.tick, newest.flags)
+        # §7 step 4: the injected crash: the first process for this sail
+        # exits before it answers the first applied tick >= crash_at_tick.
         applied = not newest.flags & FLAG_FINAL
-        # The injected crash: the first process for this sail exits before
-        # it answers the first tick >= crash_at_tick.
         if first and applied and faults.crash_due(newest.tick, sail):
             raise SailExit(CRASH_EXIT_CODE, f"sail {sail}: injected crash at tick {newest.tick} ([faults] crash_sails)")
+        # §7 step 5
         n = min(newest.n_sails, MAX_SAILS)
         if sail >= n:
             raise SailExit(2, f"sail {sail} does not exist: the plant has {n} sails")
-        # Injected faults (never on the final state, which is not applied).
+        # §7 step 7: injected faults (never on the final state, which is not applied).
         kind, delay_ns = faults.sail_fault(newest.tick, sail) if applied else (ANSWER, 0)
         if kind in (CRASH, FREEZE, DROPOUT):
             continue
         t_recv_ns = monotonic_ns()
-        u = law.control(newest.t_sim_s, sail, n, newest.pos_m, newest.vel_m_s)
+        # §7 step 6, then §5 or §6: the context of §4 at the state's
+        # t_sim_s, then the law.
+        (u,) = controls(law, newest.t_sim_s, [sail], n, newest.pos_m, newest.vel_m_s)
         if delay_ns > 0:
             time.sleep(delay_ns / 1e9)  # the injected extra compute time
         if kind == DROP_REPLY:
             continue
+        # §7 step 8
         t_send_ns = monotonic_ns()
         msg = SailControl(
             version=WIRE_VERSION,
@@ -721,7 +984,9 @@ def sail_loop(sail, law, faults, first, peer_timeout_s, sub, listener, publisher
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description="A sailtow sail controller (loose law) over iceoryx2 (docs/ICD.md).")
+    p = argparse.ArgumentParser(
+        description="A sailtow sail controller (loose or tight law) over iceoryx2 (docs/ICD.md, docs/CONTROLLERS.md)."
+    )
     p.add_argument("--run-id", required=True, help="run id: services are under sailtow/<run id>/")
     p.add_argument("--sail", required=True, type=int, help="which sail this process plays (0-based)")
     p.add_argument("--scenario", help="scenario TOML (default: the embedded loose example, config/loose.toml)")
@@ -746,7 +1011,7 @@ def main(argv: list[str] | None = None) -> int:
     except BadScenario as e:
         print(f"sail_controller: error: {e}", file=sys.stderr)
         return 2
-    law = Loose.from_scenario(s)
+    law = make_law(s)
     # As the Rust sail: a restarted process (incarnation > 0) does not crash again.
     try:
         first = int(os.environ.get("SAILTOW_SAIL_INCARNATION", "0")) == 0

@@ -1,8 +1,11 @@
 //! A foreign-language sail: `examples/python/sail_controller.py` (the
-//! iceoryx2 Python package from PyPI) plays sail 3 in a lockstep run with
-//! the Rust plant and five Rust sails, and the run matches `sailtow sim`,
-//! with and without injected timing faults (which it draws for itself,
-//! bit for bit as the Rust injector does).
+//! iceoryx2 Python package from PyPI), written from docs/CONTROLLERS.md,
+//! plays sail 3 in a lockstep run with the Rust plant and five Rust sails,
+//! and the run equals `sailtow sim` bit for bit (trajectory hash and
+//! trajectory.csv): the loose example with and without injected timing
+//! faults (which it draws for itself, bit for bit as the Rust injector
+//! does), and the tight example. Its Kepler solver and both laws equal the
+//! Rust code's bit for bit over many instants, states and scenarios.
 //!
 //! The test installs what it needs: a venv under `target/pyvenv` with
 //! `iceoryx2==0.10.0` from PyPI. Without python3 or without PyPI it fails
@@ -16,6 +19,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 const IOX2_PY: &str = "iceoryx2==0.10.0";
+/// The loose runs: the embedded example, 600 ticks.
 const SETS: [&str; 2] = ["loop.mode=lockstep", "run.duration_s=600"];
 const TICKS: u64 = 600;
 const PY_SAIL: usize = 3;
@@ -146,23 +150,42 @@ fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&t).expect("summary.json parses")
 }
 
-/// trajectory.csv as (t_s, sail, [x, y, z]) rows.
-fn positions(dir: &Path) -> Vec<(String, String, [f64; 3])> {
-    let t = std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory.csv written");
-    let mut lines = t.lines();
-    assert!(lines.next().expect("a header").starts_with("t_s,sail,x_m,y_m,z_m,"), "{}", dir.display());
-    lines
-        .map(|l| {
-            let c: Vec<&str> = l.split(',').collect();
-            let num = |k: usize| c[k].parse::<f64>().unwrap_or_else(|e| panic!("{l}: column {k}: {e}"));
-            (c[0].to_string(), c[1].to_string(), [num(2), num(3), num(4)])
-        })
-        .collect()
+/// The first line in which two trajectory.csv files differ, for the
+/// failure message (None: the files are equal byte for byte).
+fn first_difference(a: &str, b: &str) -> Option<String> {
+    if a == b {
+        return None;
+    }
+    let (mut la, mut lb) = (a.lines(), b.lines());
+    for row in 1.. {
+        match (la.next(), lb.next()) {
+            (Some(x), Some(y)) if x == y => {}
+            (x, y) => return Some(format!("line {row}: run {x:?}, sim {y:?}")),
+        }
+    }
+    unreachable!()
+}
+
+/// One lockstep run with the Python sail: which scenario and for how long.
+struct Lockstep<'a> {
+    /// Scratch folder name and run id stem.
+    name: &'a str,
+    /// Scenario file, relative to the crate (None: the embedded loose example).
+    scenario: Option<&'a str>,
+    /// `--set`s of every process and of `sailtow sim`.
+    sets: Vec<&'a str>,
+    /// Ticks the run has (checked against summary.json).
+    ticks: u64,
 }
 
 #[test]
 fn python_sail_plays_sail_3_in_lockstep_and_matches_sim() {
-    let s = lockstep_run_with_a_python_sail("python", &[]);
+    let s = lockstep_run_with_a_python_sail(&Lockstep {
+        name: "python",
+        scenario: None,
+        sets: SETS.to_vec(),
+        ticks: TICKS,
+    });
     assert_eq!(s["counts"]["complete"], TICKS, "{s}");
     assert_eq!(s["round_trip_per_sail"][PY_SAIL]["count"], TICKS, "{s}");
 }
@@ -182,7 +205,8 @@ fn python_sail_draws_its_own_timing_faults_and_still_matches_sim() {
         "faults.freeze_at_tick=100",
         "faults.freeze_ticks=25",
     ];
-    let s = lockstep_run_with_a_python_sail("python-faults", &faults);
+    let sets = [SETS.as_slice(), &faults].concat();
+    let s = lockstep_run_with_a_python_sail(&Lockstep { name: "python-faults", scenario: None, sets, ticks: TICKS });
     assert_eq!(s["counts"]["injected_but_answered"], 0, "an injected silence was answered anyway: {s}");
     let silent_py = s["counts"]["injected_silent_per_sail"][PY_SAIL].as_u64().unwrap();
     assert!(silent_py >= 25, "sail {PY_SAIL} was silent on {silent_py} ticks (the freeze alone is 25): {s}");
@@ -194,16 +218,45 @@ fn python_sail_draws_its_own_timing_faults_and_still_matches_sim() {
     );
 }
 
-/// A lockstep run of the plant, five Rust sails and the Python sail 3,
-/// every process with `SETS` and `extra`; checks that every process exits 0,
-/// every tick ran, the trajectory matches `sailtow sim` with the same sets
-/// and nothing is left in /dev/shm. Returns the run's summary.json.
-fn lockstep_run_with_a_python_sail(name: &str, extra: &[&str]) -> serde_json::Value {
+/// The tight example (config/tight.toml: full dynamics, the sliding-mode
+/// law with the paper's gains) for 400 ticks, the Python sail playing
+/// sail 3: the run equals `sailtow sim` bit for bit, so the tight half of
+/// docs/CONTROLLERS.md (field, field rate, f_g, sat) is followed too.
+#[test]
+fn python_sail_plays_a_tight_sail_in_lockstep_and_matches_sim() {
+    let ticks = 400;
+    let sets = vec!["loop.mode=lockstep", "loop.ticks=400", "run.output_every_s=10"];
+    let s = lockstep_run_with_a_python_sail(&Lockstep {
+        name: "python-tight",
+        scenario: Some("config/tight.toml"),
+        sets,
+        ticks,
+    });
+    assert_eq!(s["counts"]["complete"], ticks, "{s}");
+    assert_eq!(s["round_trip_per_sail"][PY_SAIL]["count"], ticks, "{s}");
+}
+
+/// A lockstep run of the plant, the Rust sails and the Python sail 3, every
+/// process with the run's scenario and sets; checks that every process
+/// exits 0, every tick ran, the run equals `sailtow sim` with the same
+/// scenario and sets bit for bit (trajectory hash: every step's t, r, ṙ
+/// and control bits; trajectory.csv byte for byte) and nothing is left in
+/// /dev/shm. Returns the run's summary.json.
+fn lockstep_run_with_a_python_sail(run: &Lockstep) -> serde_json::Value {
     let python = python_with_iceoryx2();
     let script = manifest_dir().join("examples/python/sail_controller.py");
     assert!(script.exists(), "{} is missing", script.display());
+    let scenario = run.scenario.map(|p| manifest_dir().join(p));
+    let n_sails = match &scenario {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).unwrap();
+            let sets: Vec<String> = run.sets.iter().map(ToString::to_string).collect();
+            sailtow::scenario::parse_with_overrides(&text, "t", &sets).unwrap().sail.count
+        }
+        None => N_SAILS,
+    };
     let _g = ipc_lock();
-    let d = scratch(name);
+    let d = scratch(run.name);
     let (run_dir, sim_dir) = (d.join("run"), d.join("sim"));
     // The Python sail runs in a folder with an iceoryx2 config file that
     // would hide every service: it must use the built-in defaults.
@@ -216,69 +269,56 @@ fn lockstep_run_with_a_python_sail(name: &str, extra: &[&str]) -> serde_json::Va
     let owned = Owned::new().run(&run_id);
     let bin = Path::new(env!("CARGO_BIN_EXE_sailtow"));
     let with_sets = |c: &mut Command| {
-        for s in SETS.iter().chain(extra) {
+        if let Some(p) = &scenario {
+            c.arg(p);
+        }
+        for s in &run.sets {
             c.args(["--set", s]);
         }
-        c.args(["--run-id", &run_id]);
     };
     let mut procs = Procs { dir: d.clone(), procs: Vec::new() };
     let mut plant = Command::new(bin.with_file_name("sailtow-plant"));
     with_sets(&mut plant);
-    procs.spawn("plant", plant.arg("--out").arg(&run_dir));
-    for i in (0..N_SAILS).filter(|&i| i != PY_SAIL) {
+    procs.spawn("plant", plant.args(["--run-id", &run_id]).arg("--out").arg(&run_dir));
+    for i in (0..n_sails).filter(|&i| i != PY_SAIL) {
         let mut sail = Command::new(bin.with_file_name("sailtow-sail"));
         with_sets(&mut sail);
-        procs.spawn(&format!("sail{i}"), sail.args(["--sail", &i.to_string()]));
+        procs.spawn(&format!("sail{i}"), sail.args(["--run-id", &run_id, "--sail", &i.to_string()]));
     }
     let mut py = Command::new(&python);
     py.current_dir(&py_cwd).arg(&script).args(["--run-id", &run_id, "--sail", &PY_SAIL.to_string()]);
-    for s in extra {
+    if let Some(p) = &scenario {
+        py.arg("--scenario").arg(p);
+    }
+    for s in &run.sets {
         py.args(["--set", s]);
     }
     procs.spawn("python", &mut py);
     let took = procs.wait_all(RUN_TIMEOUT);
-    eprintln!("lockstep run with a Python sail: {TICKS} ticks in {took:?}");
+    eprintln!("{}: lockstep run with a Python sail: {} ticks in {took:?}", run.name, run.ticks);
 
     assert!(procs.status("plant").success(), "the plant failed\n{}", procs.logs());
     assert!(procs.status("python").success(), "the Python sail failed\n{}", procs.logs());
-    for i in (0..N_SAILS).filter(|&i| i != PY_SAIL) {
+    for i in (0..n_sails).filter(|&i| i != PY_SAIL) {
         assert!(procs.status(&format!("sail{i}")).success(), "sail {i} failed\n{}", procs.logs());
     }
     let s = summary(&run_dir);
-    assert_eq!(s["counts"]["ticks"], TICKS, "{s}");
+    assert_eq!(s["counts"]["ticks"], run.ticks, "{s}");
 
     let mut sim = Command::new(bin);
     sim.arg("sim");
-    for set in SETS.iter().chain(extra) {
-        sim.args(["--set", set]);
-    }
+    with_sets(&mut sim);
     let o = sim.arg("--out").arg(&sim_dir).arg("--quiet").output().expect("sailtow sim runs");
     assert!(o.status.success(), "sailtow sim failed\n{}", output_text(&o));
-    // The Python law is written in the Rust code's order and both use
-    // glibc's libm: the trajectory hashes were bit-identical when this test
-    // was written (printed below). Closeness is what is asserted.
+    // Bit for bit: docs/CONTROLLERS.md is followed step by step and both
+    // languages use this host's glibc libm.
     let (h_run, h_sim) = (&s["trajectory_hash"], &summary(&sim_dir)["trajectory_hash"]);
-    eprintln!("trajectory hash: run {h_run}, sim {h_sim}, bit-identical: {}", h_run == h_sim);
-    let (a, b) = (positions(&run_dir), positions(&sim_dir));
-    assert_eq!(a.len(), b.len(), "trajectory.csv rows: run {} sim {}", a.len(), b.len());
-    assert!(a.len() >= N_SAILS * 2, "too few rows: {}", a.len());
-    let mut worst = 0.0f64;
-    for (ra, rb) in a.iter().zip(&b) {
-        assert_eq!((&ra.0, &ra.1), (&rb.0, &rb.1), "rows out of step");
-        for k in 0..3 {
-            let e = (ra.2[k] - rb.2[k]).abs();
-            worst = worst.max(e);
-            assert!(
-                e <= 1e-6,
-                "t = {} s, sail {}, axis {k}: run {} sim {} (|Δ| = {e} m)",
-                ra.0,
-                ra.1,
-                ra.2[k],
-                rb.2[k]
-            );
-        }
-    }
-    eprintln!("largest position difference run vs sim: {worst} m over {} rows", a.len());
+    let read = |dir: &Path| std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory.csv written");
+    let (a, b) = (read(&run_dir), read(&sim_dir));
+    assert!(a.lines().count() > 2 * n_sails, "too few rows in {}", run_dir.display());
+    assert_eq!(first_difference(&a, &b), None, "trajectory.csv: the run with a Python sail differs from sim");
+    assert_eq!(h_run, h_sim, "trajectory hash: the run with a Python sail differs from sim");
+    eprintln!("{}: trajectory hash {h_run} equals sim's; trajectory.csv equal byte for byte", run.name);
 
     let owned = procs.procs.iter().fold(owned, |o, (_, child, _)| o.pid(child.id()));
     assert_no_leftovers(&owned);
@@ -353,4 +393,187 @@ fn python_fault_draws_equal_the_rust_injectors() {
     for kind in ["none", "delay", "dropout", "drop_reply", "freeze", "crash"] {
         assert!(kinds.get(kind).is_some_and(|c| *c > 0), "no '{kind}' among the draws: {kinds:?}");
     }
+}
+
+/// The Python sail's port of docs/CONTROLLERS.md §3 (the Kepler solver)
+/// and §4–§6 (a_s(t) and both laws) against the Rust code, bit for bit and
+/// without iceoryx2 between them: E, sin E and cos E over a grid of mean
+/// anomalies (both starting values, wound and negative M), and every
+/// sail's control at many instants (up to 30 years: M wraps often) and
+/// sensed states, for the loose law (both avoidance rules, near pairs
+/// included) and the tight law (the paper's b and eq 41's, p = 2 and not,
+/// sat and sign, inside and outside the boundary layer), on orbits from
+/// e = 0 to e = 0.9.
+#[test]
+fn python_kepler_solver_and_laws_equal_the_rust_code_bit_for_bit() {
+    use sailtow::control::{Controller, FormationController};
+    use sailtow::model::SailState;
+    use sailtow::model::kepler::eccentric_sin_cos_from_mean;
+    use serde_json::json;
+
+    let python = python_with_iceoryx2();
+    let mut rng = sailtow::rng::Rng::new(17);
+
+    // §3 alone: (M, e) → (E, sin E, cos E).
+    let mut kepler: Vec<(f64, f64)> = Vec::new();
+    for e in [0.0, 0.01, 0.19104, 0.5, 0.79, 0.8, 0.95, 0.99] {
+        for k in 0..400 {
+            let m = -60.0 + 0.3 * f64::from(k) + 0.1 * rng.uniform();
+            kepler.push((m, e));
+        }
+        for _ in 0..100 {
+            kepler.push((rng.uniform_in(-1e4, 1e4), e));
+        }
+    }
+
+    // §4–§6: scenarios (scenario file, sets) and sensed states.
+    let cases: [(Option<&str>, &[&str]); 6] = [
+        (None, &[]),
+        (None, &["controller.loose.rule=upper", "mission.e=0.9", "mission.f0_deg=200.0", "sail.count=9"]),
+        (Some("config/tight.toml"), &[]),
+        (
+            Some("config/tight.toml"),
+            &["controller.tight.b=consistent", "mission.f0_deg=123.4", "sail.count=8", "orbit.rho0_m=206.4"],
+        ),
+        (
+            Some("config/tight.toml"),
+            &["controller.tight.p=1.5", "controller.tight.phi=0.0", "mission.e=0.0", "sail.gamma_deg=30.0"],
+        ),
+        (Some("config/tight.toml"), &["controller.tight.p=1.0", "mission.e=0.6", "orbit.rho0_m=300.0", "sail.count=4"]),
+    ];
+    let bits3 = |v: &nalgebra::Vector3<f64>| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
+    let mut inputs = Vec::new();
+    let mut setups = Vec::new();
+    for (file, sets) in cases {
+        let text = match file {
+            Some(p) => std::fs::read_to_string(manifest_dir().join(p)).unwrap(),
+            None => sailtow::scenario::DEFAULT_SCENARIO_TOML.to_string(),
+        };
+        let owned: Vec<String> = sets.iter().map(ToString::to_string).collect();
+        let scenario = sailtow::scenario::parse_with_overrides(&text, "t", &owned).unwrap();
+        let setup = sailtow::sim::Setup::from_scenario(&scenario);
+        let mut samples = Vec::new();
+        for k in 0..150 {
+            // Instants k·dt-like and anywhere in 30 years.
+            let t = if k < 20 { f64::from(k) } else { (rng.uniform() * 9.5e8).round() + 0.25 * f64::from(k % 4) };
+            // Sensed states: targets plus up to 80 m (neighbours 206 m
+            // apart come within L = 100 m), slow or fast; for the tight law
+            // every third sample moves each sail at its desired velocity
+            // to within 5e-4 m/s, inside the boundary layer φ = 1e-3 m/s.
+            let v_scale = if k % 2 == 0 { 1e-4 } else { 5e-2 };
+            let mut states: Vec<SailState> = setup
+                .targets
+                .iter()
+                .map(|xi| {
+                    let o = rng.in_ball(80.0);
+                    let v = rng.in_ball(v_scale);
+                    SailState { r_m: xi + nalgebra::Vector3::from(o), v_m_s: nalgebra::Vector3::from(v) }
+                })
+                .collect();
+            if let FormationController::Tight(l) = &setup.controller
+                && k % 3 == 2
+            {
+                let r: Vec<_> = states.iter().map(|s| s.r_m).collect();
+                for (i, s) in states.iter_mut().enumerate() {
+                    s.v_m_s = l.gains.field(&l.targets, i, &r) + nalgebra::Vector3::from(rng.in_ball(5e-4));
+                }
+            }
+            samples.push((t, states));
+        }
+        inputs.push(json!({
+            "scenario": file.map(|p| manifest_dir().join(p).display().to_string()),
+            "sets": sets,
+            "samples": samples.iter().map(|(t, st)| json!({
+                "t": t.to_bits(),
+                "pos": st.iter().map(|s| bits3(&s.r_m)).collect::<Vec<_>>(),
+                "vel": st.iter().map(|s| bits3(&s.v_m_s)).collect::<Vec<_>>(),
+            })).collect::<Vec<_>>(),
+        }));
+        setups.push((setup, samples));
+    }
+    let request = json!({
+        "kepler": kepler.iter().map(|(m, e)| [m.to_bits(), e.to_bits()]).collect::<Vec<_>>(),
+        "cases": inputs,
+    });
+    let code = format!(
+        "import json, struct, sys\n\
+         sys.path.insert(0, {dir:?})\n\
+         import sail_controller as sc\n\
+         f = lambda b: struct.unpack('<d', struct.pack('<Q', b))[0]\n\
+         b = lambda x: struct.unpack('<Q', struct.pack('<d', x))[0]\n\
+         req = json.load(sys.stdin)\n\
+         kep = [[b(x) for x in sc.eccentric_sin_cos_from_mean(f(m), f(e))] for m, e in req['kepler']]\n\
+         out = []\n\
+         for c in req['cases']:\n\
+         \x20   law = sc.make_law(sc.load_scenario(c['scenario'], c['sets']))\n\
+         \x20   rows = []\n\
+         \x20   for s in c['samples']:\n\
+         \x20       pos = [[f(x) for x in p] for p in s['pos']]\n\
+         \x20       vel = [[f(x) for x in v] for v in s['vel']]\n\
+         \x20       n = len(pos)\n\
+         \x20       u = sc.controls(law, f(s['t']), list(range(n)), n, pos, vel)\n\
+         \x20       rows.append([[b(x) for x in ui] for ui in u])\n\
+         \x20   out.append(rows)\n\
+         print(json.dumps({{'kepler': kep, 'cases': out}}))\n",
+        dir = manifest_dir().join("examples/python").display().to_string()
+    );
+    let mut child = Command::new(&python)
+        .args(["-c", &code])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python runs");
+    let body = serde_json::to_vec(&request).unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let writer = std::thread::spawn(move || std::io::Write::write_all(&mut stdin, &body));
+    let o = child.wait_with_output().expect("python runs");
+    writer.join().unwrap().expect("the request was written");
+    assert!(o.status.success(), "the Python laws failed\n{}", output_text(&o));
+    let py: serde_json::Value = serde_json::from_slice(&o.stdout).expect("a JSON answer");
+
+    let u64s =
+        |v: &serde_json::Value| -> Vec<u64> { v.as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect() };
+    let py_kepler = py["kepler"].as_array().unwrap();
+    assert_eq!(py_kepler.len(), kepler.len());
+    let mut bad = Vec::new();
+    for ((m, e), p) in kepler.iter().zip(py_kepler) {
+        let (ea, s, c) = eccentric_sin_cos_from_mean(*m, *e);
+        if u64s(p) != [ea.to_bits(), s.to_bits(), c.to_bits()] {
+            bad.push(format!("kepler M = {m:e}, e = {e}: Rust ({ea:e}, {s:e}, {c:e}), Python {p}"));
+        }
+    }
+    let (mut avoided, mut linear, mut compared) = (0, 0, 0);
+    for (case, ((setup, samples), rows)) in setups.iter().zip(py["cases"].as_array().unwrap()).enumerate() {
+        let rows = rows.as_array().unwrap();
+        assert_eq!(rows.len(), samples.len(), "case {case}: one row per sample");
+        for ((t, states), row) in samples.iter().zip(rows) {
+            let ctx = setup.controller.context(*t);
+            for (i, p) in row.as_array().unwrap().iter().enumerate() {
+                let u = setup.controller.control(&ctx, i, states);
+                compared += 1;
+                if u64s(p) != bits3(&u) {
+                    bad.push(format!("case {case} t = {t} sail {i}: Rust {u:?}, Python {p}"));
+                }
+                match &setup.controller {
+                    FormationController::Loose(l) => avoided += usize::from(l.avoidance_m_s2(i, states) > 0.0),
+                    FormationController::Tight(l) => {
+                        let sigma = l.sigma(i, states);
+                        linear += usize::from(l.phi > 0.0 && sigma.iter().any(|x| x.abs() < l.phi));
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "compared {} Kepler solves and {compared} controls ({avoided} loose with avoidance, {linear} tight inside \
+         the boundary layer): {} differ",
+        kepler.len(),
+        bad.len()
+    );
+    assert!(bad.is_empty(), "{} of the Python results differ from the Rust code's:\n{}", bad.len(), bad.join("\n"));
+    assert!(
+        avoided > 0 && linear > 0,
+        "the samples never reached avoidance ({avoided}) or sat's linear part ({linear})"
+    );
 }
