@@ -11,7 +11,10 @@ timing faults (`[faults]` and `[noise] dropout`, from the same counter-based
 streams, src/inject.rs): on a dropout or a freeze it answers nothing, on a
 dropped reply it computes and sends nothing, on a delay it sleeps before
 sending, at its crash tick it exits with status 5 (the first process only:
-SAILTOW_SAIL_INCARNATION).
+SAILTOW_SAIL_INCARNATION), and a sail in `faults.lost_notify_sails` sends
+its controls without notifying the plant. It implements the controllers'
+simplified model only and refuses any `controller.model` other than
+"simplified" (exit 2).
 
 Requirements: Python >= 3.11 (tomllib) and the iceoryx2 package from PyPI,
 the same version as the Rust crate:
@@ -149,7 +152,9 @@ DEFAULTS: dict[str, dict[str, object]] = {
     },
     "sail": {"count": 6, "mass_kg": 2500.0, "side_m": 100.0, "gamma_deg": 35.0},
     "orbit": {"rho0_m": 206.0, "z0_m": 146.0},
-    "controller": {"kind": "loose", "control": "sampled"},
+    # controller.model: the controllers' own model of the environment; this
+    # sail implements "simplified" only (docs/CONTROLLERS.md §8).
+    "controller": {"kind": "loose", "control": "sampled", "model": "simplified"},
     "controller.loose": {"lambda_z": 2e-4, "w": 1e-5, "l_m": 100.0, "rule": "index"},
     # b: a number, or "consistent" (eq 41 solved, docs/CONTROLLERS.md §2.6).
     "controller.tight": {
@@ -179,6 +184,7 @@ DEFAULTS: dict[str, dict[str, object]] = {
         "freeze_ticks": 0,
         "crash_sails": None,
         "crash_at_tick": 0,
+        "lost_notify_sails": None,
     },
 }
 
@@ -239,6 +245,11 @@ def load_scenario(path: str | None, sets: list[str]) -> dict[str, dict[str, obje
             sec[k] = v
         out[section] = sec
     ctl, tight = out["controller"], out["controller.tight"]
+    if ctl["model"] != "simplified":
+        raise BadScenario(
+            f"controller.model = {ctl['model']!r}: this sail supports controller.model = \"simplified\" only "
+            "(the simplified model of eqs 17/18 that docs/CONTROLLERS.md specifies), not the full model of eq 10"
+        )
     if ctl["kind"] not in ("loose", "tight"):
         raise BadScenario(f"controller.kind = {ctl['kind']!r}: expected loose | tight")
     if out["controller.loose"]["rule"] not in ("index", "upper"):
@@ -738,6 +749,7 @@ class Faults:
     freeze_ticks: int
     crash_sails: list[int] | None
     crash_at_tick: int
+    lost_notify_sails: list[int] | None
 
     @staticmethod
     def from_scenario(s: dict[str, dict[str, object]]) -> Faults:
@@ -774,6 +786,7 @@ class Faults:
             freeze_ticks=_tick("freeze_ticks", f["freeze_ticks"]),
             crash_sails=_sails("crash_sails", f["crash_sails"]),
             crash_at_tick=_tick("crash_at_tick", f["crash_at_tick"]),
+            lost_notify_sails=_sails("lost_notify_sails", f["lost_notify_sails"]),
         )
 
     @staticmethod
@@ -785,6 +798,10 @@ class Faults:
 
     def crash_due(self, k: int, i: int) -> bool:
         return self.crashes(i) and k >= self.crash_at_tick
+
+    def loses_notify(self, i: int) -> bool:
+        """`faults.lost_notify_sails`: sail i sends its controls without notifying the plant."""
+        return self._listed(self.lost_notify_sails, i, False)
 
     def sail_fault(self, k: int, i: int) -> tuple[str, int]:
         """(kind, delay [ns]) for sail i at tick k, in src/inject.rs's precedence."""
@@ -980,7 +997,10 @@ def sail_loop(sail, law, faults, first, peer_timeout_s, sub, listener, publisher
         msg.accel_m_s2[0], msg.accel_m_s2[1], msg.accel_m_s2[2] = u
         seq += 1
         publisher.loan_uninit().write_payload(msg).send()
-        notifier.notify()
+        # §7 step 8: a lost notification (`faults.lost_notify_sails`, applied
+        # states only): the plant's poll has to find this control.
+        if not (applied and faults.loses_notify(sail)):
+            notifier.notify()
 
 
 def main(argv: list[str] | None = None) -> int:

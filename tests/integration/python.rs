@@ -4,8 +4,10 @@
 //! and the run equals `sailtow sim` bit for bit (trajectory hash and
 //! trajectory.csv): the loose example with and without injected timing
 //! faults (which it draws for itself, bit for bit as the Rust injector
-//! does), and the tight example. Its Kepler solver and both laws equal the
-//! Rust code's bit for bit over many instants, states and scenarios.
+//! does) and with its notifications lost, and the tight example. Its
+//! Kepler solver and both laws equal the Rust code's bit for bit over many
+//! instants, states and scenarios, and it refuses the controllers' full
+//! model.
 //!
 //! The test installs what it needs: a venv under `target/pyvenv` with
 //! `iceoryx2==0.10.0` from PyPI. Without python3 or without PyPI it fails
@@ -234,6 +236,30 @@ fn python_sail_plays_a_tight_sail_in_lockstep_and_matches_sim() {
     });
     assert_eq!(s["counts"]["complete"], ticks, "{s}");
     assert_eq!(s["round_trip_per_sail"][PY_SAIL]["count"], ticks, "{s}");
+}
+
+/// `faults.lost_notify_sails = [3]`: the Python sail sends its controls
+/// without notifying the plant, as `sailtow-sail` does. Its replies come
+/// 2 ms after the others (an injected delay), so the plant is always
+/// waiting for it and only the plant's 10 ms poll finds them: most waits
+/// count as lost wake-ups. A Python sail that notified anyway counted 0
+/// when this test was written (a real lost wake-up is rare: about one per
+/// 100,000 ticks, docs/ICD.md). The trajectory is unchanged.
+#[test]
+fn python_sail_in_lost_notify_sails_sends_without_notifying_the_plant() {
+    let ticks = 200;
+    let sets = vec![
+        "loop.mode=lockstep",
+        "loop.ticks=200",
+        "faults.lost_notify_sails=[3]",
+        "faults.delay=\"fixed\"",
+        "faults.delay_us=2000.0",
+        "faults.delay_sails=[3]",
+    ];
+    let s = lockstep_run_with_a_python_sail(&Lockstep { name: "python-lostnotify", scenario: None, sets, ticks });
+    assert_eq!(s["counts"]["complete"], ticks, "{s}");
+    let lost = s["counts"]["lost_wakeups"].as_u64().unwrap();
+    assert!(lost >= ticks / 2 && lost <= ticks, "lost wake-ups {lost} of {ticks} ticks: {s}");
 }
 
 /// A lockstep run of the plant, the Rust sails and the Python sail 3, every
@@ -576,4 +602,42 @@ fn python_kepler_solver_and_laws_equal_the_rust_code_bit_for_bit() {
         avoided > 0 && linear > 0,
         "the samples never reached avoidance ({avoided}) or sat's linear part ({linear})"
     );
+}
+
+/// The Python sail implements the controllers' simplified model only
+/// (docs/CONTROLLERS.md §8): `controller.model` set to anything else is a
+/// bad scenario, refused with exit status 2 and a message naming the key,
+/// the value and what it supports, before it looks for a plant (which
+/// would end in status 4 after `loop.connect_timeout_s`). "simplified"
+/// is accepted: with no plant that run ends in status 4.
+#[test]
+fn python_sail_refuses_controller_model_full_with_status_2() {
+    let python = python_with_iceoryx2();
+    let script = manifest_dir().join("examples/python/sail_controller.py");
+    let _g = ipc_lock();
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+    let run_id = format!("pymodel-{}-{nanos}", std::process::id());
+    let mut owned = Owned::new().run(&run_id);
+    let mut run = |sets: &[&str]| {
+        let mut c = Command::new(&python);
+        c.arg(&script).args(["--run-id", &run_id, "--sail", "0", "--set", "loop.connect_timeout_s=0.5"]);
+        for s in sets {
+            c.args(["--set", s]);
+        }
+        let child = c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("python runs");
+        owned = std::mem::take(&mut owned).pid(child.id());
+        child.wait_with_output().expect("python runs")
+    };
+    for sets in [["controller.model=full"].as_slice(), &["controller.model=\"full\"", "controller.kind=tight"]] {
+        let o = run(sets);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{sets:?}\n{}", output_text(&o));
+        for needle in ["controller.model", "'full'", "\"simplified\""] {
+            assert!(err.contains(needle), "{sets:?}: the message does not name {needle}: {err}");
+        }
+    }
+    let o = run(&["controller.model=simplified"]);
+    assert_eq!(o.status.code(), Some(4), "controller.model = simplified is accepted\n{}", output_text(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("did not appear"), "{}", output_text(&o));
+    assert_no_leftovers(&owned);
 }
