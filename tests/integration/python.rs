@@ -641,3 +641,69 @@ fn python_sail_refuses_controller_model_full_with_status_2() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("did not appear"), "{}", output_text(&o));
     assert_no_leftovers(&owned);
 }
+
+/// `sailtow run --external-sails 3`: the orchestrator starts the plant and
+/// sails 0–2, 4, 5, and says on standard error how to start sail 3; the
+/// Python sail, started with exactly the arguments it printed, plays it,
+/// and the lockstep run equals `sailtow sim` bit for bit.
+#[test]
+fn run_with_an_external_sail_prints_its_command_and_the_python_sail_in_the_slot_matches_sim() {
+    use std::io::{BufRead, BufReader};
+    let python = python_with_iceoryx2();
+    let _g = ipc_lock();
+    let d = scratch("external");
+    let (run_dir, sim_dir) = (d.join("run"), d.join("sim"));
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+    let run_id = format!("ext-{}-{nanos}", std::process::id());
+    let owned = Owned::new().run(&run_id);
+    let bin = Path::new(env!("CARGO_BIN_EXE_sailtow"));
+    let sets: Vec<&str> = SETS.iter().flat_map(|s| ["--set", s]).collect();
+    let mut run = Command::new(bin)
+        .arg("run")
+        .args(&sets)
+        .args(["--run-id", &run_id, "--quiet", "--external-sails", "3", "--out"])
+        .arg(&run_dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("sailtow run starts");
+    let mut err = BufReader::new(run.stderr.take().unwrap());
+    let mut printed = String::new();
+    let py_line = loop {
+        let mut line = String::new();
+        let n = err.read_line(&mut line).unwrap();
+        assert!(n > 0, "sailtow run ended without saying how to start sail 3:\n{printed}");
+        printed.push_str(&line);
+        if let Some(rest) = line.trim().strip_prefix("python3 ") {
+            break rest.to_owned();
+        }
+    };
+    let rest = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut err, &mut s);
+        s
+    });
+    assert!(printed.contains(&format!("run id {run_id}")), "{printed}");
+    assert!(printed.contains("within 20 s (loop.connect_timeout_s)"), "{printed}");
+    let args: Vec<&str> = py_line.split_whitespace().collect();
+    assert_eq!(args[0], "examples/python/sail_controller.py", "{printed}");
+    assert!(py_line.ends_with(&format!("--run-id {run_id} --sail 3")), "{printed}");
+    let py = Command::new(&python).current_dir(manifest_dir()).args(&args).output().expect("the Python sail runs");
+    assert!(py.status.success(), "the Python sail failed\n{}", output_text(&py));
+    let st = run.wait().unwrap();
+    let printed = printed + &rest.join().unwrap();
+    assert!(st.success(), "sailtow run failed: {st}\n{printed}");
+    let s = summary(&run_dir);
+    assert_eq!(s["counts"]["ticks"], TICKS, "{s}");
+    assert_eq!(s["counts"]["complete"], TICKS, "{s}");
+    assert_eq!(s["round_trip_per_sail"][PY_SAIL]["count"], TICKS, "{s}");
+    let o = Command::new(bin).arg("sim").args(&sets).arg("--out").arg(&sim_dir).arg("--quiet").output().unwrap();
+    assert!(o.status.success(), "sailtow sim failed\n{}", output_text(&o));
+    assert_eq!(
+        s["trajectory_hash"],
+        summary(&sim_dir)["trajectory_hash"],
+        "the run with an external sail differs from sim"
+    );
+    assert_no_leftovers(&owned.folder(&run_dir));
+    std::fs::remove_dir_all(d).unwrap();
+}
