@@ -122,7 +122,6 @@ fn tight_full_model_under_the_full_plant_equals_the_simplified_closed_loop() {
     // Measured 2026-12-16 over 5000 s: at most 6.6e-13 m (matched) and
     // 6.8e-3 m (mismatched, largest near t = 960 s); compared here at
     // t = 1000 s.
-    eprintln!("tight at 1000 s: matched {matched:e} m, mismatched {mismatched:e} m");
     assert!(matched < 1e-9, "full plant, full law: {matched:e} m from the simplified closed loop");
     assert!(mismatched > 1e-3, "full plant, simplified law: only {mismatched:e} m from the simplified closed loop");
 }
