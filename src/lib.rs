@@ -47,6 +47,8 @@ pub mod clock;
 pub mod finish;
 /// The library's floor: a minimal loop written directly on iceoryx2 (bench).
 pub mod floor;
+/// Regression gates of bench and soak against a stored baseline.
+pub mod gate;
 /// A command's scenario: file or embedded default, `--set` overrides; `BadScenario` (exit 2).
 pub mod load;
 /// hdrhistogram recorders, the interval log, `.hgrm`.

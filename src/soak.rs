@@ -412,6 +412,8 @@ pub struct Conclusion {
     pub verdict: &'static str,
     /// The exit status that goes with it.
     pub code: u8,
+    /// Against `--baseline` (None: none given, or nothing measured).
+    pub comparison: Option<crate::gate::Comparison>,
     /// Per process, in the order first sampled.
     pub processes: Vec<ProcReport>,
 }
@@ -431,6 +433,9 @@ pub struct SoakPlan {
     pub max_miss_rate: Option<f64>,
     /// Fail above this round-trip p99 [µs].
     pub max_p99_us: Option<f64>,
+    /// `--baseline FILE --max-regression PCT`: the file, its soak.json and
+    /// the allowed change [%].
+    pub baseline: Option<(String, serde_json::Value, f64)>,
 }
 
 /// After the processes ended: finish the run folder, measure, judge and
@@ -451,9 +456,9 @@ pub fn conclude(
     let summary = finish_run(dir, s, o, out)?;
     let m = summary.as_ref().map(|sum| measured(sum, &sampler.intervals));
     let failed = !out.failures.is_empty() || summary.is_none();
-    let (verdict, code) = verdict(out.interrupted, failed, m.as_ref(), plan.max_miss_rate, plan.max_p99_us);
+    let (mut verdict, mut code) = verdict(out.interrupted, failed, m.as_ref(), plan.max_miss_rate, plan.max_p99_us);
     let processes = sampler.processes();
-    let report = serde_json::json!({
+    let mut report = serde_json::json!({
         "verdict": verdict,
         "exit_code": code,
         "run_id": plan.run_id,
@@ -461,6 +466,7 @@ pub fn conclude(
         "duration_s": plan.duration_s,
         "report_every_s": plan.report_every_s,
         "rate_hz": s.run_loop.rate_hz,
+        "sails": s.sail.count,
         "ticks_planned": plan.ticks,
         "elapsed_s": elapsed_s,
         "interrupted": out.interrupted,
@@ -472,13 +478,27 @@ pub fn conclude(
         "process_failures": out.failures,
         "realtime_settings": summary.as_ref().map(|v| v.extra.get("realtime_settings").cloned().unwrap_or_default()),
     });
+    // The regression gate: only a soak that passed its thresholds can be
+    // "regressed" (status 7); a worse verdict keeps its own status.
+    let comparison = match (&plan.baseline, m.is_some()) {
+        (Some((file, old, pct)), true) => Some(crate::gate::compare_soak(file, old, &report, *pct)),
+        _ => None,
+    };
+    if let Some(c) = &comparison {
+        if code == 0 && c.regressed().next().is_some() {
+            (verdict, code) = ("regressed", crate::gate::REGRESSION_EXIT_CODE);
+            report["verdict"] = verdict.into();
+            report["exit_code"] = code.into();
+        }
+        report["baseline_comparison"] = serde_json::to_value(c)?;
+    }
     let soak_path = dir.join(SOAK_FILE);
     std::fs::write(&soak_path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("cannot write {}", soak_path.display()))?;
     if let Some(e) = sampler.write_error {
         bail!("cannot write {}: {e}", sampler.procs_path.display());
     }
-    Ok(Conclusion { summary, measured: m, verdict, code, processes })
+    Ok(Conclusion { summary, measured: m, verdict, code, comparison, processes })
 }
 
 #[cfg(test)]

@@ -176,6 +176,15 @@ pub fn fraction(s: &str) -> Result<f64, String> {
     if (0.0..=1.0).contains(&v) { Ok(v) } else { Err(format!("must be a fraction from 0 to 1 (0.01 = 1 %), got {s}")) }
 }
 
+/// `--max-regression PCT`: a percentage in [0, 1000].
+///
+/// # Errors
+/// What is allowed, naming the value.
+pub fn regression_pct(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if (0.0..=1000.0).contains(&v) { Ok(v) } else { Err(format!("must be a percentage from 0 to 1000, got {s}")) }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

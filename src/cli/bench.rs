@@ -40,6 +40,17 @@ pub struct BenchArgs {
     /// Write a percentile plot (SVG).
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// A bench --json report to compare with (needs --max-regression): the ratios of the loops to
+    /// their floors, each measured interleaved in its own run; exit 7 when one is worse by more.
+    #[arg(long, value_name = "FILE", requires = "max_regression")]
+    pub baseline: Option<PathBuf>,
+    /// The change against --baseline allowed per ratio, in % of its value, in [0, 1000].
+    #[arg(long, value_name = "PCT", value_parser = args::regression_pct, allow_negative_numbers = true, requires = "baseline")]
+    pub max_regression: Option<f64>,
+    /// With --baseline: measure nothing, gate this stored bench --json report instead (a CI
+    /// job that keeps its reports compares them so).
+    #[arg(long, value_name = "FILE", requires = "baseline")]
+    pub compare: Option<PathBuf>,
     /// Folder for the runs' own folders (default: runs/bench-<unix time>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -92,10 +103,23 @@ fn check_sizes(a: &BenchArgs) -> Result<(), BadScenario> {
 ///
 /// # Errors
 /// Scenario problems, failed runs, file errors.
-pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
+pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
+    if let (Some(new), Some(old), Some(pct)) = (&a.compare, &a.baseline, a.max_regression) {
+        return compare_reports(new, old, pct);
+    }
     let s = a.input.load()?;
     crate::load::refuse_in_loop(&s, "sailtow bench")?;
     check_sizes(a)?;
+    // A bad baseline fails now, not after the measurements.
+    let baseline = match (&a.baseline, a.max_regression) {
+        (Some(p), Some(pct)) => {
+            let old = crate::gate::read_baseline(p).map_err(BadScenario)?;
+            crate::gate::check_bench_baseline(&old, s.sail.count, a.rate_hz[0])
+                .map_err(|e| BadScenario(format!("--baseline {}: {e}", p.display())))?;
+            Some((p.display().to_string(), old, pct))
+        }
+        _ => None,
+    };
     // The in-process measurements (timer floor, threads) run here.
     let refused = a.rt.apply("sailtow bench");
     let dir = run_dir(a.out.as_deref(), "bench")?;
@@ -127,8 +151,14 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
     eprintln!("bench: lockstep throughput, {} ticks each", a.lockstep_ticks);
     let report = bench.finish()?;
     print_report(a, &report, deadline_fraction, layout);
+    let mut json = serde_json::to_value(&report)?;
+    let comparison = baseline.map(|(file, old, pct)| crate::gate::compare_bench(&file, &old, &json, pct));
+    if let Some(c) = &comparison {
+        println!("{}", c.table());
+        json["baseline_comparison"] = serde_json::to_value(c)?;
+    }
     if let Some(p) = &a.json {
-        std::fs::write(p, serde_json::to_string_pretty(&report)? + "\n")
+        std::fs::write(p, serde_json::to_string_pretty(&json)? + "\n")
             .with_context(|| format!("cannot write {}", p.display()))?;
         println!("JSON written to {}", p.display());
     }
@@ -136,7 +166,40 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<()> {
         crate::bench::write_plot(p, &report.rates)?;
         println!("plot written to {}", p.display());
     }
-    Ok(())
+    Ok(gate_status(comparison.as_ref()))
+}
+
+/// `--compare NEW --baseline OLD`: the gate on two stored reports.
+fn compare_reports(new: &std::path::Path, old: &std::path::Path, pct: f64) -> anyhow::Result<std::process::ExitCode> {
+    let read = |flag: &str, p: &std::path::Path| {
+        crate::gate::read_baseline(p).map_err(|e| BadScenario(e.replacen("--baseline", flag, 1)))
+    };
+    let (new_v, old_v) = (read("--compare", new)?, read("--baseline", old)?);
+    let (Some(sails), Some(rate)) = (new_v.get("sails").and_then(serde_json::Value::as_u64), new_v["rate_hz"].as_f64())
+    else {
+        return Err(BadScenario(format!("--compare {}: not a sailtow bench report (--json)", new.display())).into());
+    };
+    let sails = usize::try_from(sails).unwrap_or(usize::MAX);
+    crate::gate::check_bench_baseline(&old_v, sails, rate)
+        .map_err(|e| BadScenario(format!("--baseline {}: {e}", old.display())))?;
+    let c = crate::gate::compare_bench(&old.display().to_string(), &old_v, &new_v, pct);
+    println!("{} compared {}", new.display(), c.table());
+    Ok(gate_status(Some(&c)))
+}
+
+/// Exit 7 naming each regressed figure, else 0.
+fn gate_status(comparison: Option<&crate::gate::Comparison>) -> std::process::ExitCode {
+    match comparison {
+        Some(c) if c.regressed().next().is_some() => {
+            let names: Vec<String> = c
+                .regressed()
+                .map(|f| format!("{} {:.6} → {:.6} (allowed {:.6})", f.name, f.old, f.new, f.allowed))
+                .collect();
+            eprintln!("bench: regressed against {}: {}", c.baseline, names.join("; "));
+            std::process::ExitCode::from(crate::gate::REGRESSION_EXIT_CODE)
+        }
+        _ => std::process::ExitCode::SUCCESS,
+    }
 }
 
 /// The tables: each rate against its floors, then lockstep throughput.

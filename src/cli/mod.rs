@@ -164,7 +164,10 @@ pub fn main() -> ExitCode {
             Ok(code) => return code,
             Err(e) => Err(e),
         },
-        Some(Command::Bench(a)) => bench::run_bench(&a),
+        Some(Command::Bench(a)) => match bench::run_bench(&a) {
+            Ok(code) => return code,
+            Err(e) => Err(e),
+        },
         Some(Command::HostCheck(a)) => host_check::run(&a),
         Some(Command::Montecarlo(a)) => montecarlo::run_mc(&a),
         Some(Command::Replay(a)) => replay::run(&a),

@@ -27,6 +27,7 @@ Exit status:
   3    miss rate above --max-miss-rate
   4    round-trip p99 above --max-p99-us
   5    both 3 and 4
+  7    every threshold met, but a figure regressed against --baseline by more than --max-regression
   130  interrupted by SIGINT or SIGTERM (everything measured so far is written; verdict \"interrupted\")
 
 Miss rate = (incomplete ticks + missed timer periods) / (ticks + missed timer periods): a tick is
@@ -45,8 +46,8 @@ pub struct SoakArgs {
     #[command(flatten)]
     pub input: ScenarioArgs,
     /// How long the loop runs: 90s, 10m, 1h, 1h30m or plain seconds; ticks = duration × loop.rate_hz.
-    #[arg(long, value_name = "DURATION", value_parser = duration_s)]
-    pub duration: f64,
+    #[arg(long, value_name = "DURATION", value_parser = duration_s, required_unless_present = "compare")]
+    pub duration: Option<f64>,
     /// One report per period (an intervals.csv row, a /proc sample of every process, the progress line).
     #[arg(long, value_name = "DURATION", default_value = "10s", value_parser = report_every_s)]
     pub report_every: f64,
@@ -59,6 +60,17 @@ pub struct SoakArgs {
     /// Fail (exit 4) when the round-trip p99 over the whole run is above U µs.
     #[arg(long, value_name = "U", value_parser = positive, allow_negative_numbers = true)]
     pub max_p99_us: Option<f64>,
+    /// A soak.json to compare with (needs --max-regression): the miss rate, the round trip's
+    /// p99/p50 and the worst interval's p99 over the run's; exit 7 when one is worse by more.
+    #[arg(long, value_name = "FILE", requires = "max_regression")]
+    pub baseline: Option<PathBuf>,
+    /// The change against --baseline allowed per figure, in % of its value, in [0, 1000].
+    #[arg(long, value_name = "PCT", value_parser = super::args::regression_pct, allow_negative_numbers = true, requires = "baseline")]
+    pub max_regression: Option<f64>,
+    /// With --baseline: run nothing, gate this stored soak.json instead (a CI job that keeps
+    /// its soak folders compares them so).
+    #[arg(long, value_name = "FILE", requires = "baseline")]
+    pub compare: Option<PathBuf>,
     /// Run id (default: a fresh one); service names are sailtow/<run id>/…
     #[arg(long)]
     pub run_id: Option<String>,
@@ -127,16 +139,30 @@ impl ProgressLine {
 /// # Errors
 /// Bad input ([`crate::load::BadScenario`], status 2), processes that fail, file errors.
 pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
+    if let (Some(new), Some(old), Some(pct)) = (&a.compare, &a.baseline, a.max_regression) {
+        return compare_reports(new, old, pct);
+    }
+    let duration = a.duration.unwrap_or_default();
     let base = a.input.load()?;
     crate::load::refuse_in_loop(&base, "sailtow soak")?;
-    if a.report_every > a.duration {
+    if a.report_every > duration {
         return Err(crate::load::BadScenario(format!(
             "invalid value for '--report-every': {} s is longer than --duration {} s: there would be no report",
-            a.report_every, a.duration
+            a.report_every, duration
         ))
         .into());
     }
-    let (ticks, sets) = crate::soak::plan(&base, a.duration)?;
+    let (ticks, sets) = crate::soak::plan(&base, duration)?;
+    // A bad baseline fails now, not after the soak.
+    let baseline = match (&a.baseline, a.max_regression) {
+        (Some(p), Some(pct)) => {
+            let old = crate::gate::read_baseline(p).map_err(crate::load::BadScenario)?;
+            crate::gate::check_soak_baseline(&old, base.sail.count, base.run_loop.rate_hz)
+                .map_err(|e| crate::load::BadScenario(format!("--baseline {}: {e}", p.display())))?;
+            Some((p.display().to_string(), old, pct))
+        }
+        _ => None,
+    };
     let mut input = a.input.clone();
     for s in &a.input.set {
         if let Some(k) = crate::soak::replaced_key(s)
@@ -156,11 +182,11 @@ pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     // SAFETY: isatty only inspects the descriptor.
     let tty = unsafe { libc::isatty(2) } == 1;
     let mut line =
-        ProgressLine { on: !a.quiet, tty, drawn: false, duration_s: a.duration, report_every_s: a.report_every };
+        ProgressLine { on: !a.quiet, tty, drawn: false, duration_s: duration, report_every_s: a.report_every };
     if !a.quiet {
         eprintln!(
             "soak {run_id}: {} ({ticks} ticks at {} Hz), {} sails, a report every {} s, into {}",
-            hms(a.duration, a.duration.fract() != 0.0),
+            hms(duration, duration.fract() != 0.0),
             s.run_loop.rate_hz,
             s.sail.count,
             a.report_every,
@@ -175,11 +201,12 @@ pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     line.finish();
     let plan = SoakPlan {
         run_id,
-        duration_s: a.duration,
+        duration_s: duration,
         report_every_s: a.report_every,
         ticks,
         max_miss_rate: a.max_miss_rate,
         max_p99_us: a.max_p99_us,
+        baseline,
     };
     let c = crate::soak::conclude(&plan, &s, &o, &out, sampler)?;
     if !a.quiet {
@@ -189,8 +216,34 @@ pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
         print_realtime(&o.rt, &out);
         print_processes(&c);
     }
+    if let Some(cmp) = &c.comparison {
+        println!("{}", cmp.table());
+    }
     println!("{}", verdict_line(a, &c, &dir));
     exit_status(&plan, &c, &out, &dir)
+}
+
+/// `--compare NEW --baseline OLD`: the gate on two stored soak.json files;
+/// 0, or 7 naming each regressed figure.
+fn compare_reports(new: &Path, old: &Path, pct: f64) -> anyhow::Result<ExitCode> {
+    let read = |flag: &str, p: &Path| {
+        crate::gate::read_baseline(p).map_err(|e| crate::load::BadScenario(e.replacen("--baseline", flag, 1)))
+    };
+    let (new_v, old_v) = (read("--compare", new)?, read("--baseline", old)?);
+    let sails = new_v.get("sails").and_then(serde_json::Value::as_u64).and_then(|n| usize::try_from(n).ok());
+    let (Some(sails), Some(rate)) = (sails, new_v["rate_hz"].as_f64()) else {
+        return Err(crate::load::BadScenario(format!("--compare {}: not a sailtow soak.json", new.display())).into());
+    };
+    crate::gate::check_soak_baseline(&old_v, sails, rate)
+        .map_err(|e| crate::load::BadScenario(format!("--baseline {}: {e}", old.display())))?;
+    let c = crate::gate::compare_soak(&old.display().to_string(), &old_v, &new_v, pct);
+    println!("{} compared {}", new.display(), c.table());
+    if c.regressed().next().is_some() {
+        let names: Vec<&str> = c.regressed().map(|f| f.name.as_str()).collect();
+        eprintln!("soak: regressed against {}: {}", c.baseline, names.join(", "));
+        return Ok(ExitCode::from(crate::gate::REGRESSION_EXIT_CODE));
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// The last line: the verdict and the figures it was made from.

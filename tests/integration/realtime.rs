@@ -163,7 +163,64 @@ fn bench_passes_realtime_settings_to_its_runs() {
     let run = read_json(&d.join("runs/full-1000-0/summary.json"));
     assert_eq!(run["realtime_settings"]["requested"]["timer_slack_ns"], 20000);
     assert_no_leftovers(&owned.folder(&d.join("runs/full-1000-0")));
+    bench_gate(&d, &json);
     std::fs::remove_dir_all(d).unwrap();
+}
+
+/// `bench --baseline … --max-regression PCT` on the report `json` of a
+/// real bench in `d`: stored, it passes against itself at 0 % and fails
+/// (exit 7, naming the ratio, its old and new value and the allowance)
+/// against a doctored copy; live, a bench gated against a baseline whose
+/// loop ran a million times faster than its floor exits 7 too, after
+/// measuring. Another setup or a file that is not a report: exit 2.
+fn bench_gate(d: &std::path::Path, json: &std::path::Path) {
+    let bin = env!("CARGO_BIN_EXE_sailtow");
+    let stored = |baseline: &std::path::Path, pct: &str| {
+        Command::new(bin)
+            .args(["bench", "--compare"])
+            .arg(json)
+            .arg("--baseline")
+            .arg(baseline)
+            .args(["--max-regression", pct])
+            .output()
+            .unwrap()
+    };
+    let text = |o: &std::process::Output| {
+        format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    };
+    let o = stored(json, "0");
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(!text(&o).contains("REGRESSED"), "{}", text(&o));
+    let mut fake = read_json(json);
+    fake["full_over_library_floor"]["lockstep"] = 1e6.into();
+    let doctored = d.join("doctored.json");
+    std::fs::write(&doctored, fake.to_string()).unwrap();
+    let o = stored(&doctored, "10");
+    assert_eq!(o.status.code(), Some(7), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("full_over_library_floor.lockstep 1000000.000000 → "), "{err}");
+    assert!(err.contains("(allowed 900000.000000)"), "{err}");
+    fake["sails"] = 6.into();
+    let other = d.join("other.json");
+    std::fs::write(&other, fake.to_string()).unwrap();
+    let o = stored(&other, "10");
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("6 sails"), "{}", text(&o));
+    // Live: the gate after a (short) measurement; the doctored sails are 2.
+    let live = Command::new(bin)
+        .args(["bench", "--rate-hz", "1000", "--duration-s", "0.05", "--rounds", "1", "--lockstep-ticks", "200"])
+        .args(["--set", "sail.count=2", "--baseline"])
+        .arg(&doctored)
+        .args(["--max-regression", "10", "--out"])
+        .arg(d.join("gate-runs"))
+        .arg("--json")
+        .arg(d.join("gated.json"))
+        .output()
+        .unwrap();
+    assert_eq!(live.status.code(), Some(7), "{}", text(&live));
+    let gated = read_json(&d.join("gated.json"));
+    let figs = gated["baseline_comparison"]["figures"].as_array().unwrap();
+    assert!(figs.iter().any(|f| f["name"] == "full_over_library_floor.lockstep" && f["regressed"] == true), "{gated}");
 }
 
 #[test]

@@ -251,3 +251,71 @@ fn bad_soak_flags_exit_2_naming_the_flag_and_value() {
     }
     std::fs::remove_dir_all(d).unwrap();
 }
+
+/// `--baseline … --max-regression PCT`: a soak gated against a doctored
+/// baseline (a tail and an interval spread no real run has) exits 7 and
+/// names each figure with its old and new value and the allowance; its
+/// own soak.json, as a baseline, passes the stored comparison at 0 %; a
+/// baseline of another setup, or one that is not a soak.json, is refused
+/// at once (exit 2).
+#[test]
+fn a_doctored_baseline_fails_the_soak_gate_and_the_real_one_passes() {
+    let _g = ipc_lock();
+    let d = scratch("soak-gate");
+    let run = d.join("run");
+    std::fs::create_dir_all(&d).unwrap();
+    let id = format!("soakgate-{}", std::process::id());
+    // A baseline whose p99 equals its p50 and whose worst interval is a
+    // hundredth of its p99: any real soak is worse on both.
+    let doctored = d.join("doctored.json");
+    let fake = serde_json::json!({"sails": 2, "rate_hz": 1000.0, "measured": {
+        "miss_rate": 1.0, "ticks": 1000, "round_trip_p50_us": 100.0, "round_trip_p99_us": 100.0,
+        "worst_interval_p99_us": 1.0}});
+    std::fs::write(&doctored, fake.to_string()).unwrap();
+    let base = ["--duration", "1s", "--report-every", "0.5s", "--baseline"];
+    let (o, owned) =
+        soak(&run, &id, &[base.as_slice(), &[doctored.to_str().unwrap(), "--max-regression", "0"]].concat());
+    let out = text(&o);
+    assert_eq!(o.status.code(), Some(7), "{out}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("soak regressed: "), "{out}");
+    let j = read_json(&run.join("soak.json"));
+    assert_eq!((j["verdict"].as_str(), j["exit_code"].as_u64()), (Some("regressed"), Some(7)), "{j}");
+    let figs = j["baseline_comparison"]["figures"].as_array().unwrap();
+    let regressed: Vec<&str> =
+        figs.iter().filter(|f| f["regressed"] == true).map(|f| f["name"].as_str().unwrap()).collect();
+    // The miss rate of 1 cannot be beaten; the two shapes are.
+    assert_eq!(regressed, ["round_trip_p99_over_p50", "worst_interval_p99_over_p99"], "{out}");
+    assert!(out.contains("round_trip_p99_over_p50") && out.contains("REGRESSED"), "{out}");
+    assert_no_leftovers(&owned);
+    // The real soak.json against itself, stored: every figure equal, exit 0.
+    let soak_json = run.join("soak.json");
+    let (sj, dj) = (soak_json.to_str().unwrap(), doctored.to_str().unwrap());
+    let gate = |baseline: &str, pct: &str| {
+        super::sailtow(&["soak", "--compare", sj, "--baseline", baseline, "--max-regression", pct])
+    };
+    let o = gate(sj, "0");
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).matches(" ok").count() >= 3, "{}", text(&o));
+    let o = gate(dj, "0");
+    assert_eq!(o.status.code(), Some(7), "{}", text(&o));
+    // Refused before anything runs: another setup, not a soak.json, a bad
+    // percentage, --max-regression without --baseline.
+    let other = d.join("other.json");
+    std::fs::write(
+        &other,
+        serde_json::json!({"sails": 6, "rate_hz": 1000.0, "measured": {"miss_rate": 0.0}}).to_string(),
+    )
+    .unwrap();
+    let o = gate(other.to_str().unwrap(), "10");
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("6 sails"), "{}", text(&o));
+    let o = gate(d.join("absent.json").to_str().unwrap(), "10");
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("absent.json"), "{}", text(&o));
+    let o = gate(sj, "-5");
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("from 0 to 1000"), "{}", text(&o));
+    let o = super::sailtow(&["soak", "--duration", "1s", "--max-regression", "5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    std::fs::remove_dir_all(d).unwrap();
+}
