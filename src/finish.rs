@@ -235,6 +235,7 @@ mod tests {
             failures: vec!["sail 1 exited".into()],
             cleanups: 1,
             interrupted: false,
+            timed_out: false,
             sail_failed: false,
             restarts: vec![0, 1],
             events: vec![crate::orchestrate::SupervisionEvent {

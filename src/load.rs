@@ -16,15 +16,23 @@ pub struct BadScenario(pub String);
 /// # Errors
 /// [`BadScenario`] for unreadable or invalid files.
 pub fn load_scenario(path: Option<&Path>, set: &[String]) -> anyhow::Result<Scenario> {
-    let (text, name) = match path {
+    let (text, name) = scenario_text(path)?;
+    parse_with_overrides(&text, &name, set).map_err(|e| BadScenario(e.to_string()).into())
+}
+
+/// The scenario file's text and name (or the embedded default's).
+///
+/// # Errors
+/// [`BadScenario`] for an unreadable file.
+pub fn scenario_text(path: Option<&Path>) -> Result<(String, String), BadScenario> {
+    Ok(match path {
         Some(p) => (
             std::fs::read_to_string(p)
                 .map_err(|e| BadScenario(format!("cannot read scenario file {}: {e}", p.display())))?,
             p.display().to_string(),
         ),
         None => (DEFAULT_SCENARIO_TOML.to_string(), DEFAULT_SCENARIO_NAME.to_string()),
-    };
-    parse_with_overrides(&text, &name, set).map_err(|e| BadScenario(e.to_string()).into())
+    })
 }
 
 /// Refuse a scenario that the process loop (`sailtow run`, `soak`,

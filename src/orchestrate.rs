@@ -47,6 +47,10 @@ pub struct RunOptions {
     pub external_sails: Vec<usize>,
     /// How long the plant waits for every sail to connect [s].
     pub connect_timeout_s: f64,
+    /// Wall time after which the orchestrator stops the plant (SIGTERM, so
+    /// it writes what it measured) and reports [`RunOutcome::timed_out`]
+    /// (Monte Carlo's `--case-timeout-s`) [s]; None: no limit.
+    pub wall_limit_s: Option<f64>,
 }
 
 impl RunOptions {
@@ -79,8 +83,20 @@ impl RunOptions {
             peer_timeout_s: s.run_loop.peer_timeout_s,
             external_sails: Vec::new(),
             connect_timeout_s: s.run_loop.connect_timeout_s,
+            wall_limit_s: None,
         })
     }
+}
+
+/// A run that passed its [`RunOptions::wall_limit_s`]: the orchestrator
+/// stopped it (what it measured is in its run folder).
+#[derive(Debug, thiserror::Error)]
+#[error("run {run_id} passed its wall limit of {limit_s} s and was stopped")]
+pub struct WallLimit {
+    /// The run.
+    pub run_id: String,
+    /// The limit [s].
+    pub limit_s: f64,
 }
 
 /// One supervision event (also a row of supervision.csv).
@@ -136,6 +152,9 @@ pub struct RunOutcome {
     pub cleanups: u64,
     /// SIGINT/SIGTERM reached the orchestrator.
     pub interrupted: bool,
+    /// The run passed [`RunOptions::wall_limit_s`] and the orchestrator
+    /// stopped the plant.
+    pub timed_out: bool,
     /// The orchestrator stopped the plant because a sail process failed
     /// and was not restarted (summary.json `ended_by = "sail_failed"`).
     pub sail_failed: bool,
@@ -239,7 +258,7 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
     run.event("plant".into(), "exit", plant_st.to_string());
     run.wait_for_sails(plant_st)?;
     run.cleanups += cleanup_dead_nodes(&run.node);
-    if !plant_st.success() && !run.interrupted {
+    if !plant_st.success() && !run.interrupted && !run.timed_out {
         run.failures.push(format!("the plant exited with {plant_st}"));
     }
     Ok(run.outcome(plant_st))
@@ -285,6 +304,7 @@ struct Supervision<'a> {
     sail_status: Vec<Option<ExitStatus>>,
     failures: Vec<String>,
     interrupted: bool,
+    timed_out: bool,
     sail_failed: bool,
     /// Restarts per sail process (each of its sails counts them).
     group_restarts: Vec<u64>,
@@ -339,6 +359,7 @@ impl<'a> Supervision<'a> {
             sail_status: vec![None; o.sails],
             failures: Vec::new(),
             interrupted: false,
+            timed_out: false,
             sail_failed: false,
             group_restarts: vec![0; n],
             streak: vec![0; n],
@@ -364,6 +385,20 @@ impl<'a> Supervision<'a> {
             self.interrupted = true;
             terminate(&mut self.plant);
         }
+        if let Some(limit_s) = self.o.wall_limit_s
+            && !self.timed_out
+            && self.start.elapsed_s() > limit_s
+        {
+            // Stopped as an interrupted run is (no restart, what was
+            // measured written), and told apart from one. The sails are
+            // told too, so that none waits out its peer timeout.
+            self.timed_out = true;
+            self.event("plant".into(), "killed", format!("SIGTERM: the run passed its wall limit of {limit_s} s"));
+            terminate(&mut self.plant);
+            for c in self.procs.iter_mut().flatten() {
+                terminate(c);
+            }
+        }
         if let Some(st) = self.plant.try_wait().context("waiting for the plant")? {
             return Ok(Some(st));
         }
@@ -373,7 +408,10 @@ impl<'a> Supervision<'a> {
             {
                 self.sail_exited(gi, st)?;
             }
-            if self.restart_due_s[gi].is_some_and(|due| self.start.elapsed_s() >= due) && !self.interrupted {
+            if self.restart_due_s[gi].is_some_and(|due| self.start.elapsed_s() >= due)
+                && !self.interrupted
+                && !self.timed_out
+            {
                 self.restart_due_s[gi] = None;
                 self.restart(gi)?;
             }
@@ -405,7 +443,7 @@ impl<'a> Supervision<'a> {
         self.cleanups += cleanup_dead_nodes(&self.node);
         self.event(self.names[gi].clone(), "exit", st.to_string());
         // Exit 0 is a sail that got STOP (the plant is finishing).
-        if self.interrupted || st.success() {
+        if self.interrupted || self.timed_out || st.success() {
             return Ok(());
         }
         let sv = &self.o.supervision;
@@ -482,7 +520,7 @@ impl<'a> Supervision<'a> {
                         self.sail_status[*i] = Some(st);
                     }
                     self.event(self.names[gi].clone(), "exit", st.to_string());
-                    if !st.success() && !self.interrupted && plant_st.success() {
+                    if !st.success() && !self.interrupted && !self.timed_out && plant_st.success() {
                         self.failures.push(format!("{} exited with {st}", self.names[gi]));
                     }
                     break;
@@ -514,6 +552,7 @@ impl<'a> Supervision<'a> {
             failures: self.failures,
             cleanups: self.cleanups,
             interrupted: self.interrupted,
+            timed_out: self.timed_out,
             sail_failed: self.sail_failed,
             restarts,
             events: self.events,

@@ -279,6 +279,12 @@ impl Plant {
 pub trait SimObserver: TickSink {
     /// Progress: steps done of total.
     fn progress(&mut self, _done: u64, _total: u64) {}
+    /// Asked right after each [`progress`](Self::progress) report: true
+    /// ends the run there (Monte Carlo's case timeout). The summary is then
+    /// of the steps done, and the caller that asked throws it away.
+    fn stop(&mut self) -> bool {
+        false
+    }
 }
 
 /// An observer that ignores everything.
@@ -360,6 +366,9 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
         }
         if k % progress_every == 0 {
             obs.progress(k, setup.n_steps);
+            if obs.stop() {
+                break;
+            }
         }
     }
     // The last row: the commands at the final (sensed) state, not applied.

@@ -117,6 +117,20 @@ pub fn sails(s: &str) -> Result<u32, String> {
     }
 }
 
+/// A Monte Carlo case's wall-time limit in (0, 2592000] s (30 days, the
+/// longest realtime run).
+pub fn case_timeout_s(s: &str) -> Result<f64, String> {
+    ranged(s, Bound::Excl(0.0), Bound::Incl(2_592_000.0))
+}
+
+/// Retries of a Monte Carlo case, 0 ..= 100.
+pub fn retries(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(n) if n <= 100 => Ok(n),
+        _ => Err(format!("must be a whole number of retries from 0 to 100, got {s}")),
+    }
+}
+
 /// A number of worker threads, 1 ..= 256.
 pub fn jobs(s: &str) -> Result<usize, String> {
     match s.trim().parse::<usize>() {

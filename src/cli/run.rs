@@ -192,7 +192,9 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
 /// the table (or, quiet, the folder). Returns summary.json as written.
 ///
 /// # Errors
-/// Failed or interrupted processes (after writing everything), file errors.
+/// Failed or interrupted processes (after writing everything), file
+/// errors; [`crate::orchestrate::WallLimit`] for a run that passed
+/// `o.wall_limit_s`.
 pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> anyhow::Result<LoopSummary> {
     let dir = &o.out_dir;
     let out = orchestrate(o)?;
@@ -208,6 +210,11 @@ pub fn execute(o: &RunOptions, s: &crate::scenario::Scenario, quiet: bool) -> an
             print_realtime(&o.rt, &out);
             println!("run folder: {}", dir.display());
         }
+    }
+    if out.timed_out {
+        return Err(
+            crate::orchestrate::WallLimit { run_id: o.run_id.clone(), limit_s: o.wall_limit_s.unwrap_or(0.0) }.into()
+        );
     }
     if !out.failures.is_empty() {
         bail!("run {} failed: {}", o.run_id, out.failures.join("; "));

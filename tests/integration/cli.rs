@@ -456,7 +456,9 @@ fn montecarlo_aggregates_seeds_and_any_one_can_be_rerun() {
     let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len(), 4);
     assert_eq!(rows.iter().map(|r| r[0]).collect::<Vec<_>>(), vec!["10", "11", "12", "13"]);
-    let hashes: std::collections::BTreeSet<&str> = rows.iter().map(|r| *r.last().unwrap()).collect();
+    // The columns: seed, five figures, the trajectory hash, the status.
+    assert!(rows.iter().all(|r| r.len() == 9 && r[8] == "ok"), "{csv}");
+    let hashes: std::collections::BTreeSet<&str> = rows.iter().map(|r| r[7]).collect();
     assert_eq!(hashes.len(), 4, "each seed gives its own trajectory");
     // Seed 12 re-run alone gives the same bits.
     let one = d.join("one");
@@ -473,7 +475,7 @@ fn montecarlo_aggregates_seeds_and_any_one_can_be_rerun() {
     assert!(o.status.success());
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(one.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(v["trajectory_hash"].as_str().unwrap(), *rows[2].last().unwrap());
+    assert_eq!(v["trajectory_hash"].as_str().unwrap(), rows[2][7]);
     assert!(d.join("min_pair_distance.svg").exists() && d.join("min_pair_distance_hist.svg").exists());
     std::fs::remove_dir_all(d).unwrap();
 }

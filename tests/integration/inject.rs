@@ -251,7 +251,7 @@ fn montecarlo_over_the_full_loop_equals_the_in_process_one_in_lockstep() {
     assert_eq!(csv[0], csv[1], "each seed's loop run equals its in-process run bit for bit");
     assert!(d.join("loop/seed-1/summary.json").is_file() && d.join("loop/seed-2/faults.csv").is_file());
     let hashes: std::collections::BTreeSet<&str> =
-        csv[0].lines().skip(1).map(|l| l.rsplit(',').next().unwrap()).collect();
+        csv[0].lines().skip(1).map(|l| l.split(',').nth(7).unwrap()).collect();
     assert_eq!(hashes.len(), 2, "the noise seed changes the run");
     assert_no_leftovers(&owned.folder(&d.join("loop/seed-1")).folder(&d.join("loop/seed-2")));
     std::fs::remove_dir_all(d).unwrap();

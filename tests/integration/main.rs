@@ -15,6 +15,9 @@
 //! - `garbage`: every subcommand, flag (from clap) and scenario key (from
 //!   the schema) with extreme and garbage values: each case ends in time,
 //!   with no panic, abort or signal, and a documented exit status.
+//! - `montecarlo`: Monte Carlo across machines: `--shard K/N` processes
+//!   merged (`montecarlo merge`) equal one run, file for file; what the
+//!   merge refuses; case timeouts and retries; `--dry-run`.
 //! - `regress`: golden files (tests/data/regress): the trajectory hash and
 //!   key figures of the loose, tight and rehearsal examples, sim and
 //!   lockstep; `SAILTOW_REGEN=1` rewrites them (README).
@@ -23,6 +26,7 @@ mod cli;
 mod garbage;
 mod inject;
 mod leaks;
+mod montecarlo;
 mod python;
 mod realtime;
 mod regress;
