@@ -567,12 +567,12 @@ impl SimObserver for Deadline {
     }
 }
 
-/// One in-process case: tried until it ends within the limit, at most
-/// 1 + retries times.
-fn sim_case(scenario: Option<&Path>, set: &[String], seed: u64, policy: CasePolicy) -> anyhow::Result<Case> {
+/// One in-process case of the scenario (`text`, `name`): tried until it
+/// ends within the limit, at most 1 + retries times.
+fn sim_case((text, name): (&str, &str), set: &[String], seed: u64, policy: CasePolicy) -> anyhow::Result<Case> {
     let mut set = set.to_vec();
     set.extend(seed_sets(seed));
-    let s = load_scenario(scenario, &set)?;
+    let s = crate::scenario::parse_with_overrides(text, name, &set).map_err(|e| BadScenario(e.to_string()))?;
     let setup = Setup::from_scenario(&s);
     let watch = crate::clock::Stopwatch::start();
     for attempt in 1..=policy.retries + 1 {
@@ -589,7 +589,9 @@ fn sim_case(scenario: Option<&Path>, set: &[String], seed: u64, policy: CasePoli
     Ok(Case { row: McRow::not_done(seed, Status::Timeout), attempts: policy.retries + 1, wall_s: watch.elapsed_s() })
 }
 
-/// The in-process simulation of every seed, on `jobs` threads.
+/// The in-process simulation of every seed, on `jobs` threads, of the
+/// scenario file as read once (a file that changes while a campaign runs
+/// changes none of its cases).
 ///
 /// # Errors
 /// Scenario problems, a run that is not finite.
@@ -601,12 +603,14 @@ pub fn sim_runs(
     policy: CasePolicy,
 ) -> anyhow::Result<Vec<Case>> {
     let chunk = seeds.len().div_ceil(jobs.max(1)).max(1);
+    let (text, name) = scenario_text(scenario)?;
+    let input = (text.as_str(), name.as_str());
     let cases = std::thread::scope(|sc| {
         let hs: Vec<_> = seeds
             .chunks(chunk)
             .map(|c| {
                 sc.spawn(move || {
-                    c.iter().map(|seed| sim_case(scenario, set, *seed, policy)).collect::<anyhow::Result<Vec<_>>>()
+                    c.iter().map(|seed| sim_case(input, set, *seed, policy)).collect::<anyhow::Result<Vec<_>>>()
                 })
             })
             .collect();

@@ -10,7 +10,9 @@
 use super::default_jobs;
 use super::sim::{ScenarioArgs, run_dir};
 use crate::load::BadScenario;
-use crate::montecarlo::{Aggregate, Case, McRow, Shard, ShardManifest, Status, seed_list, seed_sets, seeds_named};
+use crate::montecarlo::{
+    Aggregate, Case, McRow, Shard, ShardManifest, Status, seed_list, seed_sets, seeds_named, sh_quote,
+};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
@@ -244,8 +246,8 @@ fn print_aggregate(m: &ShardManifest, how: &str, agg: Option<&Aggregate>, rows: 
         }
     }
     let worst = s.worst_seed;
-    let mut again: Vec<String> = m.scenario.iter().map(|p| p.display().to_string()).collect();
-    again.extend(m.set.iter().chain(&seed_sets(worst)).map(|s| format!("--set {s}")));
+    let mut again: Vec<String> = m.scenario.iter().map(|p| sh_quote(&p.display().to_string())).collect();
+    again.extend(m.set.iter().chain(&seed_sets(worst)).map(|s| format!("--set {}", sh_quote(s))));
     println!(
         "  worst seed {worst}: re-run with `sailtow {} {}`",
         if m.full_loop { "run" } else { "sim" },

@@ -89,6 +89,12 @@ fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The folder of a finished `sailtow montecarlo` run (a shard, 1 of 1) for
+/// `montecarlo merge`, beside the recorded run.
+fn mc_shard(recorded: &Path) -> PathBuf {
+    recorded.with_file_name("mc-shard")
+}
+
 /// Valid arguments for the command at `path` (`["design", "tight"]`), with
 /// short-run settings, as (argument id, token) pairs; `{case}` stands for
 /// the case's folder and `{n}` for its number. An argument under test
@@ -130,6 +136,7 @@ fn base(path: &[&str], recorded: &Path) -> Vec<(&'static str, String)> {
             ("set", "--set=run.duration_s=50".into()),
             ("set", "--set=sail.count=2".into()),
         ],
+        ["montecarlo", "merge"] => vec![out, ("dirs", mc_shard(recorded).display().to_string())],
         ["replay"] => vec![out, ("run_dir", recorded.display().to_string()), ("quiet", "--quiet".into())],
         ["scenario", "check"] => vec![("file", root().join("config/loose.toml").display().to_string())],
         ["plant"] => vec![
@@ -377,6 +384,23 @@ fn every_flag_and_key_with_garbage_ends_in_time_with_a_documented_status() {
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     owned = owned.folder(&recorded);
+    // A Monte Carlo folder for `sailtow montecarlo merge`.
+    let shard = mc_shard(&recorded);
+    let o = sailtow_owned(
+        &mut owned,
+        &[
+            "montecarlo",
+            "--seeds",
+            "2",
+            "--out",
+            shard.to_str().unwrap(),
+            "--set",
+            "run.duration_s=50",
+            "--set",
+            "sail.count=2",
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let mut cases = Vec::new();
     let sailtow_exe: &'static str = env!("CARGO_BIN_EXE_sailtow");
@@ -394,6 +418,11 @@ fn every_flag_and_key_with_garbage_ends_in_time_with_a_documented_status() {
         "sailtow design tight --p=inf",
         "sailtow scenario check <file>",
         "sailtow replay <run_dir>",
+        "sailtow montecarlo --shard=1,,2",
+        "sailtow montecarlo --case-timeout-s=1e-300",
+        "sailtow montecarlo --dry-run",
+        "sailtow montecarlo merge <dirs>",
+        "sailtow montecarlo merge --out=",
         "sailtow plant --report-every-s=1e300",
         "sailtow-floor run --sails=1e300",
         "sailtow-plant --report-every-s=nan",
