@@ -82,6 +82,9 @@ pub struct IpcPlantPort {
     /// Per sail, the pid of the process holding its control publisher, as
     /// last found ([`IpcPlantPort::control_publisher_pid`]).
     sail_pids: Vec<Option<i32>>,
+    /// `faults.lost_state_notify`: states go out without notifying the
+    /// sails (their polls find them).
+    lose_notify: bool,
 }
 
 impl IpcPlantPort {
@@ -163,7 +166,15 @@ impl IpcPlantPort {
             armed_ns: u64::MAX / 2,
             timed_out: false,
             sail_pids: vec![None; n],
+            lose_notify: false,
         })
+    }
+
+    /// Publish every state without notifying the sails' event
+    /// (`faults.lost_state_notify`): a lost wake-up for every sail on every
+    /// tick, which each sail's poll period ends.
+    pub fn lose_state_notifications(&mut self) {
+        self.lose_notify = true;
     }
 
     /// The pid of the process that holds sail `i`'s control publisher
@@ -245,7 +256,9 @@ impl PlantPort for IpcPlantPort {
         let name = &self.st_name;
         let sample = ipc(self.publisher.loan_uninit(), || format!("loan on {name}"))?;
         ipc(sample.write_payload(*state).send(), || format!("send on {name}"))?;
-        ipc(self.notifier.notify(), || format!("notify {name}"))?;
+        if !self.lose_notify {
+            ipc(self.notifier.notify(), || format!("notify {name}"))?;
+        }
         Ok(())
     }
 

@@ -107,6 +107,9 @@ pub fn run_plant_with(o: &PlantOptions, hooks: &mut impl LoopHooks) -> Result<Lo
     let setup = Setup::from_scenario(&o.scenario);
     let lc = &o.loop_cfg;
     let mut port = IpcPlantPort::create(&o.run_id, setup.initial.len())?;
+    if o.scenario.faults.lost_state_notify {
+        port.lose_state_notifications();
+    }
     let connected = port.wait_connected(&o.run_id, lc.connect_timeout_s);
     Ok(run_paced_after(&mut port, &setup, o, hooks, connected)?.0)
 }

@@ -542,6 +542,9 @@ pub struct FaultsSection {
     /// event never fires for them, so each of their controls is found by
     /// the plant's poll (a lost wake-up on every tick they answer last).
     pub lost_notify_sails: Option<Vec<usize>>,
+    /// The plant publishes its states without notifying the sails: each
+    /// sail's poll finds them (a lost wake-up for every sail, every tick).
+    pub lost_state_notify: bool,
 }
 
 fn listed(v: Option<&Vec<usize>>, i: usize, default: bool) -> bool {
@@ -578,6 +581,7 @@ impl FaultsSection {
     #[must_use]
     pub fn is_active(&self, n: usize) -> bool {
         self.clock_jitter_us > 0.0
+            || self.lost_state_notify
             || (0..n)
                 .any(|i| self.delays(i) || self.drops(i) || self.freezes(i) || self.crashes(i) || self.loses_notify(i))
     }
@@ -670,6 +674,7 @@ impl Scenario {
             crash_sails: None,
             clock_jitter_us: 0.0,
             lost_notify_sails: None,
+            lost_state_notify: false,
             ..s.faults.clone()
         };
         s

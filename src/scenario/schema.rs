@@ -651,6 +651,13 @@ pub const SCHEMA: &[KeySpec] = &[
         "",
         "sails whose controls go out without notifying the plant (a lost wake-up: the plant's poll finds them)",
     ),
+    key(
+        "faults.lost_state_notify",
+        KeyKind::Bool,
+        KeyDefault::Bool(false),
+        "",
+        "the plant publishes its states without notifying the sails (a lost wake-up: each sail's poll finds them)",
+    ),
 ];
 
 /// The key at `path`, if there is one.

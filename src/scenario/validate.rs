@@ -1069,6 +1069,7 @@ fn build_faults(c: &Checked) -> FaultsSection {
         crash_at_tick: c.tick("faults.crash_at_tick"),
         clock_jitter_us: c.float("faults.clock_jitter_us"),
         lost_notify_sails: c.opt_sails("faults.lost_notify_sails"),
+        lost_state_notify: c.flag("faults.lost_state_notify"),
     }
 }
 

@@ -383,6 +383,42 @@ fn a_lost_notification_is_found_by_the_poll_on_every_tick() {
     std::fs::remove_dir_all(d).unwrap();
 }
 
+/// Every wait of a sail polls: with `faults.lost_state_notify` the plant
+/// never signals the sails' event, so each sail finds every state (and the
+/// final STOP) by its own poll, and the lockstep run completes every tick
+/// and equals sim. A sail wait without a poll would never see a state and
+/// the run would end at the peer timeout.
+#[test]
+fn unannounced_states_are_found_by_every_sails_poll() {
+    let _g = ipc_lock();
+    let d = scratch("loststate");
+    let mut owned = Owned::new();
+    let ticks = 100_u64;
+    let sets = [
+        "--set",
+        "loop.mode=lockstep",
+        "--set",
+        "sail.count=2",
+        "--set",
+        "loop.ticks=100",
+        "--set",
+        "faults.lost_state_notify=true",
+    ];
+    let run = d.join("run");
+    let o = sailtow_owned(&mut owned, &[["run", "--quiet", "--out", run.to_str().unwrap()].as_slice(), &sets].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&run);
+    assert_eq!(u(&s["counts"]["ticks"]), ticks);
+    assert_eq!(u(&s["counts"]["complete"]), ticks);
+    assert_eq!(s["ended_by"], "completed");
+    let sim = d.join("sim");
+    let o = sailtow_owned(&mut owned, &[["sim", "--quiet", "--out", sim.to_str().unwrap()].as_slice(), &sets].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(s["trajectory_hash"], summary(&sim)["trajectory_hash"]);
+    assert_no_leftovers(&owned.folder(&run));
+    std::fs::remove_dir_all(d).unwrap();
+}
+
 #[test]
 fn a_million_lockstep_ticks_without_a_long_stall() {
     let _g = ipc_lock();
