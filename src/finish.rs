@@ -94,8 +94,9 @@ pub fn augment_summary(
 }
 
 /// Everything a loop run writes after its processes ended:
-/// supervision.csv, the orchestrator's part of summary.json, the plots.
-/// Returns the summary; None if the plant wrote none.
+/// supervision.csv, the orchestrator's part of summary.json, the plots,
+/// run.mcap ([`write_recording`]). Returns the summary; None if the plant
+/// wrote none.
 ///
 /// # Errors
 /// File errors.
@@ -109,7 +110,32 @@ pub fn finish_run(dir: &Path, s: &Scenario, o: &RunOptions, out: &RunOutcome) ->
         }
         plots::latency_plot(dir, &plots::LATENCY_TAGS)?;
     }
+    write_recording(dir, s, &o.run_id)?;
     Ok(summary)
+}
+
+/// run.mcap of a run folder whose files are complete (`crate::recording`):
+/// after the run, never on the tick thread. Nothing when the folder has no
+/// trajectory.csv (the plant never started).
+///
+/// # Errors
+/// A malformed run-folder file or a write error.
+pub fn write_recording(dir: &Path, s: &Scenario, run_id: &str) -> anyhow::Result<()> {
+    if !dir.join("trajectory.csv").is_file() {
+        return Ok(());
+    }
+    let meta = [
+        ("run_id", run_id.to_string()),
+        ("scenario", s.name.clone()),
+        ("sails", s.sail.count.to_string()),
+        ("dt_s", s.dynamics.dt_s.to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    crate::recording::write_run_mcap(dir, s.sail.count, s.dynamics.dt_s, &meta)
+        .with_context(|| format!("cannot record {}", dir.join(crate::recording::RECORDING_FILE).display()))?;
+    Ok(())
 }
 
 /// What timing and injection cost the formation: a run's figures against

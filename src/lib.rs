@@ -63,6 +63,8 @@ pub mod node;
 pub mod orchestrate;
 /// /proc readings: RSS, faults, context switches, real-time settings.
 pub mod procfs;
+/// run.mcap: the run folder as one MCAP recording (Foxglove), written after the run.
+pub mod recording;
 /// Real-time settings each process applies to itself.
 pub mod rt;
 /// Every file of a run folder: format, writer, reader.

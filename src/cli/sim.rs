@@ -191,6 +191,7 @@ pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;
     let plots = write_plots(&dir, &s, &rec.rows, &setup.targets)?;
+    crate::finish::write_recording(&dir, &s, "sim")?;
     if let Some(e) = summary.not_finite_error() {
         anyhow::bail!("scenario {}: {e}; run folder {}", s.name, dir.display());
     }
