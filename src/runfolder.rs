@@ -12,6 +12,7 @@
 //! | `supervision.csv` | run, soak (`finish::write_supervision`) | [`SUPERVISION_HEADER`] |
 //! | `procs.csv`, `soak.json` | soak (`soak::Sampler`, `soak::conclude`) | [`PROCS_HEADER`], [`SOAK_FILE`] |
 //! | `*.svg` | sim, run, soak (`finish::plots`) | SVG |
+//! | `run.mcap` | sim, run, soak, replay (`finish::write_recording`), after the run, from the files above | MCAP (`crate::recording`) |
 //!
 //! One trajectory writer serves `sim` and the plant, so "lockstep equals
 //! sim byte for byte" holds by construction.

@@ -18,6 +18,9 @@
 //! - `montecarlo`: Monte Carlo across machines: `--shard K/N` processes
 //!   merged (`montecarlo merge`) equal one run, file for file; what the
 //!   merge refuses; case timeouts and retries; `--dry-run`.
+//! - `recording`: run.mcap of sim and of a lockstep run with faults, read
+//!   by the Python `mcap` package (PyPI, the venv of `python`), message
+//!   counts against the CSV files.
 //! - `regress`: golden files (tests/data/regress): the trajectory hash and
 //!   key figures of the loose, tight and rehearsal examples, sim and
 //!   lockstep; `SAILTOW_REGEN=1` rewrites them (README).
@@ -29,6 +32,7 @@ mod leaks;
 mod montecarlo;
 mod python;
 mod realtime;
+mod recording;
 mod regress;
 mod reliability;
 mod run_loop;

@@ -10,7 +10,7 @@
 //! model.
 //!
 //! The test installs what it needs: a venv under `target/pyvenv` with
-//! `iceoryx2==0.10.0` from PyPI. Without python3 or without PyPI it fails
+//! `iceoryx2==0.10.0` from PyPI (and `mcap`, for `recording`). Without python3 or without PyPI it fails
 //! with a message saying so; it never skips.
 
 use super::leaks::Owned;
@@ -21,6 +21,8 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 const IOX2_PY: &str = "iceoryx2==0.10.0";
+/// The Python MCAP reader the recording test reads run.mcap with.
+pub const MCAP_PY: &str = "mcap==1.6.0";
 /// The loose runs: the embedded example, 600 ticks.
 const SETS: [&str; 2] = ["loop.mode=lockstep", "run.duration_s=600"];
 const TICKS: u64 = 600;
@@ -36,20 +38,21 @@ fn output_text(o: &std::process::Output) -> String {
     format!("stdout:\n{}\nstderr:\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
-/// `python -c` in the venv: is iceoryx2 0.10.0 importable?
-fn iceoryx2_importable(python: &Path) -> bool {
+/// `python -c check` in the venv: does it pass (the package importable, at its version)?
+fn importable(python: &Path, check: &str) -> bool {
     Command::new(python)
-        .args(["-c", "import importlib.metadata as m, iceoryx2; v = m.version('iceoryx2'); assert v == '0.10.0', v"])
+        .args(["-c", check])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status()
         .is_ok_and(|s| s.success())
 }
 
-/// The venv's python, with iceoryx2 0.10.0 installed (made on first use,
-/// once: the tests of this file run in parallel threads, and one must not
-/// see a half-made venv while another makes it).
-fn python_with_iceoryx2() -> PathBuf {
+/// The venv's python, with `spec` installed from PyPI unless `check`
+/// passes already (made on first use, once: the tests run in parallel
+/// threads, and one must not see a half-made venv while another makes
+/// it, nor pip run twice at once).
+fn venv_python_with(spec: &str, check: &str) -> PathBuf {
     static MADE: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _made = MADE.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let venv = manifest_dir().join("target").join("pyvenv");
@@ -61,20 +64,36 @@ fn python_with_iceoryx2() -> PathBuf {
         });
         assert!(o.status.success(), "python3 -m venv {} failed\n{}", venv.display(), output_text(&o));
     }
-    if !iceoryx2_importable(&python) {
+    if !importable(&python, check) {
         let o = Command::new(&python)
-            .args(["-m", "pip", "install", "--disable-pip-version-check", "--timeout", "30", IOX2_PY])
+            .args(["-m", "pip", "install", "--disable-pip-version-check", "--timeout", "30", spec])
             .output()
             .expect("the venv's pip runs");
         assert!(
             o.status.success(),
-            "could not pip install {IOX2_PY} into {} (is PyPI reachable from here?)\n{}",
+            "could not pip install {spec} into {} (is PyPI reachable from here?)\n{}",
             venv.display(),
             output_text(&o)
         );
-        assert!(iceoryx2_importable(&python), "{IOX2_PY} was installed into {} but does not import", venv.display());
+        assert!(importable(&python, check), "{spec} was installed into {} but does not import", venv.display());
     }
     python
+}
+
+/// The venv's python, with iceoryx2 0.10.0 installed.
+fn python_with_iceoryx2() -> PathBuf {
+    venv_python_with(
+        IOX2_PY,
+        "import importlib.metadata as m, iceoryx2; v = m.version('iceoryx2'); assert v == '0.10.0', v",
+    )
+}
+
+/// The venv's python, with the MCAP reader [`MCAP_PY`] installed.
+pub fn python_with_mcap() -> PathBuf {
+    venv_python_with(
+        MCAP_PY,
+        "import importlib.metadata as m, mcap.reader; v = m.version('mcap'); assert v == '1.6.0', v",
+    )
 }
 
 /// Child processes that are killed if the test panics.
