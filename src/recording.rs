@@ -19,7 +19,8 @@
 //! | `/supervision` | `sailtow.SupervisionEvent` | supervision.csv row (run, soak, replay) | wall, since the orchestrator started |
 //! | `/latency/intervals` | `sailtow.LatencyInterval` | intervals.csv row (loop runs) | wall, since the plant's tick loop started |
 //!
-//! A topic is written only when its file is in the folder. Every schema
+//! A topic is written only when its file is in the folder; a last row
+//! without its newline (a killed writer) is left out. Every schema
 //! is a JSON Schema (schema encoding `jsonschema`), every message JSON
 //! (message encoding `json`); a figure that is not finite is written
 //! `null`. The publish time equals the log time. Times are nanoseconds
@@ -241,13 +242,17 @@ fn interval_schema() -> Value {
 }
 
 /// The lines of a run-folder CSV after its header (None: no such file).
+/// A last line without its newline is left out: a process killed while
+/// it wrote (a wall limit's SIGKILL) leaves a torn row, and the recording
+/// of such a run still holds every whole one.
 fn csv_rows(dir: &Path, name: &str) -> Result<Option<(PathBuf, Vec<String>)>, RecordingError> {
     let path = dir.join(name);
     if !path.is_file() {
         return Ok(None);
     }
     let text = std::fs::read_to_string(&path).map_err(|source| RecordingError::Read { path: path.clone(), source })?;
-    let rows = text.lines().skip(1).filter(|l| !l.is_empty()).map(str::to_string).collect();
+    let whole = text.rfind('\n').map_or("", |end| &text[..end]);
+    let rows = whole.lines().skip(1).filter(|l| !l.is_empty()).map(str::to_string).collect();
     Ok(Some((path, rows)))
 }
 
@@ -538,6 +543,9 @@ mod tests {
         assert_eq!(counts, expect);
         // A fault's time is tick · dt.
         assert_eq!(last_fault_ns, vec![(2_000_000_000, json!(0)), (2_000_000_000, Value::Null)]);
+        // A torn last row (a killed writer) is left out.
+        std::fs::write(d.join("faults.csv"), format!("{FAULTS_HEADER}\n1,0,late,0\n2,0,la")).unwrap();
+        assert_eq!(write_run_mcap(&d, 2, 2.0, &BTreeMap::new()).unwrap()["/faults"], 1);
         // A malformed row is named with its line.
         std::fs::write(d.join("faults.csv"), format!("{FAULTS_HEADER}\n1,0,late,0\nx,0,late,0\n")).unwrap();
         let e = write_run_mcap(&d, 2, 2.0, &BTreeMap::new()).unwrap_err().to_string();
