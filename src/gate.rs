@@ -142,7 +142,7 @@ pub const BENCH_FIGURES: [(&str, Better); 8] = [
 ///
 /// # Errors
 /// What is missing or different, in words.
-pub fn check_bench_baseline(old: &Value, sails: usize, rate_hz: f64) -> Result<(), String> {
+fn check_bench_baseline(old: &Value, sails: usize, rate_hz: f64) -> Result<(), String> {
     let (Some(s), Some(r)) = (old.get("sails").and_then(Value::as_u64), at(old, "rate_hz")) else {
         return Err("is not a sailtow bench report (--json): it has no \"sails\" and \"rate_hz\"".into());
     };
@@ -160,7 +160,7 @@ pub fn check_bench_baseline(old: &Value, sails: usize, rate_hz: f64) -> Result<(
 
 /// Compare a bench report with its baseline.
 #[must_use]
-pub fn compare_bench(baseline: &str, old: &Value, new: &Value, pct: f64) -> Comparison {
+fn compare_bench(baseline: &str, old: &Value, new: &Value, pct: f64) -> Comparison {
     let rows = BENCH_FIGURES.iter().map(|(k, b)| ((*k).to_owned(), *b, at(old, k), at(new, k), 0.0)).collect();
     compare_rows(baseline, pct, rows)
 }
@@ -191,7 +191,7 @@ fn soak_figures(v: &Value) -> [(String, Better, Option<f64>, f64); 3] {
 ///
 /// # Errors
 /// What is missing or different, in words.
-pub fn check_soak_baseline(old: &Value, sails: usize, rate_hz: f64) -> Result<(), String> {
+fn check_soak_baseline(old: &Value, sails: usize, rate_hz: f64) -> Result<(), String> {
     if at(old, "measured.miss_rate").is_none() {
         return Err("is not a sailtow soak.json with measured figures (no \"measured.miss_rate\")".into());
     }
@@ -207,7 +207,7 @@ pub fn check_soak_baseline(old: &Value, sails: usize, rate_hz: f64) -> Result<()
 
 /// Compare a soak.json with its baseline.
 #[must_use]
-pub fn compare_soak(baseline: &str, old: &Value, new: &Value, pct: f64) -> Comparison {
+fn compare_soak(baseline: &str, old: &Value, new: &Value, pct: f64) -> Comparison {
     let rows = soak_figures(old)
         .into_iter()
         .zip(soak_figures(new))
@@ -220,10 +220,120 @@ pub fn compare_soak(baseline: &str, old: &Value, new: &Value, pct: f64) -> Compa
 ///
 /// # Errors
 /// A message naming the flag and the file.
-pub fn read_baseline(path: &std::path::Path) -> Result<Value, String> {
+fn read_baseline(path: &std::path::Path) -> Result<Value, String> {
     let text =
         std::fs::read_to_string(path).map_err(|e| format!("--baseline {}: cannot read it: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("--baseline {}: not JSON: {e}", path.display()))
+}
+
+/// Which report a gate reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Report {
+    /// `sailtow bench --json`.
+    Bench,
+    /// `sailtow soak`'s soak.json.
+    Soak,
+}
+
+impl Report {
+    /// Whether `old` is a baseline of this kind for `sails` sails at `rate_hz`.
+    ///
+    /// # Errors
+    /// What is missing or different, in words.
+    pub fn check(self, old: &Value, sails: usize, rate_hz: f64) -> Result<(), String> {
+        match self {
+            Self::Bench => check_bench_baseline(old, sails, rate_hz),
+            Self::Soak => check_soak_baseline(old, sails, rate_hz),
+        }
+    }
+
+    /// Compare `new` with `old`.
+    #[must_use]
+    pub fn compare(self, baseline: &str, old: &Value, new: &Value, pct: f64) -> Comparison {
+        match self {
+            Self::Bench => compare_bench(baseline, old, new, pct),
+            Self::Soak => compare_soak(baseline, old, new, pct),
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Self::Bench => "bench",
+            Self::Soak => "soak",
+        }
+    }
+}
+
+/// A baseline read and checked before anything is measured.
+#[derive(Debug, Clone)]
+pub struct Baseline {
+    /// The file, as given.
+    pub file: String,
+    /// Its report.
+    pub report: Value,
+    /// The allowed change [%].
+    pub pct: f64,
+}
+
+impl Baseline {
+    /// Read `path` as the baseline of a `kind` report measured with
+    /// `sails` sails at `rate_hz`.
+    ///
+    /// # Errors
+    /// A message naming `--baseline`, the file and what is wrong.
+    pub fn load(kind: Report, path: &std::path::Path, pct: f64, sails: usize, rate_hz: f64) -> Result<Self, String> {
+        let report = read_baseline(path)?;
+        kind.check(&report, sails, rate_hz).map_err(|e| format!("--baseline {}: {e}", path.display()))?;
+        Ok(Self { file: path.display().to_string(), report, pct })
+    }
+
+    /// Compare a `kind` report with this baseline.
+    #[must_use]
+    pub fn compare(&self, kind: Report, new: &Value) -> Comparison {
+        kind.compare(&self.file, &self.report, new, self.pct)
+    }
+}
+
+/// `--compare NEW --baseline OLD`: gate two stored `kind` reports, print
+/// the table and return the exit status.
+///
+/// # Errors
+/// A message naming the flag, the file and what is wrong.
+pub fn compare_stored(
+    kind: Report,
+    new: &std::path::Path,
+    old: &std::path::Path,
+    pct: f64,
+) -> Result<std::process::ExitCode, String> {
+    let new_v = read_baseline(new).map_err(|e| e.replacen("--baseline", "--compare", 1))?;
+    let sails = new_v.get("sails").and_then(Value::as_u64).and_then(|n| usize::try_from(n).ok());
+    let (Some(sails), Some(rate)) = (sails, at(&new_v, "rate_hz")) else {
+        return Err(format!(
+            "--compare {}: not a sailtow {} report (no \"sails\" and \"rate_hz\")",
+            new.display(),
+            kind.name()
+        ));
+    };
+    let c = Baseline::load(kind, old, pct, sails, rate)?.compare(kind, &new_v);
+    println!("{} compared {}", new.display(), c.table());
+    Ok(exit_status(kind, Some(&c)))
+}
+
+/// Exit 7 naming each regressed figure (its old and new value and the
+/// allowance) on standard error, else 0.
+#[must_use]
+pub fn exit_status(kind: Report, comparison: Option<&Comparison>) -> std::process::ExitCode {
+    match comparison {
+        Some(c) if c.regressed().next().is_some() => {
+            let names: Vec<String> = c
+                .regressed()
+                .map(|f| format!("{} {:.6} → {:.6} (allowed {:.6})", f.name, f.old, f.new, f.allowed))
+                .collect();
+            eprintln!("{}: regressed against {}: {}", kind.name(), c.baseline, names.join("; "));
+            std::process::ExitCode::from(REGRESSION_EXIT_CODE)
+        }
+        _ => std::process::ExitCode::SUCCESS,
+    }
 }
 
 #[cfg(test)]

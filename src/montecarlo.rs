@@ -17,6 +17,7 @@
 use crate::finish::as_read_back;
 use crate::load::{BadScenario, load_scenario, scenario_text};
 use crate::metrics::FormationSummary;
+pub use crate::orchestrate::sh_quote;
 use crate::orchestrate::{RunOptions, WallLimit, run_id_or_new};
 use crate::plot::{LinePlot, Series};
 use crate::runfolder::{Input, LoopSummary};
@@ -833,16 +834,6 @@ fn write_distribution(dir: &Path, name: &str, vals: &[f64], unit: &str) -> anyho
     h.add(Series::new(name, histogram_steps(vals)));
     let path = dir.join(format!("{name}_hist.svg"));
     std::fs::write(&path, h.render()).with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// A word for a POSIX shell, quoted when it needs it.
-#[must_use]
-pub fn sh_quote(w: &str) -> String {
-    if !w.is_empty() && w.bytes().all(|b| b.is_ascii_alphanumeric() || b"-_./=:,+@%".contains(&b)) {
-        w.to_string()
-    } else {
-        format!("'{}'", w.replace('\'', "'\\''"))
-    }
 }
 
 /// `--dry-run`: for every seed, `dir/cases/<seed>/` with input.json (the

@@ -574,32 +574,27 @@ fn external_instructions(o: &RunOptions) -> String {
         o.run_id, o.connect_timeout_s, o.run_id, o.run_id
     );
     // The arguments a sail needs: the scenario, the overrides, the run id
-    // (not the orchestrator's --die-with-parent, trivial or RT flags).
-    let mut args: Vec<String> = Vec::new();
-    let mut py: Vec<String> = Vec::new();
-    if let Some(p) = &o.scenario {
-        args.push(shell_word(&p.display().to_string()));
-        py.extend(["--scenario".into(), shell_word(&p.display().to_string())]);
-    }
-    for set in &o.set {
-        for a in [&mut args, &mut py] {
-            a.extend(["--set".into(), shell_word(set)]);
-        }
-    }
-    for a in [&mut args, &mut py] {
-        a.extend(["--run-id".into(), shell_word(&o.run_id)]);
-    }
+    // (not the orchestrator's --die-with-parent, trivial or RT flags). The
+    // Rust sail takes the scenario as its first argument, the Python one
+    // after --scenario.
+    let q = sh_quote;
+    let mut tail: Vec<String> = o.set.iter().flat_map(|s| ["--set".to_owned(), q(s)]).collect();
+    tail.extend(["--run-id".to_owned(), q(&o.run_id)]);
+    let scenario = o.scenario.as_ref().map(|p| q(&p.display().to_string()));
+    let args = [scenario.clone().into_iter().collect(), tail.clone()].concat().join(" ");
+    let py = [scenario.map(|p| vec!["--scenario".to_owned(), p]).unwrap_or_default(), tail].concat().join(" ");
     for i in &o.external_sails {
-        t.push_str(&format!("\n  sailtow sail {} --sail {i}", args.join(" ")));
-        t.push_str(&format!("\n  python3 examples/python/sail_controller.py {} --sail {i}", py.join(" ")));
+        t.push_str(&format!("\n  sailtow sail {args} --sail {i}"));
+        t.push_str(&format!("\n  python3 examples/python/sail_controller.py {py} --sail {i}"));
     }
     t
 }
 
-/// `w` quoted for a POSIX shell where it needs it.
-fn shell_word(w: &str) -> String {
-    if !w.is_empty() && w.chars().all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c)) {
-        w.to_owned()
+/// A word for a POSIX shell, quoted when it needs it.
+#[must_use]
+pub fn sh_quote(w: &str) -> String {
+    if !w.is_empty() && w.bytes().all(|b| b.is_ascii_alphanumeric() || b"-_./=:,+@%".contains(&b)) {
+        w.to_string()
     } else {
         format!("'{}'", w.replace('\'', "'\\''"))
     }

@@ -433,9 +433,8 @@ pub struct SoakPlan {
     pub max_miss_rate: Option<f64>,
     /// Fail above this round-trip p99 [µs].
     pub max_p99_us: Option<f64>,
-    /// `--baseline FILE --max-regression PCT`: the file, its soak.json and
-    /// the allowed change [%].
-    pub baseline: Option<(String, serde_json::Value, f64)>,
+    /// `--baseline FILE --max-regression PCT`.
+    pub baseline: Option<crate::gate::Baseline>,
 }
 
 /// After the processes ended: finish the run folder, measure, judge and
@@ -480,10 +479,8 @@ pub fn conclude(
     });
     // The regression gate: only a soak that passed its thresholds can be
     // "regressed" (status 7); a worse verdict keeps its own status.
-    let comparison = match (&plan.baseline, m.is_some()) {
-        (Some((file, old, pct)), true) => Some(crate::gate::compare_soak(file, old, &report, *pct)),
-        _ => None,
-    };
+    let comparison =
+        plan.baseline.as_ref().filter(|_| m.is_some()).map(|b| b.compare(crate::gate::Report::Soak, &report));
     if let Some(c) = &comparison {
         if code == 0 && c.regressed().next().is_some() {
             (verdict, code) = ("regressed", crate::gate::REGRESSION_EXIT_CODE);

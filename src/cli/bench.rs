@@ -7,6 +7,7 @@
 use super::args;
 use super::sim::{ScenarioArgs, run_dir};
 use crate::bench::{Bench, BenchConfig, BenchReport, Measured};
+use crate::gate::{Baseline, Report};
 use crate::load::BadScenario;
 use anyhow::Context;
 use clap::Args;
@@ -105,7 +106,7 @@ fn check_sizes(a: &BenchArgs) -> Result<(), BadScenario> {
 /// Scenario problems, failed runs, file errors.
 pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     if let (Some(new), Some(old), Some(pct)) = (&a.compare, &a.baseline, a.max_regression) {
-        return compare_reports(new, old, pct);
+        return Ok(crate::gate::compare_stored(Report::Bench, new, old, pct).map_err(BadScenario)?);
     }
     let s = a.input.load()?;
     crate::load::refuse_in_loop(&s, "sailtow bench")?;
@@ -113,10 +114,7 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     // A bad baseline fails now, not after the measurements.
     let baseline = match (&a.baseline, a.max_regression) {
         (Some(p), Some(pct)) => {
-            let old = crate::gate::read_baseline(p).map_err(BadScenario)?;
-            crate::gate::check_bench_baseline(&old, s.sail.count, a.rate_hz[0])
-                .map_err(|e| BadScenario(format!("--baseline {}: {e}", p.display())))?;
-            Some((p.display().to_string(), old, pct))
+            Some(Baseline::load(Report::Bench, p, pct, s.sail.count, a.rate_hz[0]).map_err(BadScenario)?)
         }
         _ => None,
     };
@@ -152,7 +150,7 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     let report = bench.finish()?;
     print_report(a, &report, deadline_fraction, layout);
     let mut json = serde_json::to_value(&report)?;
-    let comparison = baseline.map(|(file, old, pct)| crate::gate::compare_bench(&file, &old, &json, pct));
+    let comparison = baseline.map(|b| b.compare(Report::Bench, &json));
     if let Some(c) = &comparison {
         println!("{}", c.table());
         json["baseline_comparison"] = serde_json::to_value(c)?;
@@ -166,40 +164,7 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
         crate::bench::write_plot(p, &report.rates)?;
         println!("plot written to {}", p.display());
     }
-    Ok(gate_status(comparison.as_ref()))
-}
-
-/// `--compare NEW --baseline OLD`: the gate on two stored reports.
-fn compare_reports(new: &std::path::Path, old: &std::path::Path, pct: f64) -> anyhow::Result<std::process::ExitCode> {
-    let read = |flag: &str, p: &std::path::Path| {
-        crate::gate::read_baseline(p).map_err(|e| BadScenario(e.replacen("--baseline", flag, 1)))
-    };
-    let (new_v, old_v) = (read("--compare", new)?, read("--baseline", old)?);
-    let (Some(sails), Some(rate)) = (new_v.get("sails").and_then(serde_json::Value::as_u64), new_v["rate_hz"].as_f64())
-    else {
-        return Err(BadScenario(format!("--compare {}: not a sailtow bench report (--json)", new.display())).into());
-    };
-    let sails = usize::try_from(sails).unwrap_or(usize::MAX);
-    crate::gate::check_bench_baseline(&old_v, sails, rate)
-        .map_err(|e| BadScenario(format!("--baseline {}: {e}", old.display())))?;
-    let c = crate::gate::compare_bench(&old.display().to_string(), &old_v, &new_v, pct);
-    println!("{} compared {}", new.display(), c.table());
-    Ok(gate_status(Some(&c)))
-}
-
-/// Exit 7 naming each regressed figure, else 0.
-fn gate_status(comparison: Option<&crate::gate::Comparison>) -> std::process::ExitCode {
-    match comparison {
-        Some(c) if c.regressed().next().is_some() => {
-            let names: Vec<String> = c
-                .regressed()
-                .map(|f| format!("{} {:.6} → {:.6} (allowed {:.6})", f.name, f.old, f.new, f.allowed))
-                .collect();
-            eprintln!("bench: regressed against {}: {}", c.baseline, names.join("; "));
-            std::process::ExitCode::from(crate::gate::REGRESSION_EXIT_CODE)
-        }
-        _ => std::process::ExitCode::SUCCESS,
-    }
+    Ok(crate::gate::exit_status(Report::Bench, comparison.as_ref()))
 }
 
 /// The tables: each rate against its floors, then lockstep throughput.

@@ -8,6 +8,7 @@
 use super::args::{duration_s, fraction, positive, report_every_s};
 use super::run::{loop_options, print_realtime, print_table, run_id_or_new};
 use super::sim::{ScenarioArgs, run_dir};
+use crate::gate::{Baseline, Report};
 use crate::orchestrate::{RunOutcome, orchestrate_with};
 use crate::rt::RtSettings;
 use crate::soak::{Conclusion, Sampler, SoakPlan};
@@ -140,7 +141,7 @@ impl ProgressLine {
 /// Bad input ([`crate::load::BadScenario`], status 2), processes that fail, file errors.
 pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     if let (Some(new), Some(old), Some(pct)) = (&a.compare, &a.baseline, a.max_regression) {
-        return compare_reports(new, old, pct);
+        return Ok(crate::gate::compare_stored(Report::Soak, new, old, pct).map_err(crate::load::BadScenario)?);
     }
     let duration = a.duration.unwrap_or_default();
     let base = a.input.load()?;
@@ -155,12 +156,10 @@ pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     let (ticks, sets) = crate::soak::plan(&base, duration)?;
     // A bad baseline fails now, not after the soak.
     let baseline = match (&a.baseline, a.max_regression) {
-        (Some(p), Some(pct)) => {
-            let old = crate::gate::read_baseline(p).map_err(crate::load::BadScenario)?;
-            crate::gate::check_soak_baseline(&old, base.sail.count, base.run_loop.rate_hz)
-                .map_err(|e| crate::load::BadScenario(format!("--baseline {}: {e}", p.display())))?;
-            Some((p.display().to_string(), old, pct))
-        }
+        (Some(p), Some(pct)) => Some(
+            Baseline::load(Report::Soak, p, pct, base.sail.count, base.run_loop.rate_hz)
+                .map_err(crate::load::BadScenario)?,
+        ),
         _ => None,
     };
     let mut input = a.input.clone();
@@ -221,29 +220,6 @@ pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     }
     println!("{}", verdict_line(a, &c, &dir));
     exit_status(&plan, &c, &out, &dir)
-}
-
-/// `--compare NEW --baseline OLD`: the gate on two stored soak.json files;
-/// 0, or 7 naming each regressed figure.
-fn compare_reports(new: &Path, old: &Path, pct: f64) -> anyhow::Result<ExitCode> {
-    let read = |flag: &str, p: &Path| {
-        crate::gate::read_baseline(p).map_err(|e| crate::load::BadScenario(e.replacen("--baseline", flag, 1)))
-    };
-    let (new_v, old_v) = (read("--compare", new)?, read("--baseline", old)?);
-    let sails = new_v.get("sails").and_then(serde_json::Value::as_u64).and_then(|n| usize::try_from(n).ok());
-    let (Some(sails), Some(rate)) = (sails, new_v["rate_hz"].as_f64()) else {
-        return Err(crate::load::BadScenario(format!("--compare {}: not a sailtow soak.json", new.display())).into());
-    };
-    crate::gate::check_soak_baseline(&old_v, sails, rate)
-        .map_err(|e| crate::load::BadScenario(format!("--baseline {}: {e}", old.display())))?;
-    let c = crate::gate::compare_soak(&old.display().to_string(), &old_v, &new_v, pct);
-    println!("{} compared {}", new.display(), c.table());
-    if c.regressed().next().is_some() {
-        let names: Vec<&str> = c.regressed().map(|f| f.name.as_str()).collect();
-        eprintln!("soak: regressed against {}: {}", c.baseline, names.join(", "));
-        return Ok(ExitCode::from(crate::gate::REGRESSION_EXIT_CODE));
-    }
-    Ok(ExitCode::SUCCESS)
 }
 
 /// The last line: the verdict and the figures it was made from.

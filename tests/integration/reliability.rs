@@ -332,6 +332,32 @@ fn bad_controls_are_discarded_counted_and_never_integrated() {
 /// at most this.
 const POLL_PERIOD_NS: u64 = 10_000_000;
 
+/// A lockstep run of `ticks` ticks with the `--set` overrides `sets` (2
+/// sails), checked to complete every tick and to equal `sailtow sim` with
+/// the same overrides, leaving nothing behind; its summary.json.
+fn lockstep_run_equal_to_sim(name: &str, ticks: u64, sets: &[&str]) -> serde_json::Value {
+    let d = scratch(name);
+    let mut owned = Owned::new();
+    let n = format!("loop.ticks={ticks}");
+    let sets: Vec<&str> =
+        ["loop.mode=lockstep", "sail.count=2", &n].iter().chain(sets).flat_map(|s| ["--set", s]).collect();
+    let run = d.join("run");
+    let o = sailtow_owned(&mut owned, &[["run", "--quiet", "--out", run.to_str().unwrap()].as_slice(), &sets].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&run);
+    assert_eq!(u(&s["counts"]["ticks"]), ticks);
+    assert_eq!(u(&s["counts"]["complete"]), ticks);
+    assert_eq!(s["ended_by"], "completed");
+    // A lost notification changes the timing only, never the trajectory.
+    let sim = d.join("sim");
+    let o = sailtow_owned(&mut owned, &[["sim", "--quiet", "--out", sim.to_str().unwrap()].as_slice(), &sets].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(s["trajectory_hash"], summary(&sim)["trajectory_hash"]);
+    assert_no_leftovers(&owned.folder(&run));
+    std::fs::remove_dir_all(d).unwrap();
+    s
+}
+
 /// Every wait of the plant polls: with both sails' notifications lost
 /// (`faults.lost_notify_sails`), each tick's controls are found only by
 /// the plant's poll, and a lockstep run still completes every tick, each
@@ -342,45 +368,17 @@ const POLL_PERIOD_NS: u64 = 10_000_000;
 fn a_lost_notification_is_found_by_the_poll_on_every_tick() {
     let _g = ipc_lock();
     assert_eq!(sailtow::node::transport::POLL_NS, POLL_PERIOD_NS, "the poll period the doc assumes");
-    let d = scratch("lostnotify");
-    let mut owned = Owned::new();
     let ticks = 200_u64;
-    let sets = [
-        "--set",
-        "loop.mode=lockstep",
-        "--set",
-        "sail.count=2",
-        "--set",
-        "loop.ticks=200",
-        "--set",
-        "faults.lost_notify_sails=[0, 1]",
-        // Each control goes out 2 ms after its state, so it is never in by
-        // the plant's first look and the plant always waits.
-        "--set",
-        "faults.delay=fixed",
-        "--set",
-        "faults.delay_us=2000",
-    ];
-    let run = d.join("run");
-    let o = sailtow_owned(&mut owned, &[["run", "--quiet", "--out", run.to_str().unwrap()].as_slice(), &sets].concat());
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = summary(&run);
-    let c = &s["counts"];
-    assert_eq!(u(&c["ticks"]), ticks);
-    assert_eq!(u(&c["complete"]), ticks);
-    // Every wait the plant made ended by its poll and found the controls.
-    // A control in before the plant's first look needs no wait: only a
-    // plant kept off the CPU for the 2 ms gives one, so most ticks count.
-    let lost = u(&c["lost_wakeups"]);
-    assert!(lost >= ticks / 2 && lost <= ticks, "lost wake-ups {lost} of {ticks} ticks");
-    assert_eq!(s["ended_by"], "completed");
-    // A lost notification changes the timing only, never the trajectory.
-    let sim = d.join("sim");
-    let o = sailtow_owned(&mut owned, &[["sim", "--quiet", "--out", sim.to_str().unwrap()].as_slice(), &sets].concat());
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(s["trajectory_hash"], summary(&sim)["trajectory_hash"]);
-    assert_no_leftovers(&owned.folder(&run));
-    std::fs::remove_dir_all(d).unwrap();
+    // Each control goes out 2 ms after its state, so it is never in by the
+    // plant's first look and the plant always waits.
+    let faults = ["faults.lost_notify_sails=[0, 1]", "faults.delay=fixed", "faults.delay_us=2000"];
+    let s = lockstep_run_equal_to_sim("lostnotify", ticks, &faults);
+    // Every wait the plant made ended by its poll and found a control. A
+    // control in before the plant's first look needs no wait: only a plant
+    // kept off the CPU for the 2 ms gives one, so most ticks count. A tick
+    // whose two controls the plant found at two polls counts twice.
+    let lost = u(&s["counts"]["lost_wakeups"]);
+    assert!(lost >= ticks / 2 && lost <= 2 * ticks, "lost wake-ups {lost} of {ticks} ticks, 2 sails");
 }
 
 /// Every wait of a sail polls: with `faults.lost_state_notify` the plant
@@ -391,32 +389,7 @@ fn a_lost_notification_is_found_by_the_poll_on_every_tick() {
 #[test]
 fn unannounced_states_are_found_by_every_sails_poll() {
     let _g = ipc_lock();
-    let d = scratch("loststate");
-    let mut owned = Owned::new();
-    let ticks = 100_u64;
-    let sets = [
-        "--set",
-        "loop.mode=lockstep",
-        "--set",
-        "sail.count=2",
-        "--set",
-        "loop.ticks=100",
-        "--set",
-        "faults.lost_state_notify=true",
-    ];
-    let run = d.join("run");
-    let o = sailtow_owned(&mut owned, &[["run", "--quiet", "--out", run.to_str().unwrap()].as_slice(), &sets].concat());
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = summary(&run);
-    assert_eq!(u(&s["counts"]["ticks"]), ticks);
-    assert_eq!(u(&s["counts"]["complete"]), ticks);
-    assert_eq!(s["ended_by"], "completed");
-    let sim = d.join("sim");
-    let o = sailtow_owned(&mut owned, &[["sim", "--quiet", "--out", sim.to_str().unwrap()].as_slice(), &sets].concat());
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(s["trajectory_hash"], summary(&sim)["trajectory_hash"]);
-    assert_no_leftovers(&owned.folder(&run));
-    std::fs::remove_dir_all(d).unwrap();
+    lockstep_run_equal_to_sim("loststate", 100, &["faults.lost_state_notify=true"]);
 }
 
 #[test]
