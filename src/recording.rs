@@ -329,6 +329,225 @@ impl Out {
     }
 }
 
+/// A run-folder file that the recording (and the live view,
+/// [`crate::live`]) turns into messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// trajectory.csv: state, control and poses.
+    Trajectory,
+    /// events.csv.
+    Events,
+    /// faults.csv (loop runs).
+    Faults,
+    /// supervision.csv (run, soak, replay).
+    Supervision,
+    /// intervals.csv (loop runs).
+    Intervals,
+}
+
+impl Source {
+    /// Every source, in the order the recording writes them.
+    pub const ALL: [Self; 5] = [Self::Trajectory, Self::Events, Self::Faults, Self::Supervision, Self::Intervals];
+
+    /// Its file in the run folder.
+    #[must_use]
+    pub fn file(self) -> &'static str {
+        match self {
+            Self::Trajectory => "trajectory.csv",
+            Self::Events => "events.csv",
+            Self::Faults => "faults.csv",
+            Self::Supervision => "supervision.csv",
+            Self::Intervals => "intervals.csv",
+        }
+    }
+
+    /// The topics its rows become, with their schemas, for `sails` sails.
+    #[must_use]
+    pub fn topics(self, sails: usize) -> Vec<(String, Value)> {
+        match self {
+            Self::Trajectory => {
+                let mut t = Vec::with_capacity(2 * sails + 1);
+                for i in 0..sails {
+                    t.push((format!("/sail/{i}/state"), state_schema()));
+                    t.push((format!("/sail/{i}/control"), control_schema()));
+                }
+                t.push(("/formation/poses".into(), poses_schema()));
+                t
+            }
+            Self::Events => vec![("/events".into(), event_schema())],
+            Self::Faults => vec![("/faults".into(), fault_schema())],
+            Self::Supervision => vec![("/supervision".into(), supervision_schema())],
+            Self::Intervals => vec![("/latency/intervals".into(), interval_schema())],
+        }
+    }
+}
+
+/// One message: its topic, its log time [ns from the clock's origin] and
+/// its JSON.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Message {
+    /// The topic.
+    pub topic: String,
+    /// The log time [ns].
+    pub time_ns: u64,
+    /// The message.
+    pub json: Value,
+}
+
+/// Where a decoded message goes.
+pub type Emit<'a> = dyn FnMut(Message) -> Result<(), RecordingError> + 'a;
+
+/// Turns the rows of the run-folder files into messages, row by row (a
+/// whole file for the recording, the rows written so far for the live
+/// view). The formation's poses of an output instant are emitted when
+/// the next instant's first row comes, or at [`Decoder::end`].
+#[derive(Debug)]
+pub struct Decoder {
+    sails: usize,
+    dt_s: f64,
+    poses: Vec<Value>,
+    pose_t: Option<f64>,
+}
+
+impl Decoder {
+    /// A decoder for `sails` sails and a tick of `dt_s` (a fault's time is
+    /// tick · dt).
+    #[must_use]
+    pub fn new(sails: usize, dt_s: f64) -> Self {
+        Self { sails, dt_s, poses: Vec::with_capacity(sails), pose_t: None }
+    }
+
+    /// Row `line` (1 is the header) `l` of `src`'s file `path`. `final_row`:
+    /// a trajectory row that is its sail's last (the commands at the final
+    /// state; the live view cannot know it and passes false).
+    ///
+    /// # Errors
+    /// A malformed row, named with its line; what `emit` returns.
+    pub fn row(
+        &mut self,
+        src: Source,
+        path: &Path,
+        line: usize,
+        l: &str,
+        final_row: bool,
+        emit: &mut Emit<'_>,
+    ) -> Result<(), RecordingError> {
+        let p = path;
+        let msg =
+            |topic: &str, t_s: f64, json: Value| Message { topic: topic.to_string(), time_ns: ns_of_s(t_s), json };
+        match src {
+            Source::Trajectory => {
+                let (t, i, v) = trajectory_row(p, line, l, self.sails)?;
+                if let Some(pt) = self.pose_t.filter(|pt| *pt != t) {
+                    emit(self.poses_message(pt))?;
+                }
+                self.pose_t = Some(t);
+                emit(msg(
+                    &format!("/sail/{i}/state"),
+                    t,
+                    json!({ "t_s": t, "sail": i, "position_m": [jnum(v[0]), jnum(v[1]), jnum(v[2])], "velocity_m_s": [jnum(v[3]), jnum(v[4]), jnum(v[5])] }),
+                ))?;
+                let row = if final_row { "final" } else { "applied" };
+                emit(msg(
+                    &format!("/sail/{i}/control"),
+                    t,
+                    json!({ "t_s": t, "sail": i, "accel_m_s2": [jnum(v[6]), jnum(v[7]), jnum(v[8])], "row": row }),
+                ))?;
+                self.poses.push(json!({
+                    "position": { "x": jnum(v[0]), "y": jnum(v[1]), "z": jnum(v[2]) },
+                    "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 }
+                }));
+                Ok(())
+            }
+            Source::Events => {
+                let c = fields(p, line, l, 5)?;
+                let t = need(p, line, c[0])?;
+                let m = json!({ "t_s": t, "kind": c[1], "i": int(p, line, c[2])?, "j": int(p, line, c[3])?, "distance_m": jnum(need(p, line, c[4])?) });
+                emit(msg("/events", t, m))
+            }
+            Source::Faults => {
+                let c = fields(p, line, l, 4)?;
+                let k = int(p, line, c[0])?;
+                let sail = if c[1] == "plant" { Value::Null } else { json!(int(p, line, c[1])?) };
+                let t = k as f64 * self.dt_s;
+                let m = json!({ "tick": k, "t_s": t, "sail": sail, "kind": c[2], "value": jnum(need(p, line, c[3])?) });
+                emit(msg("/faults", t, m))
+            }
+            Source::Supervision => {
+                let c = fields(p, line, l, 4)?;
+                let t = need(p, line, c[0])?;
+                let detail = c[3].strip_prefix('"').and_then(|d| d.strip_suffix('"')).unwrap_or(c[3]);
+                emit(msg("/supervision", t, json!({ "t_wall_s": t, "process": c[1], "event": c[2], "detail": detail })))
+            }
+            Source::Intervals => {
+                let c = fields(p, line, l, 10)?;
+                let t = need(p, line, c[0])?;
+                let opt = |s: &str| field(p, line, s).map(|x| x.map_or(Value::Null, jnum));
+                let m = json!({
+                    "t_s": t,
+                    "interval_s": jnum(need(p, line, c[1])?),
+                    "ticks": int(p, line, c[2])?,
+                    "interval_ticks": int(p, line, c[3])?,
+                    "interval_incomplete": int(p, line, c[4])?,
+                    "interval_missed": int(p, line, c[5])?,
+                    "interval_late": int(p, line, c[6])?,
+                    "rtt_p50_us": opt(c[7])?,
+                    "rtt_p99_us": opt(c[8])?,
+                    "rtt_max_us": opt(c[9])?,
+                });
+                emit(msg("/latency/intervals", t, m))
+            }
+        }
+    }
+
+    /// The poses of the last output instant, once trajectory.csv ends.
+    ///
+    /// # Errors
+    /// What `emit` returns.
+    pub fn end(&mut self, emit: &mut Emit<'_>) -> Result<(), RecordingError> {
+        match self.pose_t.take() {
+            Some(t) => emit(self.poses_message(t)),
+            None => Ok(()),
+        }
+    }
+
+    fn poses_message(&mut self, t_s: f64) -> Message {
+        let ns = ns_of_s(t_s);
+        let json = json!({
+            "timestamp": { "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 },
+            "frame_id": FRAME_ID,
+            "poses": std::mem::take(&mut self.poses),
+        });
+        Message { topic: "/formation/poses".into(), time_ns: ns, json }
+    }
+}
+
+/// A trajectory.csv row: time, sail, position, velocity, control.
+fn trajectory_row(p: &Path, line: usize, l: &str, sails: usize) -> Result<(f64, usize, [f64; 9]), RecordingError> {
+    let c = fields(p, line, l, 11)?;
+    let t = need(p, line, c[0])?;
+    let i = int(p, line, c[1])? as usize;
+    if i >= sails {
+        return Err(RecordingError::Row { path: p.to_path_buf(), line, what: format!("sail {i} of {sails}") });
+    }
+    let mut v = [0.0; 9];
+    for (k, x) in v.iter_mut().enumerate() {
+        *x = need(p, line, c[k + 2])?;
+    }
+    Ok((t, i, v))
+}
+
+/// The `sailtow` metadata record: `meta` and the clocks.
+#[must_use]
+pub fn metadata(meta: &BTreeMap<String, String>) -> BTreeMap<String, String> {
+    let mut m = meta.clone();
+    m.insert("log_time".into(), "simulated time for state, control, poses, events, faults (ns since the run's t = 0); wall time for supervision (ns since the orchestrator started) and latency intervals (ns since the plant's tick loop started)".into());
+    m.insert("publish_time".into(), "equal to log_time".into());
+    m.insert("frame_id".into(), FRAME_ID.into());
+    m.insert("not_recorded".into(), "sensed states; commanded controls per tick".into());
+    m
+}
+
 /// Write `dir`/run.mcap from the run folder's files (see the module
 /// docs): `sails` sails, `dt_s` the tick (a fault's time is tick · dt),
 /// `meta` written as the metadata record `sailtow` (with the clocks).
@@ -346,139 +565,32 @@ pub fn write_run_mcap(
     let file = File::create(&path).map_err(|source| RecordingError::Create { path: path.clone(), source })?;
     let w = mcap::WriteOptions::new().compression(None).create(BufWriter::new(file)).map_err(werr(&path))?;
     let mut out = Out { w, path, channels: BTreeMap::new(), counts: TopicCounts::new() };
+    out.w.write_metadata(&Metadata { name: "sailtow".into(), metadata: metadata(meta) }).map_err(werr(&out.path))?;
 
-    let mut m = meta.clone();
-    m.insert("log_time".into(), "simulated time for state, control, poses, events, faults (ns since the run's t = 0); wall time for supervision (ns since the orchestrator started) and latency intervals (ns since the plant's tick loop started)".into());
-    m.insert("publish_time".into(), "equal to log_time".into());
-    m.insert("frame_id".into(), FRAME_ID.into());
-    m.insert("not_recorded".into(), "sensed states; commanded controls per tick".into());
-    out.w.write_metadata(&Metadata { name: "sailtow".into(), metadata: m }).map_err(werr(&out.path))?;
-
-    if let Some((p, rows)) = csv_rows(dir, "trajectory.csv")? {
-        for i in 0..sails {
-            out.channel(&format!("/sail/{i}/state"), &state_schema())?;
-            out.channel(&format!("/sail/{i}/control"), &control_schema())?;
+    let mut dec = Decoder::new(sails, dt_s);
+    for src in Source::ALL {
+        let Some((p, rows)) = csv_rows(dir, src.file())? else { continue };
+        for (topic, schema) in src.topics(sails) {
+            out.channel(&topic, &schema)?;
         }
-        out.channel("/formation/poses", &poses_schema())?;
         // The last row of each sail is the final row (the commands at the
         // final state).
         let mut last = vec![usize::MAX; sails];
-        let mut parsed = Vec::with_capacity(rows.len());
-        for (no, l) in rows.iter().enumerate() {
-            let line = no + 2;
-            let c = fields(&p, line, l, 11)?;
-            let t = need(&p, line, c[0])?;
-            let i = int(&p, line, c[1])? as usize;
-            if i >= sails {
-                return Err(RecordingError::Row { path: p, line, what: format!("sail {i} of {sails}") });
+        if src == Source::Trajectory {
+            for (no, l) in rows.iter().enumerate() {
+                last[trajectory_row(&p, no + 2, l, sails)?.1] = no;
             }
-            let mut v = [0.0; 9];
-            for (k, x) in v.iter_mut().enumerate() {
-                *x = need(&p, line, c[k + 2])?;
-            }
-            last[i] = no;
-            parsed.push((t, i, v));
         }
-        let mut poses: Vec<Value> = Vec::with_capacity(sails);
-        let mut pose_t = None;
-        for (no, (t, i, v)) in parsed.iter().enumerate() {
-            let ns = ns_of_s(*t);
-            if pose_t.is_some_and(|pt| pt != *t) {
-                write_poses(&mut out, pose_t.unwrap_or(0.0), &mut poses)?;
-            }
-            pose_t = Some(*t);
-            out.write(
-                &format!("/sail/{i}/state"),
-                ns,
-                &json!({ "t_s": t, "sail": i, "position_m": [jnum(v[0]), jnum(v[1]), jnum(v[2])], "velocity_m_s": [jnum(v[3]), jnum(v[4]), jnum(v[5])] }),
-            )?;
-            let row = if last[*i] == no { "final" } else { "applied" };
-            out.write(
-                &format!("/sail/{i}/control"),
-                ns,
-                &json!({ "t_s": t, "sail": i, "accel_m_s2": [jnum(v[6]), jnum(v[7]), jnum(v[8])], "row": row }),
-            )?;
-            poses.push(json!({
-                "position": { "x": jnum(v[0]), "y": jnum(v[1]), "z": jnum(v[2]) },
-                "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 }
-            }));
-        }
-        if let Some(t) = pose_t {
-            write_poses(&mut out, t, &mut poses)?;
-        }
-    }
-
-    if let Some((p, rows)) = csv_rows(dir, "events.csv")? {
-        out.channel("/events", &event_schema())?;
+        let mut emit = |m: Message| out.write(&m.topic, m.time_ns, &m.json);
         for (no, l) in rows.iter().enumerate() {
-            let line = no + 2;
-            let c = fields(&p, line, l, 5)?;
-            let t = need(&p, line, c[0])?;
-            let msg = json!({ "t_s": t, "kind": c[1], "i": int(&p, line, c[2])?, "j": int(&p, line, c[3])?, "distance_m": jnum(need(&p, line, c[4])?) });
-            out.write("/events", ns_of_s(t), &msg)?;
+            let final_row = src == Source::Trajectory && last.contains(&no);
+            dec.row(src, &p, no + 2, l, final_row, &mut emit)?;
         }
-    }
-
-    if let Some((p, rows)) = csv_rows(dir, "faults.csv")? {
-        out.channel("/faults", &fault_schema())?;
-        for (no, l) in rows.iter().enumerate() {
-            let line = no + 2;
-            let c = fields(&p, line, l, 4)?;
-            let k = int(&p, line, c[0])?;
-            let sail = if c[1] == "plant" { Value::Null } else { json!(int(&p, line, c[1])?) };
-            let t = k as f64 * dt_s;
-            let msg = json!({ "tick": k, "t_s": t, "sail": sail, "kind": c[2], "value": jnum(need(&p, line, c[3])?) });
-            out.write("/faults", ns_of_s(t), &msg)?;
-        }
-    }
-
-    if let Some((p, rows)) = csv_rows(dir, "supervision.csv")? {
-        out.channel("/supervision", &supervision_schema())?;
-        for (no, l) in rows.iter().enumerate() {
-            let line = no + 2;
-            let c = fields(&p, line, l, 4)?;
-            let t = need(&p, line, c[0])?;
-            let detail = c[3].strip_prefix('"').and_then(|d| d.strip_suffix('"')).unwrap_or(c[3]);
-            let msg = json!({ "t_wall_s": t, "process": c[1], "event": c[2], "detail": detail });
-            out.write("/supervision", ns_of_s(t), &msg)?;
-        }
-    }
-
-    if let Some((p, rows)) = csv_rows(dir, "intervals.csv")? {
-        out.channel("/latency/intervals", &interval_schema())?;
-        for (no, l) in rows.iter().enumerate() {
-            let line = no + 2;
-            let c = fields(&p, line, l, 10)?;
-            let t = need(&p, line, c[0])?;
-            let opt = |s: &str| field(&p, line, s).map(|x| x.map_or(Value::Null, jnum));
-            let msg = json!({
-                "t_s": t,
-                "interval_s": jnum(need(&p, line, c[1])?),
-                "ticks": int(&p, line, c[2])?,
-                "interval_ticks": int(&p, line, c[3])?,
-                "interval_incomplete": int(&p, line, c[4])?,
-                "interval_missed": int(&p, line, c[5])?,
-                "interval_late": int(&p, line, c[6])?,
-                "rtt_p50_us": opt(c[7])?,
-                "rtt_p99_us": opt(c[8])?,
-                "rtt_max_us": opt(c[9])?,
-            });
-            out.write("/latency/intervals", ns_of_s(t), &msg)?;
-        }
+        dec.end(&mut emit)?;
     }
 
     out.w.finish().map_err(werr(&out.path))?;
     Ok(out.counts)
-}
-
-fn write_poses(out: &mut Out, t_s: f64, poses: &mut Vec<Value>) -> Result<(), RecordingError> {
-    let ns = ns_of_s(t_s);
-    let msg = json!({
-        "timestamp": { "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 },
-        "frame_id": FRAME_ID,
-        "poses": std::mem::take(poses),
-    });
-    out.write("/formation/poses", ns, &msg)
 }
 
 #[cfg(test)]
