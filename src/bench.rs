@@ -592,6 +592,7 @@ impl Bench {
             external_sails: Vec::new(),
             connect_timeout_s: self.s.run_loop.connect_timeout_s,
             wall_limit_s: None,
+            supervision_tap: None,
         };
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let cpu0 = cpu_s(libc::RUSAGE_CHILDREN);

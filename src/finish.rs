@@ -26,6 +26,13 @@ pub fn as_read_back(x: f64) -> f64 {
     if x.is_finite() { x } else { f64::NAN }
 }
 
+/// A row of supervision.csv, with its newline (the live view serves the
+/// same row as it happens).
+#[must_use]
+pub fn supervision_row(e: &crate::orchestrate::SupervisionEvent) -> String {
+    format!("{:.3},{},{},\"{}\"\n", e.t_wall_s, e.process, e.event, e.detail.replace('"', "'"))
+}
+
 /// supervision.csv: every process exit and restart.
 ///
 /// # Errors
@@ -33,7 +40,7 @@ pub fn as_read_back(x: f64) -> f64 {
 pub fn write_supervision(dir: &Path, out: &RunOutcome) -> anyhow::Result<()> {
     let mut t = format!("{SUPERVISION_HEADER}\n");
     for e in &out.events {
-        t.push_str(&format!("{:.3},{},{},\"{}\"\n", e.t_wall_s, e.process, e.event, e.detail.replace('"', "'")));
+        t.push_str(&supervision_row(e));
     }
     let p = dir.join("supervision.csv");
     std::fs::write(&p, t).with_context(|| format!("cannot write {}", p.display()))

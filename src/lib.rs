@@ -49,6 +49,8 @@ pub mod finish;
 pub mod floor;
 /// Regression gates of bench and soak against a stored baseline.
 pub mod gate;
+/// The live view: a run's channels over the Foxglove WebSocket protocol (`--live`).
+pub mod live;
 /// A command's scenario: file or embedded default, `--set` overrides; `BadScenario` (exit 2).
 pub mod load;
 /// hdrhistogram recorders, the interval log, `.hgrm`.

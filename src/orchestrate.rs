@@ -51,6 +51,9 @@ pub struct RunOptions {
     /// it writes what it measured) and reports [`RunOutcome::timed_out`]
     /// (Monte Carlo's `--case-timeout-s`) [s]; None: no limit.
     pub wall_limit_s: Option<f64>,
+    /// Every supervision event also goes here as it happens (the live
+    /// view's `/supervision`).
+    pub supervision_tap: Option<crossbeam_channel::Sender<SupervisionEvent>>,
 }
 
 impl RunOptions {
@@ -84,6 +87,7 @@ impl RunOptions {
             external_sails: Vec::new(),
             connect_timeout_s: s.run_loop.connect_timeout_s,
             wall_limit_s: None,
+            supervision_tap: None,
         })
     }
 }
@@ -375,7 +379,11 @@ impl<'a> Supervision<'a> {
     }
 
     fn event(&mut self, process: String, event: &'static str, detail: String) {
-        self.events.push(SupervisionEvent { t_wall_s: self.start.elapsed_s(), process, event, detail });
+        let e = SupervisionEvent { t_wall_s: self.start.elapsed_s(), process, event, detail };
+        if let Some(tap) = &self.o.supervision_tap {
+            let _ = tap.send(e.clone());
+        }
+        self.events.push(e);
     }
 
     /// One supervision poll: pass on a termination request, the plant's

@@ -199,6 +199,16 @@ pub fn regression_pct(s: &str) -> Result<f64, String> {
     if (0.0..=1000.0).contains(&v) { Ok(v) } else { Err(format!("must be a percentage from 0 to 1000, got {s}")) }
 }
 
+/// `--live ADDR`: an IP address and a port.
+pub fn live_addr(s: &str) -> Result<std::net::SocketAddr, String> {
+    crate::live::parse_addr(s)
+}
+
+/// `--live-wait-s`: in [0, 600] s.
+pub fn live_wait_s(s: &str) -> Result<f64, String> {
+    ranged(s, Bound::Incl(0.0), Bound::Incl(600.0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

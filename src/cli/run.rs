@@ -32,6 +32,8 @@ pub struct RunArgs {
     pub external_sails: Vec<usize>,
     #[command(flatten)]
     pub rt: crate::rt::RtSettings,
+    #[command(flatten)]
+    pub live: super::sim::LiveArgs,
 }
 
 /// `--external-sails` against the scenario's sails: each exists, once.
@@ -185,7 +187,11 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     let mut o = loop_options(&a.input, &s, &dir, run_id, &a.rt)?;
     o.status_line = !a.quiet;
     o.external_sails = external;
-    execute(&o, &s, a.quiet).map(|_| ())
+    let live = a.live.start(&dir, &s)?;
+    o.supervision_tap = live.as_ref().map(crate::live::Live::supervision_tap);
+    let r = execute(&o, &s, a.quiet);
+    super::sim::finish_live(live, a.quiet)?;
+    r.map(|_| ())
 }
 
 /// Run the processes, complete the run folder ([`finish_run`]) and print

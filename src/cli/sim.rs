@@ -27,6 +27,54 @@ pub struct ScenarioArgs {
     pub set: Vec<String>,
 }
 
+/// `--live ADDR [--live-wait-s S]`: the run's channels live over the
+/// Foxglove WebSocket protocol ([`crate::live`]).
+#[derive(Debug, Clone, Args, Default)]
+pub struct LiveArgs {
+    /// Serve the run's channels (those of run.mcap) live over the Foxglove WebSocket protocol on
+    /// ADDR, an IP address and port (e.g. 127.0.0.1:8765; port 0: any free one, printed); it
+    /// listens only there. At most 60 messages per second per channel.
+    #[arg(long, value_name = "ADDR", value_parser = super::args::live_addr)]
+    pub live: Option<std::net::SocketAddr>,
+    /// With --live: wait up to S seconds (0 to 600) for a client to connect before the run starts.
+    #[arg(long, value_name = "S", default_value_t = 0.0, value_parser = super::args::live_wait_s, requires = "live", allow_negative_numbers = true)]
+    pub live_wait_s: f64,
+}
+
+impl LiveArgs {
+    /// Start serving run folder `dir` of scenario `s`, if asked to.
+    ///
+    /// # Errors
+    /// [`BadScenario`] when the address cannot be listened on.
+    pub fn start(&self, dir: &Path, s: &Scenario) -> anyhow::Result<Option<crate::live::Live>> {
+        self.live
+            .map(|addr| crate::live::Live::start(addr, dir, s.sail.count, s.dynamics.dt_s, self.live_wait_s))
+            .transpose()
+    }
+}
+
+/// Stop a live view (after the run's files are flushed), saying what it
+/// sent on standard error unless `quiet`.
+///
+/// # Errors
+/// When live.json cannot be written.
+pub fn finish_live(live: Option<crate::live::Live>, quiet: bool) -> anyhow::Result<()> {
+    let Some(l) = live else { return Ok(()) };
+    let r = l.finish()?;
+    if !quiet {
+        let sent: u64 = r.published.values().sum();
+        eprintln!(
+            "live: {sent} messages on {} channels to at most {} client(s) (live.json)",
+            r.published.len(),
+            r.clients_max
+        );
+    }
+    for e in &r.errors {
+        eprintln!("live: {e}");
+    }
+    Ok(())
+}
+
 impl ScenarioArgs {
     /// Read and validate it.
     ///
@@ -48,6 +96,8 @@ pub struct SimArgs {
     /// Print only the run folder.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub live: LiveArgs,
 }
 
 /// The run folder: `out` or `runs/<prefix>-<unix seconds>`, created.
@@ -166,10 +216,12 @@ pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
     let s = a.input.load()?;
     let dir = run_dir(a.out.as_deref(), "sim")?;
     let setup = Setup::from_scenario(&s);
+    let live = a.live.start(&dir, &s)?;
     let mut rec = Recorder::new(&dir, "sim")?;
     let summary = run(&setup, &mut rec);
     let wall_s = rec.elapsed_s();
     rec.finish()?;
+    finish_live(live, a.quiet)?;
     let sails = s.sail.count;
     let report = SimReport {
         scenario_name: &s.name,

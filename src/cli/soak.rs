@@ -80,6 +80,8 @@ pub struct SoakArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub rt: RtSettings,
+    #[command(flatten)]
+    pub live: super::sim::LiveArgs,
 }
 
 /// `h:mm:ss`, with tenths of a second when `tenths`.
@@ -192,12 +194,16 @@ pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
             dir.display()
         );
     }
-    let out = orchestrate_with(&o, &mut |live| {
-        if sampler.poll(live) {
+    let live = a.live.start(&dir, &s)?;
+    o.supervision_tap = live.as_ref().map(crate::live::Live::supervision_tap);
+    let out = orchestrate_with(&o, &mut |procs| {
+        if sampler.poll(procs) {
             line.draw(&sampler);
         }
-    })?;
+    });
     line.finish();
+    super::sim::finish_live(live, a.quiet)?;
+    let out = out?;
     let plan = SoakPlan {
         run_id,
         duration_s: duration,

@@ -29,6 +29,7 @@ mod cli;
 mod garbage;
 mod inject;
 mod leaks;
+mod live;
 mod montecarlo;
 mod python;
 mod realtime;

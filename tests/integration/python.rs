@@ -23,6 +23,9 @@ use std::time::{Duration, Instant};
 const IOX2_PY: &str = "iceoryx2==0.10.0";
 /// The Python MCAP reader the recording test reads run.mcap with.
 pub const MCAP_PY: &str = "mcap==1.6.0";
+/// The WebSocket client package the live-view test's client
+/// (examples/python/live_client.py) uses.
+pub const WEBSOCKETS_PY: &str = "websockets==15.0.1";
 /// The loose runs: the embedded example, 600 ticks.
 const SETS: [&str; 2] = ["loop.mode=lockstep", "run.duration_s=600"];
 const TICKS: u64 = 600;
@@ -93,6 +96,14 @@ pub fn python_with_mcap() -> PathBuf {
     venv_python_with(
         MCAP_PY,
         "import importlib.metadata as m, mcap.reader; v = m.version('mcap'); assert v == '1.6.0', v",
+    )
+}
+
+/// The venv's python, with [`WEBSOCKETS_PY`] installed.
+pub fn python_with_websockets() -> PathBuf {
+    venv_python_with(
+        WEBSOCKETS_PY,
+        "import importlib.metadata as m, websockets.sync.client; v = m.version('websockets'); assert v == '15.0.1', v",
     )
 }
 
