@@ -13,6 +13,7 @@
 //! | `procs.csv`, `soak.json` | soak (`soak::Sampler`, `soak::conclude`) | [`PROCS_HEADER`], [`SOAK_FILE`] |
 //! | `*.svg` | sim, run, soak (`finish::plots`) | SVG |
 //! | `run.mcap` | sim, run, soak, replay (`finish::write_recording`), after the run, from the files above | MCAP (`crate::recording`) |
+//! | `live.json` | sim, run, soak with `--live` (`crate::live`), at the end | JSON: messages published, superseded, dropped per topic |
 //!
 //! One trajectory writer serves `sim` and the plant, so "lockstep equals
 //! sim byte for byte" holds by construction.
