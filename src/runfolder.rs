@@ -4,6 +4,7 @@
 //! | file | written by | format |
 //! |---|---|---|
 //! | `trajectory.csv` | sim, plant ([`RunFiles`]) | [`TRAJECTORY_HEADER`], one row per sail per output step |
+//! | `controller_io.csv` | sim, plant ([`RunFiles`]) | [`CONTROLLER_IO_HEADER`], one row per sail per output step, at trajectory.csv's instants: the state each controller was sent (after `[noise]`), the control it commanded, how the applied control came about ([`crate::tick::IoStatus`]) |
 //! | `events.csv` | sim, plant ([`RunFiles`]) | [`EVENTS_HEADER`] |
 //! | `faults.csv` | plant ([`RunFiles`]); read by replay ([`read_late_rows`]) | [`FAULTS_HEADER`] |
 //! | `intervals.csv` | the plant's report thread ([`write_interval_row`]); followed by soak | [`INTERVALS_HEADER`] |
@@ -21,7 +22,7 @@ use crate::measure::Percentiles;
 use crate::metrics::{Event, FormationSummary};
 use crate::model::SailState;
 use crate::scenario::{LoopMode, Scenario};
-use crate::tick::{Counts, InjectedCounts, TickSink};
+use crate::tick::{Counts, InjectedCounts, SailIo, TickSink};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -31,6 +32,15 @@ use std::path::{Path, PathBuf};
 
 /// Header of trajectory.csv.
 pub const TRAJECTORY_HEADER: &str = "t_s,sail,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,fx_m_s2,fy_m_s2,fz_m_s2";
+/// Header of controller_io.csv: per sail and output instant (the rows of
+/// trajectory.csv, in its order), the state its controller was sent
+/// (`sensed_*`: through `[noise]`), the control it commanded and the plant
+/// accepted for the tick (`cmd_*`; empty when none came), `status` (one
+/// of [`crate::tick::IoStatus::as_str`]) and `saturated` (1: the actuator
+/// limited what it was given). Not part of the trajectory hash.
+pub const CONTROLLER_IO_HEADER: &str = "t_s,sail,sensed_x_m,sensed_y_m,sensed_z_m,sensed_vx_m_s,sensed_vy_m_s,sensed_vz_m_s,cmd_fx_m_s2,cmd_fy_m_s2,cmd_fz_m_s2,status,saturated";
+/// controller_io.csv.
+pub const CONTROLLER_IO_FILE: &str = "controller_io.csv";
 /// Header of events.csv.
 pub const EVENTS_HEADER: &str = "t_s,kind,i,j,distance_m";
 /// Header of faults.csv.
@@ -95,6 +105,44 @@ pub fn write_trajectory_rows(
             w,
             "{t_s},{i},{},{},{},{},{},{},{},{},{}",
             s.r_m.x, s.r_m.y, s.r_m.z, s.v_m_s.x, s.v_m_s.y, s.v_m_s.z, u.x, u.y, u.z
+        )?;
+    }
+    Ok(())
+}
+
+/// A float, or nothing for None (a CSV field), written without allocating.
+struct BlankF(Option<f64>);
+
+impl fmt::Display for BlankF {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            Some(x) => write!(f, "{x}"),
+            None => Ok(()),
+        }
+    }
+}
+
+/// One controller_io.csv row per sail ([`CONTROLLER_IO_HEADER`]).
+///
+/// # Errors
+/// Write errors.
+pub fn write_controller_io_rows(w: &mut impl Write, t_s: f64, io: &[SailIo]) -> std::io::Result<()> {
+    for (i, r) in io.iter().enumerate() {
+        let (s, c) = (&r.sensed, r.commanded);
+        writeln!(
+            w,
+            "{t_s},{i},{},{},{},{},{},{},{},{},{},{},{}",
+            s.r_m.x,
+            s.r_m.y,
+            s.r_m.z,
+            s.v_m_s.x,
+            s.v_m_s.y,
+            s.v_m_s.z,
+            BlankF(c.map(|u| u.x)),
+            BlankF(c.map(|u| u.y)),
+            BlankF(c.map(|u| u.z)),
+            r.status.as_str(),
+            u8::from(r.saturated)
         )?;
     }
     Ok(())
@@ -220,16 +268,18 @@ impl StallLog {
     }
 }
 
-/// trajectory.csv, events.csv and (for loop runs) faults.csv of a run,
+/// trajectory.csv, controller_io.csv, events.csv and (for loop runs) faults.csv of a run,
 /// streamed as the ticks go: a [`TickSink`]. A write error is kept (the
 /// first of each file) and reported by [`RunFiles::finish`], so a tick
 /// never stops half way.
 #[derive(Debug)]
 pub struct RunFiles {
     traj: BufWriter<File>,
+    io: BufWriter<File>,
     events: BufWriter<File>,
     faults: Option<BufWriter<File>>,
     traj_err: Option<std::io::Error>,
+    io_err: Option<std::io::Error>,
     event_err: Option<std::io::Error>,
     fault_err: Option<std::io::Error>,
 }
@@ -242,8 +292,10 @@ impl RunFiles {
     /// When a file cannot be created or written.
     pub fn create(dir: &Path, faults: bool) -> Result<Self, FileError> {
         let mut traj = create(dir, "trajectory.csv")?;
+        let mut io = create(dir, CONTROLLER_IO_FILE)?;
         let mut events = create(dir, "events.csv")?;
         writeln!(traj, "{TRAJECTORY_HEADER}").map_err(err("trajectory.csv"))?;
+        writeln!(io, "{CONTROLLER_IO_HEADER}").map_err(err(CONTROLLER_IO_FILE))?;
         writeln!(events, "{EVENTS_HEADER}").map_err(err("events.csv"))?;
         let faults = if faults {
             let mut f = create(dir, "faults.csv")?;
@@ -252,7 +304,7 @@ impl RunFiles {
         } else {
             None
         };
-        Ok(Self { traj, events, faults, traj_err: None, event_err: None, fault_err: None })
+        Ok(Self { traj, io, events, faults, traj_err: None, io_err: None, event_err: None, fault_err: None })
     }
 
     /// Flush what is buffered (once a report period), keeping the files open.
@@ -262,6 +314,7 @@ impl RunFiles {
     pub fn flush(&mut self) -> Result<(), FileError> {
         self.take_error()?;
         self.traj.flush().map_err(err("trajectory.csv"))?;
+        self.io.flush().map_err(err(CONTROLLER_IO_FILE))?;
         self.events.flush().map_err(err("events.csv"))?;
         if let Some(f) = &mut self.faults {
             f.flush().map_err(err("faults.csv"))?;
@@ -272,6 +325,7 @@ impl RunFiles {
     fn take_error(&mut self) -> Result<(), FileError> {
         for (e, what) in [
             (&mut self.traj_err, "trajectory.csv"),
+            (&mut self.io_err, CONTROLLER_IO_FILE),
             (&mut self.fault_err, "faults.csv"),
             (&mut self.event_err, "events.csv"),
         ] {
@@ -297,6 +351,14 @@ impl TickSink for RunFiles {
             && let Err(e) = write_trajectory_rows(&mut self.traj, t_s, states, ctrl)
         {
             self.traj_err = Some(e);
+        }
+    }
+
+    fn io(&mut self, t_s: f64, io: &[SailIo]) {
+        if self.io_err.is_none()
+            && let Err(e) = write_controller_io_rows(&mut self.io, t_s, io)
+        {
+            self.io_err = Some(e);
         }
     }
 

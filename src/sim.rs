@@ -371,11 +371,13 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
             }
         }
     }
-    // The last row: the commands at the final (sensed) state, not applied.
+    // The last row: the commands at the final (sensed) state, not applied;
+    // every controller answers it.
     let t = tick.t_s();
-    let seen = tick.final_states(setup.mode == ControlMode::Sampled);
+    let sampled = setup.mode == ControlMode::Sampled;
+    let seen = tick.final_states(sampled);
     setup.controller.control_all(t, seen, &mut cmd);
-    tick.final_row(&cmd, obs);
+    tick.final_row(&cmd, &vec![true; n], sampled, obs);
     obs.progress(setup.n_steps, setup.n_steps);
     tick.summary()
 }

@@ -16,9 +16,15 @@
 //! 4. [`Tick::settle`]: from what arrived to the applied accelerations —
 //!    late controls logged, the on-late policy for silent and late sails,
 //!    the actuator (eq 5's f_c with errors and saturation).
-//! 5. [`Tick::advance`]: the metrics (events), the trajectory row (every
-//!    `output_every_steps`), the perturbation f_p of eq 5, the step (zero-
-//!    order hold over dt).
+//! 5. [`Tick::advance`]: the metrics (events), the trajectory row and the
+//!    controller-IO row (every `output_every_steps`), the perturbation f_p
+//!    of eq 5, the step (zero-order hold over dt).
+//!
+//! The controller-IO row ([`TickSink::io`], controller_io.csv) says, per
+//! sail, what its controller was sent (the sensed state of
+//! [`Tick::begin`]) and what it commanded (the control accepted for the
+//! tick, before the on-late policy and the actuator), with an
+//! [`IoStatus`]; the trajectory row says what the plant integrated.
 //!
 //! Nothing here reads a clock, does IO or knows a transport; time is k·dt.
 
@@ -36,10 +42,105 @@ pub trait TickSink {
     /// A trajectory row: time, true states and the control applied from
     /// then on (the last row: the commands at the final state).
     fn output(&mut self, _t_s: f64, _states: &[SailState], _ctrl: &[Vector3<f64>]) {}
+    /// A controller-IO row, at the same instants as [`Self::output`] and
+    /// right after it: per sail, the state its controller was sent and the
+    /// control it commanded ([`SailIo`]).
+    fn io(&mut self, _t_s: f64, _io: &[SailIo]) {}
     /// A formation event.
     fn event(&mut self, _e: &Event) {}
     /// A row of faults.csv: tick, sail (None: the plant), kind, value.
     fn fault(&mut self, _k: u64, _sail: Option<usize>, _kind: &'static str, _value: f64) {}
+}
+
+/// How a sail's applied control of a tick came about (controller_io.csv's
+/// `status`): whether its command came, and if not, why.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IoStatus {
+    /// The command came in time: applied = the actuator of it (errors,
+    /// saturation).
+    Received,
+    /// Due but not in time (or never): nothing commanded; `loop.on_late`
+    /// applied (the last accepted command held, or zero), through the
+    /// actuator.
+    Late,
+    /// `[noise] dropout`: the state was not delivered (the sensed columns
+    /// are what would have been sent); nothing commanded; on-late.
+    Dropout,
+    /// `[faults]` dropped reply: the sail computed and sent nothing;
+    /// on-late.
+    DropReply,
+    /// `[faults]` freeze: the sail answers nothing; on-late.
+    Freeze,
+    /// `[faults]` crash (this tick); on-late.
+    Crash,
+    /// A replay treated the control as not sent (late in the recording);
+    /// on-late.
+    ReplayLate,
+    /// `sim` with the continuous law: the law on the true state, the
+    /// commanded control is the applied one (no noise, actuator or faults).
+    Continuous,
+    /// The final row (the commands at the final state; nothing applied).
+    Final,
+    /// The final row of a sail that did not answer the final state (or of
+    /// an interrupted run): nothing commanded.
+    FinalMissing,
+}
+
+impl IoStatus {
+    /// The word of controller_io.csv.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Received => "received",
+            Self::Late => "late",
+            Self::Dropout => "dropout",
+            Self::DropReply => "drop_reply",
+            Self::Freeze => "freeze",
+            Self::Crash => "crash",
+            Self::ReplayLate => "replay_late",
+            Self::Continuous => "continuous",
+            Self::Final => "final",
+            Self::FinalMissing => "final_missing",
+        }
+    }
+
+    /// Every status, in the order of the enum.
+    pub const ALL: [Self; 10] = [
+        Self::Received,
+        Self::Late,
+        Self::Dropout,
+        Self::DropReply,
+        Self::Freeze,
+        Self::Crash,
+        Self::ReplayLate,
+        Self::Continuous,
+        Self::Final,
+        Self::FinalMissing,
+    ];
+}
+
+/// One sail's controller IO at an output instant (a controller_io.csv row).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SailIo {
+    /// The state its controller was sent: the true state through `[noise]`
+    /// (equal to the true state without noise, and always in continuous
+    /// control).
+    pub sensed: SailState,
+    /// The control it commanded and the plant accepted for the tick (None:
+    /// none came in time, see `status`). Continuous: the law at the step's
+    /// start, the applied control.
+    pub commanded: Option<Vector3<f64>>,
+    /// How the applied control came about.
+    pub status: IoStatus,
+    /// The actuator saturated what it was given this tick.
+    pub saturated: bool,
+}
+
+impl SailIo {
+    fn at(sensed: SailState) -> Self {
+        Self { sensed, commanded: None, status: IoStatus::Received, saturated: false }
+    }
 }
 
 /// Counts of the loop. They add up: `complete + incomplete = ticks`;
@@ -166,6 +267,7 @@ pub struct Tick {
     silent: Vec<bool>,
     forced: Vec<bool>,
     ctrl: Vec<Vector3<f64>>,
+    io: Vec<SailIo>,
     replay_late: Vec<(u64, usize)>,
     replay_at: usize,
     /// What the injectors did.
@@ -193,6 +295,7 @@ impl Tick {
             silent: vec![false; n],
             forced: vec![false; n],
             ctrl: vec![Vector3::zeros(); n],
+            io: setup.initial.iter().map(|s| SailIo::at(*s)).collect(),
             replay_late,
             replay_at: 0,
             injected: InjectedCounts::default(),
@@ -251,6 +354,14 @@ impl Tick {
         for i in 0..self.silent.len() {
             let fault = self.inj.sail_fault(k, i);
             self.silent[i] = fault.silent() || self.forced[i];
+            self.io[i].status = match fault {
+                _ if self.forced[i] => IoStatus::ReplayLate,
+                SailFault::Answer { .. } => IoStatus::Received,
+                SailFault::Dropout => IoStatus::Dropout,
+                SailFault::DropReply => IoStatus::DropReply,
+                SailFault::Freeze => IoStatus::Freeze,
+                SailFault::Crash => IoStatus::Crash,
+            };
             match fault {
                 SailFault::Answer { delay_ns: 0 } => {}
                 SailFault::Answer { delay_ns } => {
@@ -317,6 +428,12 @@ impl Tick {
             let sent = if self.silent[i] { None } else { *got };
             let u = self.apply.command(i, sent, self.on_late);
             let (a, sat) = self.apply.actuate(&self.inj, k, i, u);
+            let io = &mut self.io[i];
+            io.commanded = sent;
+            io.saturated = sat;
+            if late {
+                io.status = IoStatus::Late;
+            }
             if sat {
                 self.injected.saturated += 1;
                 counts.saturated_per_sail[i] += 1;
@@ -345,6 +462,12 @@ impl Tick {
         self.metrics.observe(t, self.dt_s, self.plant.states(), &self.ctrl, |e| sink.event(e));
         if k.is_multiple_of(self.output_every_steps) {
             sink.output(t, self.plant.states(), &self.ctrl);
+            // The states sent at this tick (begin's, unchanged since).
+            let sent = if self.inj.has_noise() { &self.sensed } else { self.plant.states() };
+            for (io, s) in self.io.iter_mut().zip(sent) {
+                io.sensed = *s;
+            }
+            sink.io(t, &self.io);
         }
         self.perturb();
         self.plant.step_held(&self.ctrl);
@@ -371,6 +494,10 @@ impl Tick {
         self.metrics.observe(t, self.dt_s, self.plant.states(), &self.ctrl, |e| sink.event(e));
         if k.is_multiple_of(self.output_every_steps) {
             sink.output(t, self.plant.states(), &self.ctrl);
+            for ((io, s), u) in self.io.iter_mut().zip(self.plant.states()).zip(&self.ctrl) {
+                *io = SailIo { sensed: *s, commanded: Some(*u), status: IoStatus::Continuous, saturated: false };
+            }
+            sink.io(t, &self.io);
         }
         self.perturb();
         self.plant.step_continuous(controller);
@@ -399,9 +526,26 @@ impl Tick {
         self.apply.last[i]
     }
 
-    /// The final trajectory row: the commands at the final state.
-    pub fn final_row(&self, commands: &[Vector3<f64>], sink: &mut impl TickSink) {
-        sink.output(self.plant.t_s(), self.plant.states(), commands);
+    /// The final trajectory row: the commands at the final state; and its
+    /// controller-IO row: the states the controllers were sent there
+    /// (`sensed`: through `[noise]`, as [`Self::final_states`]), and per
+    /// sail the command it answered (`answered[i]`; otherwise nothing
+    /// commanded, status `final_missing`, and `commands[i]` is the
+    /// trajectory's stand-in).
+    pub fn final_row(&mut self, commands: &[Vector3<f64>], answered: &[bool], sensed: bool, sink: &mut impl TickSink) {
+        let t = self.plant.t_s();
+        sink.output(t, self.plant.states(), commands);
+        let _ = self.final_states(sensed);
+        let sent = if sensed && self.inj.has_noise() { &self.sensed } else { self.plant.states() };
+        for (((io, s), u), a) in self.io.iter_mut().zip(sent).zip(commands).zip(answered) {
+            *io = SailIo {
+                sensed: *s,
+                commanded: a.then_some(*u),
+                status: if *a { IoStatus::Final } else { IoStatus::FinalMissing },
+                saturated: false,
+            };
+        }
+        sink.io(t, &self.io);
     }
 
     /// Whether the state about to be published is not finite (NaN or

@@ -9,7 +9,7 @@ use crate::model::SailState;
 use crate::runfolder::{RunFiles, SimReport};
 use crate::scenario::Scenario;
 use crate::sim::{Setup, SimObserver, run};
-use crate::tick::TickSink;
+use crate::tick::{SailIo, TickSink};
 use anyhow::Context;
 use clap::Args;
 use nalgebra::Vector3;
@@ -107,6 +107,10 @@ impl TickSink for Recorder {
     fn output(&mut self, t_s: f64, states: &[SailState], ctrl: &[Vector3<f64>]) {
         self.files.output(t_s, states, ctrl);
         self.rows.push(Row { t_s, states: states.to_vec(), ctrl: ctrl.to_vec() });
+    }
+
+    fn io(&mut self, t_s: f64, io: &[SailIo]) {
+        self.files.io(t_s, io);
     }
 
     fn event(&mut self, e: &Event) {
@@ -220,7 +224,7 @@ pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
     println!("  speed                  {:>12.3e} sail-steps/s ({:.2} s wall)", report.sail_steps_per_s, wall_s);
     println!("run folder: {}", dir.display());
     println!(
-        "  summary.json trajectory.csv events.csv {}",
+        "  summary.json trajectory.csv controller_io.csv events.csv {}",
         plots.iter().filter_map(|p| p.file_name()).map(|f| f.to_string_lossy()).collect::<Vec<_>>().join(" ")
     );
     Ok(())

@@ -515,14 +515,16 @@ impl PlantRun {
         P::Clock: Clone,
     {
         let mut commands = self.tick.applied().to_vec();
+        let mut answered = vec![false; commands.len()];
         let mut asked = Ok(());
         if !interrupted {
             asked = finish_controls(port, self, peer_timeout_s);
+            answered.copy_from_slice(&self.inbox.got);
             for (i, c) in commands.iter_mut().enumerate() {
                 *c = if self.inbox.got[i] { self.inbox.ctrl[i] } else { self.tick.last_command(i) };
             }
         }
-        self.tick.final_row(&commands, &mut self.files);
+        self.tick.final_row(&commands, &answered, true, &mut self.files);
         // STOP goes out whatever happened before.
         let (k, t) = (self.tick.k(), self.tick.t_s());
         state_msg(&mut self.msg, k, t, self.tick.plant.states(), FLAG_STOP);
