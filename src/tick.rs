@@ -635,3 +635,113 @@ mod tests {
         assert_eq!(rows.outputs, (0..3).filter(|k| k % every == 0).count(), "a row every output_every_steps");
     }
 }
+
+#[cfg(test)]
+mod io_tests {
+    //! controller_io.csv's rows against trajectory.csv's, through `sim::run`:
+    //! what the controllers were sent and commanded against what was true
+    //! and applied.
+    use super::*;
+    use crate::scenario::{DEFAULT_SCENARIO_TOML, parse_with_overrides};
+    use crate::sim::SimObserver;
+
+    /// Every trajectory row and controller-IO row, per output instant.
+    #[derive(Default)]
+    struct Capture {
+        out: Vec<(f64, Vec<SailState>, Vec<Vector3<f64>>)>,
+        io: Vec<(f64, Vec<SailIo>)>,
+    }
+    impl TickSink for Capture {
+        fn output(&mut self, t_s: f64, states: &[SailState], ctrl: &[Vector3<f64>]) {
+            self.out.push((t_s, states.to_vec(), ctrl.to_vec()));
+        }
+        fn io(&mut self, t_s: f64, io: &[SailIo]) {
+            self.io.push((t_s, io.to_vec()));
+        }
+    }
+    impl SimObserver for Capture {}
+
+    fn sim(sets: &[&str]) -> Capture {
+        let mut all = vec!["sail.count=3", "loop.ticks=300", "run.output_every_s=1.0", "loop.on_late=hold_last"];
+        all.extend(sets);
+        let sets: Vec<String> = all.iter().map(ToString::to_string).collect();
+        let s = parse_with_overrides(DEFAULT_SCENARIO_TOML, "t", &sets).unwrap();
+        let mut c = Capture::default();
+        let _ = crate::sim::run(&Setup::from_scenario(&s), &mut c);
+        assert_eq!(c.out.len(), c.io.len(), "an IO row at every trajectory instant");
+        for ((t, ..), (t_io, io)) in c.out.iter().zip(&c.io) {
+            assert_eq!((t, io.len()), (t_io, 3));
+        }
+        c
+    }
+
+    #[test]
+    fn sensed_differs_from_true_only_with_noise_and_commanded_from_applied_only_where_a_fault_acted() {
+        const MAX: f64 = 1.5e-5;
+        let faults = ["faults.drop_probability=0.1", &format!("actuator.max_accel_m_s2={MAX}")];
+        let noisy = sim(&[&["noise.position_sigma_m=1.0"][..], &faults].concat());
+        let quiet = sim(&faults);
+        let last = noisy.out.len() - 1;
+        let mut seen = std::collections::BTreeMap::<&str, usize>::new();
+        let mut held = vec![Vector3::zeros(); 3];
+        for (k, ((_, truth, applied), (_, io))) in noisy.out.iter().zip(&noisy.io).enumerate() {
+            for i in 0..3 {
+                let r = &io[i];
+                // Noise on the positions only (σ_v = 0): every sensed
+                // position is off the true one, every velocity is the true one.
+                assert!((0..3).all(|c| r.sensed.r_m[c] != truth[i].r_m[c]), "tick {k} sail {i}: {r:?}");
+                assert_eq!(r.sensed.v_m_s, truth[i].v_m_s);
+                let key = match (r.status, r.saturated) {
+                    (IoStatus::Received, false) => {
+                        assert_eq!(r.commanded, Some(applied[i]), "no fault acted: commanded = applied");
+                        "received"
+                    }
+                    (IoStatus::Received, true) => {
+                        let u = r.commanded.unwrap();
+                        assert!(u.norm() > MAX && u != applied[i], "saturated: {u} → {}", applied[i]);
+                        assert!(
+                            (applied[i].norm() - MAX).abs() < 1e-18
+                                && (u.normalize() - applied[i].normalize()).norm() < 1e-12
+                        );
+                        "saturated"
+                    }
+                    (IoStatus::DropReply, sat) => {
+                        assert_eq!(r.commanded, None, "a dropped reply commands nothing");
+                        // Hold last: the last accepted command, through the actuator.
+                        let want = if sat { held[i] * (MAX / held[i].norm()) } else { held[i] };
+                        assert!((applied[i] - want).norm() <= 1e-18, "tick {k} sail {i}: {} vs {want}", applied[i]);
+                        "drop_reply"
+                    }
+                    (IoStatus::Final, false) => {
+                        assert_eq!(k, last, "only the last row is final");
+                        assert_eq!(r.commanded, Some(applied[i]), "the final row's control is the command");
+                        "final"
+                    }
+                    other => panic!("tick {k} sail {i}: unexpected {other:?}"),
+                };
+                *seen.entry(key).or_default() += 1;
+                if let Some(u) = r.commanded {
+                    held[i] = u;
+                }
+            }
+        }
+        for key in ["received", "saturated", "drop_reply", "final"] {
+            assert!(seen.get(key).copied().unwrap_or(0) > 0, "no {key} row: {seen:?}");
+        }
+        // Without noise the sensed state is the true state, bit for bit.
+        for ((_, truth, _), (_, io)) in quiet.out.iter().zip(&quiet.io) {
+            for (r, s) in io.iter().zip(truth) {
+                assert_eq!(r.sensed, *s);
+            }
+        }
+        // Continuous control: the law on the true state, commanded = applied.
+        let c = sim(&["controller.control=continuous"]);
+        for ((_, truth, applied), (_, io)) in c.out.iter().zip(&c.io) {
+            for i in 0..3 {
+                assert_eq!(io[i].sensed, truth[i]);
+                assert_eq!(io[i].commanded, Some(applied[i]));
+            }
+        }
+        assert!(c.io[..c.io.len() - 1].iter().all(|(_, io)| io.iter().all(|r| r.status == IoStatus::Continuous)));
+    }
+}

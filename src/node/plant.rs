@@ -957,6 +957,20 @@ mod tests {
         }
         assert_eq!(hold.applied(2, 1), sent(1, 1), "hold_last: tick 1's control again");
         assert_eq!(zero.applied(2, 1), [0.0, 0.0], "zero: no thrust");
+        // controller_io.csv: the late control commanded nothing; the others
+        // commanded what they sent (here also what was applied).
+        for r in [&hold, &zero] {
+            let io = r.file(crate::runfolder::CONTROLLER_IO_FILE);
+            let rows: Vec<Vec<&str>> = io.lines().skip(1).map(|l| l.split(',').collect()).collect();
+            assert_eq!(rows.len(), r.file("trajectory.csv").lines().count() - 1, "a row per trajectory row");
+            let row = |k: usize, i: usize| &rows[k * 2 + i];
+            assert_eq!(&row(2, 1)[8..], ["", "", "", "late", "0"]);
+            for (k, i) in [(2, 0), (3, 1), (1, 1)] {
+                let cmd: Vec<f64> = row(k, i)[8..10].iter().map(|x| x.parse().unwrap()).collect();
+                assert_eq!((cmd.as_slice(), row(k, i)[11]), (&sent(k as u64, i)[..], "received"));
+                assert_eq!(r.applied(k as u64, i), sent(k as u64, i));
+            }
+        }
     }
 
     #[test]
