@@ -876,7 +876,11 @@ mod tests {
     /// `foxglove.PosesInFrame` as Foxglove publishes its JSON Schema
     /// (foxglove/foxglove-sdk, schemas/jsonschema/PosesInFrame.json),
     /// transcribed: (path, type, required keys with their types).
-    const FOXGLOVE_POSES_IN_FRAME: &[(&str, &str, &[(&str, &str)])] = &[
+    /// A node of the transcription: its path, its type, its required keys
+    /// with their types.
+    type Node = (&'static str, &'static str, &'static [(&'static str, &'static str)]);
+
+    const FOXGLOVE_POSES_IN_FRAME: &[Node] = &[
         ("", "object", &[("timestamp", "object"), ("frame_id", "string"), ("poses", "array")]),
         // Not required by Foxglove's schema, but typed: sec, nsec integers ≥ 0.
         ("timestamp", "object", &[]),

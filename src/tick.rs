@@ -683,7 +683,7 @@ mod io_tests {
         let quiet = sim(&faults);
         let last = noisy.out.len() - 1;
         let mut seen = std::collections::BTreeMap::<&str, usize>::new();
-        let mut held = vec![Vector3::zeros(); 3];
+        let mut held = [Vector3::<f64>::zeros(); 3];
         for (k, ((_, truth, applied), (_, io))) in noisy.out.iter().zip(&noisy.io).enumerate() {
             for i in 0..3 {
                 let r = &io[i];
