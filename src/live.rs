@@ -10,8 +10,10 @@
 //! ([`crate::recording`]), made by the same [`Decoder`] from the same
 //! run-folder files, read as they grow: the live view shows what is being
 //! recorded, nothing else. `/supervision` comes straight from the
-//! orchestrator (its rows reach supervision.csv only at the end). A
-//! topic is advertised when its file appears.
+//! orchestrator (its rows reach supervision.csv only at the end), and
+//! `/latency/histogram` once the run is over (the plant writes its
+//! `.hgrm` files as it ends). A topic is advertised when its file
+//! appears.
 //!
 //! **Off the tick thread.** It runs in the process that started the run
 //! (the orchestrator of `run`/`soak`, `sailtow sim` itself), in a thread
@@ -265,6 +267,32 @@ impl Server {
                 self.report.errors.push(err.to_string());
             }
         }
+        self.queue(new);
+    }
+
+    /// Once the run is over: the last instant's poses, and the whole-run
+    /// histograms (`.hgrm`, written by the plant as it ends).
+    fn end(&mut self) {
+        let mut new: Vec<Message> = Vec::new();
+        let mut emit = |m: Message| -> Result<(), RecordingError> {
+            new.push(m);
+            Ok(())
+        };
+        let _ = self.dec.end(&mut emit);
+        match crate::recording::histogram_messages(&self.dir) {
+            Ok(h) if !h.is_empty() => {
+                if let Err(e) = self.channels.advertise(vec![crate::recording::histogram_topic()]) {
+                    self.report.errors.push(format!("{e:#}"));
+                }
+                new.extend(h);
+            }
+            Ok(_) => {}
+            Err(e) => self.report.errors.push(e.to_string()),
+        }
+        self.queue(new);
+    }
+
+    fn queue(&mut self, new: Vec<Message>) {
         for m in new {
             let w = self.waiting.entry(m.topic.clone()).or_default();
             if state_like(&m.topic) {
@@ -350,9 +378,14 @@ impl Live {
                 let period_ms = (1000.0 / LIVE_RATE_HZ).round() as u64;
                 let clock = crate::clock::Stopwatch::start();
                 let mut next_ms = 0;
+                let mut ended = false;
                 loop {
                     let stopping = flag.load(Ordering::Acquire);
                     server.gather();
+                    if stopping && !ended {
+                        ended = true;
+                        server.end();
+                    }
                     server.send();
                     let n = handle.client_count();
                     seen.store(n, Ordering::Release);

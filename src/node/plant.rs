@@ -515,14 +515,16 @@ impl PlantRun {
         P::Clock: Clone,
     {
         let mut commands = self.tick.applied().to_vec();
+        let mut answered = vec![false; commands.len()];
         let mut asked = Ok(());
         if !interrupted {
             asked = finish_controls(port, self, peer_timeout_s);
+            answered.copy_from_slice(&self.inbox.got);
             for (i, c) in commands.iter_mut().enumerate() {
                 *c = if self.inbox.got[i] { self.inbox.ctrl[i] } else { self.tick.last_command(i) };
             }
         }
-        self.tick.final_row(&commands, &mut self.files);
+        self.tick.final_row(&commands, &answered, true, &mut self.files);
         // STOP goes out whatever happened before.
         let (k, t) = (self.tick.k(), self.tick.t_s());
         state_msg(&mut self.msg, k, t, self.tick.plant.states(), FLAG_STOP);
@@ -955,6 +957,20 @@ mod tests {
         }
         assert_eq!(hold.applied(2, 1), sent(1, 1), "hold_last: tick 1's control again");
         assert_eq!(zero.applied(2, 1), [0.0, 0.0], "zero: no thrust");
+        // controller_io.csv: the late control commanded nothing; the others
+        // commanded what they sent (here also what was applied).
+        for r in [&hold, &zero] {
+            let io = r.file(crate::runfolder::CONTROLLER_IO_FILE);
+            let rows: Vec<Vec<&str>> = io.lines().skip(1).map(|l| l.split(',').collect()).collect();
+            assert_eq!(rows.len(), r.file("trajectory.csv").lines().count() - 1, "a row per trajectory row");
+            let row = |k: usize, i: usize| &rows[k * 2 + i];
+            assert_eq!(&row(2, 1)[8..], ["", "", "", "late", "0"]);
+            for (k, i) in [(2, 0), (3, 1), (1, 1)] {
+                let cmd: Vec<f64> = row(k, i)[8..10].iter().map(|x| x.parse().unwrap()).collect();
+                assert_eq!((cmd.as_slice(), row(k, i)[11]), (&sent(k as u64, i)[..], "received"));
+                assert_eq!(r.applied(k as u64, i), sent(k as u64, i));
+            }
+        }
     }
 
     #[test]

@@ -1,8 +1,9 @@
 //! The live view (`--live`, src/live.rs) read by a real WebSocket client:
 //! examples/python/live_client.py (Python `websockets`, [`WEBSOCKETS_PY`],
 //! in the test venv) speaks the Foxglove WebSocket protocol to a realtime
-//! `sailtow run` with faults, a crashed and restarted sail and close
-//! approaches, and must receive messages on every channel; each message it
+//! `sailtow run` with noise, faults, a crashed and restarted sail and
+//! close approaches, and must receive messages on every channel of
+//! run.mcap (the whole-run histograms once the run is over); each message it
 //! got is one of run.mcap's, at the same log time; no channel went above
 //! the rate. Bad addresses exit 2. Without PyPI it fails; it never skips.
 
@@ -41,6 +42,7 @@ fn a_websocket_client_receives_every_channel_of_a_realtime_run_and_each_message_
         "sail.count=3",
         "loop.ticks=3000",
         "faults.drop_probability=0.02",
+        "noise.position_sigma_m=0.5",
         "faults.crash_sails=[2]",
         "faults.crash_at_tick=1000",
         "run.close_approach_m=1000",
@@ -96,10 +98,11 @@ fn a_websocket_client_receives_every_channel_of_a_realtime_run_and_each_message_
     // Every channel of the run is advertised and delivers.
     let mut topics: Vec<String> = vec!["/formation/poses".into()];
     for i in 0..3 {
-        topics.push(format!("/sail/{i}/state"));
-        topics.push(format!("/sail/{i}/control"));
+        for t in ["state", "control", "sensed_state", "commanded_control"] {
+            topics.push(format!("/sail/{i}/{t}"));
+        }
     }
-    topics.extend(["/events", "/faults", "/supervision", "/latency/intervals"].map(String::from));
+    topics.extend(["/events", "/faults", "/supervision", "/latency/intervals", "/latency/histogram"].map(String::from));
     let channels: Vec<&str> =
         got["channels"].as_array().unwrap().iter().map(|c| c["topic"].as_str().unwrap()).collect();
     for t in &topics {
