@@ -31,10 +31,11 @@
 //! `dropped`). What each channel published is in live.json in the run
 //! folder.
 //!
-//! **How current.** A row is served once its writer has flushed it: the
-//! trajectory's 8 KiB buffer fills about every 16 output rows; events,
-//! faults and intervals are flushed every report period
-//! (`loop.report_interval_s`, soak's `--report-every`) and at the end.
+//! **How current.** A row is served once its writer has flushed it: with
+//! `--live`, the orchestrator has the plant flush its files every
+//! [`FLUSH_EVERY_S`] (a write of what its buffers hold, on the tick thread;
+//! without `--live`, when an 8 KiB buffer fills and every report period).
+//! `sailtow sim` is not paced, and its rows come as its buffers fill.
 //!
 //! **Times.** As in run.mcap: the log time is simulated time for the
 //! plant's quantities and the wall time from the run's start for
@@ -58,6 +59,11 @@ pub const LIVE_RATE_HZ: f64 = 60.0;
 
 /// How many messages of an event-like channel wait at most (1 s of them).
 pub const BACKLOG: usize = 60;
+
+/// How often the plant flushes its run-folder files while a live view
+/// reads them [s] (`sailtow-plant --flush-every-s`): the live view's
+/// state is at most this old.
+pub const FLUSH_EVERY_S: f64 = 0.05;
 
 /// The file the live view's counts are written to.
 pub const LIVE_FILE: &str = "live.json";
@@ -211,6 +217,31 @@ struct Server {
 }
 
 impl Server {
+    fn new(
+        dir: &Path,
+        sails: usize,
+        dt_s: f64,
+        ctx: Arc<foxglove::Context>,
+        tap: crossbeam_channel::Receiver<SupervisionEvent>,
+        url: String,
+    ) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+            sails,
+            dec: Decoder::new(sails, dt_s),
+            tails: Source::ALL
+                .iter()
+                .filter(|s| **s != Source::Supervision)
+                .map(|s| (*s, Tail::new(dir.join(s.file()))))
+                .collect(),
+            channels: Channels { ctx, by_topic: BTreeMap::new() },
+            waiting: BTreeMap::new(),
+            report: LiveReport { url, rate_hz: LIVE_RATE_HZ, ..LiveReport::default() },
+            tap,
+            supervision_line: 0,
+        }
+    }
+
     /// Read what the files gained and what the orchestrator said; queue it.
     fn gather(&mut self) {
         let mut new: Vec<Message> = Vec::new();
@@ -354,21 +385,7 @@ impl Live {
         eprintln!("live: serving {url} (Foxglove: Open connection → Foxglove WebSocket → {url})");
         let stop = Arc::new(AtomicBool::new(false));
         let (tap, rx) = crossbeam_channel::unbounded();
-        let mut server = Server {
-            dir: dir.to_path_buf(),
-            sails,
-            dec: Decoder::new(sails, dt_s),
-            tails: Source::ALL
-                .iter()
-                .filter(|s| **s != Source::Supervision)
-                .map(|s| (*s, Tail::new(dir.join(s.file()))))
-                .collect(),
-            channels: Channels { ctx, by_topic: BTreeMap::new() },
-            waiting: BTreeMap::new(),
-            report: LiveReport { url: url.clone(), rate_hz: LIVE_RATE_HZ, ..LiveReport::default() },
-            tap: rx,
-            supervision_line: 0,
-        };
+        let mut server = Server::new(dir, sails, dt_s, ctx, rx, url.clone());
         let flag = stop.clone();
         let clients = Arc::new(AtomicUsize::new(0));
         let seen = clients.clone();
@@ -462,5 +479,54 @@ impl Live {
         std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n")
             .with_context(|| format!("cannot write {}", p.display()))?;
         Ok(report)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn msg(topic: &str, k: u64) -> Message {
+        Message { topic: topic.into(), time_ns: k, json: json!({ "k": k }) }
+    }
+
+    #[test]
+    fn a_period_sends_one_message_per_channel_the_newest_state_and_the_oldest_event() {
+        let dir = std::env::temp_dir().join(format!("sailtow-live-unit-{}", std::process::id()));
+        let (_tx, rx) = crossbeam_channel::unbounded();
+        let mut s = Server::new(&dir, 1, 1.0, foxglove::Context::new(), rx, String::new());
+        s.channels.advertise(Source::Trajectory.topics(1)).unwrap();
+        s.channels.advertise(Source::Faults.topics(1)).unwrap();
+        let mut new: Vec<Message> = (0..5).map(|k| msg("/sail/0/state", k)).collect();
+        new.extend((0..70).map(|k| msg("/faults", k)));
+        s.queue(new);
+        s.send();
+        assert_eq!(s.report.published["/sail/0/state"], 1);
+        assert_eq!(s.report.superseded["/sail/0/state"], 4, "the four older states were replaced");
+        assert_eq!(s.report.published["/faults"], 1);
+        assert_eq!(s.report.dropped["/faults"], 10, "60 wait at most");
+        // The newest state went out; the oldest fault kept went out first.
+        assert!(s.waiting["/sail/0/state"].newest.is_none());
+        assert_eq!(s.waiting["/faults"].queue.front().map(|m| m.time_ns), Some(11));
+        for _ in 0..59 {
+            s.send();
+        }
+        assert_eq!(s.report.published["/sail/0/state"], 1, "nothing new: nothing sent");
+        assert_eq!(s.report.published["/faults"], 60);
+        assert!(s.idle());
+    }
+
+    #[test]
+    fn a_tail_gives_whole_lines_only_and_skips_the_header() {
+        let p = std::env::temp_dir().join(format!("sailtow-live-tail-{}.csv", std::process::id()));
+        let mut t = Tail::new(p.clone());
+        assert!(t.read().unwrap().is_none(), "no file yet");
+        std::fs::write(&p, "h\n1,a\n2,").unwrap();
+        assert_eq!(t.read().unwrap().unwrap(), vec![(2, "1,a".to_string())]);
+        std::fs::write(&p, "h\n1,a\n2,b\n3,c\n").unwrap();
+        assert_eq!(t.read().unwrap().unwrap(), vec![(3, "2,b".to_string()), (4, "3,c".to_string())]);
+        assert_eq!(t.read().unwrap().unwrap(), Vec::<(usize, String)>::new());
+        std::fs::remove_file(p).unwrap();
     }
 }

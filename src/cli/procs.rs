@@ -42,6 +42,9 @@ pub struct PlantCli {
     /// Length of one latency.hlog interval and one intervals.csv row [s] (set by `sailtow soak`).
     #[arg(long, hide = true, default_value_t = 1.0, value_parser = super::args::period_s)]
     pub report_every_s: f64,
+    /// Flush the run-folder files at least every S seconds (set by `--live`).
+    #[arg(long, hide = true, value_name = "S", value_parser = super::args::period_s)]
+    pub flush_every_s: Option<f64>,
     #[command(flatten)]
     pub rt: crate::rt::RtSettings,
 }
@@ -147,6 +150,7 @@ pub fn plant(a: PlantCli) -> ExitCode {
     let o = PlantOptions {
         status_line: a.status,
         report_every_s: a.report_every_s,
+        flush_every_s: a.flush_every_s,
         trivial: a.trivial,
         replay_late,
         ..PlantOptions::new(a.run_id, a.out, &s)

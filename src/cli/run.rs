@@ -188,7 +188,10 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     o.status_line = !a.quiet;
     o.external_sails = external;
     let live = a.live.start(&dir, &s)?;
-    o.supervision_tap = live.as_ref().map(crate::live::Live::supervision_tap);
+    if let Some(l) = &live {
+        o.supervision_tap = Some(l.supervision_tap());
+        o.plant_extra_args.extend(["--flush-every-s".into(), crate::live::FLUSH_EVERY_S.to_string()]);
+    }
     let r = execute(&o, &s, a.quiet);
     super::sim::finish_live(live, a.quiet)?;
     r.map(|_| ())

@@ -195,7 +195,10 @@ pub fn run_soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
         );
     }
     let live = a.live.start(&dir, &s)?;
-    o.supervision_tap = live.as_ref().map(crate::live::Live::supervision_tap);
+    if let Some(l) = &live {
+        o.supervision_tap = Some(l.supervision_tap());
+        o.plant_extra_args.extend(["--flush-every-s".into(), crate::live::FLUSH_EVERY_S.to_string()]);
+    }
     let out = orchestrate_with(&o, &mut |procs| {
         if sampler.poll(procs) {
             line.draw(&sampler);

@@ -49,6 +49,10 @@ pub struct PlantOptions {
     pub replay_late: Option<Vec<(u64, usize)>>,
     /// Write ticks.csv, one row per tick (`run.tick_log`).
     pub tick_log: bool,
+    /// Flush the run-folder files at least this often [s] (`--live`: the
+    /// live view reads them as they grow); None: when a buffer fills and
+    /// every report period.
+    pub flush_every_s: Option<f64>,
 }
 
 impl PlantOptions {
@@ -66,6 +70,7 @@ impl PlantOptions {
             trivial: false,
             replay_late: None,
             tick_log: s.run.tick_log,
+            flush_every_s: None,
         }
     }
 }
@@ -712,6 +717,8 @@ impl PlantRun {
         P::Clock: Clone,
     {
         let clock = port.clock().clone();
+        let flush_every_ns = o.flush_every_s.map(|s| (s * 1e9) as u64);
+        let mut next_flush_ns = 0;
         while self.tick.k() < ticks_planned {
             // A state that is not finite ends the run, as in `sim`
             // (summary.json: formation.not_finite).
@@ -732,6 +739,16 @@ impl PlantRun {
                 self.files.flush()?;
                 if let Some(st) = &mut self.stalls {
                     st.log.flush()?;
+                }
+            }
+            // With a live view: what was written reaches the files at
+            // least every flush_every_s (a write of what the buffers hold;
+            // nothing is allocated).
+            if let Some(every_ns) = flush_every_ns {
+                let now_ns = clock.now_ns();
+                if now_ns >= next_flush_ns {
+                    self.files.flush()?;
+                    next_flush_ns = now_ns + every_ns;
                 }
             }
         }

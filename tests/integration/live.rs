@@ -147,7 +147,6 @@ fn a_websocket_client_receives_every_channel_of_a_realtime_run_and_each_message_
         let seen = got["counts"][t].as_u64().unwrap_or(0);
         assert!(seen <= n, "{t}: the client saw {seen} of {n} published");
     }
-    assert!(live["superseded"]["/sail/0/state"].as_u64().unwrap() > 0, "the state is throttled: {live}");
     assert_eq!(live["errors"], Value::Array(vec![]), "{live}");
     assert_no_leftovers(&owned);
     std::fs::remove_dir_all(d).unwrap();
