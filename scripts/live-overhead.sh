@@ -4,7 +4,9 @@
 # round by round: `none` (no --live), `served` (--live, nobody connected) and
 # `client` (--live with examples/python/live_client.py attached before the
 # run starts). Prints, per arm, each run's completion and round-trip p99
-# from its summary.json, and the medians; writes them as JSON too.
+# from its summary.json, and the medians; writes them as JSON
+# (OUT/live-overhead.json) and as README's block (OUT/readme-block.md, the
+# table and its sentence, generated from that JSON).
 #
 #   scripts/live-overhead.sh [ROUNDS=4] [TICKS=10000] [OUT=target/live-overhead]
 #
@@ -70,10 +72,20 @@ for arm in ["none", "served", "client"]:
                 "median_completion": statistics.median(x["completion"] for x in rows),
                 "median_rtt_p99_us": statistics.median(x["rtt_p99_us"] for x in rows)}
 json.dump(res, open(os.path.join(out, "live-overhead.json"), "w"), indent=1)
-print("| arm | completion per run | median | round-trip p99 per run [µs] | median |")
-print("|---|---|---|---|---|")
+lines = ["| arm | completion per run | median | round-trip p99 per run [µs] | median |", "|---|---|---|---|---|"]
 for arm, v in res.items():
     comp = " ".join(f"{x['completion'] * 100:.2f}" for x in v["runs"])
     p99 = " ".join(f"{x['rtt_p99_us']:.0f}" for x in v["runs"])
-    print(f"| {arm} | {comp} % | {v['median_completion'] * 100:.2f} % | {p99} | {v['median_rtt_p99_us']:.0f} |")
+    lines.append(f"| {arm} | {comp} % | {v['median_completion'] * 100:.2f} % | {p99} | {v['median_rtt_p99_us']:.0f} |")
+n, c = res["none"], res["client"]
+msgs = [x.get("client_messages", 0) for x in c["runs"]]
+lines.append("")
+lines.append(
+    f"With a client attached the median round-trip p99 was {c['median_rtt_p99_us']:.0f} µs against "
+    f"{n['median_rtt_p99_us']:.0f} µs without --live ({c['median_rtt_p99_us'] / n['median_rtt_p99_us']:.2f}×), "
+    f"and the median completion {c['median_completion'] * 100:.2f} % against {n['median_completion'] * 100:.2f} %; "
+    f"the client received {min(msgs)}–{max(msgs)} messages per run."
+)
+print("\n".join(lines))
+open(os.path.join(out, "readme-block.md"), "w").write("\n".join(lines) + "\n")
 EOF

@@ -20,8 +20,8 @@
 //! of its own and one tokio worker: the plant and the sails are other
 //! processes and do not know it exists. It reads the files the plant
 //! writes anyway, so a client never reaches the loop: watching costs the
-//! loop only the CPU this process takes on a shared machine (measured in
-//! the README, "A live view").
+//! loop the CPU this thread and the client take from the cores the loop
+//! runs on (measured in the README, "A live view").
 //!
 //! **Throttled.** Every period of 1/[`LIVE_RATE_HZ`] s at most one
 //! message per channel goes out: for the state, control and pose topics
