@@ -276,7 +276,7 @@ pub fn run_sim(a: &SimArgs) -> anyhow::Result<()> {
     println!("  speed                  {:>12.3e} sail-steps/s ({:.2} s wall)", report.sail_steps_per_s, wall_s);
     println!("run folder: {}", dir.display());
     println!(
-        "  summary.json trajectory.csv controller_io.csv events.csv {}",
+        "  summary.json trajectory.csv controller_io.csv events.csv run.mcap {}",
         plots.iter().filter_map(|p| p.file_name()).map(|f| f.to_string_lossy()).collect::<Vec<_>>().join(" ")
     );
     Ok(())
