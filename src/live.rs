@@ -203,6 +203,14 @@ fn state_like(topic: &str) -> bool {
     topic.starts_with("/sail/") || topic == "/formation/poses"
 }
 
+/// A decoder's messages, collected into `out`.
+fn into(out: &mut Vec<Message>) -> impl FnMut(Message) -> Result<(), RecordingError> + '_ {
+    |m| {
+        out.push(m);
+        Ok(())
+    }
+}
+
 /// The serving thread's state.
 struct Server {
     dir: PathBuf,
@@ -265,13 +273,8 @@ impl Server {
                 }
             }
             *self.report.rows_read.entry(src.file().to_string()).or_default() += lines.len() as u64;
-            let path = tail.path.clone();
-            let mut emit = |m: Message| -> Result<(), RecordingError> {
-                new.push(m);
-                Ok(())
-            };
             for (no, l) in &lines {
-                if let Err(e) = self.dec.row(*src, &path, *no, l, false, &mut emit) {
+                if let Err(e) = self.dec.row(*src, &tail.path, *no, l, false, &mut into(&mut new)) {
                     tail.dead = true;
                     self.report.errors.push(format!("{e}; {} is no longer served", src.file()));
                     break;
@@ -288,10 +291,7 @@ impl Server {
             self.supervision_line += 1;
             let l = crate::finish::supervision_row(&e);
             let path = self.dir.join(Source::Supervision.file());
-            let mut emit = |m: Message| -> Result<(), RecordingError> {
-                new.push(m);
-                Ok(())
-            };
+            let mut emit = into(&mut new);
             if let Err(err) =
                 self.dec.row(Source::Supervision, &path, self.supervision_line, l.trim_end(), false, &mut emit)
             {
@@ -305,11 +305,7 @@ impl Server {
     /// histograms (`.hgrm`, written by the plant as it ends).
     fn end(&mut self) {
         let mut new: Vec<Message> = Vec::new();
-        let mut emit = |m: Message| -> Result<(), RecordingError> {
-            new.push(m);
-            Ok(())
-        };
-        let _ = self.dec.end(&mut emit);
+        let _ = self.dec.end(&mut into(&mut new));
         match crate::recording::histogram_messages(&self.dir) {
             Ok(h) if !h.is_empty() => {
                 if let Err(e) = self.channels.advertise(vec![crate::recording::histogram_topic()]) {

@@ -146,17 +146,23 @@ fn object(title: &str, description: &str, props: Value) -> Value {
     json!({ "title": title, "description": description, "type": "object", "properties": props, "required": required })
 }
 
-fn state_schema() -> Value {
+/// A sail's state in oxyz: `title`, `description`, `which` ("" or
+/// "sensed ") before position and velocity.
+fn a_state_schema(title: &str, description: &str, which: &str) -> Value {
     object(
-        "sailtow.SailState",
-        "A sail's true state in oxyz (trajectory.csv)",
+        title,
+        description,
         json!({
             "t_s": { "type": "number", "description": "simulated time [s]" },
             "sail": { "type": "integer", "minimum": 0 },
-            "position_m": vec3("position r [m]"),
-            "velocity_m_s": vec3("velocity [m/s]"),
+            "position_m": vec3(&format!("{which}position r [m]")),
+            "velocity_m_s": vec3(&format!("{which}velocity [m/s]")),
         }),
     )
+}
+
+fn state_schema() -> Value {
+    a_state_schema("sailtow.SailState", "A sail's true state in oxyz (trajectory.csv)", "")
 }
 
 fn control_schema() -> Value {
@@ -177,15 +183,10 @@ fn control_schema() -> Value {
 }
 
 fn sensed_state_schema() -> Value {
-    object(
+    a_state_schema(
         "sailtow.SensedState",
         "The state a sail's controller was sent in oxyz: the true state through [noise] (controller_io.csv)",
-        json!({
-            "t_s": { "type": "number", "description": "simulated time [s]" },
-            "sail": { "type": "integer", "minimum": 0 },
-            "position_m": vec3("sensed position r [m]"),
-            "velocity_m_s": vec3("sensed velocity [m/s]"),
-        }),
+        "sensed ",
     )
 }
 
@@ -559,11 +560,7 @@ impl Decoder {
                     emit(self.poses_message(pt))?;
                 }
                 self.pose_t = Some(t);
-                emit(msg(
-                    &format!("/sail/{i}/state"),
-                    t,
-                    json!({ "t_s": t, "sail": i, "position_m": [jnum(v[0]), jnum(v[1]), jnum(v[2])], "velocity_m_s": [jnum(v[3]), jnum(v[4]), jnum(v[5])] }),
-                ))?;
+                emit(msg(&format!("/sail/{i}/state"), t, state_json(t, i, &v)))?;
                 let row = if final_row { "final" } else { "applied" };
                 emit(msg(
                     &format!("/sail/{i}/control"),
@@ -620,19 +617,7 @@ impl Decoder {
             }
             Source::ControllerIo => {
                 let c = fields(p, line, l, 13)?;
-                let t = need(p, line, c[0])?;
-                let i = int(p, line, c[1])? as usize;
-                if i >= self.sails {
-                    return Err(RecordingError::Row {
-                        path: p.to_path_buf(),
-                        line,
-                        what: format!("sail {i} of {}", self.sails),
-                    });
-                }
-                let mut v = [0.0; 6];
-                for (k, x) in v.iter_mut().enumerate() {
-                    *x = need(p, line, c[k + 2])?;
-                }
+                let (t, i, v) = sail_row::<6>(p, line, &c, self.sails)?;
                 let cmd = [field(p, line, c[8])?, field(p, line, c[9])?, field(p, line, c[10])?];
                 let accel = match cmd {
                     [Some(x), Some(y), Some(z)] => json!([jnum(x), jnum(y), jnum(z)]),
@@ -654,11 +639,7 @@ impl Decoder {
                         return Err(RecordingError::Row { path: p.to_path_buf(), line, what });
                     }
                 };
-                emit(msg(
-                    &format!("/sail/{i}/sensed_state"),
-                    t,
-                    json!({ "t_s": t, "sail": i, "position_m": [jnum(v[0]), jnum(v[1]), jnum(v[2])], "velocity_m_s": [jnum(v[3]), jnum(v[4]), jnum(v[5])] }),
-                ))?;
+                emit(msg(&format!("/sail/{i}/sensed_state"), t, state_json(t, i, &v)))?;
                 emit(msg(
                     &format!("/sail/{i}/commanded_control"),
                     t,
@@ -692,17 +673,32 @@ impl Decoder {
 
 /// A trajectory.csv row: time, sail, position, velocity, control.
 fn trajectory_row(p: &Path, line: usize, l: &str, sails: usize) -> Result<(f64, usize, [f64; 9]), RecordingError> {
-    let c = fields(p, line, l, 11)?;
+    sail_row(p, line, &fields(p, line, l, 11)?, sails)
+}
+
+/// A per-sail row's time, sail (one of `sails`) and the `N` numbers after
+/// them.
+fn sail_row<const N: usize>(
+    p: &Path,
+    line: usize,
+    c: &[&str],
+    sails: usize,
+) -> Result<(f64, usize, [f64; N]), RecordingError> {
     let t = need(p, line, c[0])?;
     let i = int(p, line, c[1])? as usize;
     if i >= sails {
         return Err(RecordingError::Row { path: p.to_path_buf(), line, what: format!("sail {i} of {sails}") });
     }
-    let mut v = [0.0; 9];
+    let mut v = [0.0; N];
     for (k, x) in v.iter_mut().enumerate() {
         *x = need(p, line, c[k + 2])?;
     }
     Ok((t, i, v))
+}
+
+/// A state message: time, sail, position and velocity (`v[..6]`).
+fn state_json(t_s: f64, sail: usize, v: &[f64]) -> Value {
+    json!({ "t_s": t_s, "sail": sail, "position_m": [jnum(v[0]), jnum(v[1]), jnum(v[2])], "velocity_m_s": [jnum(v[3]), jnum(v[4]), jnum(v[5])] })
 }
 
 /// The topic of the `.hgrm` histograms.

@@ -735,7 +735,10 @@ impl PlantRun {
             }
             self.settle(o.trivial);
             // Step 6: once a report period: an interval to the writer thread.
-            if !o.trivial && reporter.tick(clock.now_ns(), || clock.wall_now(), &mut self.meas, &self.counts) {
+            // One clock read for the report and the flush (none for the
+            // IPC floor, which does neither).
+            let now_ns = if o.trivial && flush_every_ns.is_none() { 0 } else { clock.now_ns() };
+            if !o.trivial && reporter.tick(now_ns, || clock.wall_now(), &mut self.meas, &self.counts) {
                 self.files.flush()?;
                 if let Some(st) = &mut self.stalls {
                     st.log.flush()?;
@@ -744,12 +747,11 @@ impl PlantRun {
             // With a live view: what was written reaches the files at
             // least every flush_every_s (a write of what the buffers hold;
             // nothing is allocated).
-            if let Some(every_ns) = flush_every_ns {
-                let now_ns = clock.now_ns();
-                if now_ns >= next_flush_ns {
-                    self.files.flush()?;
-                    next_flush_ns = now_ns + every_ns;
-                }
+            if let Some(every_ns) = flush_every_ns
+                && now_ns >= next_flush_ns
+            {
+                self.files.flush()?;
+                next_flush_ns = now_ns + every_ns;
             }
         }
         Ok(EndedBy::Completed)
