@@ -45,7 +45,8 @@ for r in $(seq 1 "$ROUNDS"); do
           [ -n "$url" ] && break
           sleep 0.05
         done
-        "$PY" examples/python/live_client.py "$url" --timeout-s 600 >"$dir.client.json"
+        /usr/bin/time -f '%U %S %e' -o "$dir.client.time" \
+          "$PY" examples/python/live_client.py "$url" --timeout-s 600 >"$dir.client.json"
         wait "$pid"
         ;;
     esac
@@ -67,6 +68,9 @@ for arm in ["none", "served", "client"]:
         cj = os.path.join(out, f"{arm}-{r}.client.json")
         if os.path.exists(cj):
             row["client_messages"] = sum(json.load(open(cj))["counts"].values())
+            user, sys_, wall = map(float, open(os.path.join(out, f"{arm}-{r}.client.time")).read().split()[-3:])
+            row["client_cpu_s"] = user + sys_
+            row["client_wall_s"] = wall
         rows.append(row)
     res[arm] = {"runs": rows,
                 "median_completion": statistics.median(x["completion"] for x in rows),
@@ -79,12 +83,15 @@ for arm, v in res.items():
     lines.append(f"| {arm} | {comp} % | {v['median_completion'] * 100:.2f} % | {p99} | {v['median_rtt_p99_us']:.0f} |")
 n, c = res["none"], res["client"]
 msgs = [x.get("client_messages", 0) for x in c["runs"]]
+cpu = [x["client_cpu_s"] for x in c["runs"]]
+wall = [x["client_wall_s"] for x in c["runs"]]
 lines.append("")
 lines.append(
     f"With a client attached the median round-trip p99 was {c['median_rtt_p99_us']:.0f} µs against "
     f"{n['median_rtt_p99_us']:.0f} µs without --live ({c['median_rtt_p99_us'] / n['median_rtt_p99_us']:.2f}×), "
     f"and the median completion {c['median_completion'] * 100:.2f} % against {n['median_completion'] * 100:.2f} %; "
-    f"the client received {min(msgs)}–{max(msgs)} messages per run."
+    f"the client received {min(msgs)}–{max(msgs)} messages per run and took {min(cpu):.2f}–{max(cpu):.2f} s "
+    f"of CPU (user + sys) in {min(wall):.1f}–{max(wall):.1f} s."
 )
 print("\n".join(lines))
 open(os.path.join(out, "readme-block.md"), "w").write("\n".join(lines) + "\n")
