@@ -590,6 +590,7 @@ impl Bench {
             },
             peer_timeout_s: 5.0,
             external_sails: Vec::new(),
+            remote: None,
             connect_timeout_s: self.s.run_loop.connect_timeout_s,
             wall_limit_s: None,
             supervision_tap: None,

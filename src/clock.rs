@@ -314,6 +314,15 @@ impl Epoll {
         // SAFETY: reading the number of a descriptor the caller keeps open
         // while it is in the set.
         let raw = unsafe { source.file_descriptor().native_handle() };
+        self.add_fd(raw)
+    }
+
+    /// Wake when the descriptor `raw` is readable (an eventfd, a socket);
+    /// the caller keeps it open while it is in the set.
+    ///
+    /// # Errors
+    /// The OS error of epoll_ctl (a closed descriptor, one added twice).
+    pub fn add_fd(&self, raw: i32) -> std::io::Result<()> {
         let mut ev = libc::epoll_event { events: libc::EPOLLIN as u32, u64: raw as u64 };
         // SAFETY: our epoll descriptor, a valid event.
         let rc =

@@ -18,6 +18,10 @@ use anyhow::Context;
 use serde_json::Value;
 use std::path::Path;
 
+/// What the cross-host link's bridge measured (`sailtow-bridge plant`
+/// writes it into the run folder; summary.json carries it as `link`).
+pub const LINK_FILE: &str = "link.json";
+
 /// A figure as summary.json gives it back: a non-finite f64 is written
 /// `null` and read as NaN. Comparisons and aggregates use this so that
 /// they read the same whether the figure came from memory or from a file.
@@ -78,6 +82,12 @@ pub fn augment_summary(
     m.insert("supervision_events".into(), serde_json::to_value(&out.events)?);
     m.insert("dead_nodes_cleaned".into(), serde_json::json!(out.cleanups));
     m.insert("process_failures".into(), serde_json::json!(out.failures));
+    // The cross-host link's own measurements (sailtow-bridge plant).
+    if let Ok(text) = std::fs::read_to_string(dir.join(LINK_FILE))
+        && let Ok(link) = serde_json::from_str::<Value>(&text)
+    {
+        m.insert("link".into(), link);
+    }
     m.insert(
         "realtime_settings".into(),
         serde_json::json!({

@@ -20,6 +20,8 @@ pub mod control;
 pub mod design;
 /// Injection: sensor noise, actuator errors, f_p of eq 5, timing faults.
 pub mod inject;
+/// The cross-host link's frames and its clock-offset estimate (NTP's on-wire method).
+pub mod link;
 /// Formation metrics, events and the trajectory hash.
 pub mod metrics;
 /// Constants, Kepler orbit, frames, dynamics (eqs 10, 17/18), integrators.

@@ -45,6 +45,10 @@ pub struct RunOptions {
     /// not started, not supervised; the plant waits for them as for any
     /// sail (`loop.connect_timeout_s`).
     pub external_sails: Vec<usize>,
+    /// Sails played on another host (`sailtow run --remote-sails LIST
+    /// --listen tcp/ADDR:PORT`): not started here; a `sailtow-bridge plant`
+    /// (beside the running executable) plays them, relaying over Zenoh.
+    pub remote: Option<RemoteSails>,
     /// How long the plant waits for every sail to connect [s].
     pub connect_timeout_s: f64,
     /// Wall time after which the orchestrator stops the plant (SIGTERM, so
@@ -85,10 +89,37 @@ impl RunOptions {
             supervision: s.supervision.clone(),
             peer_timeout_s: s.run_loop.peer_timeout_s,
             external_sails: Vec::new(),
+            remote: None,
             connect_timeout_s: s.run_loop.connect_timeout_s,
             wall_limit_s: None,
             supervision_tap: None,
         })
+    }
+}
+
+/// Sails on another host and where the link listens for it.
+#[derive(Debug, Clone)]
+pub struct RemoteSails {
+    /// The sails, sorted.
+    pub sails: Vec<usize>,
+    /// `tcp/ADDR:PORT`, checked ([`crate::cli::args::link_endpoint`]).
+    pub listen: String,
+}
+
+/// The bridge executable: `sailtow-bridge` beside `exe`.
+///
+/// # Errors
+/// When it is not there (it is built on its own: `cargo build --release
+/// -p sailtow-bridge`).
+pub fn bridge_exe(exe: &Path) -> anyhow::Result<PathBuf> {
+    let p = exe.with_file_name("sailtow-bridge");
+    if p.is_file() {
+        Ok(p)
+    } else {
+        anyhow::bail!(
+            "{} is not there: the cross-host link is built on its own (it links Zenoh): cargo build --release -p sailtow-bridge",
+            p.display()
+        )
     }
 }
 
@@ -261,6 +292,7 @@ pub fn orchestrate_with(o: &RunOptions, on_poll: &mut dyn FnMut(&LiveProcesses))
     run.cleanups += cleanup_dead_nodes(&run.node);
     run.event("plant".into(), "exit", plant_st.to_string());
     run.wait_for_sails(plant_st)?;
+    run.wait_for_bridge()?;
     run.cleanups += cleanup_dead_nodes(&run.node);
     if !plant_st.success() && !run.interrupted && !run.timed_out {
         run.failures.push(format!("the plant exited with {plant_st}"));
@@ -305,6 +337,8 @@ struct Supervision<'a> {
     names: Vec<String>,
     plant: Child,
     procs: Vec<Option<Child>>,
+    /// The cross-host link's bridge (`--remote-sails`).
+    bridge: Option<Child>,
     sail_status: Vec<Option<ExitStatus>>,
     failures: Vec<String>,
     interrupted: bool,
@@ -337,7 +371,20 @@ impl<'a> Supervision<'a> {
         let (common, plant_args) = process_args(o);
         let start = crate::clock::Stopwatch::start();
         let plant = spawn(&o.exe, "plant", &plant_args, 0)?;
-        let ours: Vec<usize> = (0..o.sails).filter(|i| !o.external_sails.contains(i)).collect();
+        let remote: &[usize] = o.remote.as_ref().map_or(&[], |r| &r.sails);
+        let ours: Vec<usize> = (0..o.sails).filter(|i| !o.external_sails.contains(i) && !remote.contains(i)).collect();
+        let bridge = match &o.remote {
+            Some(r) => {
+                let exe = bridge_exe(&o.exe)?;
+                eprintln!("{}", remote_instructions(o, r));
+                let mut a = vec!["plant".to_string()];
+                a.extend(bridge_args(o));
+                a.extend(["--sails".into(), list(&r.sails), "--listen".into(), r.listen.clone()]);
+                a.push(format!("--out={}", o.out_dir.display()));
+                Some(spawn_exe(&exe, &a)?)
+            }
+            None => None,
+        };
         let groups: Vec<Vec<usize>> = match o.sail_processes {
             crate::scenario::SailProcesses::PerSail => ours.iter().map(|i| vec![*i]).collect(),
             crate::scenario::SailProcesses::One if ours.is_empty() => Vec::new(),
@@ -360,6 +407,7 @@ impl<'a> Supervision<'a> {
             names,
             plant,
             procs,
+            bridge,
             sail_status: vec![None; o.sails],
             failures: Vec::new(),
             interrupted: false,
@@ -409,6 +457,21 @@ impl<'a> Supervision<'a> {
         }
         if let Some(st) = self.plant.try_wait().context("waiting for the plant")? {
             return Ok(Some(st));
+        }
+        if let Some(b) = &mut self.bridge
+            && let Some(st) = b.try_wait().context("waiting for the link's bridge")?
+        {
+            self.bridge = None;
+            self.event("link".into(), "exit", st.to_string());
+            if !self.interrupted && !self.timed_out {
+                self.failures.push(format!(
+                    "the cross-host link (sailtow-bridge plant) exited with {st} before the plant finished (its message above says why)"
+                ));
+                if !self.sail_failed {
+                    self.sail_failed = true;
+                    terminate(&mut self.plant);
+                }
+            }
         }
         for gi in 0..self.procs.len() {
             if let Some(c) = &mut self.procs[gi]
@@ -546,6 +609,32 @@ impl<'a> Supervision<'a> {
         Ok(())
     }
 
+    /// After the plant ended: the bridge relays STOP and ends a moment
+    /// later; one that does not is asked to (SIGTERM: it writes link.json),
+    /// then killed.
+    fn wait_for_bridge(&mut self) -> anyhow::Result<()> {
+        let Some(mut b) = self.bridge.take() else { return Ok(()) };
+        let t = crate::clock::Stopwatch::start();
+        let mut asked = false;
+        loop {
+            if let Some(st) = b.try_wait().context("waiting for the link's bridge")? {
+                self.event("link".into(), "exit", st.to_string());
+                return Ok(());
+            }
+            if !asked && t.elapsed_s() > 3.0 {
+                asked = true;
+                terminate(&mut b);
+            }
+            if t.elapsed_s() > 5.0 {
+                let _ = b.kill();
+                let _ = b.wait();
+                self.event("link".into(), "killed", "did not stop after the plant ended".into());
+                return Ok(());
+            }
+            crate::clock::sleep_ms(10);
+        }
+    }
+
     /// How the processes ended.
     fn outcome(self, plant_st: ExitStatus) -> RunOutcome {
         let mut restarts = vec![0u64; self.o.sails];
@@ -596,6 +685,54 @@ fn external_instructions(o: &RunOptions) -> String {
         t.push_str(&format!("\n  python3 examples/python/sail_controller.py {py} --sail {i}"));
     }
     t
+}
+
+/// `0,2,4`.
+fn list(sails: &[usize]) -> String {
+    sails.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")
+}
+
+/// The arguments a bridge shares with the loop's processes: the
+/// scenario, the overrides, the run id (not the bench's or RT flags).
+fn bridge_args(o: &RunOptions) -> Vec<String> {
+    let mut a: Vec<String> = o.scenario.iter().map(|p| p.display().to_string()).collect();
+    for s in &o.set {
+        a.extend(["--set".into(), s.clone()]);
+    }
+    a.extend(["--run-id".into(), o.run_id.clone(), "--die-with-parent".into()]);
+    a
+}
+
+fn spawn_exe(exe: &Path, args: &[String]) -> anyhow::Result<Child> {
+    Command::new(exe)
+        .args(args)
+        .env(crate::clock::PARENT_PID_ENV, std::process::id().to_string())
+        .stdin(Stdio::null())
+        .stdout(Stdio::inherit())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .with_context(|| format!("cannot start {}", exe.display()))
+}
+
+/// What to tell the user about the sails on another host: the command to
+/// start there, with the same scenario and overrides.
+fn remote_instructions(o: &RunOptions, r: &RemoteSails) -> String {
+    let q = sh_quote;
+    let mut a: Vec<String> = o.scenario.iter().map(|p| q(&p.display().to_string())).collect();
+    for s in &o.set {
+        a.extend(["--set".into(), q(s)]);
+    }
+    format!(
+        "run {}: sails {} on another host: within {} s (loop.connect_timeout_s) start there, with the same scenario file:\n  sailtow sails {} --connect {} --sails {} --run-id {}",
+        o.run_id,
+        list(&r.sails),
+        o.connect_timeout_s,
+        a.join(" "),
+        r.listen,
+        list(&r.sails),
+        q(&o.run_id)
+    )
+    .replace("sails  --connect", "sails --connect")
 }
 
 /// A word for a POSIX shell, quoted when it needs it.

@@ -204,6 +204,22 @@ pub fn live_addr(s: &str) -> Result<std::net::SocketAddr, String> {
     crate::live::parse_addr(s)
 }
 
+/// `--listen` / `--connect` of the cross-host link: `tcp/ADDR:PORT`, an
+/// IP address (v6 in brackets) and a port other than 0. A host name is
+/// refused, so the link listens on exactly the address given.
+pub fn link_endpoint(s: &str) -> Result<String, String> {
+    let Some(addr) = s.strip_prefix("tcp/") else {
+        return Err(format!("'{s}': an endpoint is tcp/ADDR:PORT, e.g. tcp/192.168.1.10:7447 (only TCP is built in)"));
+    };
+    let sa: std::net::SocketAddr = addr.parse().map_err(|_| {
+        format!("'{s}': after tcp/ comes an IP address and a port, e.g. tcp/192.168.1.10:7447 or tcp/[fe80::1]:7447")
+    })?;
+    if sa.port() == 0 {
+        return Err(format!("'{s}': port 0 is not allowed: the other host must know the port"));
+    }
+    Ok(format!("tcp/{sa}"))
+}
+
 /// `--live-wait-s`: in [0, 600] s.
 pub fn live_wait_s(s: &str) -> Result<f64, String> {
     ranged(s, Bound::Incl(0.0), Bound::Incl(600.0))
@@ -212,6 +228,16 @@ pub fn live_wait_s(s: &str) -> Result<f64, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn link_endpoints_are_tcp_ip_and_port_only() {
+        assert_eq!(link_endpoint("tcp/169.254.77.1:7447").unwrap(), "tcp/169.254.77.1:7447");
+        assert_eq!(link_endpoint("tcp/[fe80::1]:7447").unwrap(), "tcp/[fe80::1]:7447");
+        assert!(link_endpoint("udp/1.2.3.4:1").unwrap_err().contains("only TCP"));
+        assert!(link_endpoint("tcp/localhost:7447").unwrap_err().contains("IP address"));
+        assert!(link_endpoint("tcp/1.2.3.4:0").unwrap_err().contains("port 0"));
+        assert!(link_endpoint("tcp/1.2.3.4").unwrap_err().contains("IP address and a port"));
+    }
 
     #[test]
     fn durations_in_seconds_minutes_hours_and_plain_seconds() {

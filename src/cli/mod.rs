@@ -1,6 +1,6 @@
 //! The `sailtow` command line (clap). `bins/sailtow.rs` only calls [`main`].
 
-mod args;
+pub mod args;
 pub mod bench;
 mod deflect;
 mod design;
@@ -11,6 +11,7 @@ pub mod procs;
 pub mod progress;
 mod replay;
 pub mod run;
+pub mod sails;
 mod scenario;
 pub mod sim;
 pub mod soak;
@@ -42,6 +43,8 @@ pub enum Command {
     Sim(sim::SimArgs),
     /// The real-time loop: plant and per-sail processes over iceoryx2 shared memory.
     Run(run::RunArgs),
+    /// The sail host's half of a run across two hosts: the link and the sails played here.
+    Sails(sails::SailsArgs),
     /// The real-time loop for a long time: a report per period, /proc samples, a verdict and its exit status.
     #[command(after_help = soak::AFTER_HELP)]
     Soak(soak::SoakArgs),
@@ -160,6 +163,7 @@ pub fn main() -> ExitCode {
         Some(Command::Paper(a)) => paper::run(&a),
         Some(Command::Sim(a)) => sim::run_sim(&a),
         Some(Command::Run(a)) => run::run_loop(&a),
+        Some(Command::Sails(a)) => sails::run(&a),
         Some(Command::Soak(a)) => match soak::run_soak(&a) {
             Ok(code) => return code,
             Err(e) => Err(e),

@@ -30,6 +30,15 @@ pub struct RunArgs {
     /// play each, and standard error says the command line and run id.
     #[arg(long, value_name = "LIST", value_delimiter = ',', num_args = 1)]
     pub external_sails: Vec<usize>,
+    /// Sails played on another host (e.g. 0,1,2,3,4,5): not started here; the link
+    /// (`sailtow-bridge`, over Zenoh TCP) relays them, and standard error says the
+    /// `sailtow sails` command to start there. Needs --listen.
+    #[arg(long, value_name = "LIST", value_delimiter = ',', num_args = 1, requires = "listen")]
+    pub remote_sails: Vec<usize>,
+    /// With --remote-sails: where the link listens for the sail host, tcp/ADDR:PORT
+    /// (an IP address of this host; it listens there only).
+    #[arg(long, value_name = "tcp/ADDR:PORT", value_parser = super::args::link_endpoint, requires = "remote_sails")]
+    pub listen: Option<String>,
     #[command(flatten)]
     pub rt: crate::rt::RtSettings,
     #[command(flatten)]
@@ -186,7 +195,17 @@ pub fn run_loop(a: &RunArgs) -> anyhow::Result<()> {
     let external = check_external_sails(&a.external_sails, s.sail.count)?;
     let mut o = loop_options(&a.input, &s, &dir, run_id, &a.rt)?;
     o.status_line = !a.quiet;
+    let remote = check_external_sails(&a.remote_sails, s.sail.count)
+        .map_err(|e| crate::load::BadScenario(e.0.replace("--external-sails", "--remote-sails")))?;
+    if let Some(i) = remote.iter().find(|i| external.contains(i)) {
+        bail!(crate::load::BadScenario(format!(
+            "sail {i} is in both --external-sails and --remote-sails: a sail is played in one place"
+        )));
+    }
     o.external_sails = external;
+    if let Some(listen) = &a.listen {
+        o.remote = Some(crate::orchestrate::RemoteSails { sails: remote, listen: listen.clone() });
+    }
     let live = a.live.start(&dir, &s)?;
     if let Some(l) = &live {
         o.supervision_tap = Some(l.supervision_tap());

@@ -93,7 +93,20 @@ impl IpcPlantPort {
     /// # Errors
     /// iceoryx2 failures (another plant with the same run id among them).
     pub fn create(run: &str, n: usize) -> Result<Self, LoopError> {
-        let node = create_node(&format!("sailtow-plant-{run}"))?;
+        Self::create_for(run, n, &(0..n).collect::<Vec<_>>(), &format!("sailtow-plant-{run}"))
+    }
+
+    /// Create the state services of run `run` for `n` sails and the
+    /// control services of the sails `sails` only, on a node named
+    /// `node_name`: the sail host's end of the cross-host link
+    /// (`sailtow-bridge sails`), which stands in for the plant there.
+    /// [`PlantPort::drain`] then names each control by its slot, the
+    /// position of its sail in `sails`.
+    ///
+    /// # Errors
+    /// iceoryx2 failures (another plant with the same run id among them).
+    pub fn create_for(run: &str, n: usize, sails: &[usize], node_name: &str) -> Result<Self, LoopError> {
+        let node = create_node(node_name)?;
         let _ = super::cleanup_dead_nodes(&node);
         let st_name = service_name(&state_service(run))?;
         let ev_name = service_name(&control_event(run))?;
@@ -122,8 +135,8 @@ impl IpcPlantPort {
         };
         let state_ev = event(&st_name, 1, n + 4)?;
         let ctl_ev = event(&ev_name, n + 2, 2)?;
-        let mut ctl_services = Vec::with_capacity(n);
-        for i in 0..n {
+        let mut ctl_services = Vec::with_capacity(sails.len());
+        for &i in sails {
             let name = service_name(&control_service(run, i))?;
             let svc = ipc(
                 node.service_builder(&name)
@@ -141,7 +154,7 @@ impl IpcPlantPort {
         let publisher = ipc(state.publisher_builder().create(), || format!("publisher on {st_name}"))?;
         let notifier = ipc(state_ev.notifier_builder().create(), || format!("notifier on {st_name}"))?;
         let listener = ipc(ctl_ev.listener_builder().create(), || format!("listener on {ev_name}"))?;
-        let mut subs = Vec::with_capacity(n);
+        let mut subs = Vec::with_capacity(sails.len());
         for (name, svc) in &ctl_services {
             subs.push(ipc(svc.subscriber_builder().create(), || format!("subscriber on {name}"))?);
         }
@@ -165,9 +178,23 @@ impl IpcPlantPort {
             wake,
             armed_ns: u64::MAX / 2,
             timed_out: false,
-            sail_pids: vec![None; n],
+            sail_pids: vec![None; sails.len()],
             lose_notify: false,
         })
+    }
+
+    /// The descriptor that becomes readable when a control event may have
+    /// come (for a caller's own epoll set); [`IpcPlantPort::consume_wakeups`]
+    /// drains it.
+    #[must_use]
+    pub fn wake_fd(&self) -> i32 {
+        // SAFETY: reading the number of a descriptor the listener keeps open.
+        unsafe { self.listener.file_descriptor().native_handle() }
+    }
+
+    /// Drain the control event's wake-ups without blocking.
+    pub fn consume_wakeups(&self) {
+        let _ = self.listener.try_wait(|_| {});
     }
 
     /// Publish every state without notifying the sails' event
@@ -418,6 +445,32 @@ impl IpcSailPort {
         }
         let notifier = ipc(ctl_ev.notifier_builder().create(), || format!("notifier on {ev_name}"))?;
         Ok(Some(Self { clock, _node: node, st_name, ev_name, sub, listener, publishers, notifier }))
+    }
+}
+
+impl IpcSailPort {
+    /// The descriptor that becomes readable when a state may have come
+    /// (for a caller's own epoll set).
+    #[must_use]
+    pub fn wake_fd(&self) -> i32 {
+        // SAFETY: reading the number of a descriptor the listener keeps open.
+        unsafe { self.listener.file_descriptor().native_handle() }
+    }
+
+    /// Without waiting: drain the state event's wake-ups, then hand every
+    /// state that came since the last call to `f`, oldest first (the
+    /// subscriber keeps one, so at most the newest).
+    ///
+    /// # Errors
+    /// iceoryx2 failures, or the first error `f` returns.
+    pub fn take_states<F: FnMut(&PlantState) -> Result<(), LoopError>>(&mut self, mut f: F) -> Result<(), LoopError> {
+        let _ = self.listener.try_wait(|_| {});
+        while let Some(s) = ipc(self.sub.receive(), || format!("receive on {}", self.st_name))? {
+            let st: PlantState = *s;
+            drop(s);
+            f(&st)?;
+        }
+        Ok(())
     }
 }
 
