@@ -24,8 +24,9 @@ pub const MAX_SAILS: usize = 32;
 /// `loop.ticks` too): 10^9, 11.6 days at 1 kHz, 4.6 h of a 6-sail `sim`.
 pub const MAX_TICKS: u64 = 1_000_000_000;
 
-/// The longest injected compute delay of a sail [µs]: 10 s (`faults.delay_us`,
-/// `delay_max_us`, and every lognormal draw, clipped to it).
+/// The longest injected delay [µs]: 10 s (a sail's compute delay
+/// `faults.delay_us`, `delay_max_us`, the link's `network.delay_us`,
+/// `delay_max_us`, and every lognormal draw of either, clipped to it).
 pub const MAX_DELAY_US: f64 = 1e7;
 
 /// The longest wall time of a realtime run, ticks / `loop.rate_hz`: 30 days.
@@ -587,6 +588,66 @@ impl FaultsSection {
     }
 }
 
+/// `[network] direction`: which direction of the cross-host link the
+/// per-message faults (delay, loss, duplicate, reorder) hit; an outage
+/// always hits both.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NetworkDirection {
+    /// States (plant → sails) and controls (sails → plant).
+    Both,
+    /// States only.
+    State,
+    /// Controls only.
+    Control,
+}
+
+/// `[network]`: faults of the cross-host link between the plant's host
+/// and the sails' host, injected in user space by the relaying process
+/// (`inject::network`). Not part of [`Scenario::has_injection`]: in
+/// lockstep a lost message is re-sent, so the run still equals `sim`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct NetworkSection {
+    /// Seed of the generator.
+    pub seed: u64,
+    /// Delay distribution of a delivered copy.
+    pub delay: DelayKind,
+    /// Fixed / lower end / median [µs].
+    pub delay_us: f64,
+    /// Upper end (uniform) [µs].
+    pub delay_max_us: f64,
+    /// σ of ln(delay) (lognormal).
+    pub delay_log_sigma: f64,
+    /// Probability that a message is lost.
+    pub loss_probability: f64,
+    /// Probability that a delivered message is delivered twice.
+    pub duplicate_probability: f64,
+    /// Probability that a delivered message is held until the next one of
+    /// its direction has been sent.
+    pub reorder_probability: f64,
+    /// The tick whose state's publish starts the outage.
+    pub outage_at_tick: u64,
+    /// Length of the outage (0: none) [s].
+    pub outage_s: f64,
+    /// Which direction the per-message faults hit.
+    pub direction: NetworkDirection,
+    /// Lockstep: a lost message is re-sent (and a held one released) after
+    /// this long [µs].
+    pub resend_after_us: f64,
+}
+
+impl NetworkSection {
+    /// Whether it changes anything.
+    #[must_use]
+    pub fn is_active(&self) -> bool {
+        self.delay != DelayKind::None
+            || self.loss_probability > 0.0
+            || self.duplicate_probability > 0.0
+            || self.reorder_probability > 0.0
+            || self.outage_s > 0.0
+    }
+}
+
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Scenario {
@@ -619,6 +680,8 @@ pub struct Scenario {
     pub perturbation: PerturbationSection,
     /// `[faults]`.
     pub faults: FaultsSection,
+    /// `[network]`.
+    pub network: NetworkSection,
 }
 
 impl Scenario {
@@ -676,6 +739,14 @@ impl Scenario {
             lost_notify_sails: None,
             lost_state_notify: false,
             ..s.faults.clone()
+        };
+        s.network = NetworkSection {
+            delay: DelayKind::None,
+            loss_probability: 0.0,
+            duplicate_probability: 0.0,
+            reorder_probability: 0.0,
+            outage_s: 0.0,
+            ..s.network.clone()
         };
         s
     }

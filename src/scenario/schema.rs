@@ -260,6 +260,10 @@ pub const SECTIONS: &[SectionSpec] = &[
         doc: "what the controllers' model does not know: f_p of eq 5, SRP and mass errors",
     },
     SectionSpec { path: "faults", doc: "timing faults of the sail processes and the plant clock, per sail" },
+    SectionSpec {
+        path: "network",
+        doc: "faults of the cross-host link (delay, loss, duplicates, reordering, an outage), injected by its relay",
+    },
 ];
 
 const GT0: KeyKind = KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Unbounded };
@@ -657,6 +661,67 @@ pub const SCHEMA: &[KeySpec] = &[
         KeyDefault::Bool(false),
         "",
         "the plant publishes its states without notifying the sails (a lost wake-up: each sail's poll finds them)",
+    ),
+    // [network]
+    key("network.seed", KeyKind::Seed, S(5), "", "seed of the link-fault generator"),
+    key(
+        "network.delay",
+        KeyKind::Enum(&["none", "fixed", "uniform", "lognormal"]),
+        W("none"),
+        "",
+        "one-way delay the link adds to each delivered copy of a message",
+    ),
+    key(
+        "network.delay_us",
+        DELAY_US,
+        F(0.0),
+        "µs",
+        "fixed delay; uniform: the lower end; lognormal: the median (a draw is at most 1e7 µs = 10 s)",
+    ),
+    key("network.delay_max_us", DELAY_US, F(0.0), "µs", "uniform delay: the upper end (≥ delay_us)"),
+    key(
+        "network.delay_log_sigma",
+        KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(3.0) },
+        F(0.5),
+        "",
+        "lognormal delay: σ of ln(delay)",
+    ),
+    key("network.loss_probability", PROB, F(0.0), "", "probability that a message is lost (lockstep: re-sent)"),
+    key(
+        "network.duplicate_probability",
+        PROB,
+        F(0.0),
+        "",
+        "probability that a delivered message is delivered twice, each copy with its own delay",
+    ),
+    key(
+        "network.reorder_probability",
+        PROB,
+        F(0.0),
+        "",
+        "probability that a delivered message is held until the next message of its direction has been sent",
+    ),
+    key("network.outage_at_tick", TICK, I(0), "", "the outage starts when this tick's state is published"),
+    key(
+        "network.outage_s",
+        KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(3600.0) },
+        F(0.0),
+        "s",
+        "length of the link outage: every message sent in it is lost, both directions (0: no outage)",
+    ),
+    key(
+        "network.direction",
+        KeyKind::Enum(&["both", "state", "control"]),
+        W("both"),
+        "",
+        "which messages the per-message faults hit: states (plant → sails), controls (sails → plant) or both",
+    ),
+    key(
+        "network.resend_after_us",
+        KeyKind::Float { lo: Bound::Excl(0.0), hi: Bound::Incl(super::MAX_DELAY_US) },
+        F(2000.0),
+        "µs",
+        "lockstep: a lost message is re-sent, and a held one released, after this long (realtime: lost is lost)",
     ),
 ];
 

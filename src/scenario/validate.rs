@@ -24,8 +24,9 @@ use super::schema::{self, KeyDefault, KeyKind, KeySpec, SCHEMA, fmt_num};
 use super::{
     ActuatorSection, AvoidGain, AvoidRule, ControlMode, ControllerKind, ControllerSection, DelayKind, DynamicsSection,
     FaultsSection, InitialOffsets, InitialSection, InitialVelocity, LoopMode, LoopSection, LooseSection, Mission,
-    ModelKind, NoiseSection, OnLate, OnSailExit, OrbitSection, PerturbationKind, PerturbationSection, RandomShape,
-    RunSection, SailProcesses, SailSection, Scenario, SupervisionSection, TightSection,
+    ModelKind, NetworkDirection, NetworkSection, NoiseSection, OnLate, OnSailExit, OrbitSection, PerturbationKind,
+    PerturbationSection, RandomShape, RunSection, SailProcesses, SailSection, Scenario, SupervisionSection,
+    TightSection,
 };
 use super::{MAX_REALTIME_S, MAX_TICKS, MAX_TRAJECTORY_ROWS};
 
@@ -762,6 +763,7 @@ fn cross_check_injection(c: &Checked, problems: &mut Vec<Problem>) {
             ("noise", injection_given(c, "noise.")),
             ("actuator", injection_given(c, "actuator.")),
             ("faults", injection_given(c, "faults.")),
+            ("network", injection_given(c, "network.")),
         ] {
             if active {
                 problems.push(Problem::new(
@@ -772,17 +774,23 @@ fn cross_check_injection(c: &Checked, problems: &mut Vec<Problem>) {
             }
         }
     }
-    if let (Some(Val::Word(d)), Some(Val::Float(lo)), Some(Val::Float(hi))) =
-        (c.vals.get("faults.delay"), c.vals.get("faults.delay_us"), c.vals.get("faults.delay_max_us"))
-        && d == "uniform"
-        && hi < lo
-    {
-        problems.push(Problem::new(
-            "faults.delay_max_us",
-            fmt_num(*hi),
-            format!("must be ≥ faults.delay_us = {} for a uniform delay", fmt_num(*lo)),
-        ));
+    for (kind, lo_key, hi_key) in [
+        ("faults.delay", "faults.delay_us", "faults.delay_max_us"),
+        ("network.delay", "network.delay_us", "network.delay_max_us"),
+    ] {
+        if let (Some(Val::Word(d)), Some(Val::Float(lo)), Some(Val::Float(hi))) =
+            (c.vals.get(kind), c.vals.get(lo_key), c.vals.get(hi_key))
+            && d == "uniform"
+            && hi < lo
+        {
+            problems.push(Problem::new(
+                hi_key,
+                fmt_num(*hi),
+                format!("must be ≥ {lo_key} = {} for a uniform delay", fmt_num(*lo)),
+            ));
+        }
     }
+    cross_check_outage(c, problems);
     if let (Some(Val::Word(k)), Some(Val::Vec3(d))) =
         (c.vals.get("perturbation.kind"), c.vals.get("perturbation.direction"))
         && (k == "constant" || k == "sinusoid")
@@ -792,6 +800,38 @@ fn cross_check_injection(c: &Checked, problems: &mut Vec<Problem>) {
             "perturbation.direction",
             "[0, 0, 0]",
             format!("must not be all zero for a {k} perturbation"),
+        ));
+    }
+}
+
+/// An outage must start on a tick of the run: `network.outage_at_tick`
+/// below the run's ticks (`loop.ticks`, else `run.duration_s /
+/// dynamics.dt_s`), or it would silently never happen.
+fn cross_check_outage(c: &Checked, problems: &mut Vec<Problem>) {
+    let (Some(Val::Float(outage_s)), Some(Val::Int(at)), Some(Val::Float(duration)), Some(Val::Float(dt))) = (
+        c.vals.get("network.outage_s"),
+        c.vals.get("network.outage_at_tick"),
+        c.vals.get("run.duration_s"),
+        c.vals.get("dynamics.dt_s"),
+    ) else {
+        return;
+    };
+    if *outage_s <= 0.0 {
+        return;
+    }
+    let ticks = match c.vals.get("loop.ticks") {
+        Some(Val::Int(n)) => *n,
+        _ => super::duration_ticks(*duration, *dt) as i64,
+    };
+    if *at >= ticks {
+        problems.push(Problem::new(
+            "network.outage_at_tick",
+            at.to_string(),
+            format!(
+                "is not a tick of the run (0 to {}): the outage of network.outage_s = {} s would never start",
+                ticks - 1,
+                fmt_num(*outage_s)
+            ),
         ));
     }
 }
@@ -812,6 +852,7 @@ fn build(c: &Checked, name: &str) -> Scenario {
     let actuator = build_actuator(c);
     let perturbation = build_perturbation(c);
     let faults = build_faults(c);
+    let network = build_network(c);
     Scenario {
         name: name.to_owned(),
         mission,
@@ -827,6 +868,7 @@ fn build(c: &Checked, name: &str) -> Scenario {
         actuator,
         perturbation,
         faults,
+        network,
     }
 }
 
@@ -1070,6 +1112,35 @@ fn build_faults(c: &Checked) -> FaultsSection {
         clock_jitter_us: c.float("faults.clock_jitter_us"),
         lost_notify_sails: c.opt_sails("faults.lost_notify_sails"),
         lost_state_notify: c.flag("faults.lost_state_notify"),
+    }
+}
+
+/// `[network]`.
+fn build_network(c: &Checked) -> NetworkSection {
+    NetworkSection {
+        seed: c.seed("network.seed"),
+        delay: match c.word("network.delay") {
+            "none" => DelayKind::None,
+            "fixed" => DelayKind::Fixed,
+            "uniform" => DelayKind::Uniform,
+            "lognormal" => DelayKind::Lognormal,
+            w => unknown_word("network.delay", w),
+        },
+        delay_us: c.float("network.delay_us"),
+        delay_max_us: c.float("network.delay_max_us"),
+        delay_log_sigma: c.float("network.delay_log_sigma"),
+        loss_probability: c.float("network.loss_probability"),
+        duplicate_probability: c.float("network.duplicate_probability"),
+        reorder_probability: c.float("network.reorder_probability"),
+        outage_at_tick: c.tick("network.outage_at_tick"),
+        outage_s: c.float("network.outage_s"),
+        direction: match c.word("network.direction") {
+            "both" => NetworkDirection::Both,
+            "state" => NetworkDirection::State,
+            "control" => NetworkDirection::Control,
+            w => unknown_word("network.direction", w),
+        },
+        resend_after_us: c.float("network.resend_after_us"),
     }
 }
 

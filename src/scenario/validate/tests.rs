@@ -366,3 +366,93 @@ fn tight_law_refuses_a_ring_it_cannot_form() {
     ok_set("", &["orbit.rho0_m=0", "sail.count=1"]);
     ok_set("", &["controller.kind=tight", "sail.count=1", "controller.tight.b=0.01"]);
 }
+
+#[test]
+fn network_defaults_are_no_faults() {
+    let s = ok_set("", &[]);
+    let n = &s.network;
+    assert_eq!((n.seed, n.delay, n.direction), (5, DelayKind::None, NetworkDirection::Both));
+    assert_eq!((n.delay_us, n.delay_max_us, n.delay_log_sigma), (0.0, 0.0, 0.5));
+    assert_eq!((n.loss_probability, n.duplicate_probability, n.reorder_probability), (0.0, 0.0, 0.0));
+    assert_eq!((n.outage_at_tick, n.outage_s, n.resend_after_us), (0, 0.0, 2000.0));
+    assert!(!n.is_active() && !s.has_injection());
+    // Its own seed, distinct from every other section's default.
+    let seeds: BTreeSet<u64> = SCHEMA
+        .iter()
+        .filter(|k| k.path.ends_with(".seed") && k.path != "network.seed")
+        .filter_map(|k| if let KeyDefault::Seed(s) = k.default { Some(s) } else { None })
+        .collect();
+    assert!(!seeds.contains(&n.seed), "network.seed's default {} is another section's: {seeds:?}", n.seed);
+    let on = ok_set("", &["network.loss_probability=0.5", "network.direction=control", "network.outage_s=0.25"]);
+    assert!(on.network.is_active() && on.network.direction == NetworkDirection::Control);
+    let off = on.without_injection();
+    assert!(!off.network.is_active() && off.network.seed == on.network.seed);
+}
+
+#[test]
+fn network_keys_are_checked_with_their_field_value_and_range() {
+    for (set, key, value, message) in [
+        ("network.seed=-1", "network.seed", "-1", "must be an integer ≥ 0"),
+        ("network.delay=slow", "network.delay", "\"slow\"", "expected one of: none | fixed | uniform | lognormal"),
+        ("network.delay_us=-1", "network.delay_us", "-1", "must be a finite number in [0, 1e7]"),
+        ("network.delay_max_us=2e7", "network.delay_max_us", "20000000.0", "must be a finite number in [0, 1e7]"),
+        ("network.delay_log_sigma=4", "network.delay_log_sigma", "4", "must be a finite number in [0, 3]"),
+        ("network.loss_probability=1.5", "network.loss_probability", "1.5", "must be a finite number in [0, 1]"),
+        (
+            "network.duplicate_probability=-0.1",
+            "network.duplicate_probability",
+            "-0.1",
+            "must be a finite number in [0, 1]",
+        ),
+        ("network.reorder_probability=2", "network.reorder_probability", "2", "must be a finite number in [0, 1]"),
+        ("network.outage_at_tick=-3", "network.outage_at_tick", "-3", "must be an integer from 0 to 1000000000"),
+        ("network.outage_s=4000", "network.outage_s", "4000", "must be a finite number in [0, 3600]"),
+        ("network.direction=up", "network.direction", "\"up\"", "expected one of: both | state | control"),
+        ("network.resend_after_us=0", "network.resend_after_us", "0", "must be a finite number in (0, 1e7]"),
+        ("network.outage_s=inf", "network.outage_s", "inf", "must be a finite number in [0, 3600]"),
+        (
+            "network.delay_us=\"fast\"",
+            "network.delay_us",
+            "\"fast\"",
+            "must be a finite number in [0, 1e7], got a string",
+        ),
+    ] {
+        let e = err_set("", &[set]);
+        let p = only(&e);
+        assert_eq!((p.key.as_str(), p.value.as_str(), p.message.as_str()), (key, value, message), "{set}");
+    }
+    let e = err_set("", &["network.delai=1"]);
+    assert!(only(&e).message.contains("(did you mean delay?)"), "{e}");
+}
+
+#[test]
+fn network_cross_key_problems_name_both_keys() {
+    let e = err_set("", &["network.delay=uniform", "network.delay_us=300", "network.delay_max_us=100"]);
+    assert_eq!(
+        only(&e).to_string(),
+        "network.delay_max_us = 100: must be ≥ network.delay_us = 300 for a uniform delay"
+    );
+    // The same rule for faults, unchanged.
+    let e = err_set("", &["faults.delay=uniform", "faults.delay_us=300", "faults.delay_max_us=100"]);
+    assert_eq!(only(&e).to_string(), "faults.delay_max_us = 100: must be ≥ faults.delay_us = 300 for a uniform delay");
+    // Fixed or lognormal: delay_max_us is not read.
+    ok_set("", &["network.delay=lognormal", "network.delay_us=300", "network.delay_max_us=100"]);
+    // An outage must start on a tick of the run (here loop.ticks = 100).
+    let e = err_set("", &["loop.ticks=100", "network.outage_s=1", "network.outage_at_tick=100"]);
+    assert_eq!(
+        only(&e).to_string(),
+        "network.outage_at_tick = 100: is not a tick of the run (0 to 99): the outage of network.outage_s = 1 s would never start"
+    );
+    ok_set("", &["loop.ticks=100", "network.outage_s=1", "network.outage_at_tick=99"]);
+    ok_set("", &["loop.ticks=100", "network.outage_s=0", "network.outage_at_tick=100"]);
+    // Without loop.ticks: run.duration_s / dynamics.dt_s (20000 in loose.toml).
+    err_set(DEFAULT_SCENARIO_TOML, &["network.outage_s=1", "network.outage_at_tick=20000"]);
+    ok_set(DEFAULT_SCENARIO_TOML, &["network.outage_s=1", "network.outage_at_tick=19999"]);
+    // The link acts per message, per tick: not with the continuous law.
+    let e = err_set("", &["controller.control=continuous", "network.loss_probability=0.1"]);
+    assert_eq!(
+        only(&e).to_string(),
+        "network: acts once per tick: it needs controller.control = \"sampled\" (the continuous law has no ticks)"
+    );
+    ok_set("", &["controller.control=continuous", "network.seed=9"]);
+}
