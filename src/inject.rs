@@ -20,6 +20,8 @@
 //!   saturation magnitude;
 //! - f_p is added to the plant's acceleration (eq 5), held over each step.
 
+pub mod network;
+
 use crate::model::SailState;
 use crate::rng::Rng;
 use crate::scenario::{
