@@ -134,3 +134,63 @@ fn the_steady_state_realtime_tick_allocates_nothing() {
     );
     assert_eq!(got, (0, 0), "heap allocations in {} steady-state realtime ticks (plant, sail)", END - WARM);
 }
+
+/// The relay's per-message work on the link's faults (`inject::network`):
+/// a verdict, the reorder hold, the delay line, the lockstep re-send and
+/// the counters, for 100,000 messages after a warm-up, allocate nothing.
+#[test]
+fn the_link_faults_allocate_nothing_per_message() {
+    use sailtow::inject::network::{DelayLine, Direction, LinkFaults, NetCounts, control_seq, state_seq};
+    let sets: Vec<String> = [
+        "loop.mode=lockstep",
+        "network.delay=lognormal",
+        "network.delay_us=200",
+        "network.loss_probability=0.1",
+        "network.duplicate_probability=0.1",
+        "network.reorder_probability=0.2",
+        "network.outage_at_tick=5",
+        "network.outage_s=0.001",
+    ]
+    .iter()
+    .map(ToString::to_string)
+    .collect();
+    let s = sailtow::scenario::parse_with_overrides(sailtow::scenario::DEFAULT_SCENARIO_TOML, "net", &sets).unwrap();
+    let link = LinkFaults::new(&s);
+    let mut line = DelayLine::<(Direction, u64)>::new(4096);
+    let mut holds = [link.reorder_hold::<(Direction, u64, u64, Option<u64>)>(), link.reorder_hold()];
+    let mut counts = NetCounts::default();
+    let outage = link.outage_window(5 * 10_000);
+    let mut step = |k: u64| {
+        let now = k * 10_000;
+        for (h, dir) in Direction::ALL.into_iter().enumerate() {
+            let seq = if dir == Direction::State { state_seq(k) } else { control_seq(k, 1) };
+            let v = link.verdict(dir, seq, now, outage);
+            v.events().for_each(|(e, _)| counts.add(e));
+            if let Some(r) = link.resend(&v, now, outage) {
+                counts.add(r.event(now).0);
+                line.push(r.send_at_ns + r.delay_ns, (dir, seq)).unwrap();
+            }
+            if v.delivered() {
+                let o = holds[h].offer(now, (dir, seq, v.delay_ns, v.duplicate_delay_ns), v.reorder);
+                if o.held {
+                    counts.add(sailtow::inject::network::NetEvent::Reorder);
+                }
+                for (d, q, delay, dup) in o.iter().chain(holds[h].release_due(now)) {
+                    line.push(now + delay, (d, q)).unwrap();
+                    if let Some(dd) = dup {
+                        line.push(now + dd, (d, q)).unwrap();
+                    }
+                }
+            }
+        }
+        while line.pop_due(now).is_some() {}
+        let _ = line.next_due_ns();
+    };
+    (0..1_000).for_each(&mut step);
+    let before = here();
+    (1_000..101_000).for_each(&mut step);
+    let allocs = here() - before;
+    eprintln!("\nlink faults: heap allocations in 100000 ticks of two messages: {allocs}");
+    assert_eq!(allocs, 0, "heap allocations in the link's per-message work");
+    assert!(counts.loss > 0 && counts.duplicate > 0 && counts.reorder > 0 && counts.resend > 0 && counts.delay > 0);
+}
