@@ -19,6 +19,9 @@
 //!   a ~ N(0, additive_sigma)), then scales the vector down to the
 //!   saturation magnitude;
 //! - f_p is added to the plant's acceleration (eq 5), held over each step.
+//!
+//! [`network`] holds the faults of the cross-host link (`[network]`), which
+//! the relay between two hosts applies to each message it carries.
 
 pub mod network;
 

@@ -122,6 +122,7 @@ fn injection_text(s: &crate::scenario::Scenario) -> String {
         ("actuator", s.actuator.is_active()),
         ("perturbation", s.perturbation.is_active()),
         ("faults", s.faults.is_active(n)),
+        ("network", s.network.is_active()),
     ]
     .iter()
     .filter(|x| x.1)
