@@ -21,6 +21,8 @@ use std::path::Path;
 /// What the cross-host link's bridge measured (`sailtow-bridge plant`
 /// writes it into the run folder; summary.json carries it as `link`).
 pub const LINK_FILE: &str = "link.json";
+/// The link's injected events, until [`append_link_faults`] moves them into faults.csv.
+pub const LINK_FAULTS_FILE: &str = "link_faults.csv";
 
 /// A figure as summary.json gives it back: a non-finite f64 is written
 /// `null` and read as NaN. Comparisons and aggregates use this so that
@@ -119,6 +121,7 @@ pub fn augment_summary(
 /// File errors.
 pub fn finish_run(dir: &Path, s: &Scenario, o: &RunOptions, out: &RunOutcome) -> anyhow::Result<Option<LoopSummary>> {
     write_supervision(dir, out)?;
+    append_link_faults(dir)?;
     let summary = augment_summary(dir, Some(s), o, out)?;
     if summary.is_some() {
         if let Ok(rows) = plots::read_rows(&dir.join("trajectory.csv"), s.sail.count) {
@@ -129,6 +132,22 @@ pub fn finish_run(dir: &Path, s: &Scenario, o: &RunOptions, out: &RunOutcome) ->
     }
     write_recording(dir, s, &o.run_id)?;
     Ok(summary)
+}
+
+/// The cross-host link's injected events (`net_*` rows the bridge wrote
+/// to link_faults.csv, `tick,sail,kind,value` without a header) appended
+/// to the plant's faults.csv, once: the file is removed after.
+///
+/// # Errors
+/// File errors.
+pub fn append_link_faults(dir: &Path) -> anyhow::Result<()> {
+    let link = dir.join(LINK_FAULTS_FILE);
+    let Ok(rows) = std::fs::read_to_string(&link) else { return Ok(()) };
+    let faults = dir.join("faults.csv");
+    let mut text = std::fs::read_to_string(&faults).unwrap_or_else(|_| format!("{}\n", crate::runfolder::FAULTS_HEADER));
+    text.push_str(&rows);
+    std::fs::write(&faults, text).with_context(|| format!("cannot write {}", faults.display()))?;
+    std::fs::remove_file(&link).with_context(|| format!("cannot remove {}", link.display()))
 }
 
 /// run.mcap of a run folder whose files are complete (`crate::recording`):

@@ -226,14 +226,14 @@ fn plant(c: &Common, s: &sailtow::scenario::Scenario, listen: &str, out: &std::p
     let _hellos = zsession::subscribe(&session, &keys.hello, &tx, &efd).map_err(zerr("hello subscriber"))?;
     let state_pub = zsession::publisher(&session, &keys.state).map_err(zerr("state publisher"))?;
     eprintln!(
-        "sailtow-bridge plant: run {run}: listening on {listen} for the sail host of sails {} (connect within {} s)",
+        "sailtow-bridge plant: run {run}: listening on {listen} for the sail host of {} (connect within {} s)",
         sailtow::node::sail::sails_label(&c.sails),
         s.run_loop.connect_timeout_s
     );
 
     let epoll = Epoll::new().map_err(io_err("epoll"))?;
     epoll.add_fd(efd.0).map_err(io_err("epoll: add the eventfd"))?;
-    let mut faults = faults::Link::new(s).map_err(io_err("the fault delay line"))?;
+    let mut faults = faults::Link::new(s, clock.now_ns()).map_err(io_err("the fault delay line"))?;
     epoll.add_fd(faults.timer_fd()).map_err(io_err("epoll: add the delay timer"))?;
     let mut rep = report::Report::new("plant", listen, &c.sails);
     let mut sync = ClockSync::new(1.0, 4096);
@@ -424,7 +424,7 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
     let control_pub = zsession::publisher(&session, &keys.control).map_err(zerr("control publisher"))?;
     let hello_pub = zsession::publisher(&session, &keys.hello).map_err(zerr("hello publisher"))?;
     eprintln!(
-        "sailtow-bridge sails: run {run}: sails {} on this host, connecting to the plant host at {connect}",
+        "sailtow-bridge sails: run {run}: {} on this host, connecting to the plant host at {connect}",
         sailtow::node::sail::sails_label(&c.sails)
     );
     port.wait_connected(run, s.run_loop.connect_timeout_s)?;

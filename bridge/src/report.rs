@@ -141,7 +141,7 @@ impl Report {
         std::fs::write(dir.join(LINK_FILE), serde_json::to_string_pretty(&v)? + "\n")?;
         let rows = faults.csv_rows();
         if !rows.is_empty() {
-            std::fs::write(dir.join("link_faults.csv"), rows.concat())?;
+            std::fs::write(dir.join(sailtow::finish::LINK_FAULTS_FILE), rows.concat())?;
         }
         Ok(())
     }
