@@ -59,6 +59,8 @@ pub mod measure;
 pub mod montecarlo;
 /// The wire types and service names (docs/ICD.md).
 pub mod msg;
+/// Two real hosts on one machine: network and mount namespaces joined by a veth pair (tests, bench; root only).
+pub mod netns;
 /// The plant and sail loops over a transport (iceoryx2, crossbeam), pacing, reports.
 pub mod node;
 /// Spawn, supervise and collect the processes of a run.

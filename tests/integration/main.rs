@@ -21,6 +21,10 @@
 //! - `recording`: run.mcap of sim and of a lockstep run with faults, read
 //!   by the Python `mcap` package (PyPI, the venv of `python`), message
 //!   counts against the CSV files.
+//! - `netns`: `sailtow::netns`, two hosts on one machine (network and
+//!   mount namespaces joined by a veth pair; root only): TCP across, the
+//!   addresses only inside, private /dev/shm and /tmp with the kept paths
+//!   shared, an iceoryx2 run inside one host, nothing left after removal.
 //! - `regress`: golden files (tests/data/regress): the trajectory hash and
 //!   key figures of the loose, tight and rehearsal examples, sim and
 //!   lockstep; `SAILTOW_REGEN=1` rewrites them (README).
@@ -31,6 +35,7 @@ mod inject;
 mod leaks;
 mod live;
 mod montecarlo;
+mod netns;
 mod python;
 mod realtime;
 mod recording;
