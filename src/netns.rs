@@ -329,23 +329,28 @@ fn enter(net: &Weak<OwnedFd>, mnt: &Weak<OwnedFd>) -> std::io::Result<()> {
 }
 
 /// The script that makes a host's mounts, run by `sh` in a fresh mount
-/// namespace with private propagation. Arguments: the `keep` paths under
-/// /tmp. It prints `ready` when done and waits for its stdin to close.
+/// namespace with private propagation. Arguments: pairs of (what to show,
+/// where inside /tmp), see [`Keep`]. It prints `ready` when done and waits
+/// for its stdin to close.
 const MOUNT_SCRIPT: &str = r#"set -eu
 mount -t tmpfs -o mode=1777 sailtow-shm /dev/shm
-i=0
-for k in "$@"; do
+i=0; src=
+for a in "$@"; do
+  if [ -z "$src" ]; then src=$a; continue; fi
   i=$((i+1)); s=/dev/shm/.sailtow-keep-$i
-  if [ -d "$k" ]; then mkdir "$s"; else : > "$s"; fi
-  mount --rbind "$k" "$s"
+  if [ -d "$src" ]; then mkdir "$s"; else : > "$s"; fi
+  mount --rbind "$src" "$s"
+  src=
 done
 mount -t tmpfs -o mode=1777 sailtow-tmp /tmp
-i=0
-for k in "$@"; do
+i=0; src=
+for a in "$@"; do
+  if [ -z "$src" ]; then src=$a; continue; fi
   i=$((i+1)); s=/dev/shm/.sailtow-keep-$i
-  if [ -d "$s" ]; then mkdir -p "$k"; else mkdir -p "$(dirname "$k")"; : > "$k"; fi
-  mount --move "$s" "$k"
+  if [ -d "$s" ]; then mkdir -p "$a"; else mkdir -p "$(dirname "$a")"; : > "$a"; fi
+  mount --move "$s" "$a"
   if [ -d "$s" ]; then rmdir "$s"; else rm -f "$s"; fi
+  src=
 done
 echo ready
 read -r _ || true
@@ -353,9 +358,12 @@ read -r _ || true
 
 /// Make a host's mount namespace from the network namespace `net`: run
 /// [`MOUNT_SCRIPT`] in it, and open its mount namespace before it exits.
-fn private_mounts(net: &Arc<OwnedFd>, keep: &[PathBuf]) -> Result<OwnedFd> {
+fn private_mounts(net: &Arc<OwnedFd>, keep: &[Keep]) -> Result<OwnedFd> {
     let mut c = Command::new("sh");
-    c.arg("-c").arg(MOUNT_SCRIPT).arg("sh").args(keep.iter().filter(|k| k.starts_with("/tmp")));
+    c.arg("-c").arg(MOUNT_SCRIPT).arg("sh");
+    for k in keep.iter().filter(|k| k.at.starts_with("/tmp")) {
+        c.arg(&k.from).arg(&k.at);
+    }
     c.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).current_dir("/");
     let net_fd = net.as_raw_fd();
     // SAFETY: setns, unshare and mount are system calls on a descriptor
@@ -393,23 +401,42 @@ fn private_mounts(net: &Arc<OwnedFd>, keep: &[PathBuf]) -> Result<OwnedFd> {
     }
 }
 
-/// Check and normalise the `keep` paths: canonical, existing, none of them
-/// /tmp itself or in /dev/shm, and none inside another.
-fn keep_paths(keep: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let mut out: Vec<PathBuf> = Vec::new();
+/// A path kept visible inside the hosts: the file or folder `from`
+/// (canonical) shown at `at`, the path as the caller gave it (absolute,
+/// without `.`). They differ where the path goes through a symbolic link;
+/// then the canonical path is kept as well, so the link's target resolves
+/// inside too.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+struct Keep {
+    at: PathBuf,
+    from: PathBuf,
+}
+
+/// Check and normalise the `keep` paths: existing, none of them /tmp
+/// itself or in /dev/shm, and none inside another.
+fn keep_paths(keep: &[PathBuf]) -> Result<Vec<Keep>> {
+    let mut out: Vec<Keep> = Vec::new();
     for k in keep {
-        let c = std::fs::canonicalize(k).with_context(|| format!("keep path {}", k.display()))?;
-        ensure!(
-            c != Path::new("/tmp") && !c.starts_with("/dev/shm"),
-            "keep path {}: /tmp itself and paths in /dev/shm cannot be kept (they are the private part of a host)",
-            k.display()
-        );
-        out.push(c);
+        let from = std::fs::canonicalize(k).with_context(|| format!("keep path {}", k.display()))?;
+        let abs = std::path::absolute(k).with_context(|| format!("keep path {}", k.display()))?;
+        let lexical = abs.components().all(|c| c != std::path::Component::ParentDir);
+        let at: PathBuf = if lexical { abs.components().collect() } else { from.clone() };
+        for p in [&at, &from] {
+            ensure!(
+                p != Path::new("/tmp") && !p.starts_with("/dev/shm"),
+                "keep path {}: /tmp itself and paths in /dev/shm cannot be kept (they are the private part of a host)",
+                k.display()
+            );
+        }
+        if at != from {
+            out.push(Keep { at: from.clone(), from: from.clone() });
+        }
+        out.push(Keep { at, from });
     }
     out.sort();
     out.dedup();
     let all = out.clone();
-    out.retain(|k| !all.iter().any(|o| o != k && k.starts_with(o)));
+    out.retain(|k| !all.iter().any(|o| o.at != k.at && k.at.starts_with(&o.at)));
     Ok(out)
 }
 
@@ -569,8 +596,16 @@ mod tests {
     fn keep_paths_are_canonical_and_nested_ones_are_dropped() {
         let d = std::env::temp_dir().join(format!("sailtow-netns-keep-{}", std::process::id()));
         std::fs::create_dir_all(d.join("a/b")).unwrap();
+        let a = std::fs::canonicalize(d.join("a")).unwrap();
         let k = keep_paths(&[d.join("a/b"), d.join("a/./"), d.join("a")]).unwrap();
-        assert_eq!(k, [std::fs::canonicalize(d.join("a")).unwrap()]);
+        assert_eq!(k, [Keep { at: a.clone(), from: a.clone() }]);
+        // Through a link: shown at the link's path and at the target's.
+        let link = d.join("link");
+        let _ = std::fs::remove_file(&link);
+        std::os::unix::fs::symlink(d.join("a/b"), &link).unwrap();
+        let b = a.join("b");
+        let k = keep_paths(&[link.join("."), d.join("a/b")]).unwrap();
+        assert_eq!(k, [Keep { at: b.clone(), from: b.clone() }, Keep { at: link.clone(), from: b }]);
         assert!(keep_paths(&[PathBuf::from("/tmp")]).is_err());
         assert!(keep_paths(&[PathBuf::from("/dev/shm")]).is_err());
         assert!(keep_paths(&[d.join("missing")]).is_err());

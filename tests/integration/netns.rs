@@ -249,6 +249,49 @@ fn an_iceoryx2_run_inside_one_host_works_and_nothing_reaches_the_real_shm() {
     eprintln!("netns iceoryx2 run: {:.2} s, {polls} polls", t0.elapsed().as_secs_f64());
 }
 
+#[test]
+fn a_plant_and_a_sail_started_apart_talk_on_one_host_but_not_across_the_hosts() {
+    if !root("a_plant_and_a_sail_started_apart_talk_on_one_host_but_not_across_the_hosts") {
+        return;
+    }
+    let t0 = Instant::now();
+    let d = scratch("netns-apart");
+    let exe = Path::new(env!("CARGO_BIN_EXE_sailtow"));
+    let bin = |name: &str| exe.with_file_name(name);
+    let h = TwoHosts::create("apart", &[exe.parent().unwrap().to_path_buf(), d.clone()]).expect("two hosts");
+    let sets = ["sail.count=1", "loop.mode=lockstep", "loop.ticks=50", "loop.connect_timeout_s=3"];
+    let sets: Vec<String> = sets.iter().flat_map(|s| ["--set".to_string(), (*s).to_string()]).collect();
+    let start = |host: Host, what: &str, id: &str, out: &Path| {
+        let mut c = h.command(host, &bin(what));
+        c.args(&sets).args(["--run-id", id]);
+        if what == "sailtow-plant" {
+            c.arg("--out").arg(out);
+        } else {
+            c.args(["--sail", "0"]);
+        }
+        c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("starts on the host")
+    };
+    // Each process entered the plant host on its own: they share its
+    // /dev/shm and /tmp, and run.
+    let (id, out) = (format!("apart-{}", std::process::id()), d.join("one"));
+    let (plant, sail) = (start(Host::Plant, "sailtow-plant", &id, &out), start(Host::Plant, "sailtow-sail", &id, &out));
+    let (p, s) = (plant.wait_with_output().unwrap(), sail.wait_with_output().unwrap());
+    assert!(p.status.success() && s.status.success(), "{}\n{}", String::from_utf8_lossy(&p.stderr), String::from_utf8_lossy(&s.stderr));
+    let sum = read_json(&out.join("summary.json"));
+    assert_eq!((sum["counts"]["complete"].as_u64(), sum["ended_by"].as_str()), (Some(50), Some("completed")));
+    // The plant on one host and its sail on the other never meet.
+    let (id, out) = (format!("across-{}", std::process::id()), d.join("across"));
+    let (plant, sail) = (start(Host::Plant, "sailtow-plant", &id, &out), start(Host::Sail, "sailtow-sail", &id, &out));
+    let (p, s) = (plant.wait_with_output().unwrap(), sail.wait_with_output().unwrap());
+    assert_eq!(p.status.code(), Some(4), "the plant's sail never connected: {}", String::from_utf8_lossy(&p.stderr));
+    assert_eq!(read_json(&out.join("summary.json"))["ended_by"], "connect_failed");
+    let err = String::from_utf8_lossy(&s.stderr);
+    assert!(s.status.code() == Some(4) && err.contains("did not appear"), "the sail never saw the plant: {err}");
+    h.remove().unwrap();
+    std::fs::remove_dir_all(d).unwrap();
+    eprintln!("netns apart: {:.2} s", t0.elapsed().as_secs_f64());
+}
+
 /// The mount namespace inode of process `pid` (`mnt:[N]`).
 fn mnt_ns(pid: u32) -> String {
     std::fs::read_link(format!("/proc/{pid}/ns/mnt")).unwrap().to_string_lossy().into_owned()
