@@ -384,11 +384,8 @@ fn private_mounts(net: &Arc<OwnedFd>, keep: &[Keep]) -> Result<OwnedFd> {
     let mut line = String::new();
     let stdout = child.stdout.take().context("the mount shell's stdout")?;
     let _ = BufReader::new(stdout).read_line(&mut line);
-    let mnt = if line.trim() == "ready" {
-        Some(open_ns(Path::new(&format!("/proc/{}/ns/mnt", child.id()))))
-    } else {
-        None
-    };
+    let mnt =
+        if line.trim() == "ready" { Some(open_ns(Path::new(&format!("/proc/{}/ns/mnt", child.id())))) } else { None };
     drop(child.stdin.take());
     let mut err = String::new();
     if let Some(mut e) = child.stderr.take() {
@@ -507,7 +504,13 @@ pub fn remove_stale() -> Result<Vec<String>> {
 /// Run `ip` with `args`.
 fn ip(args: &[&str]) -> Result<()> {
     let o = Command::new("ip").args(args).stdin(Stdio::null()).output().context("run ip (iproute2)")?;
-    ensure!(o.status.success(), "ip {} failed ({}): {}", args.join(" "), o.status, String::from_utf8_lossy(&o.stderr).trim());
+    ensure!(
+        o.status.success(),
+        "ip {} failed ({}): {}",
+        args.join(" "),
+        o.status,
+        String::from_utf8_lossy(&o.stderr).trim()
+    );
     Ok(())
 }
 

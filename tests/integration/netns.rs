@@ -219,8 +219,8 @@ fn an_iceoryx2_run_inside_one_host_works_and_nothing_reaches_the_real_shm() {
         let owned = pids.iter().fold(Owned::new().run(&id), |o, p| o.pid(*p));
         let left = owned.leftovers();
         assert!(left.is_empty(), "the run reached the real host's iceoryx2: {left:#?}");
-        let inside = pids.iter().map(|p| iox2_entries(&Path::new(&format!("/proc/{p}/root/dev/shm")))).max();
-        seen_inside = seen_inside.max(inside.map_or(0, |v| v.len()));
+        let inside = pids.iter().map(|p| iox2_entries(Path::new(&format!("/proc/{p}/root/dev/shm"))).len());
+        seen_inside = seen_inside.max(inside.max().unwrap_or(0));
         polls += 1;
         assert!(t0.elapsed() < Duration::from_secs(60), "the run did not end");
         std::thread::sleep(Duration::from_millis(10));
@@ -276,7 +276,12 @@ fn a_plant_and_a_sail_started_apart_talk_on_one_host_but_not_across_the_hosts() 
     let (id, out) = (format!("apart-{}", std::process::id()), d.join("one"));
     let (plant, sail) = (start(Host::Plant, "sailtow-plant", &id, &out), start(Host::Plant, "sailtow-sail", &id, &out));
     let (p, s) = (plant.wait_with_output().unwrap(), sail.wait_with_output().unwrap());
-    assert!(p.status.success() && s.status.success(), "{}\n{}", String::from_utf8_lossy(&p.stderr), String::from_utf8_lossy(&s.stderr));
+    assert!(
+        p.status.success() && s.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&p.stderr),
+        String::from_utf8_lossy(&s.stderr)
+    );
     let sum = read_json(&out.join("summary.json"));
     assert_eq!((sum["counts"]["complete"].as_u64(), sum["ended_by"].as_str()), (Some(50), Some("completed")));
     // The plant on one host and its sail on the other never meet.
@@ -301,9 +306,9 @@ fn mnt_ns(pid: u32) -> String {
 /// namespace `link` (`mnt:[N]`).
 fn ns_in_use(link: &str) -> bool {
     let procs = std::fs::read_dir("/proc").unwrap().filter_map(Result::ok);
-    let by_proc = procs.filter(|e| e.file_name().to_string_lossy().parse::<u32>().is_ok()).any(|e| {
-        std::fs::read_link(e.path().join("ns/mnt")).is_ok_and(|l| l.to_string_lossy() == link)
-    });
+    let by_proc = procs
+        .filter(|e| e.file_name().to_string_lossy().parse::<u32>().is_ok())
+        .any(|e| std::fs::read_link(e.path().join("ns/mnt")).is_ok_and(|l| l.to_string_lossy() == link));
     let fds = std::fs::read_dir("/proc/self/fd").unwrap().filter_map(Result::ok);
     by_proc || fds.into_iter().any(|e| std::fs::read_link(e.path()).is_ok_and(|l| l.to_string_lossy() == link))
 }
