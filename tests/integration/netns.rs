@@ -195,9 +195,18 @@ fn an_iceoryx2_run_inside_one_host_works_and_nothing_reaches_the_real_shm() {
     }
     let t0 = Instant::now();
     let d = scratch("netns-run");
-    let exe = Path::new(env!("CARGO_BIN_EXE_sailtow"));
-    let keep = [exe.parent().unwrap().to_path_buf(), d.clone()];
-    let h = TwoHosts::create("run", &keep).expect("two hosts");
+    // The binaries as a clone in /tmp has them (CI): in a folder under
+    // /tmp, which the hosts' fresh /tmp covers unless it is kept.
+    let bin = d.join("bin");
+    std::fs::create_dir(&bin).unwrap();
+    for name in ["sailtow", "sailtow-plant", "sailtow-sail"] {
+        let from = Path::new(env!("CARGO_BIN_EXE_sailtow")).with_file_name(name);
+        if std::fs::hard_link(&from, bin.join(name)).is_err() {
+            std::fs::copy(&from, bin.join(name)).unwrap();
+        }
+    }
+    let exe = &bin.join("sailtow");
+    let h = TwoHosts::create("run", std::slice::from_ref(&d)).expect("two hosts");
     let id = format!("netns-{}", std::process::id());
     let out = d.join("run");
     let mut child = h
