@@ -14,12 +14,16 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// Whether this process is root; if not, say that `test` needs root.
+/// Whether this process is root; if not, say that `test` needs root (and
+/// check that `TwoHosts::create` refuses, saying why).
 fn root(test: &str) -> bool {
     // SAFETY: geteuid has no preconditions.
     let root = unsafe { libc::geteuid() } == 0;
     if !root {
         eprintln!("netns::{test} needs root (network and mount namespaces): not run");
+        // What a user without root gets instead: an error that says so.
+        let e = TwoHosts::create("nonroot", &[]).expect_err("two hosts without root");
+        assert!(format!("{e:#}").contains("need root"), "{e:#}");
     }
     root
 }
