@@ -144,7 +144,8 @@ pub fn append_link_faults(dir: &Path) -> anyhow::Result<()> {
     let link = dir.join(LINK_FAULTS_FILE);
     let Ok(rows) = std::fs::read_to_string(&link) else { return Ok(()) };
     let faults = dir.join("faults.csv");
-    let mut text = std::fs::read_to_string(&faults).unwrap_or_else(|_| format!("{}\n", crate::runfolder::FAULTS_HEADER));
+    let mut text =
+        std::fs::read_to_string(&faults).unwrap_or_else(|_| format!("{}\n", crate::runfolder::FAULTS_HEADER));
     text.push_str(&rows);
     std::fs::write(&faults, text).with_context(|| format!("cannot write {}", faults.display()))?;
     std::fs::remove_file(&link).with_context(|| format!("cannot remove {}", link.display()))

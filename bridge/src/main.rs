@@ -27,8 +27,8 @@ mod zsession;
 
 use clap::{Parser, Subcommand};
 use crossbeam_channel::{Receiver, Sender};
-use sailtow::clock::{Clock, Epoll, Monotonic};
 use sailtow::cli::sim::ScenarioArgs;
+use sailtow::clock::{Clock, Epoll, Monotonic};
 use sailtow::link::clock_sync::ClockSync;
 use sailtow::link::frame::{self, ControlFrame, Frame, StateFrame};
 use sailtow::msg::{FLAG_STOP, PlantState, SailControl, WIRE_VERSION};
@@ -50,7 +50,11 @@ const HELLO_EVERY_NS: u64 = 100_000_000;
 const STAMP_RING: usize = 4096;
 
 #[derive(Debug, Parser)]
-#[command(name = "sailtow-bridge", version, about = "sailtow's cross-host link over Zenoh (docs/ICD.md, \"Across hosts\")")]
+#[command(
+    name = "sailtow-bridge",
+    version,
+    about = "sailtow's cross-host link over Zenoh (docs/ICD.md, \"Across hosts\")"
+)]
 struct Cli {
     #[command(subcommand)]
     role: Role,
@@ -169,8 +173,12 @@ fn main() -> ExitCode {
         }
     };
     let (who, r) = match cli.role {
-        Role::Plant { common, listen, out } => ("sailtow-bridge plant", setup(&common).and_then(|s| plant(&common, &s, &listen, &out))),
-        Role::Sails { common, connect } => ("sailtow-bridge sails", setup(&common).and_then(|s| sails(&common, &s, &connect))),
+        Role::Plant { common, listen, out } => {
+            ("sailtow-bridge plant", setup(&common).and_then(|s| plant(&common, &s, &listen, &out)))
+        }
+        Role::Sails { common, connect } => {
+            ("sailtow-bridge sails", setup(&common).and_then(|s| sails(&common, &s, &connect)))
+        }
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -191,7 +199,10 @@ fn setup(c: &Common) -> Result<sailtow::scenario::Scenario, Failure> {
     let mut seen = vec![false; n];
     for &i in &c.sails {
         if i >= n {
-            return Err(fail(2, format!("--sails {i}: sail {i} does not exist; sail.count = {n}, so sails are 0 to {}", n - 1)));
+            return Err(fail(
+                2,
+                format!("--sails {i}: sail {i} does not exist; sail.count = {n}, so sails are 0 to {}", n - 1),
+            ));
         }
         if std::mem::replace(&mut seen[i], true) {
             return Err(fail(2, format!("--sails: sail {i} is listed twice")));
@@ -221,7 +232,8 @@ fn plant(c: &Common, s: &sailtow::scenario::Scenario, listen: &str, out: &std::p
     let (tx, rx, efd) = inbox().map_err(io_err("eventfd"))?;
     let session = zsession::open(Some(listen), None).map_err(zerr("open the session"))?;
     let _token = session.liveliness().declare_token(&keys.plant_alive).wait().map_err(zerr("liveliness token"))?;
-    let _peer = zsession::watch_liveliness(&session, &keys.sails_alive, &tx, &efd).map_err(zerr("liveliness subscriber"))?;
+    let _peer =
+        zsession::watch_liveliness(&session, &keys.sails_alive, &tx, &efd).map_err(zerr("liveliness subscriber"))?;
     let _controls = zsession::subscribe(&session, &keys.control, &tx, &efd).map_err(zerr("control subscriber"))?;
     let _hellos = zsession::subscribe(&session, &keys.hello, &tx, &efd).map_err(zerr("hello subscriber"))?;
     let state_pub = zsession::publisher(&session, &keys.state).map_err(zerr("state publisher"))?;
@@ -264,10 +276,14 @@ fn plant(c: &Common, s: &sailtow::scenario::Scenario, listen: &str, out: &std::p
                 }
                 Inbound::PeerDown => {
                     let what = format!(
-                        "the sail host (sails {}) left at t = {:.3} s: its Zenoh session closed (killed, or the link broke){}",
+                        "the sail host ({}) left at t = {:.3} s: its Zenoh session closed (killed, or the link broke){}",
                         sailtow::node::sail::sails_label(&c.sails),
                         (now - t0) as f64 / 1e9,
-                        if stop_on_loss { "; [supervision] on_sail_exit = \"abort\": ending the run" } else { "; [supervision] on_sail_exit = \"restart\": the run goes on, its controls late, until the sail host comes back" }
+                        if stop_on_loss {
+                            "; [supervision] on_sail_exit = \"abort\": ending the run"
+                        } else {
+                            "; [supervision] on_sail_exit = \"restart\": the run goes on, its controls late, until the sail host comes back"
+                        }
                     );
                     eprintln!("sailtow-bridge plant: {what}");
                     rep.peer_lost += 1;
@@ -286,8 +302,13 @@ fn plant(c: &Common, s: &sailtow::scenario::Scenario, listen: &str, out: &std::p
                             outcome = Some(Err(fail(2, why)));
                             break;
                         }
-                        rep.event(now - t0, "hello", format!("the sail host has sails {} connected", sailtow::node::sail::sails_label(&c.sails)));
-                        match IpcSailPort::connect(run, &c.sails, "sailtow-bridge plant", s.run_loop.connect_timeout_s) {
+                        rep.event(
+                            now - t0,
+                            "hello",
+                            format!("the sail host has {} connected", sailtow::node::sail::sails_label(&c.sails)),
+                        );
+                        match IpcSailPort::connect(run, &c.sails, "sailtow-bridge plant", s.run_loop.connect_timeout_s)
+                        {
                             Ok(Some(p)) => {
                                 if let Err(e) = epoll.add_fd(p.wake_fd()) {
                                     outcome = Some(Err(io_err("epoll: add the state listener")(e)));
@@ -355,10 +376,13 @@ fn plant(c: &Common, s: &sailtow::scenario::Scenario, listen: &str, out: &std::p
                 break Err(e.into());
             }
         } else if clock.now_ns() - t0 > connect_ns {
-            break Err(fail(4, format!(
-                "no sail host said hello on {listen} within {} s (loop.connect_timeout_s): start `sailtow sails --connect {listen} --run-id {run}` there",
-                s.run_loop.connect_timeout_s
-            )));
+            break Err(fail(
+                4,
+                format!(
+                    "no sail host said hello on {listen} within {} s (loop.connect_timeout_s): start `sailtow sails --connect {listen} --run-id {run}` there",
+                    s.run_loop.connect_timeout_s
+                ),
+            ));
         }
         let mut put_err = None;
         faults.due_states(clock.now_ns(), |sf: &StateFrame| {
@@ -419,7 +443,8 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
     let (tx, rx, efd) = inbox().map_err(io_err("eventfd"))?;
     let session = zsession::open(None, Some(connect)).map_err(zerr("open the session"))?;
     let _token = session.liveliness().declare_token(&keys.sails_alive).wait().map_err(zerr("liveliness token"))?;
-    let _peer = zsession::watch_liveliness(&session, &keys.plant_alive, &tx, &efd).map_err(zerr("liveliness subscriber"))?;
+    let _peer =
+        zsession::watch_liveliness(&session, &keys.plant_alive, &tx, &efd).map_err(zerr("liveliness subscriber"))?;
     let _states = zsession::subscribe(&session, &keys.state, &tx, &efd).map_err(zerr("state subscriber"))?;
     let control_pub = zsession::publisher(&session, &keys.control).map_err(zerr("control publisher"))?;
     let hello_pub = zsession::publisher(&session, &keys.hello).map_err(zerr("hello publisher"))?;
@@ -454,10 +479,13 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
                 last_hello = now;
             }
             if now - t0 > connect_ns {
-                break Err(fail(4, format!(
-                    "no state came from the plant host at {connect} within {} s (loop.connect_timeout_s): is `sailtow run --remote-sails … --listen {connect} --run-id {run}` running there?",
-                    s.run_loop.connect_timeout_s
-                )));
+                break Err(fail(
+                    4,
+                    format!(
+                        "no state came from the plant host at {connect} within {} s (loop.connect_timeout_s): is `sailtow run --remote-sails … --listen {connect} --run-id {run}` running there?",
+                        s.run_loop.connect_timeout_s
+                    ),
+                ));
             }
         }
         if let Err(e) = epoll.wait(10) {
@@ -472,11 +500,14 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
             match m {
                 Inbound::PeerUp => {}
                 Inbound::PeerDown if first_state && stop_at.is_none() => {
-                    outcome = Some(Err(fail(3, format!(
-                        "the plant host's bridge at {connect} left at t = {:.3} s: its Zenoh session closed (the sails here stop after loop.peer_timeout_s = {} s without a state)",
-                        (clock.now_ns() - t0) as f64 / 1e9,
-                        s.run_loop.peer_timeout_s
-                    ))));
+                    outcome = Some(Err(fail(
+                        3,
+                        format!(
+                            "the plant host's bridge at {connect} left at t = {:.3} s: its Zenoh session closed (the sails here stop after loop.peer_timeout_s = {} s without a state)",
+                            (clock.now_ns() - t0) as f64 / 1e9,
+                            s.run_loop.peer_timeout_s
+                        ),
+                    )));
                 }
                 Inbound::PeerDown => {}
                 Inbound::Frame(bytes, t2) => match frame::decode(&bytes) {

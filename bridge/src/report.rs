@@ -85,7 +85,15 @@ impl Report {
 
     /// One exchange: its stamps, its (θ, δ) if usable, and the estimate
     /// in force (θ̂, its bound).
-    pub fn exchange(&mut self, t1: u64, t2: u64, t3: u64, t4: u64, sample: Option<(f64, f64)>, now: Option<(f64, f64)>) {
+    pub fn exchange(
+        &mut self,
+        t1: u64,
+        t2: u64,
+        t3: u64,
+        t4: u64,
+        sample: Option<(f64, f64)>,
+        now: Option<(f64, f64)>,
+    ) {
         if t1 == 0 || sample.is_none() {
             self.unmatched += 1;
             return;
@@ -108,13 +116,24 @@ impl Report {
         let smaller = p_out.p50_us.min(p_back.p50_us);
         let (trusted, why) = match u_us {
             None => (false, "no exchange completed: no offset estimate".to_string()),
-            Some(u) if self.clock.as_ref().is_some_and(|c| !c.linear) => {
-                (false, format!("the offset moved in a way a constant drift does not describe (max residual beyond a window's bound); ±{u:.1} µs is not a bound"))
-            }
-            Some(u) if u >= 0.5 * smaller => (false, format!(
-                "the offset is known to ±{u:.1} µs, half or more of the smaller one-way median ({smaller:.1} µs): the round trip's split between the directions is not known"
-            )),
-            Some(u) => (true, format!("the offset is known to ±{u:.1} µs, less than half the smaller one-way median ({smaller:.1} µs)")),
+            Some(u) if self.clock.as_ref().is_some_and(|c| !c.linear) => (
+                false,
+                format!(
+                    "the offset moved in a way a constant drift does not describe (max residual beyond a window's bound); ±{u:.1} µs is not a bound"
+                ),
+            ),
+            Some(u) if u >= 0.5 * smaller => (
+                false,
+                format!(
+                    "the offset is known to ±{u:.1} µs, half or more of the smaller one-way median ({smaller:.1} µs): the round trip's split between the directions is not known"
+                ),
+            ),
+            Some(u) => (
+                true,
+                format!(
+                    "the offset is known to ±{u:.1} µs, less than half the smaller one-way median ({smaller:.1} µs)"
+                ),
+            ),
         };
         let v = serde_json::json!({
             "role": self.role,

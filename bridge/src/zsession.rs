@@ -26,7 +26,13 @@ pub struct Keys {
 impl Keys {
     pub fn new(run: &str) -> Self {
         let k = |s: &str| format!("sailtow/{run}/link/{s}");
-        Self { state: k("state"), control: k("control"), hello: k("hello"), plant_alive: k("alive/plant"), sails_alive: k("alive/sails") }
+        Self {
+            state: k("state"),
+            control: k("control"),
+            hello: k("hello"),
+            plant_alive: k("alive/plant"),
+            sails_alive: k("alive/sails"),
+        }
     }
 }
 
@@ -40,7 +46,8 @@ pub fn endpoint(s: &str) -> Result<String, String> {
 /// that fails until the peer is up.
 pub fn open(listen: Option<&str>, connect: Option<&str>) -> zenoh::Result<zenoh::Session> {
     let mut c = zenoh::Config::default();
-    let list = |e: Option<&str>| serde_json::to_string(&e.into_iter().collect::<Vec<_>>()).unwrap_or_else(|_| "[]".into());
+    let list =
+        |e: Option<&str>| serde_json::to_string(&e.into_iter().collect::<Vec<_>>()).unwrap_or_else(|_| "[]".into());
     c.insert_json5("mode", "\"peer\"")?;
     c.insert_json5("listen/endpoints", &list(listen))?;
     c.insert_json5("connect/endpoints", &list(connect))?;

@@ -103,7 +103,9 @@ pub fn run(a: &SailsArgs) -> anyhow::Result<()> {
         let mut tail: Vec<String> = a.input.set.iter().flat_map(|o| ["--set".to_owned(), sh_quote(o)]).collect();
         tail.extend(["--run-id".to_owned(), sh_quote(&a.run_id)]);
         let scen = a.input.scenario.as_ref().map(|p| sh_quote(&p.display().to_string()));
-        let py = [scen.clone().map(|p| vec!["--scenario".to_owned(), p]).unwrap_or_default(), tail.clone()].concat().join(" ");
+        let py = [scen.clone().map(|p| vec!["--scenario".to_owned(), p]).unwrap_or_default(), tail.clone()]
+            .concat()
+            .join(" ");
         let rs = [scen.into_iter().collect(), tail].concat().join(" ");
         eprintln!(
             "run {}: {} external on this host: start a controller for each within {} s (loop.connect_timeout_s), e.g.",
@@ -168,7 +170,8 @@ pub fn run(a: &SailsArgs) -> anyhow::Result<()> {
         bail!("interrupted");
     }
     if !link_st.success() {
-        failures.insert(0, format!("the link (sailtow-bridge sails) exited with {link_st} (its message above says why)"));
+        failures
+            .insert(0, format!("the link (sailtow-bridge sails) exited with {link_st} (its message above says why)"));
     }
     if !failures.is_empty() {
         bail!("run {}: {}", a.run_id, failures.join("; "));

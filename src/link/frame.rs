@@ -193,14 +193,20 @@ pub fn decode(b: &[u8]) -> Result<Frame, BadFrame> {
     let mut r = R { b, at: 0 };
     let magic = r.u32();
     if magic != MAGIC {
-        return Err(BadFrame(format!("magic word {magic:#010x}, expected {MAGIC:#010x} (another program, or another link version)")));
+        return Err(BadFrame(format!(
+            "magic word {magic:#010x}, expected {MAGIC:#010x} (another program, or another link version)"
+        )));
     }
     let kind = r.u32();
     let want = match kind {
         KIND_HELLO => HELLO_BYTES,
         KIND_STATE => STATE_FRAME_BYTES,
         KIND_CONTROL => CONTROL_FRAME_BYTES,
-        k => return Err(BadFrame(format!("kind {k}, expected {KIND_HELLO} (hello), {KIND_STATE} (state) or {KIND_CONTROL} (control)"))),
+        k => {
+            return Err(BadFrame(format!(
+                "kind {k}, expected {KIND_HELLO} (hello), {KIND_STATE} (state) or {KIND_CONTROL} (control)"
+            )));
+        }
     };
     if b.len() != want {
         return Err(BadFrame(format!("a kind-{kind} frame of {} bytes, expected {want}", b.len())));
@@ -213,9 +219,8 @@ pub fn decode(b: &[u8]) -> Result<Frame, BadFrame> {
             let scenario_hash = r.u64();
             let n = usize::from(r.take::<1>()[0]).min(48);
             let id = &b[r.at..r.at + n];
-            let run_id = std::str::from_utf8(id)
-                .map_err(|_| BadFrame("a hello whose run id is not UTF-8".into()))?
-                .to_string();
+            let run_id =
+                std::str::from_utf8(id).map_err(|_| BadFrame("a hello whose run id is not UTF-8".into()))?.to_string();
             Frame::Hello(Hello { wire_version, n_sails, sails_mask, scenario_hash, run_id })
         }
         KIND_STATE => {
@@ -313,7 +318,10 @@ mod tests {
         let Frame::State(g) = decode(&b).unwrap() else { panic!("not a state") };
         assert_eq!((g.t1_ns, g.link_seq), (7, 9));
         let (a, z) = (&f.state, &g.state);
-        assert_eq!((a.version, a.flags, a.tick, a.seq, a.t_pub_ns, a.deadline_ns, a.n_sails), (z.version, z.flags, z.tick, z.seq, z.t_pub_ns, z.deadline_ns, z.n_sails));
+        assert_eq!(
+            (a.version, a.flags, a.tick, a.seq, a.t_pub_ns, a.deadline_ns, a.n_sails),
+            (z.version, z.flags, z.tick, z.seq, z.t_pub_ns, z.deadline_ns, z.n_sails)
+        );
         assert_eq!(a.t_sim_s.to_bits(), z.t_sim_s.to_bits());
         for i in 0..MAX_SAILS {
             for k in 0..3 {
@@ -341,7 +349,10 @@ mod tests {
         assert_eq!(CONTROL_BYTES, std::mem::size_of::<SailControl>());
         let Frame::Control(g) = decode(&b).unwrap() else { panic!("not a control") };
         assert_eq!((g.t1_ns, g.t2_ns, g.t3_ns), (1, 2, 3));
-        assert_eq!((g.control.sail, g.control.tick, g.control.seq, g.control.t_recv_ns, g.control.t_send_ns), (3, 41, 5, 10, 20));
+        assert_eq!(
+            (g.control.sail, g.control.tick, g.control.seq, g.control.t_recv_ns, g.control.t_send_ns),
+            (3, 41, 5, 10, 20)
+        );
         assert_eq!(g.control.accel_m_s2.map(f64::to_bits), c.accel_m_s2.map(f64::to_bits));
         let h = hello("run-1_x", 6, &[1, 3, 5], 0xdead_beef);
         encode_hello(&h, &mut b);
@@ -354,7 +365,24 @@ mod tests {
     fn bad_frames_are_refused_with_what_was_wrong() {
         assert!(decode(&[1, 2, 3]).unwrap_err().0.contains("3 bytes"));
         let mut b = Vec::new();
-        encode_control(&ControlFrame { t1_ns: 0, t2_ns: 0, t3_ns: 0, control: SailControl { version: 1, sail: 0, tick: 0, seq: 0, t_recv_ns: 0, t_send_ns: 0, compute_ns: 0, accel_m_s2: [0.0; 3] } }, &mut b);
+        encode_control(
+            &ControlFrame {
+                t1_ns: 0,
+                t2_ns: 0,
+                t3_ns: 0,
+                control: SailControl {
+                    version: 1,
+                    sail: 0,
+                    tick: 0,
+                    seq: 0,
+                    t_recv_ns: 0,
+                    t_send_ns: 0,
+                    compute_ns: 0,
+                    accel_m_s2: [0.0; 3],
+                },
+            },
+            &mut b,
+        );
         let mut wrong = b.clone();
         wrong[0] ^= 1;
         assert!(decode(&wrong).unwrap_err().0.contains("magic word"));

@@ -25,6 +25,11 @@
 //!   mount namespaces joined by a veth pair; root only): TCP across, the
 //!   addresses only inside, private /dev/shm and /tmp with the kept paths
 //!   shared, an iceoryx2 run inside one host, nothing left after removal.
+//! - `link`: the loop across two such hosts (`sailtow run --remote-sails
+//!   --listen`, `sailtow sails --connect`, `sailtow-bridge` over Zenoh):
+//!   lockstep equal to sim with and without network faults, a realtime
+//!   1 kHz run's link figures and clock offset, a 5 s outage, a killed
+//!   sail host under each supervision policy.
 //! - `regress`: golden files (tests/data/regress): the trajectory hash and
 //!   key figures of the loose, tight and rehearsal examples, sim and
 //!   lockstep; `SAILTOW_REGEN=1` rewrites them (README).
@@ -33,6 +38,7 @@ mod cli;
 mod garbage;
 mod inject;
 mod leaks;
+mod link;
 mod live;
 mod montecarlo;
 mod netns;

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 /// Whether this process is root; if not, say that `test` needs root (and
 /// check that `TwoHosts::create` refuses, saying why).
-fn root(test: &str) -> bool {
+pub(crate) fn root(test: &str) -> bool {
     // SAFETY: geteuid has no preconditions.
     let root = unsafe { libc::geteuid() } == 0;
     if !root {
