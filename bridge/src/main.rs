@@ -22,6 +22,7 @@
 //! poll behind it.
 
 mod faults;
+mod floor;
 mod report;
 mod zsession;
 
@@ -95,6 +96,26 @@ enum Role {
         /// The plant host's bridge, e.g. tcp/192.168.1.10:7447.
         #[arg(long, value_name = "tcp/HOST:PORT", value_parser = zsession::endpoint)]
         connect: String,
+    },
+    /// The link's floor, answering side: a bare Zenoh pong server (for `floor-ping`).
+    #[command(hide = true)]
+    FloorPong {
+        #[arg(long, value_parser = zsession::endpoint)]
+        listen: String,
+        #[arg(long, default_value_t = 6)]
+        replies: usize,
+    },
+    /// The link's floor, asking side: bare Zenoh round trips with the link's payloads.
+    #[command(hide = true)]
+    FloorPing {
+        #[arg(long, value_parser = zsession::endpoint)]
+        connect: String,
+        #[arg(long, default_value_t = 10_000)]
+        count: u64,
+        #[arg(long, default_value_t = 1000.0)]
+        rate_hz: f64,
+        #[arg(long, default_value_t = 6)]
+        replies: usize,
     },
 }
 
@@ -179,6 +200,14 @@ fn main() -> ExitCode {
         Role::Sails { common, connect } => {
             ("sailtow-bridge sails", setup(&common).and_then(|s| sails(&common, &s, &connect)))
         }
+        Role::FloorPong { listen, replies } => (
+            "sailtow-bridge floor-pong",
+            floor::pong(&listen, replies, frame::CONTROL_FRAME_BYTES).map_err(zerr("floor")),
+        ),
+        Role::FloorPing { connect, count, rate_hz, replies } => (
+            "sailtow-bridge floor-ping",
+            floor::ping(&connect, count, rate_hz, replies, frame::STATE_FRAME_BYTES).map_err(zerr("floor")),
+        ),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
