@@ -56,10 +56,12 @@ if [ $mode = floor ]; then
   mkdir -p "$out"
   for r in $(seq 1 "$rounds"); do
     one_run "$out/loop-$r"
-    host "$p" "$bin/sailtow-bridge" floor-pong --listen tcp/169.254.77.1:7448 &
+    # exec: $! is then the bridge itself, which the kill below ends.
+    (exec ip netns exec "$p" "$bin/sailtow-bridge" floor-pong --listen tcp/169.254.77.1:7448) &
     pong=$!
     host "$s" "$bin/sailtow-bridge" floor-ping --connect tcp/169.254.77.1:7448 --count "$ticks" > "$out/floor-$r.json"
-    kill -TERM "$pong"; wait "$pong" || true
+    kill -TERM "$pong" 2>/dev/null || true
+    wait "$pong" || true
   done
   python3 scripts/two-hosts-report.py floor "$out" "$rounds" "$ticks"
 else

@@ -77,6 +77,16 @@ impl Link {
             self.outage = self.model.outage_window(t);
         }
         let stop = sf.state.flags & FLAG_STOP != 0;
+        if stop {
+            // The STOP state ends the run on the sail host: never faulted
+            // (a realtime loss would leave the sails to their peer timeout).
+            if let Some(q) = self.hold_states.take() {
+                self.send_state(now_ns, q);
+            }
+            self.push_state(now_ns, sf);
+            self.rearm();
+            return;
+        }
         let v = self.model.verdict(Direction::State, state_seq(tick), t, self.outage);
         for (e, value) in v.events() {
             self.log(tick, "plant", e, value);
@@ -90,15 +100,11 @@ impl Link {
             return;
         }
         let p = Pending { msg: sf, delay_ns: v.delay_ns, duplicate_ns: v.duplicate_delay_ns };
-        // The last state is never held back: nothing would release it.
-        let offer = self.hold_states.offer(now_ns, p, v.reorder && !stop);
+        let offer = self.hold_states.offer(now_ns, p, v.reorder);
         if offer.held {
             self.log(tick, "plant", NetEvent::Reorder, 0.0);
         }
         for q in offer.iter() {
-            self.send_state(now_ns, q);
-        }
-        if stop && let Some(q) = self.hold_states.take() {
             self.send_state(now_ns, q);
         }
         self.rearm();
