@@ -254,7 +254,18 @@ fn spawn(exe: &Path, role: &str, args: &[String], incarnation: u64) -> anyhow::R
         .with_context(|| format!("cannot start {} {role}", exe.display()))
 }
 
-fn terminate(c: &mut Child) {
+/// The sails of each sail process: one process per sail, or one for all.
+#[must_use]
+pub fn sail_groups(sails: Vec<usize>, layout: crate::scenario::SailProcesses) -> Vec<Vec<usize>> {
+    match layout {
+        crate::scenario::SailProcesses::PerSail => sails.iter().map(|i| vec![*i]).collect(),
+        crate::scenario::SailProcesses::One if sails.is_empty() => Vec::new(),
+        crate::scenario::SailProcesses::One => vec![sails],
+    }
+}
+
+/// Ask a child to end (SIGTERM: it writes what it measured).
+pub fn terminate(c: &Child) {
     // SAFETY: kill(2) on our own child's pid.
     unsafe {
         libc::kill(c.id() as libc::pid_t, libc::SIGTERM);
@@ -385,11 +396,7 @@ impl<'a> Supervision<'a> {
             }
             None => None,
         };
-        let groups: Vec<Vec<usize>> = match o.sail_processes {
-            crate::scenario::SailProcesses::PerSail => ours.iter().map(|i| vec![*i]).collect(),
-            crate::scenario::SailProcesses::One if ours.is_empty() => Vec::new(),
-            crate::scenario::SailProcesses::One => vec![ours],
-        };
+        let groups = sail_groups(ours, o.sail_processes);
         if !o.external_sails.is_empty() {
             eprintln!("{}", external_instructions(o));
         }
@@ -439,7 +446,7 @@ impl<'a> Supervision<'a> {
     fn poll(&mut self) -> anyhow::Result<Option<ExitStatus>> {
         if termination_requested() && !self.interrupted {
             self.interrupted = true;
-            terminate(&mut self.plant);
+            terminate(&self.plant);
         }
         if let Some(limit_s) = self.o.wall_limit_s
             && !self.timed_out
@@ -450,7 +457,7 @@ impl<'a> Supervision<'a> {
             // told too, so that none waits out its peer timeout.
             self.timed_out = true;
             self.event("plant".into(), "killed", format!("SIGTERM: the run passed its wall limit of {limit_s} s"));
-            terminate(&mut self.plant);
+            terminate(&self.plant);
             for c in self.procs.iter_mut().flatten() {
                 terminate(c);
             }
@@ -469,7 +476,7 @@ impl<'a> Supervision<'a> {
                 ));
                 if !self.sail_failed {
                     self.sail_failed = true;
-                    terminate(&mut self.plant);
+                    terminate(&self.plant);
                 }
             }
         }
@@ -545,7 +552,7 @@ impl<'a> Supervision<'a> {
             // Stop the plant so it writes what it measured.
             if !self.sail_failed {
                 self.sail_failed = true;
-                terminate(&mut self.plant);
+                terminate(&self.plant);
             }
         }
         Ok(())
@@ -623,7 +630,7 @@ impl<'a> Supervision<'a> {
             }
             if !asked && t.elapsed_s() > 3.0 {
                 asked = true;
-                terminate(&mut b);
+                terminate(&b);
             }
             if t.elapsed_s() > 5.0 {
                 let _ = b.kill();

@@ -388,7 +388,6 @@ fn plant(c: &Common, s: &sailtow::scenario::Scenario, listen: &str, out: &std::p
             if notify && let Err(e) = p.notify() {
                 break Err(e.into());
             }
-            let mut err = None;
             let r = p.take_states(|st: &PlantState| {
                 link_seq += 1;
                 if st.flags & FLAG_STOP != 0 && stop_at.is_none() {
@@ -399,9 +398,6 @@ fn plant(c: &Common, s: &sailtow::scenario::Scenario, listen: &str, out: &std::p
                 Ok(())
             });
             if let Err(e) = r {
-                err = Some(e);
-            }
-            if let Some(e) = err {
                 break Err(e.into());
             }
         } else if clock.now_ns() - t0 > connect_ns {

@@ -4,7 +4,7 @@
 //! until the plant host ends the run.
 
 use super::sim::ScenarioArgs;
-use crate::orchestrate::{bridge_exe, sh_quote, this_exe};
+use crate::orchestrate::{bridge_exe, sail_groups, sh_quote, terminate, this_exe};
 use anyhow::{Context, bail};
 use clap::Args;
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -34,13 +34,6 @@ pub struct SailsArgs {
 
 fn run_id(s: &str) -> Result<String, String> {
     crate::msg::check_run_id(s).map(|()| s.to_string())
-}
-
-fn terminate(c: &Child) {
-    // SAFETY: kill(2) on our own child's pid.
-    unsafe {
-        libc::kill(c.id() as libc::pid_t, libc::SIGTERM);
-    }
 }
 
 /// Run `sailtow sails`.
@@ -85,11 +78,7 @@ pub fn run(a: &SailsArgs) -> anyhow::Result<()> {
     b_args.extend(["--sails".into(), list(&sails), "--connect".into(), a.connect.clone()]);
     let mut link = spawn(&bridge, &b_args)?;
     let ours: Vec<usize> = sails.iter().copied().filter(|i| !external.contains(i)).collect();
-    let groups: Vec<Vec<usize>> = match s.run_loop.sail_processes {
-        crate::scenario::SailProcesses::PerSail => ours.iter().map(|i| vec![*i]).collect(),
-        crate::scenario::SailProcesses::One if ours.is_empty() => Vec::new(),
-        crate::scenario::SailProcesses::One => vec![ours],
-    };
+    let groups = sail_groups(ours, s.run_loop.sail_processes);
     let mut sail_args = common.clone();
     sail_args.extend(a.rt.to_args());
     let mut procs: Vec<(String, Option<Child>)> = Vec::new();
