@@ -13,7 +13,12 @@
 //! orchestrator (its rows reach supervision.csv only at the end), and
 //! `/latency/histogram` once the run is over (the plant writes its
 //! `.hgrm` files as it ends). A topic is advertised when its file
-//! appears.
+//! appears; while a connected client has not subscribed to it yet, its
+//! messages wait for it (the advertisement and the subscription take a
+//! round trip, behind whatever the client has not read yet), and once the
+//! run is over for up to [`SUBSCRIBE_HOLD_MS`]: without that, a channel
+//! advertised in the period its few messages go out, as the histograms and
+//! `/supervision` are, reaches no one.
 //!
 //! **Off the tick thread.** It runs in the process that started the run
 //! (the orchestrator of `run`/`soak`, `sailtow sim` itself), in a thread
@@ -67,6 +72,11 @@ pub const FLUSH_EVERY_S: f64 = 0.05;
 
 /// The file the live view's counts are written to.
 pub const LIVE_FILE: &str = "live.json";
+
+/// Once the run is over, how long a channel that a connected client has not
+/// subscribed to yet keeps its messages for it, in ms (during the run they
+/// wait for it, at most [`BACKLOG`] of an event-like channel).
+pub const SUBSCRIBE_HOLD_MS: u64 = 3000;
 
 /// `--live ADDR`: an IP address and a port (0: any free one). The server
 /// listens only there: 127.0.0.1 for this machine alone, an interface's
@@ -165,6 +175,8 @@ impl Tail {
 struct Channels {
     ctx: Arc<foxglove::Context>,
     by_topic: BTreeMap<String, Arc<foxglove::RawChannel>>,
+    /// The server's runtime, where a channel is made (None: here).
+    runtime: Option<tokio::runtime::Handle>,
 }
 
 impl Channels {
@@ -175,13 +187,30 @@ impl Channels {
             }
             let name = schema["title"].as_str().unwrap_or(&topic).to_string();
             let data = serde_json::to_vec(&schema)?;
-            let ch = self
-                .ctx
-                .channel_builder(topic.clone())
-                .message_encoding("json")
-                .schema(foxglove::Schema::new(name, "jsonschema", data))
-                .build_raw()
-                .with_context(|| format!("live view: cannot advertise {topic}"))?;
+            let (ctx, t) = (self.ctx.clone(), topic.clone());
+            let build = move || {
+                ctx.channel_builder(t)
+                    .message_encoding("json")
+                    .schema(foxglove::Schema::new(name, "jsonschema", data))
+                    .build_raw()
+            };
+            // foxglove 0.30.3 queues a channel's advertisement to a client
+            // before it enters that client's channel map, and refuses a
+            // subscription to a channel not in the map ("Unknown channel
+            // ID"). Made on this thread, a client that subscribes in that
+            // gap never gets the channel; made on the server's one worker
+            // thread, it is done before the subscription is read.
+            let made = match &self.runtime {
+                None => build(),
+                Some(rt) => {
+                    let (tx, rx) = std::sync::mpsc::sync_channel(1);
+                    rt.spawn(async move {
+                        let _ = tx.send(build());
+                    });
+                    rx.recv().map_err(|_| anyhow::anyhow!("the live view's runtime is gone"))?
+                }
+            };
+            let ch = made.with_context(|| format!("live view: cannot advertise {topic}"))?;
             self.by_topic.insert(topic, ch);
         }
         Ok(())
@@ -232,6 +261,7 @@ impl Server {
         ctx: Arc<foxglove::Context>,
         tap: crossbeam_channel::Receiver<SupervisionEvent>,
         url: String,
+        runtime: Option<tokio::runtime::Handle>,
     ) -> Self {
         Self {
             dir: dir.to_path_buf(),
@@ -242,7 +272,7 @@ impl Server {
                 .filter(|s| **s != Source::Supervision)
                 .map(|s| (*s, Tail::new(dir.join(s.file()))))
                 .collect(),
-            channels: Channels { ctx, by_topic: BTreeMap::new() },
+            channels: Channels { ctx, by_topic: BTreeMap::new(), runtime },
             waiting: BTreeMap::new(),
             report: LiveReport { url, rate_hz: LIVE_RATE_HZ, ..LiveReport::default() },
             tap,
@@ -337,12 +367,16 @@ impl Server {
         }
     }
 
-    /// One period's messages: at most one per channel.
-    fn send(&mut self) {
+    /// One period's messages: at most one per channel. With `hold`, a
+    /// channel no client has subscribed to keeps its messages.
+    fn send(&mut self, hold: bool) {
         for (topic, w) in &mut self.waiting {
+            let Some(ch) = self.channels.by_topic.get(topic) else { continue };
+            if hold && !ch.has_sinks() {
+                continue;
+            }
             let m = if state_like(topic) { w.newest.take() } else { w.queue.pop_front() };
             let Some(m) = m else { continue };
-            let Some(ch) = self.channels.by_topic.get(topic) else { continue };
             let Ok(bytes) = serde_json::to_vec(&m.json) else { continue };
             ch.log_with_meta(&bytes, foxglove::PartialMetadata { log_time: Some(m.time_ns) });
             *self.report.published.entry(topic.clone()).or_default() += 1;
@@ -363,7 +397,7 @@ impl Live {
     /// The address cannot be listened on (in use, not this machine's).
     pub fn start(addr: SocketAddr, dir: &Path, sails: usize, dt_s: f64, wait_s: f64) -> anyhow::Result<Self> {
         let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
+            .worker_threads(1) // one: channels are made on it (Channels::advertise)
             .thread_name("sailtow-live")
             .enable_all()
             .build()
@@ -381,7 +415,7 @@ impl Live {
         eprintln!("live: serving {url} (Foxglove: Open connection → Foxglove WebSocket → {url})");
         let stop = Arc::new(AtomicBool::new(false));
         let (tap, rx) = crossbeam_channel::unbounded();
-        let mut server = Server::new(dir, sails, dt_s, ctx, rx, url.clone());
+        let mut server = Server::new(dir, sails, dt_s, ctx, rx, url.clone(), Some(runtime.handle().clone()));
         let flag = stop.clone();
         let clients = Arc::new(AtomicUsize::new(0));
         let seen = clients.clone();
@@ -391,16 +425,17 @@ impl Live {
                 let period_ms = (1000.0 / LIVE_RATE_HZ).round() as u64;
                 let clock = crate::clock::Stopwatch::start();
                 let mut next_ms = 0;
-                let mut ended = false;
+                let mut ended_ms: Option<u64> = None;
                 loop {
                     let stopping = flag.load(Ordering::Acquire);
                     server.gather();
-                    if stopping && !ended {
-                        ended = true;
+                    let now_ms = clock.elapsed_ns() / 1_000_000;
+                    if stopping && ended_ms.is_none() {
+                        ended_ms = Some(now_ms);
                         server.end();
                     }
-                    server.send();
                     let n = handle.client_count();
+                    server.send(n > 0 && ended_ms.is_none_or(|t| now_ms < t + SUBSCRIBE_HOLD_MS));
                     seen.store(n, Ordering::Release);
                     server.report.clients_max = server.report.clients_max.max(n);
                     if stopping && server.idle() {
@@ -491,13 +526,13 @@ mod tests {
     fn a_period_sends_one_message_per_channel_the_newest_state_and_the_oldest_event() {
         let dir = std::env::temp_dir().join(format!("sailtow-live-unit-{}", std::process::id()));
         let (_tx, rx) = crossbeam_channel::unbounded();
-        let mut s = Server::new(&dir, 1, 1.0, foxglove::Context::new(), rx, String::new());
+        let mut s = Server::new(&dir, 1, 1.0, foxglove::Context::new(), rx, String::new(), None);
         s.channels.advertise(Source::Trajectory.topics(1)).unwrap();
         s.channels.advertise(Source::Faults.topics(1)).unwrap();
         let mut new: Vec<Message> = (0..5).map(|k| msg("/sail/0/state", k)).collect();
         new.extend((0..70).map(|k| msg("/faults", k)));
         s.queue(new);
-        s.send();
+        s.send(false);
         assert_eq!(s.report.published["/sail/0/state"], 1);
         assert_eq!(s.report.superseded["/sail/0/state"], 4, "the four older states were replaced");
         assert_eq!(s.report.published["/faults"], 1);
@@ -506,7 +541,7 @@ mod tests {
         assert!(s.waiting["/sail/0/state"].newest.is_none());
         assert_eq!(s.waiting["/faults"].queue.front().map(|m| m.time_ns), Some(11));
         for _ in 0..59 {
-            s.send();
+            s.send(false);
         }
         assert_eq!(s.report.published["/sail/0/state"], 1, "nothing new: nothing sent");
         assert_eq!(s.report.published["/faults"], 60);
