@@ -6,6 +6,8 @@
 # The bench runs twice: with the default scheduling, and with the RT flags
 # in $BENCH_RT (default: --rt-priority 10 --mlockall; where they are not
 # permitted each process warns and the run goes on, as the summary records).
+# As root, the default-scheduling bench also measures the loop across two
+# hosts (network namespaces) against bare Zenoh (--link; the bridge is built).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 dur="${1:-10}"
@@ -13,9 +15,14 @@ out=target/bench
 rm -rf "$out"
 mkdir -p "$out"
 cargo build --release --bins
+link=()
+if [ "$(id -u)" = 0 ]; then
+  cargo build --release -p sailtow-bridge
+  link=(--link)
+fi
 bin=target/release/sailtow
 "$bin" host-check > "$out/host.txt"
-"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 2 --lockstep-ticks 50000 \
+"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 2 --lockstep-ticks 50000 "${link[@]}" \
   --json "$out/bench.json" --plot docs/img/bench.svg --out "$out/runs" > "$out/bench.txt" 2> "$out/bench.log"
 rt="${BENCH_RT:---rt-priority 10 --mlockall}"
 # shellcheck disable=SC2086

@@ -115,6 +115,16 @@ if counts:
 else:
     rows.append(("0 heap allocations in a steady-state tick of the plant and of a sail", "the test did not run", verdict(False)))
 
+lk = b["bench"].get("link")
+if lk:
+    rows.append((f"across two hosts: link round-trip p99 ≤ {lk['goal_p99_ratio']} × a bare Zenoh ping-pong's, the same payloads "
+                 "between the same hosts (default scheduling)",
+                 f"{lk['round_trip_over_floor_p99']:.2f} × (rounds: {rounds([r['round_trip_over_floor_p99'] for r in lk['rounds']], '{:.2f}')})",
+                 verdict(lk["goal_met"])))
+else:
+    rows.append(("across two hosts: link round-trip p99 ≤ 1.2 × a bare Zenoh ping-pong's", "not measured (bench --link needs root)",
+                 verdict(False)))
+
 # ---- sentences from the default run ---------------------------------------
 d = b["bench"]
 ls, lf = d["lockstep"], d["library_floor"]
@@ -211,6 +221,22 @@ for label, key, flags in benches:
     w("```")
     w("")
     w(f"![round trip against its floors, {label}](docs/img/{key}.svg)")
+    w("")
+if lk:
+    r_rt = [r["round_trip"]["p99_us"] for r in lk["rounds"]]
+    r_fl = [r["floor_round_trip"]["p99_us"] for r in lk["rounds"]]
+    r_de = [r["link_delay"]["p99_us"] for r in lk["rounds"]]
+    w("## Across two hosts")
+    w("")
+    w(f"`--link` in the default-scheduling bench above: {lk['hosts']}. Each of {len(lk['rounds'])} rounds ran a realtime "
+      f"{lk['rate_hz']:g} Hz loop of {lk['ticks']} ticks with its {lk['sails']} sails on the sail host (`sailtow run --remote-sails` "
+      f"and `sailtow sails`) and {lk['ticks']} bare Zenoh ping-pongs between the same hosts (one state-sized ping, "
+      f"{lk['sails']} control-sized pongs), the order turned each round. The link's round trip (T4 − T1 at the plant host's "
+      f"bridge) had p99s of {', '.join(f'{x:.0f}' for x in r_rt)} µs, bare Zenoh {', '.join(f'{x:.0f}' for x in r_fl)} µs: "
+      f"{lk['round_trip_over_floor_p99']:.2f} × on the median of the rounds' ratios (goal ≤ {lk['goal_p99_ratio']}: "
+      f"{'met' if lk['goal_met'] else 'not met'}). The link delay δ, the round trip less the time the sail host held the "
+      f"exchange (its sails' compute and its bridge), had p99s of {', '.join(f'{x:.0f}' for x in r_de)} µs: "
+      f"{lk['delay_over_floor_p99']:.2f} × the floor.")
     w("")
 w("## Where a tick's time goes")
 w("")

@@ -24,6 +24,8 @@ use hdrhistogram::Histogram;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
+pub mod link;
+
 /// What to measure.
 #[derive(Debug, Clone)]
 pub struct BenchConfig {
@@ -140,7 +142,7 @@ impl PerTick {
 
 /// The median of the finite values (NaN, written as null, for none: a
 /// round whose figure was not resolved does not count).
-fn median(xs: impl Iterator<Item = f64>) -> f64 {
+pub(crate) fn median(xs: impl Iterator<Item = f64>) -> f64 {
     let mut v: Vec<f64> = xs.filter(|x| x.is_finite()).collect();
     v.sort_by(f64::total_cmp);
     match v.len() {
@@ -287,6 +289,9 @@ pub struct BenchReport {
     pub full_over_library_floor: Ratios,
     /// The same for one controller process playing every sail.
     pub one_process_over_library_floor: Ratios,
+    /// The loop across two hosts against a bare Zenoh ping-pong between
+    /// them (`--link`; None: not asked for).
+    pub link: Option<link::LinkBench>,
 }
 
 /// Syscalls per steady-state lockstep tick (None: not counted), and how
@@ -531,6 +536,7 @@ impl Bench {
             full_over_library_floor_p99_1khz: full_ratios.p99_1khz,
             full_over_library_floor: full_ratios,
             one_process_over_library_floor: one_ratios,
+            link: None,
             library_floor: lib,
             rate_hz: first.rate_hz,
             timer_floor: first.timer_floor.clone(),

@@ -52,6 +52,12 @@ pub struct BenchArgs {
     /// job that keeps its reports compares them so).
     #[arg(long, value_name = "FILE", requires = "baseline")]
     pub compare: Option<PathBuf>,
+    /// Also measure the loop across two hosts (network namespaces on this machine, joined by a
+    /// veth pair) against a bare Zenoh ping-pong of the same payloads between them, interleaved,
+    /// at 1 kHz, each round's share of --duration-s: root only, and sailtow-bridge beside sailtow
+    /// (cargo build --release -p sailtow-bridge).
+    #[arg(long)]
+    pub link: bool,
     /// Folder for the runs' own folders (default: runs/bench-<unix time>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -111,6 +117,9 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     let s = a.input.load()?;
     crate::load::refuse_in_loop(&s, "sailtow bench")?;
     check_sizes(a)?;
+    if a.link {
+        crate::bench::link::check()?;
+    }
     // A bad baseline fails now, not after the measurements.
     let baseline = match (&a.baseline, a.max_regression) {
         (Some(p), Some(pct)) => {
@@ -136,6 +145,7 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
         crate::scenario::SailProcesses::One => "one process for every sail",
     };
     let deadline_fraction = cfg.deadline_fraction;
+    let link_cfg = a.link.then(|| (cfg.clone(), s.clone()));
     let mut bench = Bench::new(cfg, s, refused);
     let rounds = bench.rounds();
     for &rate in &a.rate_hz {
@@ -147,7 +157,11 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
         })?;
     }
     eprintln!("bench: lockstep throughput, {} ticks each", a.lockstep_ticks);
-    let report = bench.finish()?;
+    let mut report = bench.finish()?;
+    if let Some((cfg, s)) = &link_cfg {
+        let ticks = (a.duration_s / f64::from(rounds) * crate::bench::link::LINK_RATE_HZ).round() as u64;
+        report.link = Some(crate::bench::link::measure(cfg, s, rounds, ticks)?);
+    }
     print_report(a, &report, deadline_fraction, layout);
     let mut json = serde_json::to_value(&report)?;
     let comparison = baseline.map(|b| b.compare(Report::Bench, &json));
@@ -240,4 +254,38 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         );
     }
     println!("  syscalls: {}", report.library_floor.perf);
+    if let Some(l) = &report.link {
+        print_link(l);
+    }
+}
+
+/// The `--link` table: each round's link against its floor.
+fn print_link(l: &crate::bench::link::LinkBench) {
+    println!(
+        "across two hosts ({}): {} Hz, {} ticks per round, {} sails on the sail host\n  round  first   link round trip p50/p99   link delay δ p50/p99   bare Zenoh p50/p99   rt p99 ÷ floor  δ p99 ÷ floor  complete",
+        l.hosts, l.rate_hz, l.ticks, l.sails
+    );
+    for (k, r) in l.rounds.iter().enumerate() {
+        println!(
+            "  {:>5}  {:<6} {:>11.1} / {:>9.1} {:>11.1} / {:>8.1} {:>9.1} / {:>8.1} {:>15.2} {:>14.2} {:>8.2}%",
+            k + 1,
+            if r.link_first { "link" } else { "floor" },
+            r.round_trip.p50_us,
+            r.round_trip.p99_us,
+            r.link_delay.p50_us,
+            r.link_delay.p99_us,
+            r.floor_round_trip.p50_us,
+            r.floor_round_trip.p99_us,
+            r.round_trip_over_floor_p99,
+            r.delay_over_floor_p99,
+            100.0 * r.complete_fraction
+        );
+    }
+    println!(
+        "  median: link round trip p99 ÷ bare Zenoh p99 = {:.2} (goal ≤ {}: {}); δ p99 ÷ bare Zenoh p99 = {:.2}",
+        l.round_trip_over_floor_p99,
+        l.goal_p99_ratio,
+        if l.goal_met { "met" } else { "not met" },
+        l.delay_over_floor_p99
+    );
 }

@@ -305,3 +305,60 @@ fn killing_the_sail_host_is_said_plainly_and_ends_the_run_as_supervision_says() 
         p.remove();
     }
 }
+
+/// `sailtow bench --link`: two rounds, the loop across two hosts and bare
+/// Zenoh between the same hosts, the order turned; each round's ratio is
+/// its own p99s', the verdict follows the median, and the hosts are gone.
+#[test]
+fn bench_link_measures_the_loop_across_two_hosts_against_bare_zenoh_interleaved() {
+    if !root("bench_link") {
+        return;
+    }
+    let d = scratch("link-bench");
+    let json = d.join("bench.json");
+    // The bench finds the bridge beside sailtow, as a release build has it.
+    let _ = bridge_exe();
+    let child = Command::new(env!("CARGO_BIN_EXE_sailtow"))
+        .args(["bench", "--rate-hz", "1000", "--duration-s", "0.6", "--rounds", "2", "--lockstep-ticks", "200"])
+        .args(["--set", "sail.count=2", "--set", CONNECT, "--link"])
+        .args(["--out", d.join("runs").to_str().unwrap(), "--json", json.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let o = child.wait_with_output().unwrap();
+    let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{}\n{err}", o.status);
+    let l = &read_json(&json)["link"];
+    assert_eq!(l["ticks"], 300, "{l}");
+    assert_eq!((l["rate_hz"].as_f64(), l["sails"].as_u64()), (Some(1000.0), Some(2)));
+    let rounds = l["rounds"].as_array().unwrap();
+    assert_eq!(rounds.iter().map(|r| r["link_first"].as_bool().unwrap()).collect::<Vec<_>>(), [true, false]);
+    let mut ratios = Vec::new();
+    for r in rounds {
+        let p99 = |k: &str| r[k]["p99_us"].as_f64().unwrap();
+        // Every ping-pong is in the floor's histogram or counted lost.
+        assert_eq!(r["floor_round_trip"]["count"].as_u64().unwrap() + r["floor_lost"].as_u64().unwrap(), 300, "{r}");
+        assert!(r["round_trip"]["count"].as_u64().unwrap() > 0, "{r}");
+        assert!(p99("link_delay") <= p99("round_trip"), "δ is the round trip less the sail host's hold: {r}");
+        let rt = p99("round_trip") / p99("floor_round_trip");
+        assert_eq!(r["round_trip_over_floor_p99"].as_f64(), Some(rt), "{r}");
+        assert_eq!(r["delay_over_floor_p99"].as_f64(), Some(p99("link_delay") / p99("floor_round_trip")), "{r}");
+        // The run's own summary says the same.
+        let s = read_json(&Path::new(r["run_dir"].as_str().unwrap()).join("summary.json"));
+        assert_eq!(s["link"]["round_trip"]["p99_us"].as_f64(), Some(p99("round_trip")));
+        assert_eq!(s["counts"]["ticks"], 300);
+        ratios.push(rt);
+    }
+    let median = f64::midpoint(ratios[0], ratios[1]);
+    assert_eq!(l["round_trip_over_floor_p99"].as_f64(), Some(median), "{l}");
+    assert_eq!(l["goal_met"].as_bool(), Some(median <= 1.2), "{l}");
+    assert!(out.contains("across two hosts") && out.contains("bare Zenoh p99"), "{out}");
+    assert!(err.contains("bench: link, round 2/2: bare Zenoh, then the loop across two hosts"), "{err}");
+    // The hosts are gone.
+    let ns = Command::new("ip").args(["netns", "list"]).output().unwrap();
+    let ns = String::from_utf8_lossy(&ns.stdout);
+    assert!(!ns.lines().any(|n| n.contains(&format!("{pid}-")) && n.contains("bench")), "left behind:\n{ns}");
+    std::fs::remove_dir_all(d).unwrap();
+}
