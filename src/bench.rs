@@ -292,6 +292,8 @@ pub struct BenchReport {
     /// The loop across two hosts against a bare Zenoh ping-pong between
     /// them (`--link`; None: not asked for).
     pub link: Option<link::LinkBench>,
+    /// Why `--link` gave no figures (the rest of the report stands).
+    pub link_error: Option<String>,
 }
 
 /// Syscalls per steady-state lockstep tick (None: not counted), and how
@@ -537,6 +539,7 @@ impl Bench {
             full_over_library_floor: full_ratios,
             one_process_over_library_floor: one_ratios,
             link: None,
+            link_error: None,
             library_floor: lib,
             rate_hz: first.rate_hz,
             timer_floor: first.timer_floor.clone(),

@@ -73,7 +73,10 @@ impl Link {
     pub fn outgoing(&mut self, sf: StateFrame, now_ns: u64) {
         let t = now_ns.saturating_sub(self.t0_ns);
         let tick = sf.state.tick;
-        if self.outage.is_none() && self.model.outage_tick() == Some(tick) {
+        // The first state of tick outage_at_tick or later: a late relay
+        // takes only the newest state (the subscriber keeps one), so that
+        // very tick's may never leave this host.
+        if self.outage.is_none() && self.model.outage_tick().is_some_and(|t0| tick >= t0) {
             self.outage = self.model.outage_window(t);
         }
         let stop = sf.state.flags & FLAG_STOP != 0;

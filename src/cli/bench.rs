@@ -160,7 +160,15 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     let mut report = bench.finish()?;
     if let Some((cfg, s)) = &link_cfg {
         let ticks = (a.duration_s / f64::from(rounds) * crate::bench::link::LINK_RATE_HZ).round() as u64;
-        report.link = Some(crate::bench::link::measure(cfg, s, rounds, ticks)?);
+        match crate::bench::link::measure(cfg, s, rounds, ticks) {
+            Ok(l) => report.link = Some(l),
+            // What was measured before stays: the report is still printed
+            // and written, and the exit status says the link failed.
+            Err(e) => {
+                eprintln!("sailtow bench: error: --link: {e:#}; the other figures are still written");
+                report.link_error = Some(format!("{e:#}"));
+            }
+        }
     }
     print_report(a, &report, deadline_fraction, layout);
     let mut json = serde_json::to_value(&report)?;
@@ -177,6 +185,9 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     if let Some(p) = &a.plot {
         crate::bench::write_plot(p, &report.rates)?;
         println!("plot written to {}", p.display());
+    }
+    if report.link_error.is_some() {
+        return Ok(std::process::ExitCode::from(1));
     }
     Ok(crate::gate::exit_status(Report::Bench, comparison.as_ref()))
 }

@@ -14,7 +14,8 @@
 //! # How the faults compose, for one message
 //!
 //! 1. **Outage.** A message *sent* in the outage window (from the publish
-//!    of the state of tick `outage_at_tick`, inclusive, for `outage_s`,
+//!    of the state of tick `outage_at_tick`, or of the first later one the
+//!    relay sends when it never got that one, inclusive, for `outage_s`,
 //!    exclusive: [`OutageWindow`]) is lost, whatever its direction
 //!    (`network.direction` does not apply). A copy already in flight when
 //!    the outage starts is still delivered.

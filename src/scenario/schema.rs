@@ -701,7 +701,13 @@ pub const SCHEMA: &[KeySpec] = &[
         "",
         "probability that a delivered message is held until the next message of its direction has been sent",
     ),
-    key("network.outage_at_tick", TICK, I(0), "", "the outage starts when this tick's state is published"),
+    key(
+        "network.outage_at_tick",
+        TICK,
+        I(0),
+        "",
+        "the outage starts when this tick's state (or, where the relay never got it, the first later one) is published",
+    ),
     key(
         "network.outage_s",
         KeyKind::Float { lo: Bound::Incl(0.0), hi: Bound::Incl(3600.0) },
