@@ -24,7 +24,7 @@ use crate::bench::{BenchConfig, median};
 use crate::load::BadScenario;
 use crate::measure::Percentiles;
 use crate::netns::{Host, PLANT_ADDR, TwoHosts};
-use crate::orchestrate::{bridge_exe, new_run_id, this_exe};
+use crate::orchestrate::{bridge_exe, new_run_id, terminate, this_exe};
 use crate::scenario::Scenario;
 use anyhow::{Context, bail};
 use serde::Serialize;
@@ -142,7 +142,7 @@ pub fn measure(cfg: &BenchConfig, s: &Scenario, rounds: u32, ticks: u64) -> anyh
             let f = m.floor(round)?;
             (m.link_run(round)?, f)
         };
-        out.push(LinkRound { link_first, ..round_of(run, floor) });
+        out.push(round_of(link_first, run, floor));
     }
     hosts.remove()?;
     let rt = median(out.iter().map(|r| r.round_trip_over_floor_p99));
@@ -176,10 +176,10 @@ struct FloorFigures {
     lost: u64,
 }
 
-fn round_of(run: RunFigures, floor: FloorFigures) -> LinkRound {
+fn round_of(link_first: bool, run: RunFigures, floor: FloorFigures) -> LinkRound {
     let f = floor.round_trip.p99_us;
     LinkRound {
-        link_first: true,
+        link_first,
         round_trip_over_floor_p99: run.round_trip.p99_us / f,
         delay_over_floor_p99: run.link_delay.p99_us / f,
         run_dir: run.run_dir,
@@ -328,10 +328,7 @@ fn wait(mut c: Child, limit_s: f64) -> anyhow::Result<std::process::ExitStatus> 
 
 /// SIGTERM `c` (the floor's pong server serves until then), SIGKILL after 5 s.
 fn stop(mut c: Child) {
-    if let Ok(pid) = i32::try_from(c.id()) {
-        // SAFETY: signalling our own child, not yet reaped.
-        unsafe { libc::kill(pid, libc::SIGTERM) };
-    }
+    terminate(&c);
     if wait_for(&mut c, 5.0).is_none() {
         let _ = c.kill();
         let _ = c.wait();
