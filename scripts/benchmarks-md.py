@@ -154,6 +154,27 @@ if x1:
         + f"; the library floor's round trip had a p99 of {x1['library_floor']['p99_us']:.1f} µs and the full loop's "
         f"{x1['full_loop']['p99_us']:.1f} µs ({x1['full_over_library_floor_p99']:.2f} ×)."
     )
+
+
+def node_code(bb, label):
+    # sailtow's own node code (the IPC floor in lockstep) against the library floor.
+    r, r1 = bb.get("ipc_floor_over_library_floor"), bb.get("ipc_floor_one_process_over_library_floor")
+    if not r or not r1:
+        return None
+    ls = bb["lockstep"]
+    full, one, ip, ip1 = ls["full_loop"], ls["full_loop_one_process"], ls["ipc_floor"], ls["ipc_floor_one_process"]
+    return (f"With {label}, sailtow's own plant and sail code with trivial compute (the IPC floor: no dynamics, no law) "
+            f"ran at {f2(r['lockstep'])} × the library floor's lockstep ticks/s with {f2(r['cpu'])} × its CPU per tick "
+            f"with 6 sail processes (rounds: {rounds(r['per_round_lockstep'])}; {rounds(r['per_round_cpu'])}), and at "
+            f"{f2(r1['lockstep'])} × with {f2(r1['cpu'])} × with one sail process. Per tick the IPC floor took "
+            f"{ip['cpu_us_per_tick']:.1f} µs of CPU and the full loop {full['cpu_us_per_tick']:.1f} µs with 6 sail processes; "
+            f"{ip1['cpu_us_per_tick']:.1f} and {one['cpu_us_per_tick']:.1f} µs with one.")
+
+
+for key, label in (("bench", "the default scheduling"), ("bench-one-cpu", "everything on CPU 1 (no wake-up crosses CPUs)")):
+    sentence = node_code(b[key], label)
+    if sentence:
+        reading.append(sentence)
 best = max(layouts, key=lambda r: r["realtime_10khz"]["complete_fraction"])
 reading.append(
     "Of the four layouts in [Where a tick's time goes](#where-a-ticks-time-goes), the one with the most complete "
@@ -202,7 +223,10 @@ w("- **Lockstep per tick**: each round runs every loop for N and for N/10 ticks;
   "the final files). Ticks/s is the loop's own rate in the N-tick run. The figures are medians over the "
   "rounds, and each ratio is the median of the rounds' ratios of neighbouring runs.")
 w("- The **timer floor** is the bare periodic timerfd's wake-up lateness; the **IPC floor** is sailtow's own "
-  "processes with trivial compute.")
+  "processes with trivial compute (`--trivial`: the plant does not step the dynamics, the sails answer zero "
+  "without the law). In lockstep it runs beside the library floor in both layouts, so that the full loop's "
+  "ratios split into what sailtow's node code costs against the library and what the dynamics and the law "
+  "add (syscalls are not counted for it).")
 w("- Every table prints the deadline, the scheduling policy and the process layout it ran with.")
 w("")
 w("## Reading the figures")

@@ -192,10 +192,12 @@ enum LockLoop {
     One = 2,
     Floor = 3,
     FloorOne = 4,
+    Ipc = 5,
+    IpcOne = 6,
 }
 
 impl LockLoop {
-    const ALL: [Self; 5] = [Self::Full, Self::Threads, Self::One, Self::Floor, Self::FloorOne];
+    const ALL: [Self; 7] = [Self::Full, Self::Threads, Self::One, Self::Floor, Self::FloorOne, Self::Ipc, Self::IpcOne];
 
     fn name(self) -> &'static str {
         match self {
@@ -204,6 +206,8 @@ impl LockLoop {
             Self::One => "one-process",
             Self::Floor => "floor",
             Self::FloorOne => "floor-one-process",
+            Self::Ipc => "ipc-floor",
+            Self::IpcOne => "ipc-floor-one-process",
         }
     }
 }
@@ -242,6 +246,12 @@ pub struct Lockstep {
     pub threads_loop: PerTick,
     /// The full loop with one controller process, per tick.
     pub full_loop_one_process: PerTick,
+    /// The IPC floor (sailtow's own plant and sail code, trivial compute:
+    /// no dynamics, no law), N sail processes, per tick (syscalls not
+    /// counted).
+    pub ipc_floor: PerTick,
+    /// The IPC floor with one controller process, per tick.
+    pub ipc_floor_one_process: PerTick,
 }
 
 /// The JSON of `sailtow bench`: the first rate's figures at the top level.
@@ -289,6 +299,13 @@ pub struct BenchReport {
     pub full_over_library_floor: Ratios,
     /// The same for one controller process playing every sail.
     pub one_process_over_library_floor: Ratios,
+    /// sailtow's own node code against the library's: the IPC floor
+    /// (trivial compute) ÷ the library floor, N sail processes. The full
+    /// loop ÷ this is what the dynamics and the law cost on top.
+    pub ipc_floor_over_library_floor: Ratios,
+    /// The same with one controller process (no 1 kHz figure: the IPC
+    /// floor runs at 1 kHz with N sail processes only).
+    pub ipc_floor_one_process_over_library_floor: Ratios,
     /// The loop across two hosts against a bare Zenoh ping-pong between
     /// them (`--link`; None: not asked for).
     pub link: Option<link::LinkBench>,
@@ -498,7 +515,7 @@ impl Bench {
     /// Failed runs; no rate measured.
     pub fn finish(self) -> anyhow::Result<BenchReport> {
         let n = self.cfg.lockstep_ticks;
-        let mut samples: [Vec<Steady>; 5] = Default::default();
+        let mut samples: [Vec<Steady>; LockLoop::ALL.len()] = Default::default();
         for round in 0..self.rounds() {
             // Interleaved, the order turned each round so that no loop
             // always runs first or after the same neighbour.
@@ -507,7 +524,7 @@ impl Bench {
                 samples[which as usize].push(self.steady(which, round, n)?);
             }
         }
-        let [full, threads, one, floor, floor_one] = &samples;
+        let [full, threads, one, floor, floor_one, ipc, ipc_one] = &samples;
         let sys = self.syscalls(&self.cfg.dir.join("perf"))?;
         let (full_loop, threads_loop, one_loop) =
             (PerTick::of(full, sys.full), PerTick::of(threads, None), PerTick::of(one, sys.one));
@@ -519,6 +536,8 @@ impl Bench {
             full_loop,
             threads_loop,
             full_loop_one_process: one_loop,
+            ipc_floor: PerTick::of(ipc, None),
+            ipc_floor_one_process: PerTick::of(ipc_one, None),
         };
         let at_1k = self.rates.iter().find(|r| r.rate_hz == 1000.0);
         let lib = LibraryFloor {
@@ -531,6 +550,9 @@ impl Bench {
         let at_1khz = |f: fn(&RateResult) -> f64| self.rates.iter().find(|r| r.rate_hz == 1000.0).map(f);
         let full_ratios = Ratios::of(full, floor, at_1khz(|r| r.full_over_library_floor_p99));
         let one_ratios = Ratios::of(one, floor_one, at_1khz(|r| r.one_process_over_library_floor_p99));
+        let ipc_ratios =
+            Ratios::of(ipc, floor, at_1khz(|r| r.ipc_floor.latency.p99_us / r.library_floor.latency.p99_us));
+        let ipc_one_ratios = Ratios::of(ipc_one, floor_one, None);
         let Some(first) = self.rates.first().cloned() else { bail!("--rate-hz names no rate") };
         Ok(BenchReport {
             full_over_library_floor_lockstep: full_ratios.lockstep,
@@ -538,6 +560,8 @@ impl Bench {
             full_over_library_floor_p99_1khz: full_ratios.p99_1khz,
             full_over_library_floor: full_ratios,
             one_process_over_library_floor: one_ratios,
+            ipc_floor_over_library_floor: ipc_ratios,
+            ipc_floor_one_process_over_library_floor: ipc_one_ratios,
             link: None,
             link_error: None,
             library_floor: lib,
@@ -730,9 +754,10 @@ impl Bench {
         let sets = self.lockstep_sets(ticks);
         let or_zero = |x: f64| if x.is_nan() { 0.0 } else { x };
         Ok(match which {
-            LockLoop::Full | LockLoop::One => {
-                let one = which == LockLoop::One;
-                or_zero(self.process_run(dir, &sets, false, one, &mut Acc::default())?.achieved_rate_hz)
+            LockLoop::Full | LockLoop::One | LockLoop::Ipc | LockLoop::IpcOne => {
+                let one = matches!(which, LockLoop::One | LockLoop::IpcOne);
+                let trivial = matches!(which, LockLoop::Ipc | LockLoop::IpcOne);
+                or_zero(self.process_run(dir, &sets, trivial, one, &mut Acc::default())?.achieved_rate_hz)
             }
             LockLoop::Threads => self.threads_run(dir, &sets)?.0.achieved_rate_hz,
             LockLoop::Floor | LockLoop::FloorOne => {

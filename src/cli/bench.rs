@@ -241,6 +241,8 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         ("one process", &report.lockstep.full_loop_one_process),
         ("library floor", &report.library_floor.per_tick),
         ("lib. floor, one proc.", &report.library_floor.one_process),
+        ("IPC floor", &report.lockstep.ipc_floor),
+        ("IPC floor, one proc.", &report.lockstep.ipc_floor_one_process),
     ] {
         println!(
             "  {name:<21} {:>10.0} {:>10.2} {:>13.2} {:>9}",
@@ -264,7 +266,22 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
             r.p99_1khz.map_or("–".into(), |v| format!("{v:.2}")),
         );
     }
-    println!("  syscalls: {}", report.library_floor.perf);
+    // sailtow's own node code (trivial compute) against the library's: what
+    // of the gap is not the dynamics and the law.
+    for (name, r) in [
+        ("IPC floor", &report.ipc_floor_over_library_floor),
+        ("IPC floor, one process", &report.ipc_floor_one_process_over_library_floor),
+    ] {
+        println!(
+            "  {name} / library floor (sailtow's node code, no dynamics, no law): lockstep {:.2} (rounds {}), cpu {:.2} (rounds {}), 1 kHz p99 {}",
+            r.lockstep,
+            list(&r.per_round_lockstep),
+            r.cpu,
+            list(&r.per_round_cpu),
+            r.p99_1khz.map_or("–".into(), |v| format!("{v:.2}")),
+        );
+    }
+    println!("  syscalls: {} (not counted for the IPC floor)", report.library_floor.perf);
     if let Some(l) = &report.link {
         print_link(l);
     }

@@ -160,6 +160,25 @@ fn bench_passes_realtime_settings_to_its_runs() {
     let one_cpu = &j["one_process_over_library_floor"]["cpu"];
     assert!(resolved(one_cpu, &["one-process", "floor-one-process"], "CPU"), "{one_cpu}\n{err}");
     assert_eq!(j["lockstep"]["full_loop"]["per_round_cpu_us_per_tick"].as_array().map(Vec::len), Some(1));
+    // sailtow's own node code (the IPC floor, trivial compute) in lockstep
+    // against the library floor, in both layouts: each ratio is its runs'.
+    for (ipc, floor, ratios) in [
+        ("ipc_floor", &lf["per_round_ticks_per_s"], "ipc_floor_over_library_floor"),
+        (
+            "ipc_floor_one_process",
+            &lf["one_process"]["per_round_ticks_per_s"],
+            "ipc_floor_one_process_over_library_floor",
+        ),
+    ] {
+        let p = &j["lockstep"][ipc];
+        let rate = p["per_round_ticks_per_s"][0].as_f64().unwrap();
+        assert!(rate > 0.0, "{ipc}: {p}");
+        let r = &j[ratios];
+        assert_eq!(r["per_round_lockstep"][0].as_f64(), Some(rate / floor[0].as_f64().unwrap()), "{ratios}: {r}");
+        assert_eq!(r["lockstep"], r["per_round_lockstep"][0], "{ratios}: {r}");
+    }
+    assert!(j["ipc_floor_over_library_floor"]["p99_1khz"].as_f64().is_some_and(|x| x > 0.0));
+    assert!(j["ipc_floor_one_process_over_library_floor"]["p99_1khz"].is_null());
     let run = read_json(&d.join("runs/full-1000-0/summary.json"));
     assert_eq!(run["realtime_settings"]["requested"]["timer_slack_ns"], 20000);
     assert_no_leftovers(&owned.folder(&d.join("runs/full-1000-0")));
