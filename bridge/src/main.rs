@@ -15,7 +15,9 @@
 //!   --connect tcp/HOST:PORT`. There it stands in for the plant: it creates
 //!   the state services and the remote sails' control services with the
 //!   plant's own settings, so the sail processes there (or a Python sail)
-//!   speak docs/ICD.md unchanged.
+//!   speak docs/ICD.md unchanged. Each state is published to them from
+//!   Zenoh's callback (a thread-safe `StateRelay`), not from the bridge's
+//!   thread: one wake-up fewer per tick.
 //!
 //! Each waits on one epoll set (its iceoryx2 listener, an eventfd that
 //! Zenoh's callbacks write, the fault delay line's timerfd) with a 10 ms
@@ -34,7 +36,7 @@ use sailtow::link::clock_sync::ClockSync;
 use sailtow::link::frame::{self, ControlFrame, Frame, StateFrame};
 use sailtow::msg::{FLAG_STOP, PlantState, SailControl, WIRE_VERSION};
 use sailtow::node::LoopError;
-use sailtow::node::ipc::{IpcPlantPort, IpcSailPort};
+use sailtow::node::ipc::{IpcPlantPort, IpcSailPort, StateRelay};
 use sailtow::node::transport::{PlantPort, SailPort};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -131,6 +133,9 @@ enum Inbound {
     PeerUp,
     /// It went away: the peer's Zenoh session closed (or its lease ran out).
     PeerDown,
+    /// The sail host: Zenoh's callback published a state to the sails
+    /// (STOP when `stop`), or could not (`error`).
+    Relayed { stop: bool, error: Option<String> },
 }
 
 /// The bridge's failures, each with its exit status.
@@ -300,6 +305,8 @@ fn plant(c: &Common, s: &sailtow::scenario::Scenario, listen: &str, out: &std::p
         let mut outcome: Option<Result<(), Failure>> = None;
         while let Ok(m) = rx.try_recv() {
             match m {
+                // Only the sail host relays states.
+                Inbound::Relayed { .. } => {}
                 Inbound::PeerUp => {
                     rep.event(now - t0, "peer_up", "the sail host's Zenoh session is up".into());
                 }
@@ -464,13 +471,44 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
     let run = &c.run_id;
     let n = s.sail.count;
     let keys = zsession::Keys::new(run);
-    let mut port = IpcPlantPort::create_for(run, n, &c.sails, &format!("sailtow-bridge-sails-{run}"))?;
+    // The states go to the sails straight from Zenoh's callback (a
+    // thread-safe publisher on the services this port makes), so a state
+    // wakes the sails, not first this bridge's thread; the controls come
+    // back through this thread's epoll set as before.
+    let mut port = IpcPlantPort::create_relayed(run, n, &c.sails, &format!("sailtow-bridge-sails-{run}"))?;
+    let relay = std::sync::Mutex::new(StateRelay::open(run, &format!("sailtow-bridge-relay-{run}"))?);
     let (tx, rx, efd) = inbox().map_err(io_err("eventfd"))?;
     let session = zsession::open(None, Some(connect)).map_err(zerr("open the session"))?;
     let _token = session.liveliness().declare_token(&keys.sails_alive).wait().map_err(zerr("liveliness token"))?;
     let _peer =
         zsession::watch_liveliness(&session, &keys.plant_alive, &tx, &efd).map_err(zerr("liveliness subscriber"))?;
-    let _states = zsession::subscribe(&session, &keys.state, &tx, &efd).map_err(zerr("state subscriber"))?;
+    // Per tick (mod STAMP_RING): the tick, T1 and T2 of its newest state.
+    let stamps = std::sync::Arc::new(std::sync::Mutex::new(vec![(u64::MAX, 0u64, 0u64); STAMP_RING]));
+    let _states = {
+        let (tx, efd, stamps) = (tx.clone(), efd.clone(), stamps.clone());
+        zsession::subscribe_with(&session, &keys.state, move |bytes, t2| match frame::decode(bytes) {
+            Ok(Frame::State(sf)) => {
+                if let Ok(mut st) = stamps.lock() {
+                    st[(sf.state.tick as usize) % STAMP_RING] = (sf.state.tick, sf.t1_ns, t2);
+                }
+                let error = match relay.lock() {
+                    Ok(r) => r.publish(&sf.state).err().map(|e| e.to_string()),
+                    Err(_) => Some("the state relay's lock is poisoned".to_string()),
+                };
+                let stop = sf.state.flags & FLAG_STOP != 0;
+                let wake = stop || error.is_some();
+                let _ = tx.send(Inbound::Relayed { stop, error });
+                // This thread learns of the others at its next wake-up
+                // (a control, or its poll): no extra wake-up per state.
+                if wake {
+                    efd.signal();
+                }
+            }
+            Ok(_) => {}
+            Err(e) => eprintln!("sailtow-bridge sails: a bad frame from the plant host: {e}"),
+        })
+        .map_err(zerr("state subscriber"))?
+    };
     let control_pub = zsession::publisher(&session, &keys.control).map_err(zerr("control publisher"))?;
     let hello_pub = zsession::publisher(&session, &keys.hello).map_err(zerr("hello publisher"))?;
     eprintln!(
@@ -486,8 +524,6 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
     epoll.add_fd(port.wake_fd()).map_err(io_err("epoll: add the control listener"))?;
     let mut hello = Vec::new();
     frame::encode_hello(&frame::hello(run, n, &c.sails, scenario_hash(s)), &mut hello);
-    // Per tick (mod STAMP_RING): the tick, T1 and T2 of its newest state.
-    let mut stamps = vec![(u64::MAX, 0u64, 0u64); STAMP_RING];
     let mut buf = Vec::with_capacity(frame::CONTROL_FRAME_BYTES);
     let mut first_state = false;
     let mut last_hello = 0u64;
@@ -535,20 +571,16 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
                     )));
                 }
                 Inbound::PeerDown => {}
-                Inbound::Frame(bytes, t2) => match frame::decode(&bytes) {
-                    Ok(Frame::State(sf)) => {
-                        first_state = true;
-                        stamps[(sf.state.tick as usize) % STAMP_RING] = (sf.state.tick, sf.t1_ns, t2);
-                        if sf.state.flags & FLAG_STOP != 0 && stop_at.is_none() {
-                            stop_at = Some(clock.now_ns());
-                        }
-                        if let Err(e) = port.publish(&sf.state) {
-                            outcome = Some(Err(e.into()));
-                        }
+                Inbound::Relayed { stop, error } => {
+                    first_state = true;
+                    if stop && stop_at.is_none() {
+                        stop_at = Some(clock.now_ns());
                     }
-                    Ok(_) => {}
-                    Err(e) => eprintln!("sailtow-bridge sails: a bad frame from the plant host: {e}"),
-                },
+                    if let Some(e) = error {
+                        outcome = Some(Err(fail(1, format!("sailtow-bridge sails: relaying a state: {e}"))));
+                    }
+                }
+                Inbound::Frame(..) => {}
             }
         }
         if let Some(o) = outcome {
@@ -557,7 +589,9 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
         port.consume_wakeups();
         let mut put_err = None;
         let r = port.drain(|_slot, ctl| {
-            let (tick, t1, t2) = stamps[(ctl.tick as usize) % STAMP_RING];
+            // Held for the copy only: Zenoh's callback writes the next.
+            let at = |s: &Vec<(u64, u64, u64)>| s[(ctl.tick as usize) % STAMP_RING];
+            let (tick, t1, t2) = stamps.lock().map_or((u64::MAX, 0, 0), |s| at(&s));
             let (t1, t2) = if tick == ctl.tick { (t1, t2) } else { (0, 0) };
             let cf = ControlFrame { t1_ns: t1, t2_ns: t2, t3_ns: clock.now_ns(), control: *ctl };
             frame::encode_control(&cf, &mut buf);

@@ -88,6 +88,21 @@ pub fn subscribe(
         .wait()
 }
 
+/// Every sample on `key` goes to `f`, with when Zenoh handed it over
+/// (this host's clock) [ns], on Zenoh's own thread.
+pub fn subscribe_with(
+    s: &zenoh::Session,
+    key: &str,
+    f: impl Fn(&[u8], u64) + Send + Sync + 'static,
+) -> zenoh::Result<zenoh::pubsub::Subscriber<()>> {
+    s.declare_subscriber(key.to_string())
+        .callback(move |sample| {
+            let t = sailtow::clock::monotonic_ns();
+            f(&sample.payload().to_bytes(), t);
+        })
+        .wait()
+}
+
 /// The peer's liveliness token on `key`: up and down, as they happen
 /// (one already up counts).
 pub fn watch_liveliness(

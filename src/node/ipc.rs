@@ -71,8 +71,10 @@ pub struct IpcPlantPort {
     _ctl_ev: iceoryx2::service::port_factory::event::PortFactory<IpcService>,
     ctl_services: Vec<(ServiceName, PubSub<SailControl>)>,
     st_name: ServiceName,
-    publisher: Publisher<IpcService, PlantState, ()>,
-    notifier: Notifier<IpcService>,
+    /// None: the state goes out through a [`StateRelay`] (the sail host's
+    /// bridge publishes from its Zenoh callback).
+    publisher: Option<Publisher<IpcService, PlantState, ()>>,
+    notifier: Option<Notifier<IpcService>>,
     listener: Listener<IpcService>,
     subs: Vec<Subscriber<IpcService, SailControl, ()>>,
     epoll: Epoll,
@@ -106,6 +108,28 @@ impl IpcPlantPort {
     /// # Errors
     /// iceoryx2 failures (another plant with the same run id among them).
     pub fn create_for(run: &str, n: usize, sails: &[usize], node_name: &str) -> Result<Self, LoopError> {
+        Self::create_with(run, n, sails, node_name, true)
+    }
+
+    /// [`IpcPlantPort::create_for`] without the state's publisher and
+    /// notifier: the sail host's bridge publishes each state from Zenoh's
+    /// callback through a [`StateRelay`] on the services this creates, so
+    /// a state reaches the sails without waking the bridge's thread first.
+    /// [`PlantPort::publish`] then refuses.
+    ///
+    /// # Errors
+    /// As [`IpcPlantPort::create_for`].
+    pub fn create_relayed(run: &str, n: usize, sails: &[usize], node_name: &str) -> Result<Self, LoopError> {
+        Self::create_with(run, n, sails, node_name, false)
+    }
+
+    fn create_with(
+        run: &str,
+        n: usize,
+        sails: &[usize],
+        node_name: &str,
+        own_publisher: bool,
+    ) -> Result<Self, LoopError> {
         let node = create_node(node_name)?;
         let _ = super::cleanup_dead_nodes(&node);
         let st_name = service_name(&state_service(run))?;
@@ -151,8 +175,14 @@ impl IpcPlantPort {
             )?;
             ctl_services.push((name, svc));
         }
-        let publisher = ipc(state.publisher_builder().create(), || format!("publisher on {st_name}"))?;
-        let notifier = ipc(state_ev.notifier_builder().create(), || format!("notifier on {st_name}"))?;
+        let (publisher, notifier) = if own_publisher {
+            (
+                Some(ipc(state.publisher_builder().create(), || format!("publisher on {st_name}"))?),
+                Some(ipc(state_ev.notifier_builder().create(), || format!("notifier on {st_name}"))?),
+            )
+        } else {
+            (None, None)
+        };
         let listener = ipc(ctl_ev.listener_builder().create(), || format!("listener on {ev_name}"))?;
         let mut subs = Vec::with_capacity(sails.len());
         for (name, svc) in &ctl_services {
@@ -281,10 +311,13 @@ impl PlantPort for IpcPlantPort {
 
     fn publish(&mut self, state: &PlantState) -> Result<(), LoopError> {
         let name = &self.st_name;
-        let sample = ipc(self.publisher.loan_uninit(), || format!("loan on {name}"))?;
+        let (Some(publisher), Some(notifier)) = (&self.publisher, &self.notifier) else {
+            return Err(LoopError::Protocol(format!("{name}: this port's states go out through its relay")));
+        };
+        let sample = ipc(publisher.loan_uninit(), || format!("loan on {name}"))?;
         ipc(sample.write_payload(*state).send(), || format!("send on {name}"))?;
         if !self.lose_notify {
-            ipc(self.notifier.notify(), || format!("notify {name}"))?;
+            ipc(notifier.notify(), || format!("notify {name}"))?;
         }
         Ok(())
     }
@@ -338,6 +371,58 @@ impl PlantPort for IpcPlantPort {
         if let Some(host) = out.get_mut(self.ctl_services.len() + 1) {
             *host = crate::procfs::steal_ns();
         }
+    }
+}
+
+/// The state's publisher and notifier on a thread-safe node
+/// (`ipc_threadsafe`, which speaks to sailtow's own variant: only the
+/// process-local shared-state policy differs), to publish from another
+/// thread than the one that made the services: the sail host's bridge
+/// publishes each state from Zenoh's callback. It opens the services an
+/// [`IpcPlantPort::create_relayed`] made, which must outlive it.
+pub struct StateRelay {
+    st_name: ServiceName,
+    publisher: Publisher<iceoryx2::service::ipc_threadsafe::Service, PlantState, ()>,
+    notifier: Notifier<iceoryx2::service::ipc_threadsafe::Service>,
+    _state: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        iceoryx2::service::ipc_threadsafe::Service,
+        PlantState,
+        (),
+    >,
+    _state_ev: iceoryx2::service::port_factory::event::PortFactory<iceoryx2::service::ipc_threadsafe::Service>,
+    _node: Node<iceoryx2::service::ipc_threadsafe::Service>,
+}
+
+impl StateRelay {
+    /// Open run `run`'s state services on a node named `node_name`.
+    ///
+    /// # Errors
+    /// iceoryx2 failures (the services are not there, or their publisher
+    /// or notifier is taken).
+    pub fn open(run: &str, node_name: &str) -> Result<Self, LoopError> {
+        type Ts = iceoryx2::service::ipc_threadsafe::Service;
+        let node = super::create_node_of::<Ts>(node_name)?;
+        let st_name = service_name(&state_service(run))?;
+        let state = ipc(node.service_builder(&st_name).publish_subscribe::<PlantState>().open(), || {
+            format!("open {st_name} for the relay")
+        })?;
+        let state_ev =
+            ipc(node.service_builder(&st_name).event().open(), || format!("open the event {st_name} for the relay"))?;
+        let publisher = ipc(state.publisher_builder().create(), || format!("relay publisher on {st_name}"))?;
+        let notifier = ipc(state_ev.notifier_builder().create(), || format!("relay notifier on {st_name}"))?;
+        Ok(Self { st_name, publisher, notifier, _state: state, _state_ev: state_ev, _node: node })
+    }
+
+    /// Publish `state` and notify the sails.
+    ///
+    /// # Errors
+    /// iceoryx2 failures.
+    pub fn publish(&self, state: &PlantState) -> Result<(), LoopError> {
+        let name = &self.st_name;
+        let sample = ipc(self.publisher.loan_uninit(), || format!("loan on {name}"))?;
+        ipc(sample.write_payload(*state).send(), || format!("send on {name}"))?;
+        ipc(self.notifier.notify(), || format!("notify {name}"))?;
+        Ok(())
     }
 }
 

@@ -137,9 +137,18 @@ pub fn ipc_config() -> Config {
 /// # Errors
 /// [`LoopError::Ipc`].
 pub fn create_node(name: &str) -> Result<Node<IpcService>, LoopError> {
+    create_node_of::<IpcService>(name)
+}
+
+/// A node of service variant `S` named `name` on [`ipc_config`] (the
+/// cross-host bridge's thread-safe state relay: `ipc_threadsafe`).
+///
+/// # Errors
+/// [`LoopError::Ipc`].
+pub fn create_node_of<S: iceoryx2::service::Service>(name: &str) -> Result<Node<S>, LoopError> {
     let cfg = ipc_config();
     let node_name = ipc(NodeName::new(name), || format!("node name '{name}'"))?;
-    ipc(NodeBuilder::new().name(&node_name).config(&cfg).create::<IpcService>(), || format!("create node '{name}'"))
+    ipc(NodeBuilder::new().name(&node_name).config(&cfg).create::<S>(), || format!("create node '{name}'"))
 }
 
 /// A service name.
