@@ -577,7 +577,7 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
                         stop_at = Some(clock.now_ns());
                     }
                     if let Some(e) = error {
-                        outcome = Some(Err(fail(1, format!("sailtow-bridge sails: relaying a state: {e}"))));
+                        outcome = Some(Err(fail(1, format!("relaying a state to the sails here: {e}"))));
                     }
                 }
                 Inbound::Frame(..) => {}
