@@ -79,13 +79,10 @@ pub fn subscribe(
     efd: &Arc<EventFd>,
 ) -> zenoh::Result<zenoh::pubsub::Subscriber<()>> {
     let (tx, efd) = (tx.clone(), efd.clone());
-    s.declare_subscriber(key.to_string())
-        .callback(move |sample| {
-            let t = sailtow::clock::monotonic_ns();
-            let _ = tx.send(Inbound::Frame(sample.payload().to_bytes().into_owned(), t));
-            efd.signal();
-        })
-        .wait()
+    subscribe_with(s, key, move |bytes, t| {
+        let _ = tx.send(Inbound::Frame(bytes.to_vec(), t));
+        efd.signal();
+    })
 }
 
 /// Every sample on `key` goes to `f`, with when Zenoh handed it over

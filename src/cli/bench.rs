@@ -253,32 +253,28 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         );
     }
     let list = |v: &[f64]| v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(", ");
-    // One process is measured against the floor with one sail process.
-    for (name, r) in
-        [("full", &report.full_over_library_floor), ("one process", &report.one_process_over_library_floor)]
-    {
-        println!(
-            "  {name} / library floor: lockstep {:.2} (rounds {}; target ≥ 0.95), cpu {:.2} (rounds {}; target ≤ 1.10), 1 kHz p99 {} (target ≤ 1.10)",
-            r.lockstep,
-            list(&r.per_round_lockstep),
-            r.cpu,
-            list(&r.per_round_cpu),
-            r.p99_1khz.map_or("–".into(), |v| format!("{v:.2}")),
-        );
-    }
-    // sailtow's own node code (trivial compute) against the library's: what
-    // of the gap is not the dynamics and the law.
-    for (name, r) in [
-        ("IPC floor", &report.ipc_floor_over_library_floor),
-        ("IPC floor, one process", &report.ipc_floor_one_process_over_library_floor),
+    // One process is measured against the floor with one sail process. The
+    // IPC floor rows are sailtow's own node code (trivial compute) against
+    // the library's: what of the gap is not the dynamics and the law.
+    let targets = ["; target ≥ 0.95", "; target ≤ 1.10", " (target ≤ 1.10)"];
+    let node_code = ["", "", ""];
+    for (name, r, t) in [
+        ("full", &report.full_over_library_floor, targets),
+        ("one process", &report.one_process_over_library_floor, targets),
+        ("IPC floor", &report.ipc_floor_over_library_floor, node_code),
+        ("IPC floor, one process", &report.ipc_floor_one_process_over_library_floor, node_code),
     ] {
+        let what = if t == node_code { " (sailtow's node code, no dynamics, no law)" } else { "" };
         println!(
-            "  {name} / library floor (sailtow's node code, no dynamics, no law): lockstep {:.2} (rounds {}), cpu {:.2} (rounds {}), 1 kHz p99 {}",
+            "  {name} / library floor{what}: lockstep {:.2} (rounds {}{}), cpu {:.2} (rounds {}{}), 1 kHz p99 {}{}",
             r.lockstep,
             list(&r.per_round_lockstep),
+            t[0],
             r.cpu,
             list(&r.per_round_cpu),
+            t[1],
             r.p99_1khz.map_or("–".into(), |v| format!("{v:.2}")),
+            t[2],
         );
     }
     println!("  syscalls: {} (not counted for the IPC floor)", report.library_floor.perf);

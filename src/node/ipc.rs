@@ -314,12 +314,7 @@ impl PlantPort for IpcPlantPort {
         let (Some(publisher), Some(notifier)) = (&self.publisher, &self.notifier) else {
             return Err(LoopError::Protocol(format!("{name}: this port's states go out through its relay")));
         };
-        let sample = ipc(publisher.loan_uninit(), || format!("loan on {name}"))?;
-        ipc(sample.write_payload(*state).send(), || format!("send on {name}"))?;
-        if !self.lose_notify {
-            ipc(notifier.notify(), || format!("notify {name}"))?;
-        }
-        Ok(())
+        send_state(publisher, (!self.lose_notify).then_some(notifier), name, state)
     }
 
     fn drain<F: FnMut(usize, &SailControl) -> Result<(), LoopError>>(&mut self, mut f: F) -> Result<(), LoopError> {
@@ -418,12 +413,24 @@ impl StateRelay {
     /// # Errors
     /// iceoryx2 failures.
     pub fn publish(&self, state: &PlantState) -> Result<(), LoopError> {
-        let name = &self.st_name;
-        let sample = ipc(self.publisher.loan_uninit(), || format!("loan on {name}"))?;
-        ipc(sample.write_payload(*state).send(), || format!("send on {name}"))?;
-        ipc(self.notifier.notify(), || format!("notify {name}"))?;
-        Ok(())
+        send_state(&self.publisher, Some(&self.notifier), &self.st_name, state)
     }
+}
+
+/// Publish `state` on `publisher` (service `name`) and, unless None,
+/// notify through `notifier`: the plant's port and the bridge's relay.
+fn send_state<S: iceoryx2::service::Service>(
+    publisher: &Publisher<S, PlantState, ()>,
+    notifier: Option<&Notifier<S>>,
+    name: &ServiceName,
+    state: &PlantState,
+) -> Result<(), LoopError> {
+    let sample = ipc(publisher.loan_uninit(), || format!("loan on {name}"))?;
+    ipc(sample.write_payload(*state).send(), || format!("send on {name}"))?;
+    if let Some(n) = notifier {
+        ipc(n.notify(), || format!("notify {name}"))?;
+    }
+    Ok(())
 }
 
 /// A sail process's ports on iceoryx2.
