@@ -347,7 +347,7 @@ pub fn run<O: SimObserver>(setup: &Setup, obs: &mut O) -> FormationSummary {
     let mut arrived = vec![None; n];
     let progress_every = (setup.n_steps / 200).max(1);
     for k in 0..setup.n_steps {
-        if tick.state_not_finite() {
+        if tick.state_not_finite(obs) {
             break;
         }
         match setup.mode {

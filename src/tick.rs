@@ -270,6 +270,11 @@ pub struct Tick {
     io: Vec<SailIo>,
     replay_late: Vec<(u64, usize)>,
     replay_at: usize,
+    /// [`Self::step`]: the tick stepped but not yet scored, its time, its
+    /// states and (at an output tick) its controller-IO rows.
+    pending: Option<(u64, f64)>,
+    scored: Vec<SailState>,
+    io_scored: Vec<SailIo>,
     /// What the injectors did.
     pub injected: InjectedCounts,
 }
@@ -298,6 +303,9 @@ impl Tick {
             io: setup.initial.iter().map(|s| SailIo::at(*s)).collect(),
             replay_late,
             replay_at: 0,
+            pending: None,
+            scored: setup.initial.clone(),
+            io_scored: setup.initial.iter().map(|s| SailIo::at(*s)).collect(),
             injected: InjectedCounts::default(),
         }
     }
@@ -459,16 +467,51 @@ impl Tick {
     /// trajectory row, f_p of eq 5, one step with the controls held.
     pub fn advance(&mut self, counts: &mut Counts, sink: &mut impl TickSink) {
         let (k, t) = (self.k, self.plant.t_s());
-        self.metrics.observe(t, self.dt_s, self.plant.states(), &self.ctrl, |e| sink.event(e));
-        if k.is_multiple_of(self.output_every_steps) {
-            sink.output(t, self.plant.states(), &self.ctrl);
-            // The states sent at this tick (begin's, unchanged since).
-            let sent = if self.inj.has_noise() { &self.sensed } else { self.plant.states() };
-            for (io, s) in self.io.iter_mut().zip(sent) {
-                io.sensed = *s;
-            }
-            sink.io(t, &self.io);
+        let output = self.sent_io(k);
+        score(&mut self.metrics, (t, self.dt_s), (self.plant.states(), &self.ctrl), output.then_some(&self.io), sink);
+        self.step_held(counts);
+    }
+
+    /// [`Self::advance`] with the scoring left for [`Self::score_pending`]:
+    /// the plant steps, publishes the next state, and scores this tick
+    /// while the controllers compute. The tick's states and rows are kept
+    /// for it, so the rows, the events and the metrics are the same, bit
+    /// for bit, in the same order.
+    pub fn step(&mut self, counts: &mut Counts) {
+        let (k, t) = (self.k, self.plant.t_s());
+        debug_assert!(self.pending.is_none(), "tick {k} stepped before the last one was scored");
+        self.scored.copy_from_slice(self.plant.states());
+        if self.sent_io(k) {
+            self.io_scored.copy_from_slice(&self.io);
         }
+        self.pending = Some((k, t));
+        self.step_held(counts);
+    }
+
+    /// Score the tick [`Self::step`] left (none: nothing to do). Call it
+    /// before the next [`Self::settle`], which replaces its controls, and
+    /// before the run ends.
+    pub fn score_pending(&mut self, sink: &mut impl TickSink) {
+        if let Some((k, t)) = self.pending.take() {
+            let output = k.is_multiple_of(self.output_every_steps).then_some(&self.io_scored[..]);
+            score(&mut self.metrics, (t, self.dt_s), (&self.scored, &self.ctrl), output, sink);
+        }
+    }
+
+    /// At an output tick, the controller-IO rows get the states sent at
+    /// this tick (begin's, unchanged since). Whether it is one.
+    fn sent_io(&mut self, k: u64) -> bool {
+        if !k.is_multiple_of(self.output_every_steps) {
+            return false;
+        }
+        let sent = if self.inj.has_noise() { &self.sensed } else { self.plant.states() };
+        for (io, s) in self.io.iter_mut().zip(sent) {
+            io.sensed = *s;
+        }
+        true
+    }
+
+    fn step_held(&mut self, counts: &mut Counts) {
         self.perturb();
         self.plant.step_held(&self.ctrl);
         counts.ticks += 1;
@@ -491,14 +534,13 @@ impl Tick {
     ) {
         let (k, t) = (self.k, self.plant.t_s());
         controller.control_all(t, self.plant.states(), &mut self.ctrl);
-        self.metrics.observe(t, self.dt_s, self.plant.states(), &self.ctrl, |e| sink.event(e));
-        if k.is_multiple_of(self.output_every_steps) {
-            sink.output(t, self.plant.states(), &self.ctrl);
+        let output = k.is_multiple_of(self.output_every_steps);
+        if output {
             for ((io, s), u) in self.io.iter_mut().zip(self.plant.states()).zip(&self.ctrl) {
                 *io = SailIo { sensed: *s, commanded: Some(*u), status: IoStatus::Continuous, saturated: false };
             }
-            sink.io(t, &self.io);
         }
+        score(&mut self.metrics, (t, self.dt_s), (self.plant.states(), &self.ctrl), output.then_some(&self.io), sink);
         self.perturb();
         self.plant.step_continuous(controller);
         counts.ticks += 1;
@@ -533,6 +575,7 @@ impl Tick {
     /// commanded, status `final_missing`, and `commands[i]` is the
     /// trajectory's stand-in).
     pub fn final_row(&mut self, commands: &[Vector3<f64>], answered: &[bool], sensed: bool, sink: &mut impl TickSink) {
+        self.score_pending(sink);
         let t = self.plant.t_s();
         sink.output(t, self.plant.states(), commands);
         let _ = self.final_states(sensed);
@@ -552,10 +595,13 @@ impl Tick {
     /// ±inf: the scenario's magnitudes overflowed the model). It is then
     /// recorded in the metrics ([`FormationSummary::not_finite`]), and
     /// every mode ends the run before this tick, so they still agree.
-    pub fn state_not_finite(&mut self) -> bool {
+    /// A tick [`Self::step`] left is scored first, as [`Self::advance`]
+    /// would have.
+    pub fn state_not_finite(&mut self, sink: &mut impl TickSink) -> bool {
         let finite = |s: &SailState| s.r_m.iter().chain(s.v_m_s.iter()).all(|x| x.is_finite());
         match self.plant.states().iter().position(|s| !finite(s)) {
             Some(sail) => {
+                self.score_pending(sink);
                 self.metrics.mark_not_finite(self.plant.t_s(), sail);
                 true
             }
@@ -566,7 +612,25 @@ impl Tick {
     /// The formation figures at the end.
     #[must_use]
     pub fn summary(&self) -> FormationSummary {
+        debug_assert!(self.pending.is_none(), "the last tick was not scored");
         self.metrics.summary(self.plant.t_s(), self.dt_s, self.plant.states())
+    }
+}
+
+/// One tick's score: the metrics and their events at (t, states, the
+/// controls applied over the step), and at an output tick its trajectory
+/// and controller-IO rows.
+fn score(
+    metrics: &mut FormationMetrics,
+    (t_s, dt_s): (f64, f64),
+    (states, ctrl): (&[SailState], &[Vector3<f64>]),
+    io: Option<&[SailIo]>,
+    sink: &mut impl TickSink,
+) {
+    metrics.observe(t_s, dt_s, states, ctrl, |e| sink.event(e));
+    if let Some(io) = io {
+        sink.output(t_s, states, ctrl);
+        sink.io(t_s, io);
     }
 }
 
@@ -633,6 +697,72 @@ mod tests {
         assert_eq!(c.replay_late_applied, 2, "a pair named twice counts once");
         let every = s.output_every_steps;
         assert_eq!(rows.outputs, (0..3).filter(|k| k % every == 0).count(), "a row every output_every_steps");
+    }
+
+    /// Every row a tick writes, file by file, in order (Debug text).
+    #[derive(Default, PartialEq, Debug)]
+    struct Files {
+        traj: Vec<String>,
+        io: Vec<String>,
+        events: Vec<String>,
+        faults: Vec<String>,
+    }
+    impl TickSink for Files {
+        fn output(&mut self, t_s: f64, states: &[SailState], ctrl: &[Vector3<f64>]) {
+            self.traj.push(format!("{t_s:?} {states:?} {ctrl:?}"));
+        }
+        fn io(&mut self, t_s: f64, io: &[SailIo]) {
+            self.io.push(format!("{t_s:?} {io:?}"));
+        }
+        fn event(&mut self, e: &Event) {
+            self.events.push(format!("{e:?}"));
+        }
+        fn fault(&mut self, k: u64, sail: Option<usize>, kind: &'static str, value: f64) {
+            self.faults.push(format!("{k} {sail:?} {kind} {value:?}"));
+        }
+    }
+
+    #[test]
+    fn a_tick_scored_after_the_next_state_went_out_writes_what_advance_writes() {
+        // Noise (the IO rows' sensed states are begin's, which the next
+        // begin replaces), dropped replies, late controls, saturation, a
+        // row every tick.
+        let s = setup(&[
+            "sail.count=4",
+            "run.output_every_s=1.0",
+            "noise.position_sigma_m=2.0",
+            "faults.drop_probability=0.2",
+            "actuator.max_accel_m_s2=1.5e-5",
+        ]);
+        let ticks = 400;
+        let controls = |t: &Tick| -> Vec<Option<Vector3<f64>>> {
+            let k = t.k() as f64;
+            (0..4)
+                .map(|i| (t.k() % 7 != i as u64).then(|| Vector3::new(1e-5 * (k * 0.1 + i as f64).sin(), 2e-5, 0.0)))
+                .collect()
+        };
+        let (mut a, mut b) = (Tick::new(&s, vec![]), Tick::new(&s, vec![]));
+        let (mut ca, mut cb) = (Counts::new(4), Counts::new(4));
+        let (mut fa, mut fb) = (Files::default(), Files::default());
+        for _ in 0..ticks {
+            let _ = a.begin(&mut ca, &mut fa);
+            let u = controls(&a);
+            let _ = a.settle(&u, &mut ca, &mut fa);
+            a.advance(&mut ca, &mut fa);
+            // The plant's order: the next state out, then the last tick's score.
+            let _ = b.begin(&mut cb, &mut fb);
+            b.score_pending(&mut fb);
+            let _ = b.settle(&controls(&b), &mut cb, &mut fb);
+            b.step(&mut cb);
+        }
+        b.score_pending(&mut fb);
+        assert_eq!(fa.traj.len(), ticks, "a row every tick");
+        let status = |w: &str| fa.io.iter().any(|r| r.contains(w));
+        assert!(status("DropReply") && status("Late") && status("saturated: true"), "the faults acted");
+        assert_eq!(fa, fb, "the same rows, file by file, in the same order");
+        assert_eq!(format!("{:?}", a.summary()), format!("{:?}", b.summary()), "the same metrics, bit for bit");
+        assert_eq!(format!("{ca:?}"), format!("{cb:?}"));
+        assert_eq!(a.plant.states(), b.plant.states());
     }
 }
 

@@ -500,7 +500,9 @@ impl PlantRun {
 
     /// Steps 4 and 5: the on-late policy and the actuator, the tick
     /// decided (its round trip recorded once all its controls are in);
-    /// score, record, step (or, for the IPC floor, only count the tick).
+    /// step (or, for the IPC floor, only count the tick). The tick is
+    /// scored and recorded once the next state is out
+    /// ([`Tick::score_pending`]), off the round trip's path.
     fn settle(&mut self, trivial: bool) {
         let k = self.tick.k();
         let complete = self.tick.settle(self.inbox.arrived(), &mut self.counts, &mut self.files);
@@ -508,7 +510,7 @@ impl PlantRun {
         if trivial {
             self.tick.skip(&mut self.counts);
         } else {
-            self.tick.advance(&mut self.counts, &mut self.files);
+            self.tick.step(&mut self.counts);
         }
     }
 
@@ -671,6 +673,8 @@ where
             run.ticks(port, &mut pacing, &mut reporter, ticks_planned, o, hooks).map_err(|e| (EndedBy::of(&e), e))
         }
     };
+    // However the ticks ended, the last one stepped is scored and written.
+    run.tick.score_pending(&mut run.files);
     let wall_s = (clock.now_ns() - reporter.loop_start_ns()) as f64 / 1e9;
     let (ended_by, failure) = match ended {
         Ok(by) => (by, None),
@@ -722,7 +726,7 @@ impl PlantRun {
         while self.tick.k() < ticks_planned {
             // A state that is not finite ends the run, as in `sim`
             // (summary.json: formation.not_finite).
-            if self.tick.state_not_finite() {
+            if self.tick.state_not_finite(&mut self.files) {
                 return Ok(EndedBy::NotFinite);
             }
             hooks.tick(self.tick.k());
@@ -730,10 +734,18 @@ impl PlantRun {
                 return Ok(EndedBy::Interrupted);
             };
             let t_pub_ns = self.publish(port, &start)?;
+            // Lockstep: the last tick's score, now that this state is out.
+            self.tick.score_pending(&mut self.files);
             if self.collect(port, pacing, t_pub_ns, o.loop_cfg.peer_timeout_s)? {
                 return Ok(EndedBy::Interrupted);
             }
             self.settle(o.trivial);
+            // Realtime: the wait for the next slot is idle time, so the
+            // tick is scored now; lockstep scores it once the next state
+            // is out, while the sails compute.
+            if pacing.period_ns().is_some() {
+                self.tick.score_pending(&mut self.files);
+            }
             // Step 6: once a report period: an interval to the writer thread.
             // One clock read for the report and the flush (none for the
             // IPC floor, which does neither).
