@@ -68,6 +68,20 @@ impl PlantState {
             vel_m_s: [[0.0; 3]; MAX_SAILS],
         }
     }
+
+    /// Copy what `src` carries into `self`: its header and its first
+    /// `n_sails` positions and velocities (at most [`MAX_SAILS`]). The
+    /// slots past them are left as they were. A sail reads a state so,
+    /// straight out of shared memory: about 350 B of the 1592 for 6 sails,
+    /// not every cache line the plant wrote.
+    pub fn copy_used_from(&mut self, src: &Self) {
+        let n = (src.n_sails as usize).min(MAX_SAILS);
+        (self.version, self.flags, self.tick, self.seq) = (src.version, src.flags, src.tick, src.seq);
+        (self.t_sim_s, self.t_pub_ns, self.deadline_ns) = (src.t_sim_s, src.t_pub_ns, src.deadline_ns);
+        (self.n_sails, self._pad) = (src.n_sails, src._pad);
+        self.pos_m[..n].copy_from_slice(&src.pos_m[..n]);
+        self.vel_m_s[..n].copy_from_slice(&src.vel_m_s[..n]);
+    }
 }
 
 /// One sail's control for one tick (service `control/<i>`).
@@ -143,6 +157,29 @@ mod tests {
         assert_eq!(offset_of!(PlantState, n_sails), 48);
         assert_eq!(offset_of!(PlantState, pos_m), 56);
         assert_eq!(offset_of!(PlantState, vel_m_s), 56 + MAX_SAILS * 24);
+    }
+
+    #[test]
+    fn a_state_read_copies_its_header_and_its_sails_and_no_more() {
+        let mut src = PlantState::empty();
+        (src.flags, src.tick, src.seq, src.t_sim_s, src.t_pub_ns, src.deadline_ns) = (FLAG_FINAL, 7, 9, 7.5, 11, 13);
+        src.n_sails = 2;
+        for k in 0..MAX_SAILS {
+            src.pos_m[k] = [k as f64, 1.0, 2.0];
+            src.vel_m_s[k] = [-(k as f64), 3.0, 4.0];
+        }
+        let mut into = PlantState::empty();
+        into.pos_m[2] = [5.0; 3];
+        into.copy_used_from(&src);
+        let mut want = src;
+        want.pos_m[2..].fill([0.0; 3]);
+        want.vel_m_s[2..].fill([0.0; 3]);
+        want.pos_m[2] = [5.0; 3];
+        assert_eq!(format!("{into:?}"), format!("{want:?}"), "the header and sails 0 and 1; slot 2 on is untouched");
+        // A count past the arrays reads the arrays, no further.
+        src.n_sails = u32::MAX;
+        into.copy_used_from(&src);
+        assert_eq!((into.pos_m[MAX_SAILS - 1], into.n_sails), (src.pos_m[MAX_SAILS - 1], u32::MAX));
     }
 
     #[test]

@@ -117,7 +117,7 @@ impl SailPort for ChannelSailPort {
         &self.clock
     }
 
-    fn next_state(&mut self) -> Result<Option<PlantState>, LoopError> {
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
         let mut newest = match self.state.recv_timeout(Duration::from_nanos(POLL_NS)) {
             Ok(s) => Some(s),
             Err(RecvTimeoutError::Timeout) => None,
@@ -127,7 +127,7 @@ impl SailPort for ChannelSailPort {
         while let Ok(s) = self.state.try_recv() {
             newest = Some(s);
         }
-        Ok(newest)
+        Ok(newest.map(|s| into.copy_used_from(&s)).is_some())
     }
 
     fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {

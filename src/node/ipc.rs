@@ -573,17 +573,17 @@ impl SailPort for IpcSailPort {
         &self.clock
     }
 
-    fn next_state(&mut self) -> Result<Option<PlantState>, LoopError> {
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
         // Wait for a wake-up (or a poll period), drain them; then the
         // subscriber is polled whatever woke us.
         let _ = wait_listener(&self.listener, POLL_MS);
         // Keep the newest sample (an older one is released as it is
-        // replaced) and copy its 1592 B out once.
+        // replaced) and copy out what it carries, once.
         let mut newest = None;
         while let Some(s) = ipc(self.sub.receive(), || format!("receive on {}", self.st_name))? {
             newest = Some(s);
         }
-        Ok(newest.map(|s| *s))
+        Ok(newest.map(|s| into.copy_used_from(&s)).is_some())
     }
 
     fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {

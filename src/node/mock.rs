@@ -136,9 +136,9 @@ impl SailPort for MockSailPort {
         &self.clock
     }
 
-    fn next_state(&mut self) -> Result<Option<PlantState>, LoopError> {
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
         self.clock.advance(POLL_NS);
-        Ok(self.states.pop_front())
+        Ok(self.states.pop_front().map(|s| into.copy_used_from(&s)).is_some())
     }
 
     fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {

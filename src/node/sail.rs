@@ -9,7 +9,7 @@ use crate::clock::Clock;
 use crate::control::Controller;
 use crate::inject::{Injector, SailFault};
 use crate::model::SailState;
-use crate::msg::{FLAG_FINAL, FLAG_STOP, SailControl, WIRE_VERSION};
+use crate::msg::{FLAG_FINAL, FLAG_STOP, PlantState, SailControl, WIRE_VERSION};
 use nalgebra::Vector3;
 
 /// How a sail process is set up.
@@ -124,18 +124,20 @@ pub fn sail_loop<P: SailPort, C: Controller>(
     // sails to connect (`loop.connect_timeout_s`); then `peer_timeout_s`.
     let mut patience_s = o.connect_timeout_s + o.peer_timeout_s;
     let mut report = SailReport { controls: 0 };
+    // The newest state (what it carries: the header and its sails).
+    let mut st = PlantState::empty();
     loop {
-        let newest = port.next_state()?;
+        let came = port.next_state(&mut st)?;
         if termination_requested() {
             return Ok(report);
         }
         let now = port.clock().now_ns();
-        let Some(st) = newest.filter(|s| s.seq != last_seq) else {
+        if !came || st.seq == last_seq {
             if (now - last_rx_ns) as f64 > patience_s * 1e9 {
                 return Err(LoopError::PlantGone(patience_s));
             }
             continue;
-        };
+        }
         last_seq = st.seq;
         last_rx_ns = now;
         patience_s = o.peer_timeout_s;

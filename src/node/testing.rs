@@ -53,8 +53,8 @@ impl<P: SailPort> SailPort for Misbehaving<P> {
         self.inner.clock()
     }
 
-    fn next_state(&mut self) -> Result<Option<PlantState>, LoopError> {
-        self.inner.next_state()
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
+        self.inner.next_state(into)
     }
 
     fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {

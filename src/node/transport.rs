@@ -73,11 +73,13 @@ pub trait SailPort {
     fn clock(&self) -> &Self::Clock;
 
     /// Wait up to one poll period for a state; the newest that came since
-    /// the last call (None: none came).
+    /// the last call into `into` ([`PlantState::copy_used_from`]: its
+    /// header and the sails it carries). False: none came, `into` is as
+    /// it was.
     ///
     /// # Errors
     /// The transport's failure.
-    fn next_state(&mut self) -> Result<Option<PlantState>, LoopError>;
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError>;
 
     /// Send the control of the `slot`-th sail this process plays.
     ///
