@@ -55,41 +55,100 @@ impl Percentiles {
     }
 }
 
+/// Values a [`Recorder`] holds before they go into its interval.
+const PENDING: usize = 64;
+
 /// A histogram recorded by interval: a value goes into the current
-/// interval only (one write per value on the tick thread), and the
-/// intervals are folded into the total as they are written
-/// ([`Recorder::fold`], or the plant's writer thread).
+/// interval only, and the intervals are folded into the total as they are
+/// written ([`Recorder::fold`], or the plant's writer thread).
+///
+/// A value is first appended to a short preallocated list and goes into
+/// the interval with the others ([`Recorder::flush`]): a histogram here
+/// is 440 kB, so one value is one cache miss, and a batch of them overlaps
+/// its misses. Measured on the 2-core VM (`perf record` of a lockstep
+/// plant with 6 sail processes), hdrhistogram's share of the plant's CPU
+/// samples went from 2.85 % to 1.46 %. Every read of the interval flushes
+/// first.
 #[derive(Debug, Clone)]
 pub struct Recorder {
     /// Tag in the interval log and file stem of the .hgrm.
     pub tag: String,
     /// Every interval folded so far.
     pub total: Histogram<u64>,
-    /// Since the last interval was written.
-    pub interval: Histogram<u64>,
+    /// Since the last interval was written (and `pending`).
+    interval: Histogram<u64>,
+    /// Values not in `interval` yet: (value, the expected interval of the
+    /// coordinated-omission correction, or 0 for none) [ns].
+    pending: Vec<(u64, u64)>,
 }
 
 impl Recorder {
     /// An empty recorder.
     #[must_use]
     pub fn new(tag: impl Into<String>) -> Self {
-        Self { tag: tag.into(), total: new_histogram(), interval: new_histogram() }
+        Self {
+            tag: tag.into(),
+            total: new_histogram(),
+            interval: new_histogram(),
+            pending: Vec::with_capacity(PENDING),
+        }
     }
 
     /// Record a value [ns] (clamped to the histogram's range).
     pub fn record(&mut self, ns: u64) {
-        self.interval.saturating_record(ns.max(1));
+        self.hold(ns, 0);
     }
 
     /// Record a value [ns] with coordinated-omission correction for the
     /// expected interval between samples [ns].
     pub fn record_correct(&mut self, ns: u64, expected_interval_ns: u64) {
-        let v = ns.clamp(1, self.interval.high());
-        let _ = self.interval.record_correct(v, expected_interval_ns);
+        self.hold(ns, expected_interval_ns.max(1));
+    }
+
+    fn hold(&mut self, ns: u64, expected_interval_ns: u64) {
+        self.pending.push((ns, expected_interval_ns));
+        if self.pending.len() == PENDING {
+            self.flush();
+        }
+    }
+
+    /// Put the values held into the interval.
+    pub fn flush(&mut self) {
+        for (ns, every_ns) in self.pending.drain(..) {
+            let v = ns.clamp(1, self.interval.high());
+            if every_ns == 0 {
+                let _ = self.interval.record(v);
+            } else {
+                let _ = self.interval.record_correct(v, every_ns);
+            }
+        }
+    }
+
+    /// [`Self::flush`] if half the list is taken: the plant calls it where
+    /// a tick has time to spare, so that a full list is rarely flushed
+    /// inside a collection.
+    pub fn flush_if_half_full(&mut self) {
+        if self.pending.len() >= PENDING / 2 {
+            self.flush();
+        }
+    }
+
+    /// The current interval, every value recorded so far in it.
+    pub fn interval(&mut self) -> &Histogram<u64> {
+        self.flush();
+        &self.interval
+    }
+
+    /// Swap the current interval (every value recorded so far) with
+    /// `other`, which becomes the current interval.
+    pub fn swap_interval(&mut self, other: &mut Histogram<u64>) {
+        self.flush();
+        std::mem::swap(&mut self.interval, other);
     }
 
     /// Fold the current interval into the total and start a new one.
     pub fn fold(&mut self) {
+        self.flush();
         if !self.interval.is_empty() {
             let _ = self.total.add(&self.interval);
             self.interval.reset();
@@ -238,7 +297,7 @@ mod tests {
         }
         assert!(r.total.is_empty(), "a value goes into the interval only");
         r.fold();
-        assert!(r.interval.is_empty());
+        assert!(r.interval().is_empty());
         let p = Percentiles::of(&r.total);
         assert_eq!(p.count, 1000);
         assert!((p.p50_us - 500.0).abs() <= 1.0 && (p.max_us - 1000.0).abs() <= 1.0);
@@ -246,6 +305,36 @@ mod tests {
         c.record_correct(10_000_000, 1_000_000); // one 10 ms stall at a 1 ms interval
         c.fold();
         assert_eq!(c.total.len(), 10);
+    }
+
+    #[test]
+    fn values_held_before_the_interval_are_all_in_it_whenever_it_is_read() {
+        let mut r = Recorder::new("x");
+        let mut want = new_histogram();
+        for v in 0..(3 * PENDING as u64 + 5) {
+            if v % 3 == 0 {
+                r.record_correct(v * 700_000, 1_000_000);
+                want.record_correct((v * 700_000).max(1), 1_000_000).unwrap();
+            } else {
+                r.record(v * 1_000);
+                want.record((v * 1_000).max(1)).unwrap();
+            }
+            if v % 40 == 0 {
+                r.flush_if_half_full();
+            }
+        }
+        r.record(u64::MAX);
+        want.record(want.high()).unwrap();
+        assert!(r.pending.len() < PENDING, "a full list is flushed at once");
+        assert_eq!(*r.interval(), want, "the interval holds every value, corrected as asked, at once");
+        let mut other = new_histogram();
+        r.record(5);
+        r.swap_interval(&mut other);
+        want.record(5).unwrap();
+        assert_eq!((other, r.interval().len()), (want.clone(), 0), "a swap takes the values held too");
+        r.record(9);
+        r.fold();
+        assert_eq!((r.total.len(), r.interval().len()), (1, 0), "a fold too");
     }
 
     #[test]
@@ -257,12 +346,13 @@ mod tests {
         let t0 = SystemTime::UNIX_EPOCH + Duration::from_secs(1_700_000_000);
         let mut w = HlogWriter::new(Vec::new(), t0, "test", 1.0).unwrap();
         let tags = [a.tag.clone(), b.tag.clone()];
-        w.interval_hists(&tags, &mut [a.interval.clone(), b.interval.clone()], t0, Duration::from_secs(1)).unwrap();
+        w.interval_hists(&tags, &mut [a.interval().clone(), b.interval().clone()], t0, Duration::from_secs(1)).unwrap();
         a.fold();
         b.fold();
         a.record(130_000);
         let next = t0 + Duration::from_secs(1);
-        w.interval_hists(&tags, &mut [a.interval.clone(), b.interval.clone()], next, Duration::from_secs(1)).unwrap();
+        w.interval_hists(&tags, &mut [a.interval().clone(), b.interval().clone()], next, Duration::from_secs(1))
+            .unwrap();
         a.fold();
         let bytes = w.into_inner();
         let text = String::from_utf8(bytes.clone()).unwrap();

@@ -736,6 +736,9 @@ impl PlantRun {
             let t_pub_ns = self.publish(port, &start)?;
             // Lockstep: the last tick's score, now that this state is out.
             self.tick.score_pending(&mut self.files);
+            if pacing.period_ns().is_none() {
+                self.meas.flush_half_full();
+            }
             if self.collect(port, pacing, t_pub_ns, o.loop_cfg.peer_timeout_s)? {
                 return Ok(EndedBy::Interrupted);
             }
@@ -745,6 +748,7 @@ impl PlantRun {
             // is out, while the sails compute.
             if pacing.period_ns().is_some() {
                 self.tick.score_pending(&mut self.files);
+                self.meas.flush_half_full();
             }
             // Step 6: once a report period: an interval to the writer thread.
             // One clock read for the report and the flush (none for the

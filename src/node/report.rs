@@ -55,8 +55,14 @@ impl Meas {
     /// make the report tick late.
     fn snapshot_into(&mut self, dst: &mut [Histogram<u64>]) {
         for (d, r) in dst.iter_mut().zip(self.all()) {
-            std::mem::swap(d, &mut r.interval);
+            r.swap_interval(d);
         }
+    }
+
+    /// Put the values every recorder holds into its interval where half
+    /// its list is taken ([`Recorder::flush_if_half_full`]).
+    pub fn flush_half_full(&mut self) {
+        self.all().for_each(Recorder::flush_if_half_full);
     }
 
     /// Every recorder: round trip first (the writer thread relies on it).
