@@ -501,8 +501,9 @@ impl PlantRun {
     /// Steps 4 and 5: the on-late policy and the actuator, the tick
     /// decided (its round trip recorded once all its controls are in);
     /// step (or, for the IPC floor, only count the tick). The tick is
-    /// scored and recorded once the next state is out
-    /// ([`Tick::score_pending`]), off the round trip's path.
+    /// scored and recorded later ([`Tick::score_pending`]): in lockstep
+    /// once the next state is out, in realtime in the wait for the next
+    /// slot; off the round trip's path either way.
     fn settle(&mut self, trivial: bool) {
         let k = self.tick.k();
         let complete = self.tick.settle(self.inbox.arrived(), &mut self.counts, &mut self.files);
