@@ -31,6 +31,11 @@ struct HostCheck {
     dev_shm_free_bytes: Option<u64>,
     /// Kernel threads of DAMON (data access monitoring) that are running.
     kdamonds_running: usize,
+    /// The cpuidle driver (`haltpoll` in a KVM guest that uses it).
+    cpuidle_driver: Option<String>,
+    /// How long an idle vCPU polls before it halts, with the haltpoll
+    /// driver (`haltpoll.guest_halt_poll_ns`) [ns].
+    guest_halt_poll_ns: Option<u64>,
     notes: Vec<String>,
 }
 
@@ -116,6 +121,8 @@ fn gather() -> HostCheck {
         dev_shm_size_bytes: shm_size,
         dev_shm_free_bytes: shm_free,
         kdamonds_running: kdamonds_running(),
+        cpuidle_driver: read("/sys/devices/system/cpu/cpuidle/current_driver"),
+        guest_halt_poll_ns: read("/sys/module/haltpoll/parameters/guest_halt_poll_ns").and_then(|s| s.parse().ok()),
         notes: Vec::new(),
     }
 }
@@ -158,6 +165,18 @@ fn notes(h: &HostCheck) -> Vec<String> {
             h.kdamonds_running
         ));
     }
+    if h.cpuidle_driver.as_deref() == Some("haltpoll") {
+        match h.guest_halt_poll_ns {
+            Some(0) => n.push(
+                "cpuidle haltpoll with guest_halt_poll_ns 0 (a KVM guest that never polls): an idle vCPU halts at once, so waking a process on the other CPU is a VM exit and a wake-up by the host, which a lockstep tick pays at every hand-over that crosses CPUs (BENCHMARKS.md, \"Where a tick's time goes\")"
+                    .into(),
+            ),
+            Some(ns) => n.push(format!(
+                "cpuidle haltpoll: an idle vCPU polls up to {ns} ns before it halts; a wake-up within that window avoids a VM exit"
+            )),
+            None => {}
+        }
+    }
     if h.dev_shm_free_bytes.is_some_and(|f| f < 16 << 20) {
         n.push("less than 16 MiB free in /dev/shm: iceoryx2 services may fail to be created".into());
     }
@@ -191,6 +210,11 @@ fn print(h: &HostCheck) {
         h.dev_shm_free_bytes.unwrap_or(0) >> 20
     );
     println!("  memory monitoring    {} kdamond thread(s) running", h.kdamonds_running);
+    match (&h.cpuidle_driver, h.guest_halt_poll_ns) {
+        (Some(d), Some(ns)) if d == "haltpoll" => println!("  CPU idle             {d} (guest_halt_poll_ns {ns})"),
+        (Some(d), _) => println!("  CPU idle             {d}"),
+        (None, _) => println!("  CPU idle             not visible"),
+    }
     println!("what it means:");
     for note in &h.notes {
         println!("  - {note}");

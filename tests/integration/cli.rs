@@ -433,6 +433,15 @@ fn host_check_reports_the_machine() {
     assert_eq!(v["kdamonds_running"].as_u64(), Some(kdamonds));
     let noted = v["notes"].as_array().unwrap().iter().any(|n| n.as_str().unwrap().contains("kdamond"));
     assert_eq!(noted, kdamonds > 0);
+    // The idle driver and the guest's halt-poll window are what sysfs says.
+    let sys = |p: &str| std::fs::read_to_string(p).ok().map(|s| s.trim().to_string());
+    let driver = sys("/sys/devices/system/cpu/cpuidle/current_driver");
+    assert_eq!(v["cpuidle_driver"].as_str().map(str::to_string), driver);
+    let poll_ns = sys("/sys/module/haltpoll/parameters/guest_halt_poll_ns").and_then(|s| s.parse::<u64>().ok());
+    assert_eq!(v["guest_halt_poll_ns"].as_u64(), poll_ns);
+    let never_polls = driver.as_deref() == Some("haltpoll") && poll_ns == Some(0);
+    let noted = v["notes"].as_array().unwrap().iter().any(|n| n.as_str().unwrap().contains("never polls"));
+    assert_eq!(noted, never_polls);
 }
 
 #[test]
