@@ -168,7 +168,10 @@ def node_code(bb, label):
             f"with 6 sail processes (rounds: {rounds(r['per_round_lockstep'])}; {rounds(r['per_round_cpu'])}), and at "
             f"{f2(r1['lockstep'])} × with {f2(r1['cpu'])} × with one sail process. Per tick the IPC floor took "
             f"{ip['cpu_us_per_tick']:.1f} µs of CPU and the full loop {full['cpu_us_per_tick']:.1f} µs with 6 sail processes; "
-            f"{ip1['cpu_us_per_tick']:.1f} and {one['cpu_us_per_tick']:.1f} µs with one.")
+            f"{ip1['cpu_us_per_tick']:.1f} and {one['cpu_us_per_tick']:.1f} µs with one."
+            + (f" At 1 kHz the IPC floor's round-trip p99 was {f2(r['p99_1khz'])} × the library floor's with 6 sail "
+               f"processes and {f2(r1['p99_1khz'])} × with one."
+               if r.get("p99_1khz") is not None and r1.get("p99_1khz") is not None else ""))
 
 
 for key, label in (("bench", "the default scheduling"), ("bench-one-cpu", "everything on CPU 1 (no wake-up crosses CPUs)")):

@@ -2,7 +2,8 @@
 //! against its floors, interleaved in one run on the same machine — the
 //! timer floor, the IPC floor (same processes, trivial compute), the full
 //! loop, the same loop on threads over crossbeam channels, the full loop
-//! with one controller process for every sail, and the library's floor
+//! with one controller process for every sail (and the IPC floor so too),
+//! and the library's floor in both layouts
 //! (`sailtow-floor`: the same processes and messages directly on iceoryx2,
 //! `src/floor.rs`) — and lockstep throughput, CPU and context switches per
 //! tick (getrusage of the loop's processes), syscalls per tick (`perf
@@ -72,6 +73,8 @@ pub struct RateResult {
     pub timer_floor: Measured,
     /// Plant + N sail processes over iceoryx2, trivial compute.
     pub ipc_floor: Measured,
+    /// The IPC floor with one sail process for all sails.
+    pub ipc_floor_one_process: Measured,
     /// `sailtow run`: physics, control and recording.
     pub full_loop: Measured,
     /// The full loop on threads over crossbeam channels in one process.
@@ -468,7 +471,7 @@ impl Bench {
             format!("loop.ticks={ticks}"),
             format!("run.duration_s={}", ticks as f64 * self.s.dynamics.dt_s),
         ];
-        let [mut tf, mut ipc, mut full, mut thr, mut one, mut lib, mut lib1]: [Acc; 7] = Default::default();
+        let [mut tf, mut ipc, mut full, mut thr, mut one, mut ipc1, mut lib, mut lib1]: [Acc; 8] = Default::default();
         let dir = self.cfg.dir.clone();
         for round in 0..rounds {
             on_round(round);
@@ -486,11 +489,12 @@ impl Bench {
             let c = &r.counts;
             thr.add(&m.round_trip.total, &m.lateness.total, c.complete, c.ticks + c.missed, cpu, r.wall_s);
             self.process_run(&dir.join(format!("one-{rate}-{round}")), &sets, false, true, &mut one)?;
+            self.process_run(&dir.join(format!("ipc-one-{rate}-{round}")), &sets, true, true, &mut ipc1)?;
             self.floor_run(&dir.join(format!("floor-{rate}-{round}")), (ticks, Some(rate), false), &mut lib)?;
             self.floor_run(&dir.join(format!("floor-one-{rate}-{round}")), (ticks, Some(rate), true), &mut lib1)?;
         }
-        let (tf, ipc, full, thr, one, lib, lib1) =
-            (tf.done(), ipc.done(), full.done(), thr.done(), one.done(), lib.done(), lib1.done());
+        let (tf, ipc, full, thr, one, ipc1, lib, lib1) =
+            (tf.done(), ipc.done(), full.done(), thr.done(), one.done(), ipc1.done(), lib.done(), lib1.done());
         self.rates.push(RateResult {
             rate_hz: rate,
             full_over_library_floor_p99: full.latency.p99_us / lib.latency.p99_us,
@@ -501,6 +505,7 @@ impl Bench {
             ipc_floor_over_timer_floor_p99: ipc.latency.p99_us / tf.latency.p99_us,
             timer_floor: tf,
             ipc_floor: ipc,
+            ipc_floor_one_process: ipc1,
             full_loop: full,
             threads_loop: thr,
             full_loop_one_process: one,
@@ -552,7 +557,11 @@ impl Bench {
         let one_ratios = Ratios::of(one, floor_one, at_1khz(|r| r.one_process_over_library_floor_p99));
         let ipc_ratios =
             Ratios::of(ipc, floor, at_1khz(|r| r.ipc_floor.latency.p99_us / r.library_floor.latency.p99_us));
-        let ipc_one_ratios = Ratios::of(ipc_one, floor_one, None);
+        let ipc_one_ratios = Ratios::of(
+            ipc_one,
+            floor_one,
+            at_1khz(|r| r.ipc_floor_one_process.latency.p99_us / r.library_floor_one_process.latency.p99_us),
+        );
         let Some(first) = self.rates.first().cloned() else { bail!("--rate-hz names no rate") };
         Ok(BenchReport {
             full_over_library_floor_lockstep: full_ratios.lockstep,
@@ -847,6 +856,7 @@ pub fn write_plot(path: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
             ("full loop", &r.full_loop),
             ("threads", &r.threads_loop),
             ("one process", &r.full_loop_one_process),
+            ("IPC floor, one process", &r.ipc_floor_one_process),
         ] {
             let pts: Vec<(f64, f64)> = if m.hist.is_empty() {
                 Vec::new()

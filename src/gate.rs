@@ -126,7 +126,7 @@ fn compare_rows(baseline: &str, pct: f64, rows: Vec<Row>) -> Comparison {
 
 /// The bench figures a gate compares: each a ratio of two loops measured
 /// interleaved in one run.
-pub const BENCH_FIGURES: [(&str, Better); 12] = [
+pub const BENCH_FIGURES: [(&str, Better); 14] = [
     ("full_over_library_floor.lockstep", Better::Higher),
     ("full_over_library_floor.cpu", Better::Lower),
     ("full_over_library_floor.p99_1khz", Better::Lower),
@@ -135,8 +135,10 @@ pub const BENCH_FIGURES: [(&str, Better); 12] = [
     ("one_process_over_library_floor.p99_1khz", Better::Lower),
     ("ipc_floor_over_library_floor.lockstep", Better::Higher),
     ("ipc_floor_over_library_floor.cpu", Better::Lower),
+    ("ipc_floor_over_library_floor.p99_1khz", Better::Lower),
     ("ipc_floor_one_process_over_library_floor.lockstep", Better::Higher),
     ("ipc_floor_one_process_over_library_floor.cpu", Better::Lower),
+    ("ipc_floor_one_process_over_library_floor.p99_1khz", Better::Lower),
     ("full_over_ipc_floor_p99", Better::Lower),
     ("ipc_floor_over_timer_floor_p99", Better::Lower),
 ];

@@ -151,7 +151,7 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     for &rate in &a.rate_hz {
         bench.measure_rate(rate, &mut |round| {
             eprintln!(
-                "bench: {rate} Hz, round {}/{rounds}: timer floor, IPC floor, full loop, threads, one process, library floor",
+                "bench: {rate} Hz, round {}/{rounds}: timer floor, IPC floor, full loop, threads, one process, IPC floor with one process, library floor",
                 round + 1
             );
         })?;
@@ -213,6 +213,7 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         row("full loop", &r.full_loop);
         row("threads", &r.threads_loop);
         row("one process", &r.full_loop_one_process);
+        row("IPC floor, one proc.", &r.ipc_floor_one_process);
         row("library floor", &r.library_floor);
         row("lib. floor, one proc.", &r.library_floor_one_process);
         println!(

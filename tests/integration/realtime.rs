@@ -177,8 +177,18 @@ fn bench_passes_realtime_settings_to_its_runs() {
         assert_eq!(r["per_round_lockstep"][0].as_f64(), Some(rate / floor[0].as_f64().unwrap()), "{ratios}: {r}");
         assert_eq!(r["lockstep"], r["per_round_lockstep"][0], "{ratios}: {r}");
     }
-    assert!(j["ipc_floor_over_library_floor"]["p99_1khz"].as_f64().is_some_and(|x| x > 0.0));
-    assert!(j["ipc_floor_one_process_over_library_floor"]["p99_1khz"].is_null());
+    // The IPC floor at 1 kHz in both layouts: each p99 ratio is its runs'.
+    let r1k = &j["rates"][0];
+    assert_eq!(r1k["rate_hz"], 1000.0);
+    for (ipc, floor, ratios) in [
+        ("ipc_floor", "library_floor", "ipc_floor_over_library_floor"),
+        ("ipc_floor_one_process", "library_floor_one_process", "ipc_floor_one_process_over_library_floor"),
+    ] {
+        let (a, b) = (r1k[ipc]["p99_us"].as_f64().unwrap(), r1k[floor]["p99_us"].as_f64().unwrap());
+        assert!(a > 0.0 && b > 0.0, "{ipc}: {}", r1k[ipc]);
+        assert_eq!(j[ratios]["p99_1khz"].as_f64(), Some(a / b), "{ratios}: {}", j[ratios]);
+    }
+    assert!(d.join("runs/ipc-one-1000-0/summary.json").is_file(), "the one-process IPC floor ran in realtime");
     let run = read_json(&d.join("runs/full-1000-0/summary.json"));
     assert_eq!(run["realtime_settings"]["requested"]["timer_slack_ns"], 20000);
     assert_no_leftovers(&owned.folder(&d.join("runs/full-1000-0")));
