@@ -257,15 +257,17 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
     // One process is measured against the floor with one sail process. The
     // IPC floor rows are sailtow's own node code (trivial compute) against
     // the library's: what of the gap is not the dynamics and the law.
-    let targets = ["; target ≥ 0.95", "; target ≤ 1.10", " (target ≤ 1.10)"];
-    let node_code = ["", "", ""];
-    for (name, r, t) in [
-        ("full", &report.full_over_library_floor, targets),
-        ("one process", &report.one_process_over_library_floor, targets),
-        ("IPC floor", &report.ipc_floor_over_library_floor, node_code),
-        ("IPC floor, one process", &report.ipc_floor_one_process_over_library_floor, node_code),
+    for (name, r, node_code) in [
+        ("full", &report.full_over_library_floor, false),
+        ("one process", &report.one_process_over_library_floor, false),
+        ("IPC floor", &report.ipc_floor_over_library_floor, true),
+        ("IPC floor, one process", &report.ipc_floor_one_process_over_library_floor, true),
     ] {
-        let what = if t == node_code { " (sailtow's node code, no dynamics, no law)" } else { "" };
+        let (what, t) = if node_code {
+            (" (sailtow's node code, no dynamics, no law)", ["", "", ""])
+        } else {
+            ("", ["; target ≥ 0.95", "; target ≤ 1.10", " (target ≤ 1.10)"])
+        };
         println!(
             "  {name} / library floor{what}: lockstep {:.2} (rounds {}{}), cpu {:.2} (rounds {}{}), 1 kHz p99 {}{}",
             r.lockstep,

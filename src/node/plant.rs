@@ -515,6 +515,13 @@ impl PlantRun {
         }
     }
 
+    /// Score the tick [`Self::settle`] stepped, and put the histogram
+    /// values held so far into their intervals where half a list is taken.
+    fn score(&mut self) {
+        self.tick.score_pending(&mut self.files);
+        self.meas.flush_half_full();
+    }
+
     /// The final row (after a completed run, the controls at the final
     /// state, not applied; the last accepted command of a sail that did not
     /// answer), then stop the sails (STOP goes out in every case).
@@ -722,6 +729,7 @@ impl PlantRun {
         P::Clock: Clone,
     {
         let clock = port.clock().clone();
+        let realtime = pacing.period_ns().is_some();
         let flush_every_ns = o.flush_every_s.map(|s| (s * 1e9) as u64);
         let mut next_flush_ns = 0;
         while self.tick.k() < ticks_planned {
@@ -735,21 +743,18 @@ impl PlantRun {
                 return Ok(EndedBy::Interrupted);
             };
             let t_pub_ns = self.publish(port, &start)?;
-            // Lockstep: the last tick's score, now that this state is out.
-            self.tick.score_pending(&mut self.files);
-            if pacing.period_ns().is_none() {
-                self.meas.flush_half_full();
+            // Lockstep scores the last tick now that this state is out,
+            // while the sails compute; realtime scored it at once, since
+            // its wait for the slot is idle time.
+            if !realtime {
+                self.score();
             }
             if self.collect(port, pacing, t_pub_ns, o.loop_cfg.peer_timeout_s)? {
                 return Ok(EndedBy::Interrupted);
             }
             self.settle(o.trivial);
-            // Realtime: the wait for the next slot is idle time, so the
-            // tick is scored now; lockstep scores it once the next state
-            // is out, while the sails compute.
-            if pacing.period_ns().is_some() {
-                self.tick.score_pending(&mut self.files);
-                self.meas.flush_half_full();
+            if realtime {
+                self.score();
             }
             // Step 6: once a report period: an interval to the writer thread.
             // One clock read for the report and the flush (none for the
