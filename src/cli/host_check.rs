@@ -31,7 +31,12 @@ struct HostCheck {
     dev_shm_free_bytes: Option<u64>,
     /// Kernel threads of DAMON (data access monitoring) that are running.
     kdamonds_running: usize,
-    /// The cpuidle driver (`haltpoll` in a KVM guest that uses it).
+    /// The hypervisor this machine is a guest of, by its CPUID signature
+    /// ("KVM", "Microsoft Hv", ...; None: the CPU does not say it is
+    /// virtual, /proc/cpuinfo's `hypervisor` flag).
+    hypervisor: Option<String>,
+    /// The cpuidle driver (`haltpoll` in a KVM guest that uses it; None
+    /// or `none`: the kernel's default idle, HLT on x86).
     cpuidle_driver: Option<String>,
     /// How long an idle vCPU polls before it halts, with the haltpoll
     /// driver (`haltpoll.guest_halt_poll_ns`) [ns].
@@ -48,6 +53,34 @@ fn kdamonds_running() -> usize {
         .filter_map(|e| std::fs::read_to_string(e.path().join("comm")).ok())
         .filter(|c| c.starts_with("kdamond"))
         .count()
+}
+
+/// The hypervisor's name when the CPU says it is virtual (the
+/// `hypervisor` flag of /proc/cpuinfo): CPUID leaf 0x4000_0000's vendor
+/// signature, trimmed ("KVM", "Microsoft Hv", "VMwareVMware"), or
+/// "unnamed" when it gives none.
+fn hypervisor() -> Option<String> {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    let flagged =
+        cpuinfo.lines().filter(|l| l.starts_with("flags")).any(|l| l.split_whitespace().any(|f| f == "hypervisor"));
+    if !flagged {
+        return None;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: CPUID exists on every x86_64 CPU; leaf 0x4000_0000 is
+        // the hypervisor range, which a guest's CPU answers.
+        #[allow(unused_unsafe)]
+        let r = unsafe { std::arch::x86_64::__cpuid(0x4000_0000) };
+        let bytes: Vec<u8> = [r.ebx, r.ecx, r.edx].iter().flat_map(|w| w.to_le_bytes()).collect();
+        let name = String::from_utf8_lossy(&bytes).trim_matches(|c: char| c == '\0' || c.is_whitespace()).to_string();
+        // KVM's signature is "KVMKVMKVM\0\0\0".
+        let name = if name.starts_with("KVMKVMKVM") { "KVM".to_string() } else { name };
+        if !name.is_empty() && name.chars().all(|c| c.is_ascii_graphic() || c == ' ') {
+            return Some(name);
+        }
+    }
+    Some("unnamed".into())
 }
 
 fn read(p: &str) -> Option<String> {
@@ -121,6 +154,7 @@ fn gather() -> HostCheck {
         dev_shm_size_bytes: shm_size,
         dev_shm_free_bytes: shm_free,
         kdamonds_running: kdamonds_running(),
+        hypervisor: hypervisor(),
         cpuidle_driver: read("/sys/devices/system/cpu/cpuidle/current_driver"),
         guest_halt_poll_ns: read("/sys/module/haltpoll/parameters/guest_halt_poll_ns").and_then(|s| s.parse().ok()),
         notes: Vec::new(),
@@ -143,7 +177,10 @@ fn notes(h: &HostCheck) -> Vec<String> {
         );
     }
     match h.frequency_governor.as_deref() {
-        None => n.push("frequency governor not visible (a VM?): clock speed may vary under you".into()),
+        None => n.push(match &h.hypervisor {
+            Some(hv) => format!("frequency governor not visible (a {hv} guest): clock speed may vary under you"),
+            None => "frequency governor not visible: clock speed may vary under you".into(),
+        }),
         Some("performance") => {}
         Some(g) => n.push(format!("frequency governor '{g}': set 'performance' for steady latencies")),
     }
@@ -176,6 +213,12 @@ fn notes(h: &HostCheck) -> Vec<String> {
             )),
             None => {}
         }
+    } else if let Some(hv) = &h.hypervisor
+        && matches!(h.cpuidle_driver.as_deref(), None | Some("none"))
+    {
+        n.push(format!(
+            "no cpuidle driver in a {hv} guest: an idle CPU runs the kernel's default idle (HLT on x86), which leaves the guest for the hypervisor at once, so how soon a process woken on the other CPU runs is the host's (its halt polling), which this guest can neither see nor set; a lockstep tick pays it at every hand-over that crosses CPUs, and `sailtow bench --cpu-affinity 1` measures the loop without it"
+        ));
     }
     if h.dev_shm_free_bytes.is_some_and(|f| f < 16 << 20) {
         n.push("less than 16 MiB free in /dev/shm: iceoryx2 services may fail to be created".into());
@@ -210,6 +253,10 @@ fn print(h: &HostCheck) {
         h.dev_shm_free_bytes.unwrap_or(0) >> 20
     );
     println!("  memory monitoring    {} kdamond thread(s) running", h.kdamonds_running);
+    println!(
+        "  virtualization       {}",
+        h.hypervisor.as_ref().map_or("none the CPU reports".to_string(), |hv| format!("a {hv} guest"))
+    );
     match (&h.cpuidle_driver, h.guest_halt_poll_ns) {
         (Some(d), Some(ns)) if d == "haltpoll" => println!("  CPU idle             {d} (guest_halt_poll_ns {ns})"),
         (Some(d), _) => println!("  CPU idle             {d}"),

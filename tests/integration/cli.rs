@@ -442,6 +442,15 @@ fn host_check_reports_the_machine() {
     let never_polls = driver.as_deref() == Some("haltpoll") && poll_ns == Some(0);
     let noted = v["notes"].as_array().unwrap().iter().any(|n| n.as_str().unwrap().contains("never polls"));
     assert_eq!(noted, never_polls);
+    // A guest is one whose CPU says so (cpuinfo's `hypervisor` flag), and
+    // one without a cpuidle driver gets the note on the default idle.
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap();
+    let guest =
+        cpuinfo.lines().filter(|l| l.starts_with("flags")).any(|l| l.split_whitespace().any(|f| f == "hypervisor"));
+    assert_eq!(v["hypervisor"].is_string(), guest, "{}", v["hypervisor"]);
+    let default_idle = guest && matches!(driver.as_deref(), None | Some("none"));
+    let noted = v["notes"].as_array().unwrap().iter().any(|n| n.as_str().unwrap().contains("default idle"));
+    assert_eq!(noted, default_idle);
 }
 
 #[test]
