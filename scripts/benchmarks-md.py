@@ -121,6 +121,13 @@ if lk:
                  "between the same hosts (default scheduling)",
                  f"{lk['round_trip_over_floor_p99']:.2f} × (rounds: {rounds([r['round_trip_over_floor_p99'] for r in lk['rounds']], '{:.2f}')})",
                  verdict(lk["goal_met"])))
+    one = lk.get("one_process")
+    if one:
+        rows.append((f"across two hosts: link round-trip p99 ≤ {lk['goal_p99_ratio']} × a bare Zenoh ping-pong's, one sail process "
+                     "on the sail host, as the floor has one process answering (default scheduling)",
+                     f"{one['round_trip_over_floor_p99']:.2f} × (rounds: "
+                     f"{rounds([r['one_process']['round_trip_over_floor_p99'] for r in lk['rounds']], '{:.2f}')})",
+                     verdict(one["goal_met"])))
 else:
     rows.append(("across two hosts: link round-trip p99 ≤ 1.2 × a bare Zenoh ping-pong's", "not measured (bench --link needs root)",
                  verdict(False)))
@@ -264,6 +271,17 @@ if lk:
       f"{'met' if lk['goal_met'] else 'not met'}). The link delay δ, the round trip less the time the sail host held the "
       f"exchange (its sails' compute and its bridge), had p99s of {', '.join(f'{x:.0f}' for x in r_de)} µs: "
       f"{lk['delay_over_floor_p99']:.2f} × the floor.")
+    one = lk.get("one_process")
+    if one:
+        o_rt = [r["one_process"]["round_trip"]["p99_us"] for r in lk["rounds"]]
+        o_de = [r["one_process"]["link_delay"]["p99_us"] for r in lk["rounds"]]
+        w("")
+        w(f"Each round also ran the same loop with one sail process playing all {lk['sails']} sails on the sail host "
+          f"(`--set loop.sail_processes=one` on both halves, between the other two, so each round's order is mirrored the next): "
+          f"the floor's pongs come from one process too. Its round trip had p99s of {', '.join(f'{x:.0f}' for x in o_rt)} µs: "
+          f"{one['round_trip_over_floor_p99']:.2f} × the floor on the median of the rounds' ratios (goal ≤ {lk['goal_p99_ratio']}: "
+          f"{'met' if one['goal_met'] else 'not met'}), and its δ p99s of {', '.join(f'{x:.0f}' for x in o_de)} µs: "
+          f"{one['delay_over_floor_p99']:.2f} ×.")
     w("")
 w("## Where a tick's time goes")
 w("")

@@ -11,6 +11,11 @@
 //!   [`LINK_RATE_HZ`], the bench's scenario and `--set`s on both halves;
 //!   its figures are the plant host's bridge's (summary.json `link`):
 //!   `round_trip` T4 − T1 and `link_delay` δ = (T4 − T1) − (T3 − T2);
+//! - **the link with one sail process** (unless the scenario's
+//!   `loop.sail_processes` is already "one"): the same with one process
+//!   playing every sail on the sail host, as the floor has one process
+//!   answering every ping; it runs between the other two, so that a
+//!   round's order is the last one's mirrored;
 //! - **the floor**: `sailtow-bridge floor-pong` on the plant host and
 //!   `floor-ping` on the sail host, as many exchanges at the same rate: one
 //!   state-sized ping (1616 B), N control-sized pongs (104 B), the N-th
@@ -18,7 +23,8 @@
 //!   no scouting).
 //!
 //! The goal is the link's round-trip p99 within [`LINK_GOAL_P99_RATIO`] of
-//! the floor's: judged on the median of the rounds' ratios.
+//! the floor's: judged on the median of the rounds' ratios, for each
+//! layout.
 
 use crate::bench::{BenchConfig, median};
 use crate::load::BadScenario;
@@ -41,11 +47,9 @@ pub const LINK_GOAL_P99_RATIO: f64 = 1.2;
 const LOOP_PORT: u16 = 7447;
 const FLOOR_PORT: u16 = 7448;
 
-/// One round: the link's run and the floor, back to back.
+/// One run of the loop across the link, against its round's floor.
 #[derive(Debug, Clone, Serialize)]
-pub struct LinkRound {
-    /// Whether the link ran first this round.
-    pub link_first: bool,
+pub struct LinkRun {
     /// The run's folder.
     pub run_dir: PathBuf,
     /// The round trip on the link, T4 − T1 (plant host's clock, exact) [µs].
@@ -56,14 +60,53 @@ pub struct LinkRound {
     pub plant_round_trip: Percentiles,
     /// Ticks complete in time / ticks run.
     pub complete_fraction: f64,
+    /// round_trip p99 ÷ the round's floor_round_trip p99.
+    pub round_trip_over_floor_p99: f64,
+    /// link_delay p99 ÷ the round's floor_round_trip p99.
+    pub delay_over_floor_p99: f64,
+}
+
+/// One round: the link's run (the scenario's `loop.sail_processes` on the
+/// sail host), the same run with one sail process for every sail, and the
+/// floor, back to back.
+#[derive(Debug, Clone, Serialize)]
+pub struct LinkRound {
+    /// Whether the link ran first this round (then the one-process run,
+    /// then the floor; the other rounds the reverse order).
+    pub link_first: bool,
+    /// The link's run, with the scenario's process layout.
+    #[serde(flatten)]
+    pub link: LinkRun,
+    /// The same with one sail process playing every sail on the sail host,
+    /// as the floor has one process answering every pong (None: the
+    /// scenario's layout is already that).
+    pub one_process: Option<LinkRun>,
     /// The bare Zenoh ping-pong's round trip [µs].
     pub floor_round_trip: Percentiles,
     /// Ping-pongs whose N-th pong did not come within 100 ms.
     pub floor_lost: u64,
-    /// round_trip p99 ÷ floor_round_trip p99.
+}
+
+/// The medians over the rounds of one layout's ratios, and the verdict.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct LinkVerdict {
+    /// Median over the rounds of round_trip p99 ÷ floor p99.
     pub round_trip_over_floor_p99: f64,
-    /// link_delay p99 ÷ floor_round_trip p99.
+    /// Median over the rounds of link_delay p99 ÷ floor p99.
     pub delay_over_floor_p99: f64,
+    /// Whether the round-trip median meets the goal.
+    pub goal_met: bool,
+}
+
+impl LinkVerdict {
+    fn of<'a>(runs: impl Iterator<Item = &'a LinkRun> + Clone) -> Self {
+        let rt = median(runs.clone().map(|r| r.round_trip_over_floor_p99));
+        Self {
+            round_trip_over_floor_p99: rt,
+            delay_over_floor_p99: median(runs.map(|r| r.delay_over_floor_p99)),
+            goal_met: rt <= LINK_GOAL_P99_RATIO,
+        }
+    }
 }
 
 /// `bench --link`'s figures (bench JSON `link`).
@@ -75,16 +118,19 @@ pub struct LinkBench {
     pub ticks: u64,
     /// Sails, all on the sail host (the floor's pongs per ping).
     pub sails: usize,
+    /// The scenario's `loop.sail_processes` on the sail host ("each": a
+    /// process per sail; "one").
+    pub sail_processes: &'static str,
     /// Each round.
     pub rounds: Vec<LinkRound>,
-    /// Median over the rounds of round_trip p99 ÷ floor p99.
-    pub round_trip_over_floor_p99: f64,
-    /// Median over the rounds of link_delay p99 ÷ floor p99.
-    pub delay_over_floor_p99: f64,
+    /// The medians with the scenario's layout, and the verdict.
+    #[serde(flatten)]
+    pub verdict: LinkVerdict,
+    /// The same with one sail process on the sail host (None: the
+    /// scenario's layout is already that).
+    pub one_process: Option<LinkVerdict>,
     /// The goal on round_trip_over_floor_p99.
     pub goal_p99_ratio: f64,
-    /// Whether the median meets it.
-    pub goal_met: bool,
     /// The hosts, in words.
     pub hosts: String,
 }
@@ -123,37 +169,41 @@ pub fn measure(cfg: &BenchConfig, s: &Scenario, rounds: u32, ticks: u64) -> anyh
     let dir = abs(&dir)?;
     let hosts = TwoHosts::create("bench", &keep)?;
     let m = Measure { cfg, s, hosts: &hosts, exe: &exe, bridge: &bridge, dir: &dir, ticks };
+    let each = s.run_loop.sail_processes != crate::scenario::SailProcesses::One;
     let mut out = Vec::new();
     for round in 0..rounds {
         let link_first = round % 2 == 0;
         eprintln!(
             "bench: link, round {}/{rounds}: {}",
             round + 1,
-            if link_first {
-                "the loop across two hosts, then bare Zenoh"
-            } else {
-                "bare Zenoh, then the loop across two hosts"
+            match (link_first, each) {
+                (true, true) => "the loop across two hosts, the same with one sail process, then bare Zenoh",
+                (false, true) =>
+                    "bare Zenoh, the loop across two hosts with one sail process, then with the scenario's",
+                (true, false) => "the loop across two hosts, then bare Zenoh",
+                (false, false) => "bare Zenoh, then the loop across two hosts",
             }
         );
-        let (run, floor) = if link_first {
-            let r = m.link_run(round)?;
-            (r, m.floor(round)?)
+        let (run, one, floor) = if link_first {
+            let r = m.link_run(round, false)?;
+            let o = if each { Some(m.link_run(round, true)?) } else { None };
+            (r, o, m.floor(round)?)
         } else {
             let f = m.floor(round)?;
-            (m.link_run(round)?, f)
+            let o = if each { Some(m.link_run(round, true)?) } else { None };
+            (m.link_run(round, false)?, o, f)
         };
-        out.push(round_of(link_first, run, floor));
+        out.push(round_of(link_first, run, one, floor));
     }
     hosts.remove()?;
-    let rt = median(out.iter().map(|r| r.round_trip_over_floor_p99));
     Ok(LinkBench {
         rate_hz: LINK_RATE_HZ,
         ticks,
         sails: s.sail.count,
-        round_trip_over_floor_p99: rt,
-        delay_over_floor_p99: median(out.iter().map(|r| r.delay_over_floor_p99)),
+        sail_processes: if each { "each" } else { "one" },
+        verdict: LinkVerdict::of(out.iter().map(|r| &r.link)),
+        one_process: each.then(|| LinkVerdict::of(out.iter().filter_map(|r| r.one_process.as_ref()))),
         goal_p99_ratio: LINK_GOAL_P99_RATIO,
-        goal_met: rt <= LINK_GOAL_P99_RATIO,
         hosts: format!(
             "two network namespaces on this machine, {PLANT_ADDR} (plant) and {} (sails), joined by a veth pair; private /dev/shm and /tmp",
             crate::netns::SAIL_ADDR
@@ -176,17 +226,21 @@ struct FloorFigures {
     lost: u64,
 }
 
-fn round_of(link_first: bool, run: RunFigures, floor: FloorFigures) -> LinkRound {
+fn round_of(link_first: bool, run: RunFigures, one: Option<RunFigures>, floor: FloorFigures) -> LinkRound {
     let f = floor.round_trip.p99_us;
+    let judged = |r: RunFigures| LinkRun {
+        round_trip_over_floor_p99: r.round_trip.p99_us / f,
+        delay_over_floor_p99: r.link_delay.p99_us / f,
+        run_dir: r.run_dir,
+        round_trip: r.round_trip,
+        link_delay: r.link_delay,
+        plant_round_trip: r.plant_round_trip,
+        complete_fraction: r.complete_fraction,
+    };
     LinkRound {
         link_first,
-        round_trip_over_floor_p99: run.round_trip.p99_us / f,
-        delay_over_floor_p99: run.link_delay.p99_us / f,
-        run_dir: run.run_dir,
-        round_trip: run.round_trip,
-        link_delay: run.link_delay,
-        plant_round_trip: run.plant_round_trip,
-        complete_fraction: run.complete_fraction,
+        link: judged(run),
+        one_process: one.map(judged),
         floor_round_trip: floor.round_trip,
         floor_lost: floor.lost,
     }
@@ -203,11 +257,13 @@ struct Measure<'a> {
 }
 
 impl Measure<'_> {
-    /// The bench's scenario and `--set`s, and this measurement's.
-    fn scenario_args(&self, c: &mut Command) {
+    /// The bench's scenario and `--set`s, and this measurement's (with
+    /// `one_process`, one sail process for every sail).
+    fn scenario_args(&self, c: &mut Command, one_process: bool) {
         if let Some(p) = &self.cfg.scenario {
             c.arg(p);
         }
+        let layout = one_process.then(|| "loop.sail_processes=one".to_string());
         let mine = [
             "loop.mode=realtime".to_string(),
             format!("loop.rate_hz={LINK_RATE_HZ}"),
@@ -215,7 +271,7 @@ impl Measure<'_> {
             format!("loop.ticks={}", self.ticks),
             format!("run.duration_s={}", self.ticks as f64 * self.s.dynamics.dt_s),
         ];
-        for kv in self.cfg.set.iter().chain(&mine) {
+        for kv in self.cfg.set.iter().chain(&mine).chain(&layout) {
             c.args(["--set", kv]);
         }
     }
@@ -230,20 +286,21 @@ impl Measure<'_> {
         Ok(())
     }
 
-    fn link_run(&self, round: u32) -> anyhow::Result<RunFigures> {
+    fn link_run(&self, round: u32, one_process: bool) -> anyhow::Result<RunFigures> {
         let id = new_run_id();
-        let run_dir = self.dir.join(format!("loop-{round}"));
+        let name = if one_process { format!("loop-one-{round}") } else { format!("loop-{round}") };
+        let run_dir = self.dir.join(&name);
         let endpoint = format!("tcp/{PLANT_ADDR}:{LOOP_PORT}");
         let all: Vec<String> = (0..self.s.sail.count).map(|i| i.to_string()).collect();
         let mut p = self.hosts.command(Host::Plant, self.exe);
         p.args(["run", "--quiet", "--run-id", &id, "--out"]).arg(&run_dir);
         p.args(["--remote-sails", &all.join(","), "--listen", &endpoint]);
-        self.scenario_args(&mut p);
-        self.logged(&mut p, &format!("loop-{round}-plant"))?;
+        self.scenario_args(&mut p, one_process);
+        self.logged(&mut p, &format!("{name}-plant"))?;
         let mut q = self.hosts.command(Host::Sail, self.exe);
         q.args(["sails", "--connect", &endpoint, "--run-id", &id]);
-        self.scenario_args(&mut q);
-        self.logged(&mut q, &format!("loop-{round}-sails"))?;
+        self.scenario_args(&mut q, one_process);
+        self.logged(&mut q, &format!("{name}-sails"))?;
         let limit_s = self.ticks as f64 / LINK_RATE_HZ + 2.0 * self.s.run_loop.connect_timeout_s + 60.0;
         let plant = p.spawn().context("start sailtow run on the plant host")?;
         let sails = match q.spawn() {
@@ -259,7 +316,7 @@ impl Measure<'_> {
             if !st.success() {
                 bail!(
                     "bench --link: {what} in round {round} ended with {st}; see {}",
-                    self.dir.join(format!("loop-{round}-{log}.err")).display()
+                    self.dir.join(format!("{name}-{log}.err")).display()
                 );
             }
         }

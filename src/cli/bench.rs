@@ -286,33 +286,47 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
     }
 }
 
-/// The `--link` table: each round's link against its floor.
+/// The `--link` table: each round's link against its floor (and the same
+/// with one sail process on the sail host, on the line below its round).
 fn print_link(l: &crate::bench::link::LinkBench) {
+    let layout = if l.sail_processes == "one" { "in one process" } else { "a process each" };
     println!(
-        "across two hosts ({}): {} Hz, {} ticks per round, {} sails on the sail host\n  round  first   link round trip p50/p99   link delay δ p50/p99   bare Zenoh p50/p99   rt p99 ÷ floor  δ p99 ÷ floor  complete",
+        "across two hosts ({}): {} Hz, {} ticks per round, {} sails on the sail host ({layout})\n  round  first   link round trip p50/p99   link delay δ p50/p99   bare Zenoh p50/p99   rt p99 ÷ floor  δ p99 ÷ floor  complete",
         l.hosts, l.rate_hz, l.ticks, l.sails
     );
-    for (k, r) in l.rounds.iter().enumerate() {
+    let row = |round: &str, first: &str, r: &crate::bench::link::LinkRun, floor: &crate::measure::Percentiles| {
         println!(
             "  {:>5}  {:<6} {:>11.1} / {:>9.1} {:>11.1} / {:>8.1} {:>9.1} / {:>8.1} {:>15.2} {:>14.2} {:>8.2}%",
-            k + 1,
-            if r.link_first { "link" } else { "floor" },
+            round,
+            first,
             r.round_trip.p50_us,
             r.round_trip.p99_us,
             r.link_delay.p50_us,
             r.link_delay.p99_us,
-            r.floor_round_trip.p50_us,
-            r.floor_round_trip.p99_us,
+            floor.p50_us,
+            floor.p99_us,
             r.round_trip_over_floor_p99,
             r.delay_over_floor_p99,
             100.0 * r.complete_fraction
         );
+    };
+    for (k, r) in l.rounds.iter().enumerate() {
+        row(&(k + 1).to_string(), if r.link_first { "link" } else { "floor" }, &r.link, &r.floor_round_trip);
+        if let Some(one) = &r.one_process {
+            row("", "1 proc", one, &r.floor_round_trip);
+        }
     }
-    println!(
-        "  median: link round trip p99 ÷ bare Zenoh p99 = {:.2} (goal ≤ {}: {}); δ p99 ÷ bare Zenoh p99 = {:.2}",
-        l.round_trip_over_floor_p99,
-        l.goal_p99_ratio,
-        if l.goal_met { "met" } else { "not met" },
-        l.delay_over_floor_p99
-    );
+    let verdict = |what: &str, v: &crate::bench::link::LinkVerdict| {
+        println!(
+            "  median{what}: link round trip p99 ÷ bare Zenoh p99 = {:.2} (goal ≤ {}: {}); δ p99 ÷ bare Zenoh p99 = {:.2}",
+            v.round_trip_over_floor_p99,
+            l.goal_p99_ratio,
+            if v.goal_met { "met" } else { "not met" },
+            v.delay_over_floor_p99
+        );
+    };
+    verdict("", &l.verdict);
+    if let Some(one) = &l.one_process {
+        verdict(", one sail process on the sail host", one);
+    }
 }

@@ -88,6 +88,16 @@ pub fn run(a: &SailsArgs) -> anyhow::Result<()> {
         args.extend(["--sail".into(), list(g)]);
         procs.push((crate::node::sail::sails_label(g), Some(spawn(&exe, &args)?)));
     }
+    if !procs.is_empty() {
+        let names: Vec<&str> = procs.iter().map(|(n, _)| n.as_str()).collect();
+        let plural = if procs.len() == 1 { "" } else { "es" };
+        eprintln!(
+            "sailtow sails: run {}: {} sail process{plural} on this host ({})",
+            a.run_id,
+            procs.len(),
+            names.join(", ")
+        );
+    }
     if !external.is_empty() {
         let mut tail: Vec<String> = a.input.set.iter().flat_map(|o| ["--set".to_owned(), sh_quote(o)]).collect();
         tail.extend(["--run-id".to_owned(), sh_quote(&a.run_id)]);

@@ -333,29 +333,51 @@ fn bench_link_measures_the_loop_across_two_hosts_against_bare_zenoh_interleaved(
     let l = &read_json(&json)["link"];
     assert_eq!(l["ticks"], 300, "{l}");
     assert_eq!((l["rate_hz"].as_f64(), l["sails"].as_u64()), (Some(1000.0), Some(2)));
+    assert_eq!(l["sail_processes"], "each", "{l}");
     let rounds = l["rounds"].as_array().unwrap();
     assert_eq!(rounds.iter().map(|r| r["link_first"].as_bool().unwrap()).collect::<Vec<_>>(), [true, false]);
-    let mut ratios = Vec::new();
+    // Each round judges the scenario's layout (a process per sail) and one
+    // sail process for both, each against the round's floor.
+    let mut ratios = [Vec::new(), Vec::new()];
     for r in rounds {
-        let p99 = |k: &str| r[k]["p99_us"].as_f64().unwrap();
+        let floor_p99 = r["floor_round_trip"]["p99_us"].as_f64().unwrap();
         // Every ping-pong is in the floor's histogram or counted lost.
         assert_eq!(r["floor_round_trip"]["count"].as_u64().unwrap() + r["floor_lost"].as_u64().unwrap(), 300, "{r}");
-        assert!(r["round_trip"]["count"].as_u64().unwrap() > 0, "{r}");
-        assert!(p99("link_delay") <= p99("round_trip"), "δ is the round trip less the sail host's hold: {r}");
-        let rt = p99("round_trip") / p99("floor_round_trip");
-        assert_eq!(r["round_trip_over_floor_p99"].as_f64(), Some(rt), "{r}");
-        assert_eq!(r["delay_over_floor_p99"].as_f64(), Some(p99("link_delay") / p99("floor_round_trip")), "{r}");
-        // The run's own summary says the same.
-        let s = read_json(&Path::new(r["run_dir"].as_str().unwrap()).join("summary.json"));
-        assert_eq!(s["link"]["round_trip"]["p99_us"].as_f64(), Some(p99("round_trip")));
-        assert_eq!(s["counts"]["ticks"], 300);
-        ratios.push(rt);
+        for (k, (run, processes)) in [(r, 2), (&r["one_process"], 1)].into_iter().enumerate() {
+            let p99 = |k: &str| run[k]["p99_us"].as_f64().unwrap();
+            assert!(run["round_trip"]["count"].as_u64().unwrap() > 0, "{r}");
+            assert!(p99("link_delay") <= p99("round_trip"), "δ is the round trip less the sail host's hold: {r}");
+            let rt = p99("round_trip") / floor_p99;
+            assert_eq!(run["round_trip_over_floor_p99"].as_f64(), Some(rt), "{r}");
+            assert_eq!(run["delay_over_floor_p99"].as_f64(), Some(p99("link_delay") / floor_p99), "{r}");
+            // The run's own summary says the same.
+            let dir = Path::new(run["run_dir"].as_str().unwrap());
+            let s = read_json(&dir.join("summary.json"));
+            assert_eq!(s["link"]["round_trip"]["p99_us"].as_f64(), Some(p99("round_trip")));
+            assert_eq!(s["counts"]["ticks"], 300);
+            // The sail host ran the layout asked for.
+            let name = dir.file_name().unwrap().to_str().unwrap();
+            let log = std::fs::read_to_string(dir.with_file_name(format!("{name}-sails.err"))).unwrap();
+            let said = if processes == 1 {
+                "1 sail process on this host (sails 0–1)"
+            } else {
+                "2 sail processes on this host (sail 0, sail 1)"
+            };
+            assert!(log.contains(said), "{log}");
+            ratios[k].push(rt);
+        }
     }
-    let median = f64::midpoint(ratios[0], ratios[1]);
-    assert_eq!(l["round_trip_over_floor_p99"].as_f64(), Some(median), "{l}");
-    assert_eq!(l["goal_met"].as_bool(), Some(median <= 1.2), "{l}");
+    for (v, r) in [(l, &ratios[0]), (&l["one_process"], &ratios[1])] {
+        let median = f64::midpoint(r[0], r[1]);
+        assert_eq!(v["round_trip_over_floor_p99"].as_f64(), Some(median), "{l}");
+        assert_eq!(v["goal_met"].as_bool(), Some(median <= 1.2), "{l}");
+    }
     assert!(out.contains("across two hosts") && out.contains("bare Zenoh p99"), "{out}");
-    assert!(err.contains("bench: link, round 2/2: bare Zenoh, then the loop across two hosts"), "{err}");
+    assert!(out.contains("median, one sail process on the sail host: link round trip p99"), "{out}");
+    assert!(
+        err.contains("bench: link, round 2/2: bare Zenoh, the loop across two hosts with one sail process, then with the scenario's"),
+        "{err}"
+    );
     // The hosts are gone.
     let ns = Command::new("ip").args(["netns", "list"]).output().unwrap();
     let ns = String::from_utf8_lossy(&ns.stdout);
