@@ -247,7 +247,7 @@ for r in reading:
 for label, key, flags in benches:
     w(f"## The loop against its floors: {label}")
     w("")
-    w(f"`target/release/sailtow bench --rate-hz 1000,10000 --duration-s {dur} --rounds 2 --lockstep-ticks 50000"
+    w(f"`target/release/sailtow bench --rate-hz 1000,10000 --duration-s {dur} --rounds {b[key]['rounds']} --lockstep-ticks {b[key]['lockstep']['ticks']}"
       + (f" {flags}" if flags else "") + f" --json target/bench/{key}.json --plot docs/img/{key}.svg`")
     w("")
     w("```text")
