@@ -26,7 +26,14 @@ def run(d, sets):
          f"{c['ticks']} ticks, {s['scenario']['loop']['mode']} at {s['scenario']['loop']['rate_hz']:g} Hz):", "",
          "| figure | p50 / p99 / max [µs] |", "|---|---|"]
     t += [f"| {a} | {b} |" for a, b in rows]
+    lp = s["scenario"]["loop"]
+    deadline_us = lp["deadline_fraction"] * 1e6 / lp["rate_hz"]
+    over = s["round_trip"]["p50_us"] > deadline_us
     t += ["",
+          f"The deadline is {deadline_us:.0f} µs after each tick's slot (`loop.deadline_fraction = {lp['deadline_fraction']:g}` "
+          f"at {lp['rate_hz']:g} Hz); the plant's round trip across the link (the last row) had a median of "
+          f"{s['round_trip']['p50_us']:.0f} µs, " + ("longer than that, so most ticks miss it: a remote sail on this machine "
+          "needs a longer period or deadline." if over else "within it.") + " "
           f"Clock offset (sail − plant): {o['offset_ns'] / 1e3:.1f} ± {o['offset_uncertainty_ns'] / 1e3:.1f} µs over "
           f"{o['windows']} windows of {o['window_s']:g} s (drift {o['drift_ppm']:.2f} ppm); the true offset is 0 (one "
           f"machine's clock). One-way figures {'trusted' if l['one_way_trusted'] else 'not trusted'}: {l['one_way_why']}. "

@@ -118,9 +118,8 @@ pub struct LinkBench {
     pub ticks: u64,
     /// Sails, all on the sail host (the floor's pongs per ping).
     pub sails: usize,
-    /// The scenario's `loop.sail_processes` on the sail host ("each": a
-    /// process per sail; "one").
-    pub sail_processes: &'static str,
+    /// The scenario's `loop.sail_processes` on the sail host.
+    pub sail_processes: crate::scenario::SailProcesses,
     /// Each round.
     pub rounds: Vec<LinkRound>,
     /// The medians with the scenario's layout, and the verdict.
@@ -200,7 +199,7 @@ pub fn measure(cfg: &BenchConfig, s: &Scenario, rounds: u32, ticks: u64) -> anyh
         rate_hz: LINK_RATE_HZ,
         ticks,
         sails: s.sail.count,
-        sail_processes: if each { "each" } else { "one" },
+        sail_processes: s.run_loop.sail_processes,
         verdict: LinkVerdict::of(out.iter().map(|r| &r.link)),
         one_process: each.then(|| LinkVerdict::of(out.iter().filter_map(|r| r.one_process.as_ref()))),
         goal_p99_ratio: LINK_GOAL_P99_RATIO,

@@ -289,7 +289,10 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
 /// The `--link` table: each round's link against its floor (and the same
 /// with one sail process on the sail host, on the line below its round).
 fn print_link(l: &crate::bench::link::LinkBench) {
-    let layout = if l.sail_processes == "one" { "in one process" } else { "a process each" };
+    let layout = match l.sail_processes {
+        crate::scenario::SailProcesses::One => "in one process",
+        crate::scenario::SailProcesses::PerSail => "a process each",
+    };
     println!(
         "across two hosts ({}): {} Hz, {} ticks per round, {} sails on the sail host ({layout})\n  round  first   link round trip p50/p99   link delay δ p50/p99   bare Zenoh p50/p99   rt p99 ÷ floor  δ p99 ÷ floor  complete",
         l.hosts, l.rate_hz, l.ticks, l.sails

@@ -333,7 +333,7 @@ fn bench_link_measures_the_loop_across_two_hosts_against_bare_zenoh_interleaved(
     let l = &read_json(&json)["link"];
     assert_eq!(l["ticks"], 300, "{l}");
     assert_eq!((l["rate_hz"].as_f64(), l["sails"].as_u64()), (Some(1000.0), Some(2)));
-    assert_eq!(l["sail_processes"], "each", "{l}");
+    assert_eq!(l["sail_processes"], "per_sail", "{l}");
     let rounds = l["rounds"].as_array().unwrap();
     assert_eq!(rounds.iter().map(|r| r["link_first"].as_bool().unwrap()).collect::<Vec<_>>(), [true, false]);
     // Each round judges the scenario's layout (a process per sail) and one
