@@ -185,6 +185,31 @@ for key, label in (("bench", "the default scheduling"), ("bench-one-cpu", "every
     sentence = node_code(b[key], label)
     if sentence:
         reading.append(sentence)
+
+
+def compute_room(bb, label):
+    # The pure core's compute per tick and the best ratios it leaves any node code.
+    c = bb.get("compute")
+    if not c:
+        return None
+    bn, b1 = c["bound"], c["bound_one_process"]
+
+    def reach(bd):
+        out = [w for w, o in (("lockstep", bd["lockstep_at_most"] < 0.95),
+                              ("CPU", bd["cpu_at_least"] is not None and bd["cpu_at_least"] > 1.10)) if o]
+        return ("within reach of both targets" if not out
+                else f"beyond the {' and '.join(out)} target{'s' if len(out) > 1 else ''} whatever the node code")
+    return (f"With {label}, the pure core's compute per lockstep tick, timed warm in the bench's own process after each "
+            f"round's loops, was {c['step_us']:.2f} µs for the plant's step of all sails (rounds: {rounds(c['per_round_step_us'], '{:.2f}')}), "
+            f"and {c['law_one_process_us']:.2f} µs for the law of all sails in one process, {c['law_per_sail_us']:.2f} µs with a process per sail. "
+            f"The library floor does neither; added to its figures, the compute leaves any node code at best a lockstep ratio of "
+            f"{bn['lockstep_at_most']:.3f} and a CPU ratio of {f2(bn['cpu_at_least'])} with 6 sail processes "
+            f"({reach(bn)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one ({reach(b1)}).")
+
+
+sentence = compute_room(b["bench"], "the default scheduling")
+if sentence:
+    reading.append(sentence)
 best = max(layouts, key=lambda r: r["realtime_10khz"]["complete_fraction"])
 reading.append(
     "Of the four layouts in [Where a tick's time goes](#where-a-ticks-time-goes), the one with the most complete "

@@ -25,6 +25,7 @@ use hdrhistogram::Histogram;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
+pub mod compute;
 pub mod link;
 
 /// What to measure.
@@ -309,6 +310,11 @@ pub struct BenchReport {
     /// The same with one controller process (no 1 kHz figure: the IPC
     /// floor runs at 1 kHz with N sail processes only).
     pub ipc_floor_one_process_over_library_floor: Ratios,
+    /// The pure core's compute per lockstep tick (the plant's step, the
+    /// law), timed in this process after each round's lockstep loops, and
+    /// from it the best ratios against the library floor any node code
+    /// could reach.
+    pub compute: compute::Compute,
     /// The loop across two hosts against a bare Zenoh ping-pong between
     /// them (`--link`; None: not asked for).
     pub link: Option<link::LinkBench>,
@@ -521,6 +527,9 @@ impl Bench {
     pub fn finish(self) -> anyhow::Result<BenchReport> {
         let n = self.cfg.lockstep_ticks;
         let mut samples: [Vec<Steady>; LockLoop::ALL.len()] = Default::default();
+        let setup = Setup::from_scenario(&self.s);
+        let compute_ticks = (n as usize).clamp(1, 20_000);
+        let mut compute_rounds = Vec::new();
         for round in 0..self.rounds() {
             // Interleaved, the order turned each round so that no loop
             // always runs first or after the same neighbour.
@@ -528,6 +537,7 @@ impl Bench {
                 let which = LockLoop::ALL[(k + round as usize) % LockLoop::ALL.len()];
                 samples[which as usize].push(self.steady(which, round, n)?);
             }
+            compute_rounds.push(compute::measure(&setup, compute_ticks));
         }
         let [full, threads, one, floor, floor_one, ipc, ipc_one] = &samples;
         let sys = self.syscalls(&self.cfg.dir.join("perf"))?;
@@ -562,8 +572,16 @@ impl Bench {
             floor_one,
             at_1khz(|r| r.ipc_floor_one_process.latency.p99_us / r.library_floor_one_process.latency.p99_us),
         );
+        let compute = compute::Compute::of(
+            &compute_rounds,
+            compute_ticks.max(compute::STEPS_PER_PLANT),
+            self.s.sail.count,
+            &lib.per_tick,
+            &lib.one_process,
+        );
         let Some(first) = self.rates.first().cloned() else { bail!("--rate-hz names no rate") };
         Ok(BenchReport {
+            compute,
             full_over_library_floor_lockstep: full_ratios.lockstep,
             full_over_library_floor_cpu: full_ratios.cpu,
             full_over_library_floor_p99_1khz: full_ratios.p99_1khz,

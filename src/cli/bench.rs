@@ -280,6 +280,33 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
             t[2],
         );
     }
+    let c = &report.compute;
+    println!(
+        "  compute per tick (the pure core, timed warm in this process, {} ticks after each round's loops): plant step {:.2} µs (rounds {}), law {:.2} µs with one sail process (rounds {}), {:.2} µs with a process per sail (rounds {})",
+        c.ticks,
+        c.step_us,
+        list(&c.per_round_step_us),
+        c.law_one_process_us,
+        list(&c.per_round_law_one_process_us),
+        c.law_per_sail_us,
+        list(&c.per_round_law_per_sail_us)
+    );
+    for (name, b) in [("a process per sail", &c.bound), ("one sail process", &c.bound_one_process)] {
+        let beyond: Vec<&str> = [(b.lockstep_at_most < 0.95, "lockstep"), (b.cpu_at_least > 1.10, "cpu")]
+            .into_iter()
+            .filter_map(|(out, what)| out.then_some(what))
+            .collect();
+        println!(
+            "  best any node code could reach with {name} (the library floor plus the compute): lockstep {:.3}, cpu {:.3}{}",
+            b.lockstep_at_most,
+            b.cpu_at_least,
+            if beyond.is_empty() {
+                String::new()
+            } else {
+                format!(" ({} target out of reach here: it leaves the compute no room)", beyond.join(" and "))
+            }
+        );
+    }
     println!("  syscalls: {} (not counted for the IPC floor)", report.library_floor.perf);
     if let Some(l) = &report.link {
         print_link(l);

@@ -1,0 +1,189 @@
+//! The pure core's compute in one lockstep tick of the full loop, timed
+//! warm in the bench's own process: the plant's step of every sail and the
+//! law of every sail. The library's floor does neither, so whatever
+//! sailtow's node code costs, the full loop costs at least the floor plus
+//! this. From it, the best ratios against the floor that any node code
+//! could reach ([`Bound`]): if a target lies beyond them, the target asks
+//! the compute to be free, and no change to the loop can meet it.
+
+use crate::bench::{PerTick, median};
+use crate::clock::monotonic_ns;
+use crate::control::Controller;
+use crate::model::SailState;
+use crate::sim::{Plant, Setup};
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::hint::black_box;
+
+/// Steps of one plant before a fresh one (the controls are held, so that
+/// no plant drifts far from its start).
+pub const STEPS_PER_PLANT: usize = 500;
+
+/// One round's timing, each the mean over `ticks` ticks [µs per tick].
+#[derive(Debug, Clone, Copy)]
+pub struct Round {
+    step_us: f64,
+    law_one_process_us: f64,
+    law_per_sail_us: f64,
+}
+
+/// Time the compute of `ticks` lockstep ticks of `setup` (at least one
+/// plant's worth): the plant's step (its dynamics and integrator, the
+/// controls held), the law of every sail with its context evaluated once
+/// (one sail process plays them all) and once per sail (a process per
+/// sail, each of which evaluates its own).
+#[must_use]
+pub fn measure(setup: &Setup, ticks: usize) -> Round {
+    let ticks = ticks.max(STEPS_PER_PLANT);
+    let c = &setup.controller;
+    let n = setup.initial.len();
+    let mut ctrl = vec![Vector3::zeros(); n];
+    c.control_all(0.0, &setup.initial, &mut ctrl);
+    let mut step_ns = 0;
+    let mut done = 0;
+    let mut last: Vec<SailState> = setup.initial.clone();
+    let mut t_s = 0.0;
+    while done < ticks {
+        let mut plant = Plant::new(setup.dynamics, &setup.initial, setup.dt_s);
+        let k = STEPS_PER_PLANT.min(ticks - done);
+        let t0 = monotonic_ns();
+        for _ in 0..k {
+            plant.step_held(black_box(&ctrl));
+        }
+        step_ns += monotonic_ns() - t0;
+        done += k;
+        last.copy_from_slice(plant.states());
+        t_s = plant.t_s();
+    }
+    let t0 = monotonic_ns();
+    for _ in 0..ticks {
+        let ctx = c.context(black_box(t_s));
+        for i in 0..n {
+            black_box(c.control(&ctx, i, black_box(&last)));
+        }
+    }
+    let one_ns = monotonic_ns() - t0;
+    let t0 = monotonic_ns();
+    for _ in 0..ticks {
+        for i in 0..n {
+            let ctx = c.context(black_box(t_s));
+            black_box(c.control(&ctx, i, black_box(&last)));
+        }
+    }
+    let per_sail_ns = monotonic_ns() - t0;
+    let us = |ns: u64| ns as f64 / 1e3 / ticks as f64;
+    Round { step_us: us(step_ns), law_one_process_us: us(one_ns), law_per_sail_us: us(per_sail_ns) }
+}
+
+/// The best full ÷ library floor ratios any node code could reach in one
+/// layout, with the compute of [`Compute`] and the floor's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct Bound {
+    /// Lockstep ticks/s at most: the floor's tick period plus the compute
+    /// that lies on the loop's path (the plant's step and the slowest
+    /// sail process's law: a state needs the last control, the next state
+    /// the step), against the floor's period.
+    pub lockstep_at_most: f64,
+    /// CPU per tick at least: the floor's CPU plus every process's
+    /// compute (the step and the law of every sail), against the floor's.
+    pub cpu_at_least: f64,
+}
+
+impl Bound {
+    fn of(floor: &PerTick, on_path_us: f64, total_us: f64) -> Self {
+        let period_us = 1e6 / floor.lockstep_ticks_per_s;
+        Self {
+            lockstep_at_most: period_us / (period_us + on_path_us),
+            cpu_at_least: (floor.cpu_us_per_tick + total_us) / floor.cpu_us_per_tick,
+        }
+    }
+}
+
+/// The compute of one lockstep tick of the full loop (bench JSON
+/// `compute`): medians over the rounds, each round timed after that
+/// round's lockstep loops [µs per tick].
+#[derive(Debug, Clone, Serialize)]
+pub struct Compute {
+    /// Ticks timed per round.
+    pub ticks: usize,
+    /// The plant's step of every sail (`dynamics.model`, RK4, the controls
+    /// held over the step).
+    pub step_us: f64,
+    /// The law of every sail, its context once: one sail process.
+    pub law_one_process_us: f64,
+    /// The law of every sail, its context once per sail: a process each.
+    pub law_per_sail_us: f64,
+    /// Each round's step.
+    pub per_round_step_us: Vec<f64>,
+    /// Each round's law, one sail process.
+    pub per_round_law_one_process_us: Vec<f64>,
+    /// Each round's law, a process per sail.
+    pub per_round_law_per_sail_us: Vec<f64>,
+    /// The best ratios against the library floor with a process per sail.
+    pub bound: Bound,
+    /// The same with one sail process for every sail.
+    pub bound_one_process: Bound,
+}
+
+impl Compute {
+    /// From the rounds and the library floor's figures in both layouts
+    /// (`sails`: how many the law served).
+    #[must_use]
+    pub fn of(rounds: &[Round], ticks: usize, sails: usize, floor: &PerTick, floor_one: &PerTick) -> Self {
+        let m = |f: fn(&Round) -> f64| median(rounds.iter().map(f));
+        let (step, one, per_sail) = (m(|r| r.step_us), m(|r| r.law_one_process_us), m(|r| r.law_per_sail_us));
+        let one_sail = per_sail / sails.max(1) as f64;
+        Self {
+            ticks,
+            step_us: step,
+            law_one_process_us: one,
+            law_per_sail_us: per_sail,
+            per_round_step_us: rounds.iter().map(|r| r.step_us).collect(),
+            per_round_law_one_process_us: rounds.iter().map(|r| r.law_one_process_us).collect(),
+            per_round_law_per_sail_us: rounds.iter().map(|r| r.law_per_sail_us).collect(),
+            bound: Bound::of(floor, step + one_sail, step + per_sail),
+            bound_one_process: Bound::of(floor_one, step + one, step + one),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn per_tick(ticks_per_s: f64, cpu_us: f64) -> PerTick {
+        PerTick {
+            lockstep_ticks_per_s: ticks_per_s,
+            cpu_us_per_tick: cpu_us,
+            ctx_switches_per_tick: 2.0,
+            syscalls_per_tick: None,
+            per_round_ticks_per_s: vec![ticks_per_s],
+            per_round_cpu_us_per_tick: vec![cpu_us],
+        }
+    }
+
+    #[test]
+    fn the_bounds_add_the_compute_to_the_floor() {
+        let r = |s, o, p| Round { step_us: s, law_one_process_us: o, law_per_sail_us: p };
+        let rounds = [r(2.0, 0.2, 0.6), r(3.0, 0.4, 1.2), r(2.5, 0.3, 0.9)];
+        // 20000 ticks/s: a 50 µs period; 100 µs of CPU (6 processes), 25 µs (one).
+        let c = Compute::of(&rounds, 1000, 6, &per_tick(20_000.0, 100.0), &per_tick(40_000.0, 25.0));
+        assert_eq!((c.step_us, c.law_one_process_us, c.law_per_sail_us), (2.5, 0.3, 0.9));
+        assert_eq!(c.per_round_step_us, [2.0, 3.0, 2.5]);
+        // On the path: the step and one sail's law (0.9 / 6 = 0.15 µs).
+        assert_eq!(c.bound.lockstep_at_most, 50.0 / (50.0 + 2.5 + 0.9 / 6.0));
+        assert_eq!(c.bound.cpu_at_least, (100.0 + 2.5 + 0.9) / 100.0);
+        // One process: a 25 µs period; the step and the whole law.
+        assert_eq!(c.bound_one_process.lockstep_at_most, 25.0 / (25.0 + 2.5 + 0.3));
+        assert_eq!(c.bound_one_process.cpu_at_least, (25.0 + 2.5 + 0.3) / 25.0);
+    }
+
+    #[test]
+    fn the_compute_of_the_default_scenario_is_timed_for_every_part() {
+        let s = crate::load::load_scenario(None, &[]).unwrap();
+        let setup = Setup::from_scenario(&s);
+        let r = measure(&setup, 10);
+        // At least one plant's worth of steps was timed, each part took time.
+        assert!(r.step_us > 0.0 && r.law_one_process_us > 0.0 && r.law_per_sail_us > 0.0, "{r:?}");
+    }
+}
