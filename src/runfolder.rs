@@ -469,20 +469,23 @@ pub fn write_tick_header(w: &mut impl Write) -> Result<(), FileError> {
 /// # Errors
 /// Write errors.
 pub fn write_tick_row(w: &mut impl Write, r: &TickRow) -> std::io::Result<()> {
-    let opt = |v: Option<u64>| v.map_or(String::new(), |x| x.to_string());
-    let late: Vec<String> = (0..64).filter(|j| r.late_sails & (1 << j) != 0).map(|j: u32| j.to_string()).collect();
-    writeln!(
+    write!(
         w,
-        "{},{},{},{},{},{},{},{}",
+        "{},{},{},{},{},{},{},",
         r.tick,
-        opt(r.scheduled_ns),
+        Blank(r.scheduled_ns),
         r.published_ns,
-        opt(r.deadline_ns),
-        opt(r.last_sent_ns),
-        opt(r.all_seen_ns),
+        Blank(r.deadline_ns),
+        Blank(r.last_sent_ns),
+        Blank(r.all_seen_ns),
         u8::from(r.complete),
-        late.join(";")
-    )
+    )?;
+    let mut sep = "";
+    for j in (0..64).filter(|j| r.late_sails & (1 << j) != 0) {
+        write!(w, "{sep}{j}")?;
+        sep = ";";
+    }
+    writeln!(w)
 }
 
 /// Facts about the host that shape the figures.
@@ -854,6 +857,38 @@ pub fn read_late_rows(path: &Path) -> Result<Vec<(u64, usize)>, FileError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tick_row_leaves_never_empty_and_lists_the_late_sails() {
+        let mut row = TickRow {
+            tick: 7,
+            scheduled_ns: Some(100),
+            published_ns: 120,
+            deadline_ns: Some(600),
+            last_sent_ns: Some(550),
+            all_seen_ns: Some(580),
+            complete: true,
+            late_sails: 0,
+        };
+        let text = |r: &TickRow| {
+            let mut w = Vec::new();
+            write_tick_row(&mut w, r).unwrap();
+            String::from_utf8(w).unwrap()
+        };
+        assert_eq!(text(&row), "7,100,120,600,550,580,1,\n");
+        row = TickRow {
+            scheduled_ns: None,
+            deadline_ns: None,
+            last_sent_ns: None,
+            all_seen_ns: None,
+            complete: false,
+            late_sails: (1 << 0) | (1 << 3) | (1 << 63),
+            ..row
+        };
+        assert_eq!(text(&row), "7,,120,,,,0,0;3;63\n");
+        // The header names the same eight fields.
+        assert_eq!(TICKS_HEADER.split(',').count(), 8);
+    }
 
     #[test]
     fn ended_by_is_written_under_the_name_it_prints_and_each_plant_error_has_one() {

@@ -14,7 +14,8 @@
 //!   and each such control `lost`; every late control is either `stale`
 //!   (it came after its tick was decided) or `lost`, exactly;
 //! - with the tick log on, each tick's row goes to `ticks.csv` on a
-//!   writer thread once its controls are all in or it leaves the window.
+//!   writer thread once its controls are all in or it leaves the window;
+//!   the writer takes the rows in batches, so a row wakes nobody.
 //!
 //! Nothing here allocates per tick: the window and the row channel are
 //! made once.
@@ -23,7 +24,7 @@ use super::report::Meas;
 use crate::msg::SailControl;
 use crate::runfolder::{FileError, TickRow, write_tick_row};
 use crate::tick::Counts;
-use crossbeam_channel::{Receiver, Sender, bounded};
+use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
 use std::path::Path;
 
 /// Ticks kept in flight: a control later than this many ticks is
@@ -33,6 +34,10 @@ pub const WINDOW: usize = 4096;
 /// Rows buffered for the tick-log writer; beyond, rows are dropped and
 /// counted (`tick_log_dropped`), never waited for.
 const TICK_LOG_BUFFER: usize = 1 << 16;
+
+/// How often the tick-log writer takes the rows buffered: at 100 000
+/// ticks/s, 1000 rows of [`TICK_LOG_BUFFER`].
+const TICK_LOG_EVERY: std::time::Duration = std::time::Duration::from_millis(10);
 
 /// One tick's timing while its controls are awaited.
 #[derive(Debug, Clone, Copy)]
@@ -124,10 +129,20 @@ impl Flights {
                 let (tx, rx): (Sender<TickRow>, Receiver<TickRow>) = bounded(TICK_LOG_BUFFER);
                 let thread = std::thread::spawn(move || -> std::io::Result<()> {
                     let _ = crate::rt::background_thread();
-                    for row in rx {
-                        write_tick_row(&mut w, &row)?;
+                    // The rows are taken in batches, every TICK_LOG_EVERY:
+                    // a writer blocked in the channel would be woken by
+                    // every row, a futex syscall in the tick thread's
+                    // `try_send` and a third runnable thread per tick.
+                    loop {
+                        std::thread::sleep(TICK_LOG_EVERY);
+                        loop {
+                            match rx.try_recv() {
+                                Ok(row) => write_tick_row(&mut w, &row)?,
+                                Err(TryRecvError::Empty) => break,
+                                Err(TryRecvError::Disconnected) => return std::io::Write::flush(&mut w),
+                            }
+                        }
                     }
-                    std::io::Write::flush(&mut w)
                 });
                 Some(TickLog { tx: Some(tx), thread: Some(thread), dropped: 0 })
             }
