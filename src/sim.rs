@@ -238,6 +238,13 @@ impl Plant {
         &self.x
     }
 
+    /// Compute the environment the next step needs now (a plant waiting
+    /// for its controls has the time; the step then solves no Kepler
+    /// equation). The step's bits do not change.
+    pub fn prefetch_env(&mut self) {
+        self.cache.prefetch(&self.dynamics, self.t_s(), self.dt_s);
+    }
+
     /// One step with the controls held over it (zero-order hold).
     pub fn step_held(&mut self, ctrl: &[Vector3<f64>]) {
         let t = self.t_s();

@@ -498,6 +498,13 @@ impl Tick {
         }
     }
 
+    /// Compute the environment of the next step ahead of it
+    /// ([`Plant::prefetch_env`]): the plant calls it while the sails
+    /// compute, off the path from the last control to the next state.
+    pub fn prefetch(&mut self) {
+        self.plant.prefetch_env();
+    }
+
     /// At an output tick, the controller-IO rows get the states sent at
     /// this tick (begin's, unchanged since). Whether it is one.
     fn sent_io(&mut self, k: u64) -> bool {

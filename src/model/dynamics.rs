@@ -185,30 +185,51 @@ impl Dynamics {
     }
 }
 
-/// The environment at the last two instants asked for. RK4 asks for t,
+/// The environment at the last instants asked for. RK4 asks for t,
 /// t + h/2 twice and t + h, and the next step starts at t + h: with the
-/// cache that is two Kepler solves per step instead of four. `env(t)` is a
+/// cache that is two Kepler solves per step instead of four, and none
+/// once [`EnvCache::prefetch`] has computed the next step's. `env(t)` is a
 /// pure function of t, so the bits do not change.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct EnvCache {
-    slots: [Option<Env>; 2],
+    slots: [Option<Env>; 4],
     next: usize,
+    computed: u64,
 }
 
 impl EnvCache {
     /// The environment at `t_s`, computed once.
     pub fn get(&mut self, d: &Dynamics, t_s: f64) -> &Env {
-        let hit = self.slots.iter().position(|e| e.is_some_and(|e| e.t_s.to_bits() == t_s.to_bits()));
-        let i = match hit {
+        let i = self.slot(d, t_s);
+        self.slots[i].as_ref().expect("the slot was just filled")
+    }
+
+    /// Compute the environment of an RK4 step of `dt_s` from `t_s` now (t,
+    /// t + h/2, t + h, as [`crate::model::Rk4::step`] forms them), so that
+    /// the step itself finds all three.
+    pub fn prefetch(&mut self, d: &Dynamics, t_s: f64, dt_s: f64) {
+        for t in [t_s, t_s + 0.5 * dt_s, t_s + dt_s] {
+            let _ = self.slot(d, t);
+        }
+    }
+
+    /// Environments computed so far (each a Kepler solve).
+    #[must_use]
+    pub fn computed(&self) -> u64 {
+        self.computed
+    }
+
+    fn slot(&mut self, d: &Dynamics, t_s: f64) -> usize {
+        match self.slots.iter().position(|e| e.is_some_and(|e| e.t_s.to_bits() == t_s.to_bits())) {
             Some(i) => i,
             None => {
                 let i = self.next;
                 self.slots[i] = Some(d.env(t_s));
-                self.next ^= 1;
+                self.next = (self.next + 1) % self.slots.len();
+                self.computed += 1;
                 i
             }
-        };
-        self.slots[i].as_ref().expect("the slot was just filled")
+        }
     }
 }
 
@@ -296,6 +317,47 @@ mod tests {
             let ns = dd.z / dd.norm();
             let exp_srp = d.beta * MU_SUN_M3_S2 * ns * ns / dd.norm_squared();
             assert!((srp_accel(d.beta, &fr.r0_m, &r).z - exp_srp).abs() <= 1e-15 * exp_srp, "t={t}");
+        }
+    }
+
+    #[test]
+    fn a_prefetched_step_finds_its_three_instants_and_the_bits_of_each() {
+        let d = dynamics(ModelKind::Full, 0.7);
+        let mut c = EnvCache::default();
+        // 0.1 s is not a binary fraction: t + h/2 and t + h round.
+        let (t, dt) = (12.3, 0.1);
+        c.prefetch(&d, t, dt);
+        assert_eq!(c.computed(), 3);
+        for tt in [t, t + 0.5 * dt, t + 0.5 * dt, t + dt] {
+            assert_eq!(*c.get(&d, tt), d.env(tt), "t = {tt}");
+        }
+        assert_eq!(c.computed(), 3, "the step solved no Kepler equation");
+        // The next step starts at t + h: one instant is held already.
+        c.prefetch(&d, t + dt, dt);
+        assert_eq!(c.computed(), 5);
+    }
+
+    #[test]
+    fn a_plant_whose_environment_is_prefetched_moves_bit_for_bit_as_one_that_is_not() {
+        use crate::sim::Plant;
+        let init =
+            [SailState::new([206.0, 0.0, 146.5], [0.0, 0.01, 0.0]), SailState::new([-206.0, 1.0, 146.0], [0.0; 3])];
+        let ctrl = [Vector3::new(1e-9, 0.0, 2e-9), Vector3::new(0.0, -1e-9, 0.0)];
+        for dt in [1.0, 0.1] {
+            let (mut a, mut b) = (
+                Plant::new(dynamics(ModelKind::Full, 0.7), &init, dt),
+                Plant::new(dynamics(ModelKind::Full, 0.7), &init, dt),
+            );
+            for _ in 0..200 {
+                a.prefetch_env();
+                a.step_held(&ctrl);
+                b.step_held(&ctrl);
+            }
+            for (x, y) in a.states().iter().zip(b.states()) {
+                for (p, q) in x.r_m.iter().chain(x.v_m_s.iter()).zip(y.r_m.iter().chain(y.v_m_s.iter())) {
+                    assert_eq!(p.to_bits(), q.to_bits(), "dt = {dt}");
+                }
+            }
         }
     }
 

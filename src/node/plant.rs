@@ -516,10 +516,15 @@ impl PlantRun {
     }
 
     /// Score the tick [`Self::settle`] stepped, and put the histogram
-    /// values held so far into their intervals where half a list is taken.
-    fn score(&mut self) {
+    /// values held so far into their intervals where half a list is taken;
+    /// the next step's environment computed ahead of it (none for the IPC
+    /// floor, which does not step).
+    fn score(&mut self, trivial: bool) {
         self.tick.score_pending(&mut self.files);
         self.meas.flush_half_full();
+        if !trivial {
+            self.tick.prefetch();
+        }
     }
 
     /// The final row (after a completed run, the controls at the final
@@ -747,14 +752,14 @@ impl PlantRun {
             // while the sails compute; realtime scored it at once, since
             // its wait for the slot is idle time.
             if !realtime {
-                self.score();
+                self.score(o.trivial);
             }
             if self.collect(port, pacing, t_pub_ns, o.loop_cfg.peer_timeout_s)? {
                 return Ok(EndedBy::Interrupted);
             }
             self.settle(o.trivial);
             if realtime {
-                self.score();
+                self.score(o.trivial);
             }
             // Step 6: once a report period: an interval to the writer thread.
             // One clock read for the report and the flush (none for the
