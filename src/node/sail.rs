@@ -6,7 +6,7 @@ use super::plant::{LoopHooks, NoHooks};
 use super::transport::SailPort;
 use super::{LoopError, catch_termination, termination_requested};
 use crate::clock::Clock;
-use crate::control::Controller;
+use crate::control::{Controller, CtrlContext};
 use crate::inject::{Injector, SailFault};
 use crate::model::SailState;
 use crate::msg::{FLAG_FINAL, FLAG_STOP, PlantState, SailControl, WIRE_VERSION};
@@ -126,6 +126,12 @@ pub fn sail_loop<P: SailPort, C: Controller>(
     let mut report = SailReport { controls: 0 };
     // The newest state (what it carries: the header and its sails).
     let mut st = PlantState::empty();
+    // The law's context for the time the next state should carry, computed
+    // once this tick's controls are out (`Controller::context` is a pure
+    // function of t): used if the next state has exactly that time, so
+    // that the next answer does not wait for it. The last state's time.
+    let mut ahead: Option<CtrlContext> = None;
+    let mut last_t_s: Option<f64> = None;
     loop {
         let came = port.next_state(&mut st)?;
         if termination_requested() {
@@ -172,25 +178,34 @@ pub fn sail_loop<P: SailPort, C: Controller>(
         for k in 0..n {
             states.push(SailState { r_m: Vector3::from(st.pos_m[k]), v_m_s: Vector3::from(st.vel_m_s[k]) });
         }
-        report.controls += answer(port, o, controller, &st, &states, &mut seqs)?;
+        let ctx = (!o.trivial).then(|| match ahead {
+            Some(c) if c.t_s.to_bits() == st.t_sim_s.to_bits() => c,
+            _ => controller.context(st.t_sim_s),
+        });
+        report.controls += answer(port, o, controller, ctx.as_ref(), &st, &states, &mut seqs)?;
+        if ctx.is_some() {
+            ahead = last_t_s.map(|t| controller.context(st.t_sim_s + (st.t_sim_s - t)));
+        }
+        last_t_s = Some(st.t_sim_s);
         hooks.tick(st.tick);
     }
 }
 
 /// Compute and send the control of every sail this process plays for
-/// state `st` (whose `states` are decoded), with the injected faults;
-/// notify the plant. Returns how many controls were sent.
+/// state `st` (whose `states` are decoded) with the law's context `ctx`
+/// at its time (None: the IPC floor, zero controls), with the injected
+/// faults; notify the plant. Returns how many controls were sent.
 fn answer<P: SailPort, C: Controller>(
     port: &mut P,
     o: &SailOptions,
     controller: &C,
+    ctx: Option<&CtrlContext>,
     st: &crate::msg::PlantState,
     states: &[SailState],
     seqs: &mut [u64],
 ) -> Result<u64, LoopError> {
     let applied = st.flags & FLAG_FINAL == 0;
     let mut sent = 0;
-    let ctx = (!o.trivial).then(|| controller.context(st.t_sim_s));
     let mut unsent = false;
     for (slot, &sail) in o.sails.iter().enumerate() {
         // Injected faults (never on the final state, which is not applied).
@@ -202,7 +217,7 @@ fn answer<P: SailPort, C: Controller>(
             continue;
         }
         let t_recv_ns = port.clock().now_ns();
-        let u = match &ctx {
+        let u = match ctx {
             None => Vector3::zeros(),
             Some(ctx) => controller.control(ctx, sail, states),
         };
