@@ -111,7 +111,10 @@ pub struct CtrlContext {
 
 /// A formation control law.
 pub trait Controller {
-    /// The per-instant context at time t (one Kepler solve).
+    /// The per-instant context at time t (one Kepler solve). A function
+    /// of t alone: a sail process evaluates it ahead, at the time it
+    /// expects the next state to carry, and uses it for the state that
+    /// carries exactly that time.
     fn context(&self, t_s: f64) -> CtrlContext;
 
     /// Control acceleration of sail `i` in oxyz [m/s²] from the sensed
