@@ -528,7 +528,7 @@ impl Bench {
         let n = self.cfg.lockstep_ticks;
         let mut samples: [Vec<Steady>; LockLoop::ALL.len()] = Default::default();
         let setup = Setup::from_scenario(&self.s);
-        let compute_ticks = (n as usize).clamp(1, 20_000);
+        let compute_ticks = (n as usize).clamp(compute::STEPS_PER_PLANT, 20_000);
         let mut compute_rounds = Vec::new();
         for round in 0..self.rounds() {
             // Interleaved, the order turned each round so that no loop
@@ -572,13 +572,8 @@ impl Bench {
             floor_one,
             at_1khz(|r| r.ipc_floor_one_process.latency.p99_us / r.library_floor_one_process.latency.p99_us),
         );
-        let compute = compute::Compute::of(
-            &compute_rounds,
-            compute_ticks.max(compute::STEPS_PER_PLANT),
-            self.s.sail.count,
-            &lib.per_tick,
-            &lib.one_process,
-        );
+        let compute =
+            compute::Compute::of(&compute_rounds, compute_ticks, self.s.sail.count, &lib.per_tick, &lib.one_process);
         let Some(first) = self.rates.first().cloned() else { bail!("--rate-hz names no rate") };
         Ok(BenchReport {
             compute,

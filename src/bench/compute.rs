@@ -27,8 +27,8 @@ pub struct Round {
     law_per_sail_us: f64,
 }
 
-/// Time the compute of `ticks` lockstep ticks of `setup` (at least one
-/// plant's worth): the plant's step (its dynamics and integrator, the
+/// Time the compute of `ticks` lockstep ticks of `setup` (at least
+/// [`STEPS_PER_PLANT`]): the plant's step (its dynamics and integrator, the
 /// controls held), the law of every sail with its context evaluated once
 /// (one sail process plays them all) and once per sail (a process per
 /// sail, each of which evaluates its own).
