@@ -455,7 +455,9 @@ impl PlantRun {
         let k = self.tick.k();
         pacing.published(t_pub_ns);
         // One drain per wake-up: each one reads every control subscriber.
-        self.inbox.drain(port, k, &mut self.flights, &mut self.counts, &mut self.meas)?;
+        // None before the first wait: no control for this tick can be in
+        // before its state went out, and one that came meanwhile left a
+        // wake-up that ends the first wait at once.
         loop {
             if self.inbox.all() || pacing.wait(port)? == Next::Deadline {
                 return Ok(false);
