@@ -224,8 +224,8 @@ w("")
 w(f"Regenerate with `scripts/bench.sh [DURATION_S]` (this file, `docs/img/bench*.svg`, `target/bench/`). "
   f"Measured on {today} with {rustc}, {dur} s per measurement and rate. Every figure in the text below is "
   "written by `scripts/benchmarks-md.py` from that run's JSON. The machine is shared and noisy: compare "
-  "figures only within one run, which is why `sailtow bench` interleaves its measurements and turns their "
-  "order each round.")
+  "figures only within one run, which is why `sailtow bench` interleaves its measurements, each loop next to "
+  "the floor it is divided by, and runs every other round in reverse order.")
 w("")
 w("## The machine")
 w("")

@@ -188,7 +188,7 @@ impl Ratios {
     }
 }
 
-/// The loops measured in lockstep, in their first round's order.
+/// The loops measured in lockstep (a discriminant indexes its samples).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum LockLoop {
     Full = 0,
@@ -202,6 +202,20 @@ enum LockLoop {
 
 impl LockLoop {
     const ALL: [Self; 7] = [Self::Full, Self::Threads, Self::One, Self::Floor, Self::FloorOne, Self::Ipc, Self::IpcOne];
+
+    /// The order of a round: each loop next to the floor it is divided by
+    /// (the full loop and the IPC floor beside the library's floor, the
+    /// one-process loops beside its one-process floor), so that a ratio
+    /// compares two runs seconds apart, not a round apart. Odd rounds run
+    /// it backwards, so that neither of a pair always runs first.
+    const ORDER: [Self; 7] =
+        [Self::Full, Self::Floor, Self::Ipc, Self::One, Self::FloorOne, Self::IpcOne, Self::Threads];
+
+    /// The `k`-th loop of round `round`.
+    fn in_round(round: u32, k: usize) -> Self {
+        let n = Self::ORDER.len();
+        Self::ORDER[if round.is_multiple_of(2) { k } else { n - 1 - k }]
+    }
 
     fn name(self) -> &'static str {
         match self {
@@ -479,25 +493,46 @@ impl Bench {
         ];
         let [mut tf, mut ipc, mut full, mut thr, mut one, mut ipc1, mut lib, mut lib1]: [Acc; 8] = Default::default();
         let dir = self.cfg.dir.clone();
+        // Each loop beside the floor its p99 is divided by, odd rounds
+        // backwards (as LockLoop::ORDER in lockstep).
+        const NAMES: [&str; 8] = ["full", "floor", "ipc", "one", "floor-one", "ipc-one", "threads", "timer"];
         for round in 0..rounds {
             on_round(round);
-            timer_floor(rate, per, &mut tf)?;
-            self.process_run(&dir.join(format!("ipc-{rate}-{round}")), &sets, true, false, &mut ipc)?;
-            let fs = self.process_run(&dir.join(format!("full-{rate}-{round}")), &sets, false, false, &mut full)?;
-            if self.first_full_rt.is_none() {
-                self.first_full_rt = Some(
-                    fs.extra.get("realtime_settings").and_then(|r| r.get("processes")).cloned().unwrap_or_default(),
-                );
+            for k in 0..NAMES.len() {
+                let which = if round.is_multiple_of(2) { k } else { NAMES.len() - 1 - k };
+                let at = dir.join(format!("{}-{rate}-{round}", NAMES[which]));
+                match which {
+                    0 => {
+                        let fs = self.process_run(&at, &sets, false, false, &mut full)?;
+                        if self.first_full_rt.is_none() {
+                            self.first_full_rt = Some(
+                                fs.extra
+                                    .get("realtime_settings")
+                                    .and_then(|r| r.get("processes"))
+                                    .cloned()
+                                    .unwrap_or_default(),
+                            );
+                        }
+                    }
+                    1 => {
+                        self.floor_run(&at, (ticks, Some(rate), false), &mut lib)?;
+                    }
+                    2 => drop(self.process_run(&at, &sets, true, false, &mut ipc)?),
+                    3 => drop(self.process_run(&at, &sets, false, true, &mut one)?),
+                    4 => {
+                        self.floor_run(&at, (ticks, Some(rate), true), &mut lib1)?;
+                    }
+                    5 => drop(self.process_run(&at, &sets, true, true, &mut ipc1)?),
+                    6 => {
+                        let cpu0 = cpu_s(libc::RUSAGE_SELF);
+                        let (r, m) = self.threads_run(&at, &sets)?;
+                        let cpu = cpu_s(libc::RUSAGE_SELF) - cpu0;
+                        let c = &r.counts;
+                        thr.add(&m.round_trip.total, &m.lateness.total, c.complete, c.ticks + c.missed, cpu, r.wall_s);
+                    }
+                    _ => timer_floor(rate, per, &mut tf)?,
+                }
             }
-            let cpu0 = cpu_s(libc::RUSAGE_SELF);
-            let (r, m) = self.threads_run(&dir.join(format!("threads-{rate}-{round}")), &sets)?;
-            let cpu = cpu_s(libc::RUSAGE_SELF) - cpu0;
-            let c = &r.counts;
-            thr.add(&m.round_trip.total, &m.lateness.total, c.complete, c.ticks + c.missed, cpu, r.wall_s);
-            self.process_run(&dir.join(format!("one-{rate}-{round}")), &sets, false, true, &mut one)?;
-            self.process_run(&dir.join(format!("ipc-one-{rate}-{round}")), &sets, true, true, &mut ipc1)?;
-            self.floor_run(&dir.join(format!("floor-{rate}-{round}")), (ticks, Some(rate), false), &mut lib)?;
-            self.floor_run(&dir.join(format!("floor-one-{rate}-{round}")), (ticks, Some(rate), true), &mut lib1)?;
         }
         let (tf, ipc, full, thr, one, ipc1, lib, lib1) =
             (tf.done(), ipc.done(), full.done(), thr.done(), one.done(), ipc1.done(), lib.done(), lib1.done());
@@ -531,10 +566,9 @@ impl Bench {
         let compute_ticks = (n as usize).clamp(compute::STEPS_PER_PLANT, 20_000);
         let mut compute_rounds = Vec::new();
         for round in 0..self.rounds() {
-            // Interleaved, the order turned each round so that no loop
-            // always runs first or after the same neighbour.
+            // Interleaved, each loop beside its floor (LockLoop::ORDER).
             for k in 0..LockLoop::ALL.len() {
-                let which = LockLoop::ALL[(k + round as usize) % LockLoop::ALL.len()];
+                let which = LockLoop::in_round(round, k);
                 samples[which as usize].push(self.steady(which, round, n)?);
             }
             compute_rounds.push(compute::measure(&setup, compute_ticks));
@@ -884,4 +918,31 @@ pub fn write_plot(path: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
         }
     }
     std::fs::write(path, p.render()).with_context(|| format!("cannot write {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LockLoop;
+
+    #[test]
+    fn every_loop_runs_once_a_round_beside_the_floor_it_is_divided_by() {
+        for round in 0..4 {
+            let order: Vec<LockLoop> = (0..LockLoop::ALL.len()).map(|k| LockLoop::in_round(round, k)).collect();
+            for l in LockLoop::ALL {
+                assert_eq!(order.iter().filter(|x| **x == l).count(), 1, "round {round}: {order:?}");
+            }
+            let at = |l: LockLoop| order.iter().position(|x| *x == l).unwrap();
+            let pairs = [
+                (LockLoop::Full, LockLoop::Floor),
+                (LockLoop::Ipc, LockLoop::Floor),
+                (LockLoop::One, LockLoop::FloorOne),
+                (LockLoop::IpcOne, LockLoop::FloorOne),
+            ];
+            for (a, f) in pairs {
+                assert_eq!(at(a).abs_diff(at(f)), 1, "round {round}: {a:?} beside {f:?} in {order:?}");
+            }
+            // Odd rounds run the even rounds' order backwards.
+            assert_eq!(at(LockLoop::Full) < at(LockLoop::Floor), round % 2 == 0);
+        }
+    }
 }
