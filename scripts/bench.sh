@@ -22,16 +22,16 @@ if [ "$(id -u)" = 0 ]; then
 fi
 bin=target/release/sailtow
 "$bin" host-check > "$out/host.txt"
-"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 4 --lockstep-ticks 50000 "${link[@]}" \
+"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 8 --lockstep-ticks 50000 "${link[@]}" \
   --json "$out/bench.json" --plot docs/img/bench.svg --out "$out/runs" > "$out/bench.txt" 2> "$out/bench.log"
 rt="${BENCH_RT:---rt-priority 10 --mlockall}"
 # shellcheck disable=SC2086
-"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 4 --lockstep-ticks 50000 $rt \
+"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 8 --lockstep-ticks 50000 $rt \
   --json "$out/bench-rt.json" --plot docs/img/bench-rt.svg --out "$out/runs-rt" > "$out/bench-rt.txt" 2> "$out/bench-rt.log"
 # Everything on one CPU (default scheduling): the layout the figures below point to.
 one="--cpu-affinity 1"
 # shellcheck disable=SC2086
-"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 4 --lockstep-ticks 50000 $one \
+"$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 8 --lockstep-ticks 50000 $one \
   --json "$out/bench-one-cpu.json" --plot docs/img/bench-one-cpu.svg --out "$out/runs-one-cpu" > "$out/bench-one-cpu.txt" 2> "$out/bench-one-cpu.log"
 # Where a tick's time goes: the same loop in four process layouts.
 python3 scripts/where-time-goes.py "$bin" "$out/layouts" 30000 30000 > "$out/layouts.md"
