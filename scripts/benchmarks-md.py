@@ -207,6 +207,27 @@ def compute_room(bb, label):
             f"({reach(bn)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one ({reach(b1)}).")
 
 
+def against_itself(bb, label):
+    # The one-process floor run twice in each round: how far apart two runs of one loop come here.
+    aa = bb.get("library_floor", {}).get("one_process_against_itself")
+    if not aa:
+        return None
+    ls = [x for x in aa["per_round_lockstep"] if x is not None]
+    cs = [x for x in aa["per_round_cpu"] if x is not None]
+    if not ls:
+        return None
+    cpu = (f", and its CPU per tick {min(cs):.3f} to {max(cs):.3f} × (median {f2(aa['cpu'])})" if cs else "")
+    return (f"With {label}, the one-process library floor ran twice in each round, two runs apart: the second run's "
+            f"lockstep ticks/s came out at {min(ls):.3f} to {max(ls):.3f} × the first's (median {f2(aa['lockstep'])}){cpu}. "
+            f"Two runs of one loop differ by that much on this host, so a per-round ratio above within that spread of "
+            f"its target does not tell on which side of the target the loop is.")
+
+
+for _, key, _ in benches:
+    sentence = against_itself(b[key], {"bench": "the default scheduling", "bench-rt": "SCHED_FIFO",
+                                       "bench-one-cpu": "everything on CPU 1"}[key])
+    if sentence:
+        reading.append(sentence)
 sentence = compute_room(b["bench"], "the default scheduling")
 if sentence:
     reading.append(sentence)
@@ -256,7 +277,9 @@ w("- **Lockstep per tick**: each round runs every loop for N and for N/10 ticks;
   "and syscalls (`perf stat -e raw_syscalls:sys_enter` over all the processes) are the difference between "
   "the two runs divided by the extra ticks, which leaves out what a run costs once (start-up, connection, "
   "the final files). Ticks/s is the loop's own rate in the N-tick run. The figures are medians over the "
-  "rounds, and each ratio is the median of the rounds' ratios of neighbouring runs.")
+  "rounds, and each ratio is the median of the rounds' ratios of neighbouring runs. The one-process library "
+  "floor runs a second time in each round, two runs from its first: that ratio of a loop to itself is "
+  "how far apart two runs come on this machine, against which every other ratio is read.")
 w("- The **timer floor** is the bare periodic timerfd's wake-up lateness; the **IPC floor** is sailtow's own "
   "processes with trivial compute (`--trivial`: the plant does not step the dynamics, the sails answer zero "
   "without the law). In lockstep it runs beside the library floor in both layouts, so that the full loop's "

@@ -198,18 +198,42 @@ enum LockLoop {
     FloorOne = 4,
     Ipc = 5,
     IpcOne = 6,
+    /// The one-process library floor a second time: the floor against
+    /// itself, which shows how far apart two runs of the same loop come
+    /// out on this host (the resolution of every ratio).
+    FloorOneAgain = 7,
 }
 
 impl LockLoop {
-    const ALL: [Self; 7] = [Self::Full, Self::Threads, Self::One, Self::Floor, Self::FloorOne, Self::Ipc, Self::IpcOne];
+    const ALL: [Self; 8] = [
+        Self::Full,
+        Self::Threads,
+        Self::One,
+        Self::Floor,
+        Self::FloorOne,
+        Self::Ipc,
+        Self::IpcOne,
+        Self::FloorOneAgain,
+    ];
 
     /// The order of a round: each loop next to the floor it is divided by
     /// (the full loop and the IPC floor beside the library's floor, the
     /// one-process loops beside its one-process floor), so that a ratio
-    /// compares two runs seconds apart, not a round apart. Odd rounds run
-    /// it backwards, so that neither of a pair always runs first.
-    const ORDER: [Self; 7] =
-        [Self::Full, Self::Floor, Self::Ipc, Self::One, Self::FloorOne, Self::IpcOne, Self::Threads];
+    /// compares two runs seconds apart, not a round apart; the
+    /// one-process floor's second run two places from its first (the
+    /// one-process full loop and IPC floor take both places beside it).
+    /// Odd rounds run it backwards, so that neither of a pair always runs
+    /// first.
+    const ORDER: [Self; 8] = [
+        Self::Full,
+        Self::Floor,
+        Self::Ipc,
+        Self::Threads,
+        Self::IpcOne,
+        Self::FloorOne,
+        Self::One,
+        Self::FloorOneAgain,
+    ];
 
     /// The `k`-th loop of round `round`.
     fn in_round(round: u32, k: usize) -> Self {
@@ -226,6 +250,7 @@ impl LockLoop {
             Self::FloorOne => "floor-one-process",
             Self::Ipc => "ipc-floor",
             Self::IpcOne => "ipc-floor-one-process",
+            Self::FloorOneAgain => "floor-one-process-again",
         }
     }
 }
@@ -242,6 +267,12 @@ pub struct LibraryFloor {
     pub one_process: PerTick,
     /// Its 1 kHz round trip [µs].
     pub round_trip_1khz_one_process: Option<Percentiles>,
+    /// The one-process floor against itself: a second run of it in each
+    /// round, two runs from the first, divided by the first (lockstep
+    /// ticks/s and CPU per tick). How far from 1 these come is how far
+    /// apart two runs of one loop come out on this host: a ratio to the
+    /// floor closer to its target than that is not resolved.
+    pub one_process_against_itself: Ratios,
     /// How syscalls_per_tick was counted, or why it is missing.
     pub perf: String,
 }
@@ -573,7 +604,7 @@ impl Bench {
             }
             compute_rounds.push(compute::measure(&setup, compute_ticks));
         }
-        let [full, threads, one, floor, floor_one, ipc, ipc_one] = &samples;
+        let [full, threads, one, floor, floor_one, ipc, ipc_one, floor_one_again] = &samples;
         let sys = self.syscalls(&self.cfg.dir.join("perf"))?;
         let (full_loop, threads_loop, one_loop) =
             (PerTick::of(full, sys.full), PerTick::of(threads, None), PerTick::of(one, sys.one));
@@ -594,6 +625,7 @@ impl Bench {
             round_trip_1khz: at_1k.map(|r| r.library_floor.latency.clone()),
             one_process: PerTick::of(floor_one, sys.floor_one),
             round_trip_1khz_one_process: at_1k.map(|r| r.library_floor_one_process.latency.clone()),
+            one_process_against_itself: Ratios::of(floor_one_again, floor_one, None),
             perf: sys.how,
         };
         let at_1khz = |f: fn(&RateResult) -> f64| self.rates.iter().find(|r| r.rate_hz == 1000.0).map(f);
@@ -816,8 +848,8 @@ impl Bench {
                 or_zero(self.process_run(dir, &sets, trivial, one, &mut Acc::default())?.achieved_rate_hz)
             }
             LockLoop::Threads => self.threads_run(dir, &sets)?.0.achieved_rate_hz,
-            LockLoop::Floor | LockLoop::FloorOne => {
-                let one = which == LockLoop::FloorOne;
+            LockLoop::Floor | LockLoop::FloorOne | LockLoop::FloorOneAgain => {
+                let one = which != LockLoop::Floor;
                 self.floor_run(dir, (ticks, None, one), &mut Acc::default())?.ticks_per_s
             }
         })
@@ -941,6 +973,8 @@ mod tests {
             for (a, f) in pairs {
                 assert_eq!(at(a).abs_diff(at(f)), 1, "round {round}: {a:?} beside {f:?} in {order:?}");
             }
+            // The floor against itself: its second run one place further.
+            assert_eq!(at(LockLoop::FloorOneAgain).abs_diff(at(LockLoop::FloorOne)), 2, "{order:?}");
             // Odd rounds run the even rounds' order backwards.
             assert_eq!(at(LockLoop::Full) < at(LockLoop::Floor), round % 2 == 0);
         }
