@@ -72,13 +72,26 @@ def crit_ms(name):
 
 # ---- the targets -----------------------------------------------------------
 rows = []
+def resolved_verdict(x, ok, target, aa):
+    # A ratio to the floor closer to its target than the floor came to itself in the same run
+    # (library_floor.one_process_against_itself, its median's distance from 1) is not resolved.
+    if x is None:
+        return verdict(False)
+    if aa is not None and abs(x - target) <= abs(aa - 1.0):
+        return f"not resolved: within {abs(aa - 1.0):.3f} of the target, as far as the floor came from itself"
+    return verdict(ok)
+
+
 for label, key, _ in benches:
     bb = b[key]
+    aa = bb["library_floor"].get("one_process_against_itself") or {}
     for who, r in (("6 sail processes", bb["full_over_library_floor"]), ("one sail process", bb["one_process_over_library_floor"])):
         rows.append((f"lockstep ticks/s ≥ 0.95 × the library floor, {who} ({label})",
-                     f"{f2(r['lockstep'])} × (rounds: {rounds(r['per_round_lockstep'])})", verdict(r["lockstep"] is not None and r["lockstep"] >= 0.95)))
+                     f"{f2(r['lockstep'])} × (rounds: {rounds(r['per_round_lockstep'])})",
+                     resolved_verdict(r["lockstep"], r["lockstep"] is not None and r["lockstep"] >= 0.95, 0.95, aa.get("lockstep"))))
         rows.append((f"CPU per lockstep tick ≤ 1.10 × the library floor, {who} ({label})",
-                     f"{f2(r['cpu'])} × (rounds: {rounds(r['per_round_cpu'])})", verdict(r["cpu"] is not None and r["cpu"] <= 1.10)))
+                     f"{f2(r['cpu'])} × (rounds: {rounds(r['per_round_cpu'])})",
+                     resolved_verdict(r["cpu"], r["cpu"] is not None and r["cpu"] <= 1.10, 1.10, aa.get("cpu"))))
         p = r["p99_1khz"]
         rows.append((f"1 kHz uncensored round-trip p99 ≤ 1.10 × the library floor's, {who} ({label})",
                      f"{f2(p)} ×", verdict(p is not None and p <= 1.10)))
@@ -255,6 +268,10 @@ w(text("host.txt"))
 w("```")
 w("")
 w("## Targets")
+w("")
+w("A lockstep or CPU ratio to the library floor is the median of its rounds' ratios. It counts as met or not "
+  "met only when it is farther from its target than the one-process floor came from itself in the same bench "
+  "(its second run each round over its first, the median; see Reading the figures); otherwise it is not resolved.")
 w("")
 w("| target | measured | |")
 w("|---|---|---|")
