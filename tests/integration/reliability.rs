@@ -64,7 +64,10 @@ fn killed_sails_are_restarted_and_the_plant_keeps_every_tick() {
     let _g = ipc_lock();
     let d = scratch("kills");
     let id = format!("kill-{}", std::process::id());
-    let ticks = 6000;
+    // 12 s at 1 kHz: the 20 kills wait for each restart, whose backoff
+    // doubles (to 2 s) for a sail killed again soon; under CI's parallel
+    // load 6 s ended the run after 19 of them.
+    let ticks = 12000;
     let tick_set = format!("loop.ticks={ticks}");
     let mut owned = Owned::new().run(&id);
     let mut run = start_run(&d, &id, &[&tick_set, "supervision.max_restarts=20"]);
