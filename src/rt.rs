@@ -255,6 +255,53 @@ pub fn background_thread() -> std::io::Result<()> {
     Ok(())
 }
 
+/// Make the calling thread an ordinary time-shared one (SCHED_OTHER, at
+/// the nice value it has), out of a real-time policy it inherited.
+///
+/// # Errors
+/// The OS error of sched_setscheduler.
+pub fn time_shared_thread() -> std::io::Result<()> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: param is a valid sched_param; pid 0 is the calling thread.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// How the plant's writer threads (the interval log, the tick log) are
+/// scheduled: by the loop's mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WriterClass {
+    /// Realtime: [`background_thread`]. The CPUs have idle time between
+    /// ticks, where a writer runs, and any tick thread preempts it at once.
+    Background,
+    /// Lockstep: [`time_shared_thread`]. The loop keeps every CPU busy, so
+    /// a SCHED_IDLE writer woken by its work (once a report period) stays
+    /// queued and starved, at a weight of 3 against the tick threads'
+    /// 1024, and that changes how the scheduler hands the CPU over between
+    /// them. Measured on the 2-CPU KVM guest with everything on one CPU
+    /// (`perf stat -e sched:sched_wakeup`, one sail process, 50000 ticks,
+    /// 3 runs each way interleaved): with SCHED_IDLE writers 1.8 to 1.9
+    /// wake-ups per tick and 37.5k to 41.7k ticks/s; time-shared, 1.05
+    /// (the plant and the sail preempt each other at the hand-over, as the
+    /// library floor's processes do, instead of each sleeping and being
+    /// woken) and 44.5k to 46.2k; with a process per sail 7 to 10 % more
+    /// ticks/s. A lockstep tick has no deadline for a writer's burst to
+    /// delay.
+    TimeShared,
+}
+
+impl WriterClass {
+    /// Apply it to the calling thread (a refusal only costs timing).
+    pub fn apply(self) {
+        let _ = match self {
+            Self::Background => background_thread(),
+            Self::TimeShared => time_shared_thread(),
+        };
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -273,6 +320,26 @@ mod tests {
         assert_eq!(inside, libc::SCHED_IDLE);
         // SAFETY: as above.
         assert_eq!(unsafe { libc::sched_getscheduler(0) }, before);
+    }
+
+    #[test]
+    fn a_lockstep_writer_is_time_shared_whatever_it_inherited_and_a_realtime_one_idle() {
+        let policy_after = |from: libc::c_int, class: WriterClass| {
+            std::thread::spawn(move || {
+                let param = libc::sched_param { sched_priority: 0 };
+                // SAFETY: a valid sched_param for the calling thread; any
+                // thread may take SCHED_BATCH.
+                assert_eq!(unsafe { libc::sched_setscheduler(0, from, &param) }, 0);
+                class.apply();
+                // SAFETY: reads the calling thread's policy.
+                unsafe { libc::sched_getscheduler(0) }
+            })
+            .join()
+            .unwrap()
+        };
+        assert_eq!(policy_after(libc::SCHED_BATCH, WriterClass::TimeShared), libc::SCHED_OTHER);
+        assert_eq!(policy_after(libc::SCHED_OTHER, WriterClass::TimeShared), libc::SCHED_OTHER);
+        assert_eq!(policy_after(libc::SCHED_OTHER, WriterClass::Background), libc::SCHED_IDLE);
     }
 
     #[test]

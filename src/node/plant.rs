@@ -647,6 +647,10 @@ where
     let lc = &o.loop_cfg;
     // The run's length is the scenario's (`Scenario::run_ticks`, as in `sim`).
     let ticks_planned = setup.n_steps;
+    let writer = match lc.mode {
+        LoopMode::Lockstep => crate::rt::WriterClass::TimeShared,
+        LoopMode::Realtime => crate::rt::WriterClass::Background,
+    };
     let mut run = PlantRun {
         tick: Tick::new(setup, o.replay_late.clone().unwrap_or_default()),
         counts: Counts::new(n),
@@ -662,7 +666,7 @@ where
             LoopMode::Lockstep => Some(StallTrace::new(&o.out_dir, n)?),
             LoopMode::Realtime => None,
         },
-        flights: Flights::new(o.tick_log.then_some(o.out_dir.as_path()))?,
+        flights: Flights::new(o.tick_log.then_some(o.out_dir.as_path()), writer)?,
         meas: Meas::new(n),
         files: RunFiles::create(&o.out_dir, true)?,
         msg: PlantState::empty(),
@@ -677,8 +681,8 @@ where
         &mut run.meas,
         o.report_every_s,
         status,
-        clock.wall_now(),
-        clock.now_ns(),
+        (clock.wall_now(), clock.now_ns()),
+        writer,
     )?;
     let mut pacing = make_pacing(clock.now_ns());
     run.flights.set_period(pacing.period_ns());

@@ -117,8 +117,9 @@ pub struct Reporter {
 
 impl Reporter {
     /// Create latency.hlog and intervals.csv in `dir` and start the writer
-    /// thread. `start_wall`: the wall time of the log's start; `now_ns`,
-    /// the loop clock's now; a report every `report_every_s`.
+    /// thread, scheduled as `writer`. `start_wall`: the wall time of the
+    /// log's start; `now_ns`, the loop clock's now; a report every
+    /// `report_every_s`.
     ///
     /// # Errors
     /// When a file cannot be created.
@@ -128,8 +129,8 @@ impl Reporter {
         meas: &mut Meas,
         report_every_s: f64,
         status: Option<u64>,
-        start_wall: SystemTime,
-        now_ns: u64,
+        (start_wall, now_ns): (SystemTime, u64),
+        writer: crate::rt::WriterClass,
     ) -> Result<Self, crate::runfolder::FileError> {
         let fe = |what: &str| {
             let what = what.to_string();
@@ -161,8 +162,9 @@ impl Reporter {
         // goes back.
         let thread = std::thread::spawn(move || -> WriterEnd {
             // Compressing the interval log is a burst of CPU once a report
-            // period: off the CPUs the loop needs (a refusal only costs timing).
-            let _ = crate::rt::background_thread();
+            // period: realtime, off the CPUs the loop needs; lockstep,
+            // time-shared (WriterClass says why).
+            writer.apply();
             let mut result = Ok(());
             let mut prev = IntervalCounts::default();
             let mut totals: Vec<Histogram<u64>> = (0..tags.len()).map(|_| new_histogram()).collect();

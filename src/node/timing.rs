@@ -116,11 +116,12 @@ struct TickLog {
 }
 
 impl Flights {
-    /// An empty window; `tick_log`: the run folder to write ticks.csv into.
+    /// An empty window; `tick_log`: the run folder to write ticks.csv into,
+    /// by a thread scheduled as `writer`.
     ///
     /// # Errors
     /// When ticks.csv cannot be created.
-    pub fn new(tick_log: Option<&Path>) -> Result<Self, FileError> {
+    pub fn new(tick_log: Option<&Path>, writer: crate::rt::WriterClass) -> Result<Self, FileError> {
         let log = match tick_log {
             None => None,
             Some(dir) => {
@@ -128,7 +129,7 @@ impl Flights {
                 crate::runfolder::write_tick_header(&mut w)?;
                 let (tx, rx): (Sender<TickRow>, Receiver<TickRow>) = bounded(TICK_LOG_BUFFER);
                 let thread = std::thread::spawn(move || -> std::io::Result<()> {
-                    let _ = crate::rt::background_thread();
+                    writer.apply();
                     // The rows are taken in batches, every TICK_LOG_EVERY:
                     // a writer blocked in the channel would be woken by
                     // every row, a futex syscall in the tick thread's
