@@ -34,6 +34,12 @@ benches = [
     ("everything on CPU 1", "bench-one-cpu", one_flags),
 ]
 b = {key: load(f"{key}.json") for _, key, _ in benches}
+
+
+def spoken(label):
+    # A bench's label inside a sentence ("With the default scheduling, …").
+    return "the " + label if label == "default scheduling" else label
+
 sim = load("sim.json")
 layouts = load("layouts/where-time-goes.json")
 crit = text("criterion.txt")
@@ -200,6 +206,26 @@ for key, label in (("bench", "the default scheduling"), ("bench-one-cpu", "every
         reading.append(sentence)
 
 
+def preemptions(bb, label):
+    # Involuntary context switches per lockstep tick: whether a hand-over to the peer preempts the waker.
+    ls, lf = bb["lockstep"], bb["library_floor"]
+    loops = (ls["full_loop"], lf, ls["full_loop_one_process"], lf["one_process"])
+    key = "involuntary_switches_per_tick"
+    if any(key not in x for x in loops):
+        return None
+    full, fl, one, fl1 = (x[key] for x in loops)
+    return (f"With {label}, {full:.2f} of the full loop's context switches per lockstep tick were involuntary (a "
+            f"process preempted while it could still run) against {fl:.2f} of the library floor's with 6 sail processes, "
+            f"and {one:.2f} against {fl1:.2f} with one. A preemption at the wake-up is a hand-over in which the waker stays "
+            f"runnable: it is not woken back, so the tick has one sleep and one wake-up fewer.")
+
+
+for label, key, _ in benches:
+    sentence = preemptions(b[key], spoken(label))
+    if sentence:
+        reading.append(sentence)
+
+
 def compute_room(bb, label):
     # The pure core's compute per tick and the best ratios it leaves any node code.
     c = bb.get("compute")
@@ -236,9 +262,8 @@ def against_itself(bb, label):
             f"its target does not tell on which side of the target the loop is.")
 
 
-for _, key, _ in benches:
-    sentence = against_itself(b[key], {"bench": "the default scheduling", "bench-rt": "SCHED_FIFO",
-                                       "bench-one-cpu": "everything on CPU 1"}[key])
+for label, key, _ in benches:
+    sentence = against_itself(b[key], spoken(label))
     if sentence:
         reading.append(sentence)
 sentence = compute_room(b["bench"], "the default scheduling")

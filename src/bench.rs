@@ -112,6 +112,14 @@ pub struct PerTick {
     /// Voluntary + involuntary context switches of all its processes per
     /// tick (the median).
     pub ctx_switches_per_tick: f64,
+    /// Of those, the involuntary ones (a process preempted while it could
+    /// still run, as by the peer it just woke on its CPU) per tick (the
+    /// median; the difference of the two runs' counts, which noise can
+    /// leave a little below zero where there are next to none). On one
+    /// CPU this tells whether a hand-over to the peer is a preemption (the
+    /// waker stays runnable and is never woken back) or a sleep and a
+    /// wake-up on each side.
+    pub involuntary_switches_per_tick: f64,
     /// Syscalls of all its processes per tick (`perf stat -e
     /// raw_syscalls:sys_enter`, N − N/10 ticks once; None where perf does
     /// not run here).
@@ -129,6 +137,7 @@ struct Steady {
     ticks_per_s: f64,
     cpu_us_per_tick: f64,
     ctx_switches_per_tick: f64,
+    involuntary_switches_per_tick: f64,
 }
 
 impl PerTick {
@@ -137,6 +146,7 @@ impl PerTick {
             lockstep_ticks_per_s: median(rounds.iter().map(|x| x.ticks_per_s)),
             cpu_us_per_tick: median(rounds.iter().map(|x| x.cpu_us_per_tick)),
             ctx_switches_per_tick: median(rounds.iter().map(|x| x.ctx_switches_per_tick)),
+            involuntary_switches_per_tick: median(rounds.iter().map(|x| x.involuntary_switches_per_tick)),
             syscalls_per_tick,
             per_round_ticks_per_s: rounds.iter().map(|x| x.ticks_per_s).collect(),
             per_round_cpu_us_per_tick: rounds.iter().map(|x| x.cpu_us_per_tick).collect(),
@@ -237,8 +247,7 @@ impl LockLoop {
 
     /// The `k`-th loop of round `round`.
     fn in_round(round: u32, k: usize) -> Self {
-        let n = Self::ORDER.len();
-        Self::ORDER[if round.is_multiple_of(2) { k } else { n - 1 - k }]
+        in_round(&Self::ORDER, round, k)
     }
 
     fn name(self) -> &'static str {
@@ -251,6 +260,46 @@ impl LockLoop {
             Self::Ipc => "ipc-floor",
             Self::IpcOne => "ipc-floor-one-process",
             Self::FloorOneAgain => "floor-one-process-again",
+        }
+    }
+}
+
+/// The `k`-th entry of round `round` of `order`: even rounds run it
+/// forwards, odd rounds backwards, so that neither of two neighbours
+/// always runs first.
+fn in_round<T: Copy>(order: &[T], round: u32, k: usize) -> T {
+    order[if round.is_multiple_of(2) { k } else { order.len() - 1 - k }]
+}
+
+/// The loops measured at each realtime rate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RateLoop {
+    Full,
+    Floor,
+    Ipc,
+    One,
+    FloorOne,
+    IpcOne,
+    Threads,
+    Timer,
+}
+
+impl RateLoop {
+    /// The order of a round: each loop beside the floor its p99 is
+    /// divided by (as [`LockLoop::ORDER`] in lockstep).
+    const ORDER: [Self; 8] =
+        [Self::Full, Self::Floor, Self::Ipc, Self::One, Self::FloorOne, Self::IpcOne, Self::Threads, Self::Timer];
+
+    fn name(self) -> &'static str {
+        match self {
+            Self::Full => "full",
+            Self::Floor => "floor",
+            Self::Ipc => "ipc",
+            Self::One => "one",
+            Self::FloorOne => "floor-one",
+            Self::IpcOne => "ipc-one",
+            Self::Threads => "threads",
+            Self::Timer => "timer",
         }
     }
 }
@@ -377,13 +426,14 @@ struct Syscalls {
     how: String,
 }
 
-/// CPU seconds and context switches of `who` (getrusage) so far.
-fn usage(who: i32) -> (f64, f64) {
+/// CPU seconds, context switches and of those the involuntary ones of
+/// `who` (getrusage) so far.
+fn usage(who: i32) -> (f64, f64, f64) {
     let mut u: libc::rusage = unsafe { std::mem::zeroed() };
     // SAFETY: getrusage fills the struct.
     unsafe { libc::getrusage(who, &mut u) };
     let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    (tv(u.ru_utime) + tv(u.ru_stime), (u.ru_nvcsw + u.ru_nivcsw) as f64)
+    (tv(u.ru_utime) + tv(u.ru_stime), (u.ru_nvcsw + u.ru_nivcsw) as f64, u.ru_nivcsw as f64)
 }
 
 /// Syscalls of `cmd` and its children, by `perf stat`; Err: why not.
@@ -524,16 +574,13 @@ impl Bench {
         ];
         let [mut tf, mut ipc, mut full, mut thr, mut one, mut ipc1, mut lib, mut lib1]: [Acc; 8] = Default::default();
         let dir = self.cfg.dir.clone();
-        // Each loop beside the floor its p99 is divided by, odd rounds
-        // backwards (as LockLoop::ORDER in lockstep).
-        const NAMES: [&str; 8] = ["full", "floor", "ipc", "one", "floor-one", "ipc-one", "threads", "timer"];
         for round in 0..rounds {
             on_round(round);
-            for k in 0..NAMES.len() {
-                let which = if round.is_multiple_of(2) { k } else { NAMES.len() - 1 - k };
-                let at = dir.join(format!("{}-{rate}-{round}", NAMES[which]));
+            for k in 0..RateLoop::ORDER.len() {
+                let which = in_round(&RateLoop::ORDER, round, k);
+                let at = dir.join(format!("{}-{rate}-{round}", which.name()));
                 match which {
-                    0 => {
+                    RateLoop::Full => {
                         let fs = self.process_run(&at, &sets, false, false, &mut full)?;
                         if self.first_full_rt.is_none() {
                             self.first_full_rt = Some(
@@ -545,23 +592,29 @@ impl Bench {
                             );
                         }
                     }
-                    1 => {
+                    RateLoop::Floor => {
                         self.floor_run(&at, (ticks, Some(rate), false), &mut lib)?;
                     }
-                    2 => drop(self.process_run(&at, &sets, true, false, &mut ipc)?),
-                    3 => drop(self.process_run(&at, &sets, false, true, &mut one)?),
-                    4 => {
+                    RateLoop::Ipc => {
+                        self.process_run(&at, &sets, true, false, &mut ipc)?;
+                    }
+                    RateLoop::One => {
+                        self.process_run(&at, &sets, false, true, &mut one)?;
+                    }
+                    RateLoop::FloorOne => {
                         self.floor_run(&at, (ticks, Some(rate), true), &mut lib1)?;
                     }
-                    5 => drop(self.process_run(&at, &sets, true, true, &mut ipc1)?),
-                    6 => {
+                    RateLoop::IpcOne => {
+                        self.process_run(&at, &sets, true, true, &mut ipc1)?;
+                    }
+                    RateLoop::Threads => {
                         let cpu0 = cpu_s(libc::RUSAGE_SELF);
                         let (r, m) = self.threads_run(&at, &sets)?;
                         let cpu = cpu_s(libc::RUSAGE_SELF) - cpu0;
                         let c = &r.counts;
                         thr.add(&m.round_trip.total, &m.lateness.total, c.complete, c.ticks + c.missed, cpu, r.wall_s);
                     }
-                    _ => timer_floor(rate, per, &mut tf)?,
+                    RateLoop::Timer => timer_floor(rate, per, &mut tf)?,
                 }
             }
         }
@@ -806,13 +859,14 @@ impl Bench {
         let short = (n / 10).max(10);
         // The threads loop runs in this process; the others are children.
         let who = if which == LockLoop::Threads { libc::RUSAGE_SELF } else { libc::RUSAGE_CHILDREN };
-        let mut at = [(0.0, 0.0, 0.0); 2];
+        // Per run: CPU [s], context switches, involuntary ones, ticks/s.
+        let mut at = [(0.0, 0.0, 0.0, 0.0); 2];
         for (k, ticks) in [short, n].into_iter().enumerate() {
             let dir = self.cfg.dir.join(format!("lockstep-{}-{round}-{ticks}", which.name()));
-            let (cpu0, ctx0) = usage(who);
+            let (cpu0, ctx0, inv0) = usage(who);
             let rate = self.lockstep_run(which, &dir, ticks)?;
-            let (cpu1, ctx1) = usage(who);
-            at[k] = (cpu1 - cpu0, ctx1 - ctx0, rate);
+            let (cpu1, ctx1, inv1) = usage(who);
+            at[k] = (cpu1 - cpu0, ctx1 - ctx0, inv1 - inv0, rate);
         }
         let extra = (n - short) as f64;
         // A longer run that cost no more than the shorter one has not
@@ -830,9 +884,13 @@ impl Bench {
             }
         };
         Ok(Steady {
-            ticks_per_s: at[1].2,
+            ticks_per_s: at[1].3,
             cpu_us_per_tick: per("CPU [s]", at[1].0, at[0].0, 1e6),
             ctx_switches_per_tick: per("context switches", at[1].1, at[0].1, 1.0),
+            // Where a loop's processes are next to never preempted the two
+            // counts are equal or a few apart either way: the difference
+            // as it is, never "not resolved".
+            involuntary_switches_per_tick: (at[1].2 - at[0].2) / extra,
         })
     }
 
@@ -954,7 +1012,7 @@ pub fn write_plot(path: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::LockLoop;
+    use super::{LockLoop, RateLoop, in_round};
 
     #[test]
     fn every_loop_runs_once_a_round_beside_the_floor_it_is_divided_by() {
@@ -977,6 +1035,21 @@ mod tests {
             assert_eq!(at(LockLoop::FloorOneAgain).abs_diff(at(LockLoop::FloorOne)), 2, "{order:?}");
             // Odd rounds run the even rounds' order backwards.
             assert_eq!(at(LockLoop::Full) < at(LockLoop::Floor), round % 2 == 0);
+        }
+    }
+
+    #[test]
+    fn every_rate_loop_runs_once_a_round_beside_the_floor_its_p99_is_divided_by() {
+        for round in 0..4 {
+            let order: Vec<RateLoop> =
+                (0..RateLoop::ORDER.len()).map(|k| in_round(&RateLoop::ORDER, round, k)).collect();
+            let names: std::collections::BTreeSet<&str> = order.iter().map(|l| l.name()).collect();
+            assert_eq!(names.len(), RateLoop::ORDER.len(), "round {round}: {order:?}");
+            let at = |l: RateLoop| order.iter().position(|x| *x == l).unwrap();
+            for (a, f) in [(RateLoop::Full, RateLoop::Floor), (RateLoop::One, RateLoop::FloorOne)] {
+                assert_eq!(at(a).abs_diff(at(f)), 1, "round {round}: {a:?} beside {f:?} in {order:?}");
+            }
+            assert_eq!(at(RateLoop::Full) < at(RateLoop::Floor), round % 2 == 0);
         }
     }
 }

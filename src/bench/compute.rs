@@ -156,6 +156,7 @@ mod tests {
             lockstep_ticks_per_s: ticks_per_s,
             cpu_us_per_tick: cpu_us,
             ctx_switches_per_tick: 2.0,
+            involuntary_switches_per_tick: 1.0,
             syscalls_per_tick: None,
             per_round_ticks_per_s: vec![ticks_per_s],
             per_round_cpu_us_per_tick: vec![cpu_us],

@@ -233,7 +233,7 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
     let opt = |x: Option<f64>| x.map_or("–".to_string(), |v| format!("{v:.1}"));
     let n = report.lockstep.ticks;
     println!(
-        "lockstep per steady-state tick ({n} − {} ticks, median of {rounds} interleaved rounds)\n                           ticks/s   cpu [µs]  ctx switches  syscalls",
+        "lockstep per steady-state tick ({n} − {} ticks, median of {rounds} interleaved rounds)\n                           ticks/s   cpu [µs]  ctx switches  involuntary  syscalls",
         (n / 10).max(10)
     );
     for (name, p) in [
@@ -246,10 +246,11 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         ("IPC floor, one proc.", &report.lockstep.ipc_floor_one_process),
     ] {
         println!(
-            "  {name:<21} {:>10.0} {:>10.2} {:>13.2} {:>9}",
+            "  {name:<21} {:>10.0} {:>10.2} {:>13.2} {:>12.2} {:>9}",
             p.lockstep_ticks_per_s,
             p.cpu_us_per_tick,
             p.ctx_switches_per_tick,
+            p.involuntary_switches_per_tick,
             opt(p.syscalls_per_tick)
         );
     }

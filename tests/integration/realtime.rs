@@ -151,6 +151,15 @@ fn bench_passes_realtime_settings_to_its_runs() {
         assert!(resolved(&lf[key], &["floor"], what), "library_floor.{key}: {lf}\n{err}");
         assert!(resolved(&lf["one_process"][key], &["floor-one-process"], what), "one_process.{key}: {lf}\n{err}");
     }
+    // Involuntary switches are some of all: never more per tick (both are
+    // the N-tick run's count less the N/10-tick run's).
+    for p in [lf, &lf["one_process"], &j["lockstep"]["full_loop"], &j["lockstep"]["full_loop_one_process"]] {
+        let inv = p["involuntary_switches_per_tick"].as_f64();
+        assert!(inv.is_some_and(f64::is_finite), "involuntary_switches_per_tick: {p}");
+        if let Some(all) = p["ctx_switches_per_tick"].as_f64() {
+            assert!(inv.unwrap() <= all, "involuntary {inv:?} > all {all}: {p}");
+        }
+    }
     assert!(lf["round_trip_1khz"]["p99_us"].as_f64().is_some_and(|x| x > 0.0), "{lf}");
     assert_eq!(lf["per_round_ticks_per_s"].as_array().map(Vec::len), Some(1), "{lf}");
     for key in ["full_over_library_floor_lockstep", "full_over_library_floor_p99_1khz"] {
