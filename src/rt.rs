@@ -281,14 +281,15 @@ pub enum WriterClass {
     /// queued and starved, at a weight of 3 against the tick threads'
     /// 1024, and that changes how the scheduler hands the CPU over between
     /// them. Measured on the 2-CPU KVM guest with everything on one CPU
-    /// (`perf stat -e sched:sched_wakeup`, one sail process, 50000 ticks,
-    /// 3 runs each way interleaved): with SCHED_IDLE writers 1.8 to 1.9
-    /// wake-ups per tick and 37.5k to 41.7k ticks/s; time-shared, 1.05
-    /// (the plant and the sail preempt each other at the hand-over, as the
-    /// library floor's processes do, instead of each sleeping and being
-    /// woken) and 44.5k to 46.2k; with a process per sail 7 to 10 % more
-    /// ticks/s. A lockstep tick has no deadline for a writer's burst to
-    /// delay.
+    /// (`perf stat -e sched:sched_wakeup`, 50000 ticks, 3 runs each way
+    /// interleaved, at d094790 against its parent): one sail process, 1.82
+    /// to 1.98 wake-ups per tick with SCHED_IDLE writers and 1.06 to 1.07
+    /// time-shared (the plant and the sail preempt each other at the
+    /// hand-over, as the library floor's processes do, instead of each
+    /// sleeping and being woken); a process per sail, 7.8 to 7.9 against
+    /// 6.8, and 6 to 16 % more ticks/s. On both CPUs the ticks/s did not
+    /// change beyond the noise. A lockstep tick has no deadline for a
+    /// writer's burst to delay.
     TimeShared,
 }
 
