@@ -240,8 +240,9 @@ def compute_room(bb, label):
                 else f"beyond the {' and '.join(out)} target{'s' if len(out) > 1 else ''} whatever the node code")
     return (f"With {label}, the pure core's compute per lockstep tick, timed warm in the bench's own process after each "
             f"round's loops, was {c['step_us']:.2f} µs for the plant's step of all sails (rounds: {rounds(c['per_round_step_us'], '{:.2f}')}), "
-            f"and {c['law_one_process_us']:.2f} µs for the law of all sails in one process, {c['law_per_sail_us']:.2f} µs with a process per sail. "
-            f"The library floor does neither; added to its figures, the compute leaves any node code at best a lockstep ratio of "
+            + (f"{c['score_us']:.2f} µs for its scoring of the formation, " if "score_us" in c else "")
+            + f"and {c['law_one_process_us']:.2f} µs for the law of all sails in one process, {c['law_per_sail_us']:.2f} µs with a process per sail. "
+            f"The library floor does none of it; added to its figures, the compute leaves any node code at best a lockstep ratio of "
             f"{bn['lockstep_at_most']:.3f} and a CPU ratio of {f2(bn['cpu_at_least'])} with 6 sail processes "
             f"({reach(bn)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one ({reach(b1)}).")
 

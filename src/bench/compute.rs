@@ -1,6 +1,7 @@
 //! The pure core's compute in one lockstep tick of the full loop, timed
-//! warm in the bench's own process: the plant's step of every sail and the
-//! law of every sail. The library's floor does neither, so whatever
+//! warm in the bench's own process: the plant's step of every sail, the
+//! plant's scoring of the formation and the law of every sail. The
+//! library's floor does none of it, so whatever
 //! sailtow's node code costs, the full loop costs at least the floor plus
 //! this. From it, the best ratios against the floor that any node code
 //! could reach ([`Bound`]): if a target lies beyond them, the target asks
@@ -9,6 +10,7 @@
 use crate::bench::{PerTick, median};
 use crate::clock::monotonic_ns;
 use crate::control::Controller;
+use crate::metrics::FormationMetrics;
 use crate::model::SailState;
 use crate::sim::{Plant, Setup};
 use nalgebra::Vector3;
@@ -23,13 +25,16 @@ pub const STEPS_PER_PLANT: usize = 500;
 #[derive(Debug, Clone, Copy)]
 pub struct Round {
     step_us: f64,
+    score_us: f64,
     law_one_process_us: f64,
     law_per_sail_us: f64,
 }
 
 /// Time the compute of `ticks` lockstep ticks of `setup` (at least
 /// [`STEPS_PER_PLANT`]): the plant's step (its dynamics and integrator, the
-/// controls held), the law of every sail with its context evaluated once
+/// controls held), the plant's scoring of the formation (separations,
+/// tracking, propellant, tow: [`FormationMetrics::observe`], each step's
+/// states), the law of every sail with its context evaluated once
 /// (one sail process plays them all) and once per sail (a process per
 /// sail, each of which evaluates its own).
 #[must_use]
@@ -40,6 +45,8 @@ pub fn measure(setup: &Setup, ticks: usize) -> Round {
     let mut ctrl = vec![Vector3::zeros(); n];
     c.control_all(0.0, &setup.initial, &mut ctrl);
     let mut step_ns = 0;
+    let mut score_ns = 0;
+    let mut metrics = FormationMetrics::new(n, setup.metrics.clone());
     let mut done = 0;
     let mut last: Vec<SailState> = setup.initial.clone();
     let mut t_s = 0.0;
@@ -51,6 +58,15 @@ pub fn measure(setup: &Setup, ticks: usize) -> Round {
             plant.step_held(black_box(&ctrl));
         }
         step_ns += monotonic_ns() - t0;
+        // The plant scores each step's states once the next state is out.
+        let t0 = monotonic_ns();
+        for j in 0..k {
+            let t = (done + j) as f64 * setup.dt_s;
+            metrics.observe(t, setup.dt_s, black_box(plant.states()), black_box(&ctrl), |e| {
+                black_box(e);
+            });
+        }
+        score_ns += monotonic_ns() - t0;
         done += k;
         last.copy_from_slice(plant.states());
         t_s = plant.t_s();
@@ -72,7 +88,12 @@ pub fn measure(setup: &Setup, ticks: usize) -> Round {
     }
     let per_sail_ns = monotonic_ns() - t0;
     let us = |ns: u64| ns as f64 / 1e3 / ticks as f64;
-    Round { step_us: us(step_ns), law_one_process_us: us(one_ns), law_per_sail_us: us(per_sail_ns) }
+    Round {
+        step_us: us(step_ns),
+        score_us: us(score_ns),
+        law_one_process_us: us(one_ns),
+        law_per_sail_us: us(per_sail_ns),
+    }
 }
 
 /// The best full ÷ library floor ratios any node code could reach in one
@@ -82,10 +103,12 @@ pub struct Bound {
     /// Lockstep ticks/s at most: the floor's tick period plus the compute
     /// that lies on the loop's path (the plant's step and the slowest
     /// sail process's law: a state needs the last control, the next state
-    /// the step), against the floor's period.
+    /// the step; the scoring runs while the sails compute), against the
+    /// floor's period.
     pub lockstep_at_most: f64,
     /// CPU per tick at least: the floor's CPU plus every process's
-    /// compute (the step and the law of every sail), against the floor's.
+    /// compute (the step, the scoring and the law of every sail), against
+    /// the floor's.
     pub cpu_at_least: f64,
 }
 
@@ -109,12 +132,16 @@ pub struct Compute {
     /// The plant's step of every sail (`dynamics.model`, RK4, the controls
     /// held over the step).
     pub step_us: f64,
+    /// The plant's scoring of the formation, each step's states.
+    pub score_us: f64,
     /// The law of every sail, its context once: one sail process.
     pub law_one_process_us: f64,
     /// The law of every sail, its context once per sail: a process each.
     pub law_per_sail_us: f64,
     /// Each round's step.
     pub per_round_step_us: Vec<f64>,
+    /// Each round's scoring.
+    pub per_round_score_us: Vec<f64>,
     /// Each round's law, one sail process.
     pub per_round_law_one_process_us: Vec<f64>,
     /// Each round's law, a process per sail.
@@ -131,18 +158,21 @@ impl Compute {
     #[must_use]
     pub fn of(rounds: &[Round], ticks: usize, sails: usize, floor: &PerTick, floor_one: &PerTick) -> Self {
         let m = |f: fn(&Round) -> f64| median(rounds.iter().map(f));
-        let (step, one, per_sail) = (m(|r| r.step_us), m(|r| r.law_one_process_us), m(|r| r.law_per_sail_us));
+        let (step, score, one, per_sail) =
+            (m(|r| r.step_us), m(|r| r.score_us), m(|r| r.law_one_process_us), m(|r| r.law_per_sail_us));
         let one_sail = per_sail / sails.max(1) as f64;
         Self {
             ticks,
             step_us: step,
+            score_us: score,
             law_one_process_us: one,
             law_per_sail_us: per_sail,
             per_round_step_us: rounds.iter().map(|r| r.step_us).collect(),
+            per_round_score_us: rounds.iter().map(|r| r.score_us).collect(),
             per_round_law_one_process_us: rounds.iter().map(|r| r.law_one_process_us).collect(),
             per_round_law_per_sail_us: rounds.iter().map(|r| r.law_per_sail_us).collect(),
-            bound: Bound::of(floor, step + one_sail, step + per_sail),
-            bound_one_process: Bound::of(floor_one, step + one, step + one),
+            bound: Bound::of(floor, step + one_sail, step + score + per_sail),
+            bound_one_process: Bound::of(floor_one, step + one, step + score + one),
         }
     }
 }
@@ -165,18 +195,20 @@ mod tests {
 
     #[test]
     fn the_bounds_add_the_compute_to_the_floor() {
-        let r = |s, o, p| Round { step_us: s, law_one_process_us: o, law_per_sail_us: p };
+        let r = |s, o, p| Round { step_us: s, score_us: 0.5, law_one_process_us: o, law_per_sail_us: p };
         let rounds = [r(2.0, 0.2, 0.6), r(3.0, 0.4, 1.2), r(2.5, 0.3, 0.9)];
         // 20000 ticks/s: a 50 µs period; 100 µs of CPU (6 processes), 25 µs (one).
         let c = Compute::of(&rounds, 1000, 6, &per_tick(20_000.0, 100.0), &per_tick(40_000.0, 25.0));
         assert_eq!((c.step_us, c.law_one_process_us, c.law_per_sail_us), (2.5, 0.3, 0.9));
         assert_eq!(c.per_round_step_us, [2.0, 3.0, 2.5]);
-        // On the path: the step and one sail's law (0.9 / 6 = 0.15 µs).
+        assert_eq!((c.score_us, c.per_round_score_us.as_slice()), (0.5, [0.5; 3].as_slice()));
+        // On the path: the step and one sail's law (0.9 / 6 = 0.15 µs); the
+        // scoring runs while the sails compute, but costs CPU.
         assert_eq!(c.bound.lockstep_at_most, 50.0 / (50.0 + 2.5 + 0.9 / 6.0));
-        assert_eq!(c.bound.cpu_at_least, (100.0 + 2.5 + 0.9) / 100.0);
+        assert_eq!(c.bound.cpu_at_least, (100.0 + 2.5 + 0.5 + 0.9) / 100.0);
         // One process: a 25 µs period; the step and the whole law.
         assert_eq!(c.bound_one_process.lockstep_at_most, 25.0 / (25.0 + 2.5 + 0.3));
-        assert_eq!(c.bound_one_process.cpu_at_least, (25.0 + 2.5 + 0.3) / 25.0);
+        assert_eq!(c.bound_one_process.cpu_at_least, (25.0 + 2.5 + 0.5 + 0.3) / 25.0);
     }
 
     #[test]
@@ -185,6 +217,6 @@ mod tests {
         let setup = Setup::from_scenario(&s);
         let r = measure(&setup, 10);
         // At least one plant's worth of steps was timed, each part took time.
-        assert!(r.step_us > 0.0 && r.law_one_process_us > 0.0 && r.law_per_sail_us > 0.0, "{r:?}");
+        assert!(r.step_us > 0.0 && r.score_us > 0.0 && r.law_one_process_us > 0.0 && r.law_per_sail_us > 0.0, "{r:?}");
     }
 }

@@ -291,10 +291,12 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
     );
     let c = &report.compute;
     println!(
-        "  compute per tick (the pure core, timed warm in this process, {} ticks after each round's loops): plant step {:.2} µs (rounds {}), law {:.2} µs with one sail process (rounds {}), {:.2} µs with a process per sail (rounds {})",
+        "  compute per tick (the pure core, timed warm in this process, {} ticks after each round's loops): plant step {:.2} µs (rounds {}), scoring {:.2} µs (rounds {}), law {:.2} µs with one sail process (rounds {}), {:.2} µs with a process per sail (rounds {})",
         c.ticks,
         c.step_us,
         list(&c.per_round_step_us),
+        c.score_us,
+        list(&c.per_round_score_us),
         c.law_one_process_us,
         list(&c.per_round_law_one_process_us),
         c.law_per_sail_us,
