@@ -290,6 +290,20 @@ impl RateLoop {
     const ORDER: [Self; 8] =
         [Self::Full, Self::Floor, Self::Ipc, Self::One, Self::FloorOne, Self::IpcOne, Self::Threads, Self::Timer];
 
+    /// In words, for the progress line.
+    fn label(self) -> &'static str {
+        match self {
+            Self::Full => "full loop",
+            Self::Floor => "library floor",
+            Self::Ipc => "IPC floor",
+            Self::One => "one process",
+            Self::FloorOne => "library floor with one process",
+            Self::IpcOne => "IPC floor with one process",
+            Self::Threads => "threads",
+            Self::Timer => "timer floor",
+        }
+    }
+
     fn name(self) -> &'static str {
         match self {
             Self::Full => "full",
@@ -302,6 +316,14 @@ impl RateLoop {
             Self::Timer => "timer",
         }
     }
+}
+
+/// The loops of round `round` (0-based) at a realtime rate, in the order
+/// they run, in words.
+#[must_use]
+pub fn rate_round_order(round: u32) -> String {
+    let order: Vec<&str> = (0..RateLoop::ORDER.len()).map(|k| in_round(&RateLoop::ORDER, round, k).label()).collect();
+    order.join(", ")
 }
 
 /// The library's floor, and the full loops against it.
@@ -1051,5 +1073,8 @@ mod tests {
             }
             assert_eq!(at(RateLoop::Full) < at(RateLoop::Floor), round % 2 == 0);
         }
+        // The progress line names them in the order they run.
+        assert!(super::rate_round_order(0).starts_with("full loop, library floor, IPC floor, one process"));
+        assert!(super::rate_round_order(1).starts_with("timer floor, threads, IPC floor with one process"));
     }
 }

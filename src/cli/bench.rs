@@ -150,10 +150,7 @@ pub fn run_bench(a: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     let rounds = bench.rounds();
     for &rate in &a.rate_hz {
         bench.measure_rate(rate, &mut |round| {
-            eprintln!(
-                "bench: {rate} Hz, round {}/{rounds}: timer floor, IPC floor, full loop, threads, one process, IPC floor with one process, library floor",
-                round + 1
-            );
+            eprintln!("bench: {rate} Hz, round {}/{rounds}: {}", round + 1, crate::bench::rate_round_order(round));
         })?;
     }
     eprintln!("bench: lockstep throughput, {} ticks each", a.lockstep_ticks);
