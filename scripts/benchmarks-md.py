@@ -214,16 +214,17 @@ def preemptions(bb, label):
     if any(key not in x for x in loops):
         return None
     full, fl, one, fl1 = (x[key] for x in loops)
-    return (f"With {label}, {full:.2f} of the full loop's context switches per lockstep tick were involuntary (a "
-            f"process preempted while it could still run) against {fl:.2f} of the library floor's with 6 sail processes, "
-            f"and {one:.2f} against {fl1:.2f} with one. A preemption at the wake-up is a hand-over in which the waker stays "
-            f"runnable: it is not woken back, so the tick has one sleep and one wake-up fewer.")
+    return (f"With {label}, {full:.2f} of the full loop's context switches per lockstep tick were involuntary against "
+            f"{fl:.2f} of the library floor's with 6 sail processes, and {one:.2f} against {fl1:.2f} with one.")
 
 
-for label, key, _ in benches:
-    sentence = preemptions(b[key], spoken(label))
-    if sentence:
-        reading.append(sentence)
+said = [x for x in (preemptions(b[key], spoken(label)) for label, key, _ in benches) if x]
+if said:
+    reading.extend(said)
+    reading.append("An involuntary switch is a process preempted while it could still run. On one CPU, a hand-over in "
+                   "which the woken process preempts the one that woke it leaves the waker "
+                   "runnable: it is not woken back, and the tick has one sleep and one wake-up fewer (ARCHITECTURE.md, on "
+                   "how the writer threads are scheduled, has a case where that pattern was lost).")
 
 
 def compute_room(bb, label):
