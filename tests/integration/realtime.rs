@@ -205,20 +205,22 @@ fn bench_passes_realtime_settings_to_its_runs() {
         assert_eq!(j[ratios]["p99_1khz"].as_f64(), Some(a / b), "{ratios}: {}", j[ratios]);
     }
     assert!(d.join("runs/ipc-one-1000-0/summary.json").is_file(), "the one-process IPC floor ran in realtime");
-    // The pure core's compute per lockstep tick (the plant's step, the
-    // law), and the best ratios it leaves any node code: the library
+    // The pure core's compute per lockstep tick (the plant's step, its
+    // scoring, the law), and the best ratios it leaves any node code: the library
     // floor plus that compute, in each layout (2 sails here).
     let c = &j["compute"];
     let num = |v: &serde_json::Value| v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"));
-    for k in ["step_us", "law_one_process_us", "law_per_sail_us"] {
+    for k in ["step_us", "score_us", "law_one_process_us", "law_per_sail_us"] {
         assert!(num(&c[k]) > 0.0, "{k}: {c}");
         assert_eq!(c[format!("per_round_{k}")].as_array().map(Vec::len), Some(1), "{k}: {c}");
         assert_eq!(c[format!("per_round_{k}")][0], c[k], "{k}: the median of one round is that round");
     }
-    let (step, one, per_sail) = (num(&c["step_us"]), num(&c["law_one_process_us"]), num(&c["law_per_sail_us"]));
+    let (step, score) = (num(&c["step_us"]), num(&c["score_us"]));
+    let (one, per_sail) = (num(&c["law_one_process_us"]), num(&c["law_per_sail_us"]));
+    // The scoring costs CPU, but runs while the sails compute: off the path.
     for (bound, floor, on_path, total) in [
-        (&c["bound"], lf, step + per_sail / 2.0, step + per_sail),
-        (&c["bound_one_process"], &lf["one_process"], step + one, step + one),
+        (&c["bound"], lf, step + per_sail / 2.0, step + score + per_sail),
+        (&c["bound_one_process"], &lf["one_process"], step + one, step + score + one),
     ] {
         let period_us = 1e6 / num(&floor["lockstep_ticks_per_s"]);
         assert_eq!(num(&bound["lockstep_at_most"]), period_us / (period_us + on_path), "{bound}");
