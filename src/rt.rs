@@ -247,9 +247,15 @@ impl RtSettings {
 /// # Errors
 /// The OS error of sched_setscheduler.
 pub fn background_thread() -> std::io::Result<()> {
+    set_thread_policy(libc::SCHED_IDLE)
+}
+
+/// Put the calling thread under `policy` at priority 0 (a policy that is
+/// not real-time).
+fn set_thread_policy(policy: libc::c_int) -> std::io::Result<()> {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: param is a valid sched_param; pid 0 is the calling thread.
-    if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } != 0 {
+    if unsafe { libc::sched_setscheduler(0, policy, &param) } != 0 {
         return Err(std::io::Error::last_os_error());
     }
     Ok(())
@@ -261,12 +267,7 @@ pub fn background_thread() -> std::io::Result<()> {
 /// # Errors
 /// The OS error of sched_setscheduler.
 pub fn time_shared_thread() -> std::io::Result<()> {
-    let param = libc::sched_param { sched_priority: 0 };
-    // SAFETY: param is a valid sched_param; pid 0 is the calling thread.
-    if unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) } != 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    Ok(())
+    set_thread_policy(libc::SCHED_OTHER)
 }
 
 /// How the plant's writer threads (the interval log, the tick log) are

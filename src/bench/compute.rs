@@ -33,8 +33,8 @@ pub struct Round {
 /// Time the compute of `ticks` lockstep ticks of `setup` (at least
 /// [`STEPS_PER_PLANT`]): the plant's step (its dynamics and integrator, the
 /// controls held), the plant's scoring of the formation (separations,
-/// tracking, propellant, tow: [`FormationMetrics::observe`], each step's
-/// states), the law of every sail with its context evaluated once
+/// tracking, propellant, tow: [`FormationMetrics::observe`] once per step,
+/// of the states the plant reached), the law of every sail with its context evaluated once
 /// (one sail process plays them all) and once per sail (a process per
 /// sail, each of which evaluates its own).
 #[must_use]
@@ -58,7 +58,8 @@ pub fn measure(setup: &Setup, ticks: usize) -> Round {
             plant.step_held(black_box(&ctrl));
         }
         step_ns += monotonic_ns() - t0;
-        // The plant scores each step's states once the next state is out.
+        // The plant scores every step (once the next state is out): once
+        // per step here too, of the states this plant reached.
         let t0 = monotonic_ns();
         for j in 0..k {
             let t = (done + j) as f64 * setup.dt_s;
@@ -132,7 +133,7 @@ pub struct Compute {
     /// The plant's step of every sail (`dynamics.model`, RK4, the controls
     /// held over the step).
     pub step_us: f64,
-    /// The plant's scoring of the formation, each step's states.
+    /// The plant's scoring of the formation, once per step.
     pub score_us: f64,
     /// The law of every sail, its context once: one sail process.
     pub law_one_process_us: f64,
