@@ -79,8 +79,9 @@ def crit_ms(name):
 # ---- the targets -----------------------------------------------------------
 rows = []
 def resolved_verdict(x, ok, target, aa):
-    # A ratio to the floor closer to its target than the floor came to itself in the same run
-    # (library_floor.one_process_against_itself, its median's distance from 1) is not resolved.
+    # A ratio to the floor closer to its target than the floor of its layout came to itself in the
+    # same run (library_floor.against_itself or one_process_against_itself, its median's distance
+    # from 1) is not resolved.
     if x is None:
         return verdict(False)
     if aa is not None and abs(x - target) <= abs(aa - 1.0):
@@ -90,8 +91,9 @@ def resolved_verdict(x, ok, target, aa):
 
 for label, key, _ in benches:
     bb = b[key]
-    aa = bb["library_floor"].get("one_process_against_itself") or {}
-    for who, r in (("6 sail processes", bb["full_over_library_floor"]), ("one sail process", bb["one_process_over_library_floor"])):
+    lf = bb["library_floor"]
+    for who, r, aa in (("6 sail processes", bb["full_over_library_floor"], lf.get("against_itself") or {}),
+                       ("one sail process", bb["one_process_over_library_floor"], lf.get("one_process_against_itself") or {})):
         rows.append((f"lockstep ticks/s ≥ 0.95 × the library floor, {who} ({label})",
                      f"{f2(r['lockstep'])} × (rounds: {rounds(r['per_round_lockstep'])})",
                      resolved_verdict(r["lockstep"], r["lockstep"] is not None and r["lockstep"] >= 0.95, 0.95, aa.get("lockstep"))))
@@ -249,19 +251,23 @@ def compute_room(bb, label):
 
 
 def against_itself(bb, label):
-    # The one-process floor run twice in each round: how far apart two runs of one loop come here.
-    aa = bb.get("library_floor", {}).get("one_process_against_itself")
-    if not aa:
+    # Each layout's floor run twice in each round: how far apart two runs of one loop come here.
+    lf = bb.get("library_floor", {})
+    parts = []
+    for key, who in (("against_itself", "with 6 sail processes"), ("one_process_against_itself", "with one sail process")):
+        aa = lf.get(key)
+        ls = [x for x in (aa or {}).get("per_round_lockstep", []) if x is not None]
+        if not ls:
+            continue
+        cs = [x for x in aa["per_round_cpu"] if x is not None]
+        cpu = (f", and its CPU per tick {min(cs):.3f} to {max(cs):.3f} × (median {f2(aa['cpu'])})" if cs else "")
+        parts.append(f"{who}, the second run's lockstep ticks/s came out at {min(ls):.3f} to {max(ls):.3f} × the "
+                     f"first's (median {f2(aa['lockstep'])}){cpu}")
+    if not parts:
         return None
-    ls = [x for x in aa["per_round_lockstep"] if x is not None]
-    cs = [x for x in aa["per_round_cpu"] if x is not None]
-    if not ls:
-        return None
-    cpu = (f", and its CPU per tick {min(cs):.3f} to {max(cs):.3f} × (median {f2(aa['cpu'])})" if cs else "")
-    return (f"With {label}, the one-process library floor ran twice in each round, two runs apart: the second run's "
-            f"lockstep ticks/s came out at {min(ls):.3f} to {max(ls):.3f} × the first's (median {f2(aa['lockstep'])}){cpu}. "
-            f"Two runs of one loop differ by that much on this host, so a per-round ratio above within that spread of "
-            f"its target does not tell on which side of the target the loop is.")
+    return (f"With {label}, the library floor ran twice in each round, two runs apart: "
+            + "; ".join(parts) + ". Two runs of one loop differ by that much on this host, so a per-round ratio "
+            "within that spread of its target does not tell on which side of the target the loop is.")
 
 
 for label, key, _ in benches:
@@ -297,8 +303,9 @@ w("")
 w("## Targets")
 w("")
 w("A lockstep or CPU ratio to the library floor is the median of its rounds' ratios. It counts as met or not "
-  "met only when it is farther from its target than the one-process floor came from itself in the same bench "
-  "(its second run each round over its first, the median; see Reading the figures); otherwise it is not resolved.")
+  "met only when it is farther from its target than the library floor of the same layout came from itself in the "
+  "same bench (its second run each round over its first, the median; see Reading the figures); otherwise it is "
+  "not resolved.")
 w("")
 w("| target | measured | |")
 w("|---|---|---|")

@@ -212,10 +212,14 @@ enum LockLoop {
     /// itself, which shows how far apart two runs of the same loop come
     /// out on this host (the resolution of every ratio).
     FloorOneAgain = 7,
+    /// The library floor with a process per sail a second time: that
+    /// layout's floor against itself (its runs spread more than the
+    /// one-process floor's: seven processes on the host's CPUs).
+    FloorAgain = 8,
 }
 
 impl LockLoop {
-    const ALL: [Self; 8] = [
+    const ALL: [Self; 9] = [
         Self::Full,
         Self::Threads,
         Self::One,
@@ -224,6 +228,7 @@ impl LockLoop {
         Self::Ipc,
         Self::IpcOne,
         Self::FloorOneAgain,
+        Self::FloorAgain,
     ];
 
     /// The order of a round: each loop next to the floor it is divided by
@@ -234,10 +239,11 @@ impl LockLoop {
     /// one-process full loop and IPC floor take both places beside it).
     /// Odd rounds run it backwards, so that neither of a pair always runs
     /// first.
-    const ORDER: [Self; 8] = [
+    const ORDER: [Self; 9] = [
         Self::Full,
         Self::Floor,
         Self::Ipc,
+        Self::FloorAgain,
         Self::Threads,
         Self::IpcOne,
         Self::FloorOne,
@@ -260,6 +266,7 @@ impl LockLoop {
             Self::Ipc => "ipc-floor",
             Self::IpcOne => "ipc-floor-one-process",
             Self::FloorOneAgain => "floor-one-process-again",
+            Self::FloorAgain => "floor-again",
         }
     }
 }
@@ -344,6 +351,9 @@ pub struct LibraryFloor {
     /// apart two runs of one loop come out on this host: a ratio to the
     /// floor closer to its target than that is not resolved.
     pub one_process_against_itself: Ratios,
+    /// The floor with a process per sail against itself, the same way:
+    /// the resolution of the ratios with N sail processes.
+    pub against_itself: Ratios,
     /// How syscalls_per_tick was counted, or why it is missing.
     pub perf: String,
 }
@@ -679,7 +689,7 @@ impl Bench {
             }
             compute_rounds.push(compute::measure(&setup, compute_ticks));
         }
-        let [full, threads, one, floor, floor_one, ipc, ipc_one, floor_one_again] = &samples;
+        let [full, threads, one, floor, floor_one, ipc, ipc_one, floor_one_again, floor_again] = &samples;
         let sys = self.syscalls(&self.cfg.dir.join("perf"))?;
         let (full_loop, threads_loop, one_loop) =
             (PerTick::of(full, sys.full), PerTick::of(threads, None), PerTick::of(one, sys.one));
@@ -701,6 +711,7 @@ impl Bench {
             one_process: PerTick::of(floor_one, sys.floor_one),
             round_trip_1khz_one_process: at_1k.map(|r| r.library_floor_one_process.latency.clone()),
             one_process_against_itself: Ratios::of(floor_one_again, floor_one, None),
+            against_itself: Ratios::of(floor_again, floor, None),
             perf: sys.how,
         };
         let at_1khz = |f: fn(&RateResult) -> f64| self.rates.iter().find(|r| r.rate_hz == 1000.0).map(f);
@@ -928,8 +939,8 @@ impl Bench {
                 or_zero(self.process_run(dir, &sets, trivial, one, &mut Acc::default())?.achieved_rate_hz)
             }
             LockLoop::Threads => self.threads_run(dir, &sets)?.0.achieved_rate_hz,
-            LockLoop::Floor | LockLoop::FloorOne | LockLoop::FloorOneAgain => {
-                let one = which != LockLoop::Floor;
+            LockLoop::Floor | LockLoop::FloorAgain | LockLoop::FloorOne | LockLoop::FloorOneAgain => {
+                let one = matches!(which, LockLoop::FloorOne | LockLoop::FloorOneAgain);
                 self.floor_run(dir, (ticks, None, one), &mut Acc::default())?.ticks_per_s
             }
         })
@@ -1053,8 +1064,9 @@ mod tests {
             for (a, f) in pairs {
                 assert_eq!(at(a).abs_diff(at(f)), 1, "round {round}: {a:?} beside {f:?} in {order:?}");
             }
-            // The floor against itself: its second run one place further.
+            // Each floor against itself: its second run two places from its first.
             assert_eq!(at(LockLoop::FloorOneAgain).abs_diff(at(LockLoop::FloorOne)), 2, "{order:?}");
+            assert_eq!(at(LockLoop::FloorAgain).abs_diff(at(LockLoop::Floor)), 2, "{order:?}");
             // Odd rounds run the even rounds' order backwards.
             assert_eq!(at(LockLoop::Full) < at(LockLoop::Floor), round % 2 == 0);
         }

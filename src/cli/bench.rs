@@ -278,14 +278,20 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
             t[2],
         );
     }
-    let aa = &report.library_floor.one_process_against_itself;
-    println!(
-        "  library floor, one process, against itself (a second run each round, two runs from the first: how far apart two runs of one loop come here): lockstep {:.2} (rounds {}), cpu {:.2} (rounds {})",
-        aa.lockstep,
-        list(&aa.per_round_lockstep),
-        aa.cpu,
-        list(&aa.per_round_cpu)
-    );
+    // Each layout's floor against itself (a second run each round, two
+    // runs from the first): how far apart two runs of one loop come here.
+    for (layout, aa) in [
+        (format!("{sails} sail processes"), &report.library_floor.against_itself),
+        ("one process".to_string(), &report.library_floor.one_process_against_itself),
+    ] {
+        println!(
+            "  library floor, {layout}, against itself (a second run each round, two runs from the first: how far apart two runs of one loop come here): lockstep {:.2} (rounds {}), cpu {:.2} (rounds {})",
+            aa.lockstep,
+            list(&aa.per_round_lockstep),
+            aa.cpu,
+            list(&aa.per_round_cpu)
+        );
+    }
     let c = &report.compute;
     println!(
         "  compute per tick (the pure core, timed warm in this process, {} ticks after each round's loops): plant step {:.2} µs (rounds {}), scoring {:.2} µs (rounds {}), law {:.2} µs with one sail process (rounds {}), {:.2} µs with a process per sail (rounds {})",

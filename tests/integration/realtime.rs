@@ -186,13 +186,15 @@ fn bench_passes_realtime_settings_to_its_runs() {
         assert_eq!(r["per_round_lockstep"][0].as_f64(), Some(rate / floor[0].as_f64().unwrap()), "{ratios}: {r}");
         assert_eq!(r["lockstep"], r["per_round_lockstep"][0], "{ratios}: {r}");
     }
-    // The one-process floor against itself: its second run over its first.
-    let aa = &lf["one_process_against_itself"];
+    // Each layout's floor against itself: its second run over its first.
     let rate = |run: &str| read_json(&d.join(format!("runs/{run}/floor.json")))["ticks_per_s"].as_f64().unwrap();
-    let (again, first) = (rate("lockstep-floor-one-process-again-0-5000"), rate("lockstep-floor-one-process-0-5000"));
-    assert_eq!(aa["per_round_lockstep"][0].as_f64(), Some(again / first), "{aa}");
-    assert_eq!(aa["lockstep"], aa["per_round_lockstep"][0], "{aa}");
-    assert!(aa["p99_1khz"].is_null(), "{aa}");
+    for (key, run) in [("against_itself", "floor"), ("one_process_against_itself", "floor-one-process")] {
+        let aa = &lf[key];
+        let (again, first) = (rate(&format!("lockstep-{run}-again-0-5000")), rate(&format!("lockstep-{run}-0-5000")));
+        assert_eq!(aa["per_round_lockstep"][0].as_f64(), Some(again / first), "{key}: {aa}");
+        assert_eq!(aa["lockstep"], aa["per_round_lockstep"][0], "{key}: {aa}");
+        assert!(aa["p99_1khz"].is_null(), "{key}: {aa}");
+    }
     // The IPC floor at 1 kHz in both layouts: each p99 ratio is its runs'.
     let r1k = &j["rates"][0];
     assert_eq!(r1k["rate_hz"], 1000.0);
