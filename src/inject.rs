@@ -150,6 +150,17 @@ impl Injector {
         }
     }
 
+    /// Whether any fault a sail process applies to itself can touch sail i:
+    /// a crash, a freeze, a dropout, a dropped or delayed reply, a lost
+    /// notification. When false, [`Injector::sail_fault`] is an answer
+    /// without delay on every tick, and [`Injector::crash_due`] and
+    /// [`Injector::loses_notify`] are false.
+    #[must_use]
+    pub fn acts_on_sail(&self, i: usize) -> bool {
+        let f = &self.faults;
+        f.crashes(i) || f.freezes(i) || self.noise.dropout_of(i) > 0.0 || f.drops(i) || f.delays(i) || f.loses_notify(i)
+    }
+
     /// What sail i does with tick k's state (crash, freeze, dropout, a
     /// dropped reply, or an answer with a delay, in that precedence).
     #[must_use]

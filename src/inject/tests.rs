@@ -231,3 +231,35 @@ fn the_same_seed_gives_the_same_sequence_and_another_seed_another() {
     }
     assert!(differs);
 }
+
+#[test]
+fn a_sail_no_fault_acts_on_answers_every_tick_at_once() {
+    // Each kind of fault a sail applies to itself, on sail 2 only (a
+    // dropout per sail, the others the faults' own sail lists).
+    let kinds: [&[&str]; 6] = [
+        &["faults.crash_sails=[2]", "faults.crash_at_tick=3"],
+        &["faults.freeze_sails=[2]", "faults.freeze_at_tick=3", "faults.freeze_ticks=2"],
+        &["noise.dropout_per_sail=[0, 0, 0.5, 0, 0, 0]"],
+        &["faults.drop_probability=0.5", "faults.drop_sails=[2]"],
+        &["faults.delay=\"fixed\"", "faults.delay_us=10", "faults.delay_sails=[2]"],
+        &["faults.lost_notify_sails=[2]"],
+    ];
+    let none = Injector::new(&scen(&[]));
+    assert!((0..6).all(|i| !none.acts_on_sail(i)), "the default scenario injects nothing into a sail");
+    for sets in kinds {
+        let inj = Injector::new(&scen(sets));
+        let acted: Vec<usize> = (0..6).filter(|&i| inj.acts_on_sail(i)).collect();
+        assert_eq!(acted, [2], "{sets:?}");
+        // Where it says none acts, none does, on any tick.
+        for i in (0..6).filter(|&i| i != 2) {
+            for k in 0..200 {
+                assert_eq!(inj.sail_fault(k, i), SailFault::Answer { delay_ns: 0 }, "{sets:?} sail {i} tick {k}");
+                assert!(!inj.crash_due(k, i) && !inj.loses_notify(i), "{sets:?} sail {i} tick {k}");
+            }
+        }
+        // And sail 2's fault does show within those ticks.
+        let shows = (0..200).any(|k| inj.sail_fault(k, 2) != SailFault::Answer { delay_ns: 0 } || inj.crash_due(k, 2))
+            || inj.loses_notify(2);
+        assert!(shows, "{sets:?}");
+    }
+}

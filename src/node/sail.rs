@@ -132,6 +132,9 @@ pub fn sail_loop<P: SailPort, C: Controller>(
     // that the next answer does not wait for it. The last state's time.
     let mut ahead: Option<CtrlContext> = None;
     let mut last_t_s: Option<f64> = None;
+    // The scenario's faults, only where one can touch a hosted sail: a
+    // process without any answers each state without asking them.
+    let injector = o.injector.as_ref().filter(|inj| o.sails.iter().any(|&i| inj.acts_on_sail(i)));
     loop {
         let came = port.next_state(&mut st)?;
         if termination_requested() {
@@ -165,7 +168,7 @@ pub fn sail_loop<P: SailPort, C: Controller>(
         // first incarnation only), and so every sail it plays.
         if o.incarnation == 0
             && applied
-            && let Some(inj) = &o.injector
+            && let Some(inj) = injector
             && o.sails.iter().any(|i| inj.crash_due(st.tick, *i))
         {
             return Err(LoopError::InjectedCrash(st.tick));
@@ -182,7 +185,7 @@ pub fn sail_loop<P: SailPort, C: Controller>(
             Some(c) if c.t_s.to_bits() == st.t_sim_s.to_bits() => c,
             _ => controller.context(st.t_sim_s),
         });
-        report.controls += answer(port, o, controller, ctx.as_ref(), &st, &states, &mut seqs)?;
+        report.controls += answer(port, (&o.sails, injector), controller, ctx.as_ref(), &st, &states, &mut seqs)?;
         if ctx.is_some() {
             ahead = last_t_s.map(|t| controller.context(st.t_sim_s + (st.t_sim_s - t)));
         }
@@ -191,13 +194,14 @@ pub fn sail_loop<P: SailPort, C: Controller>(
     }
 }
 
-/// Compute and send the control of every sail this process plays for
-/// state `st` (whose `states` are decoded) with the law's context `ctx`
-/// at its time (None: the IPC floor, zero controls), with the injected
-/// faults; notify the plant. Returns how many controls were sent.
+/// Compute and send the control of every sail this process plays
+/// (`sails`) for state `st` (whose `states` are decoded) with the law's
+/// context `ctx` at its time (None: the IPC floor, zero controls), with
+/// the injected faults (`injector`; None: none can touch these sails);
+/// notify the plant. Returns how many controls were sent.
 fn answer<P: SailPort, C: Controller>(
     port: &mut P,
-    o: &SailOptions,
+    (sails, injector): (&[usize], Option<&Injector>),
     controller: &C,
     ctx: Option<&CtrlContext>,
     st: &crate::msg::PlantState,
@@ -207,9 +211,9 @@ fn answer<P: SailPort, C: Controller>(
     let applied = st.flags & FLAG_FINAL == 0;
     let mut sent = 0;
     let mut unsent = false;
-    for (slot, &sail) in o.sails.iter().enumerate() {
+    for (slot, &sail) in sails.iter().enumerate() {
         // Injected faults (never on the final state, which is not applied).
-        let fault = match &o.injector {
+        let fault = match injector {
             Some(inj) if applied => inj.sail_fault(st.tick, sail),
             _ => SailFault::Answer { delay_ns: 0 },
         };
@@ -250,7 +254,7 @@ fn answer<P: SailPort, C: Controller>(
         port.send(slot, &msg)?;
         // A lost notification (`faults.lost_notify_sails`): the plant's
         // poll has to find this control.
-        let silent = applied && o.injector.as_ref().is_some_and(|inj| inj.loses_notify(sail));
+        let silent = applied && injector.is_some_and(|inj| inj.loses_notify(sail));
         unsent |= !silent;
         sent += 1;
     }
