@@ -266,6 +266,9 @@ pub struct Tick {
     fp: Vec<Vector3<f64>>,
     silent: Vec<bool>,
     forced: Vec<bool>,
+    /// Whether a fault of `[faults]` or a dropout can touch any sail
+    /// ([`Injector::acts_on_sail`]); when not, [`Tick::begin`] asks none.
+    sail_faults: bool,
     ctrl: Vec<Vector3<f64>>,
     io: Vec<SailIo>,
     replay_late: Vec<(u64, usize)>,
@@ -299,6 +302,7 @@ impl Tick {
             fp: vec![Vector3::zeros(); n],
             silent: vec![false; n],
             forced: vec![false; n],
+            sail_faults: (0..n).any(|i| setup.injector.acts_on_sail(i)),
             ctrl: vec![Vector3::zeros(); n],
             io: setup.initial.iter().map(|s| SailIo::at(*s)).collect(),
             replay_late,
@@ -358,6 +362,14 @@ impl Tick {
                 counts.replay_late_applied += 1;
             }
             self.replay_at += 1;
+        }
+        if !self.sail_faults {
+            // No fault can touch a sail: each answers, unless a replay forces it late.
+            for ((silent, io), &forced) in self.silent.iter_mut().zip(&mut self.io).zip(&self.forced) {
+                *silent = forced;
+                io.status = if forced { IoStatus::ReplayLate } else { IoStatus::Received };
+            }
+            return self.sensed_states();
         }
         for i in 0..self.silent.len() {
             let fault = self.inj.sail_fault(k, i);
