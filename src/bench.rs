@@ -210,11 +210,10 @@ enum LockLoop {
     IpcOne = 6,
     /// The one-process library floor a second time: the floor against
     /// itself, which shows how far apart two runs of the same loop come
-    /// out on this host (the resolution of every ratio).
+    /// out on this host (the resolution of the one-process ratios).
     FloorOneAgain = 7,
     /// The library floor with a process per sail a second time: that
-    /// layout's floor against itself (its runs spread more than the
-    /// one-process floor's: seven processes on the host's CPUs).
+    /// layout's floor against itself (the resolution of its ratios).
     FloorAgain = 8,
 }
 
@@ -234,9 +233,10 @@ impl LockLoop {
     /// The order of a round: each loop next to the floor it is divided by
     /// (the full loop and the IPC floor beside the library's floor, the
     /// one-process loops beside its one-process floor), so that a ratio
-    /// compares two runs seconds apart, not a round apart; the
-    /// one-process floor's second run two places from its first (the
-    /// one-process full loop and IPC floor take both places beside it).
+    /// compares two runs seconds apart, not a round apart; each floor's
+    /// second run two places from its first (the IPC floor sits between
+    /// the library floor's two runs, the one-process full loop and IPC
+    /// floor take both places beside the one-process floor).
     /// Odd rounds run it backwards, so that neither of a pair always runs
     /// first.
     const ORDER: [Self; 9] = [
