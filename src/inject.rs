@@ -157,8 +157,7 @@ impl Injector {
     /// [`Injector::loses_notify`] are false.
     #[must_use]
     pub fn acts_on_sail(&self, i: usize) -> bool {
-        let f = &self.faults;
-        f.crashes(i) || f.freezes(i) || self.noise.dropout_of(i) > 0.0 || f.drops(i) || f.delays(i) || f.loses_notify(i)
+        self.faults.touches_sail(i) || self.noise.dropout_of(i) > 0.0
     }
 
     /// What sail i does with tick k's state (crash, freeze, dropout, a

@@ -363,16 +363,9 @@ impl Tick {
             }
             self.replay_at += 1;
         }
-        if !self.sail_faults {
-            // No fault can touch a sail: each answers, unless a replay forces it late.
-            for ((silent, io), &forced) in self.silent.iter_mut().zip(&mut self.io).zip(&self.forced) {
-                *silent = forced;
-                io.status = if forced { IoStatus::ReplayLate } else { IoStatus::Received };
-            }
-            return self.sensed_states();
-        }
         for i in 0..self.silent.len() {
-            let fault = self.inj.sail_fault(k, i);
+            // Where no fault can touch a sail, each answers at once.
+            let fault = if self.sail_faults { self.inj.sail_fault(k, i) } else { SailFault::Answer { delay_ns: 0 } };
             self.silent[i] = fault.silent() || self.forced[i];
             self.io[i].status = match fault {
                 _ if self.forced[i] => IoStatus::ReplayLate,

@@ -578,13 +578,16 @@ impl FaultsSection {
     pub fn loses_notify(&self, i: usize) -> bool {
         listed(self.lost_notify_sails.as_ref(), i, false)
     }
+    /// Whether a fault of this section can touch sail i (a delayed or
+    /// dropped reply, a freeze, a crash, a lost notification).
+    #[must_use]
+    pub fn touches_sail(&self, i: usize) -> bool {
+        self.delays(i) || self.drops(i) || self.freezes(i) || self.crashes(i) || self.loses_notify(i)
+    }
     /// Whether it changes anything.
     #[must_use]
     pub fn is_active(&self, n: usize) -> bool {
-        self.clock_jitter_us > 0.0
-            || self.lost_state_notify
-            || (0..n)
-                .any(|i| self.delays(i) || self.drops(i) || self.freezes(i) || self.crashes(i) || self.loses_notify(i))
+        self.clock_jitter_us > 0.0 || self.lost_state_notify || (0..n).any(|i| self.touches_sail(i))
     }
 }
 
