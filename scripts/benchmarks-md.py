@@ -149,6 +149,14 @@ if lk:
                      f"{one['round_trip_over_floor_p99']:.2f} × (rounds: "
                      f"{rounds([r['one_process']['round_trip_over_floor_p99'] for r in lk['rounds']], '{:.2f}')})",
                      verdict(one["goal_met"])))
+    ib = lk.get("in_bridge")
+    if ib:
+        rows.append((f"across two hosts: link round-trip p99 ≤ {lk['goal_p99_ratio']} × a bare Zenoh ping-pong's, the sails "
+                     "answered inside the sail host's bridge (`sailtow sails --in-bridge`), as the floor's pongs are answered "
+                     "from Zenoh's callback (default scheduling)",
+                     f"{ib['round_trip_over_floor_p99']:.2f} × (rounds: "
+                     f"{rounds([r['in_bridge']['round_trip_over_floor_p99'] for r in lk['rounds']], '{:.2f}')})",
+                     verdict(ib["goal_met"])))
 else:
     rows.append(("across two hosts: link round-trip p99 ≤ 1.2 × a bare Zenoh ping-pong's", "not measured (bench --link needs root)",
                  verdict(False)))
@@ -376,11 +384,25 @@ if lk:
         o_de = [r["one_process"]["link_delay"]["p99_us"] for r in lk["rounds"]]
         w("")
         w(f"Each round also ran the same loop with one sail process playing all {lk['sails']} sails on the sail host "
-          f"(`--set loop.sail_processes=one` on both halves, between the other two, so each round's order is mirrored the next): "
+          f"(`--set loop.sail_processes=one` on both halves; it and the in-bridge run below ran between the loop and the floor, "
+          f"in an order mirrored each round): "
           f"the floor's pongs come from one process too. Its round trip had p99s of {', '.join(f'{x:.0f}' for x in o_rt)} µs: "
           f"{one['round_trip_over_floor_p99']:.2f} × the floor on the median of the rounds' ratios (goal ≤ {lk['goal_p99_ratio']}: "
           f"{'met' if one['goal_met'] else 'not met'}), and its δ p99s of {', '.join(f'{x:.0f}' for x in o_de)} µs: "
           f"{one['delay_over_floor_p99']:.2f} ×.")
+    ib = lk.get("in_bridge")
+    if ib:
+        b_rt = [r["in_bridge"]["round_trip"]["p99_us"] for r in lk["rounds"]]
+        b_50 = [r["in_bridge"]["round_trip"]["p50_us"] for r in lk["rounds"]]
+        b_de = [r["in_bridge"]["link_delay"]["p99_us"] for r in lk["rounds"]]
+        w("")
+        w(f"And each round ran it with every sail answered inside the sail host's bridge (`sailtow sails --in-bridge`: the "
+          f"sail processes' own answering code and law, called from Zenoh's callback, each control put onto the link as it "
+          f"is computed; no sail process and no iceoryx2 on the sail host), as the floor's pongs are answered from the "
+          f"callback. Its round trip had p50s of {', '.join(f'{x:.0f}' for x in b_50)} µs and p99s of "
+          f"{', '.join(f'{x:.0f}' for x in b_rt)} µs: {ib['round_trip_over_floor_p99']:.2f} × the floor on the median of "
+          f"the rounds' ratios (goal ≤ {lk['goal_p99_ratio']}: {'met' if ib['goal_met'] else 'not met'}), and its δ p99s "
+          f"of {', '.join(f'{x:.0f}' for x in b_de)} µs: {ib['delay_over_floor_p99']:.2f} ×.")
     w("")
 w("## Where a tick's time goes")
 w("")

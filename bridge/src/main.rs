@@ -25,6 +25,7 @@
 
 mod faults;
 mod floor;
+mod inbridge;
 mod report;
 mod zsession;
 
@@ -37,7 +38,7 @@ use sailtow::link::frame::{self, ControlFrame, Frame, StateFrame};
 use sailtow::msg::{FLAG_STOP, PlantState, SailControl, WIRE_VERSION};
 use sailtow::node::LoopError;
 use sailtow::node::ipc::{IpcPlantPort, IpcSailPort, StateRelay};
-use sailtow::node::transport::{PlantPort, SailPort};
+use sailtow::node::transport::{PlantPort, SailSend};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use zenoh::Wait;
@@ -98,6 +99,10 @@ enum Role {
         /// The plant host's bridge, e.g. tcp/192.168.1.10:7447.
         #[arg(long, value_name = "tcp/HOST:PORT", value_parser = zsession::endpoint)]
         connect: String,
+        /// Answer the sails here, from Zenoh's callback, with sailtow's own law
+        /// (`sailtow sails --in-bridge`): no sail processes, no iceoryx2.
+        #[arg(long)]
+        in_bridge: bool,
     },
     /// The link's floor, answering side: a bare Zenoh pong server (for `floor-ping`).
     #[command(hide = true)]
@@ -133,9 +138,10 @@ enum Inbound {
     PeerUp,
     /// It went away: the peer's Zenoh session closed (or its lease ran out).
     PeerDown,
-    /// The sail host: Zenoh's callback published a state to the sails
-    /// (STOP when `stop`), or could not (`error`).
-    Relayed { stop: bool, error: Option<String> },
+    /// The sail host: Zenoh's callback published a state to the sails,
+    /// or answered it (`--in-bridge`); STOP when `stop`; `error`: it
+    /// could not (with `--in-bridge`, what ended the sails).
+    Relayed { stop: bool, error: Option<LoopError> },
 }
 
 /// The bridge's failures, each with its exit status.
@@ -202,8 +208,8 @@ fn main() -> ExitCode {
         Role::Plant { common, listen, out } => {
             ("sailtow-bridge plant", setup(&common).and_then(|s| plant(&common, &s, &listen, &out)))
         }
-        Role::Sails { common, connect } => {
-            ("sailtow-bridge sails", setup(&common).and_then(|s| sails(&common, &s, &connect)))
+        Role::Sails { common, connect, in_bridge } => {
+            ("sailtow-bridge sails", setup(&common).and_then(|s| sails(&common, &s, &connect, in_bridge)))
         }
         Role::FloorPong { listen, replies } => (
             "sailtow-bridge floor-pong",
@@ -465,20 +471,40 @@ fn check_hello(h: &frame::Hello, run: &str, n: usize, sails: &[usize], hash: u64
     Ok(())
 }
 
+/// Where the sail host's bridge sends each state.
+enum Onward {
+    /// To the sail processes on this host, over iceoryx2.
+    Relay(Box<StateRelay>),
+    /// Answered here (`--in-bridge`).
+    InBridge(Box<inbridge::InBridge>),
+}
+
 /// The sail host's end.
-fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(), Failure> {
+fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str, in_bridge: bool) -> Result<(), Failure> {
     let clock = Monotonic;
     let run = &c.run_id;
     let n = s.sail.count;
     let keys = zsession::Keys::new(run);
+    let label = sailtow::node::sail::sails_label(&c.sails);
+    if in_bridge {
+        sailtow::cli::sails::refuse_in_bridge(s, &c.sails).map_err(|e| fail(2, e.0))?;
+    }
+    let (tx, rx, efd) = inbox().map_err(io_err("eventfd"))?;
+    let session = zsession::open(None, Some(connect)).map_err(zerr("open the session"))?;
+    let control_pub =
+        std::sync::Arc::new(zsession::publisher(&session, &keys.control).map_err(zerr("control publisher"))?);
     // The states go to the sails straight from Zenoh's callback (a
     // thread-safe publisher on the services this port makes), so a state
     // wakes the sails, not first this bridge's thread; the controls come
-    // back through this thread's epoll set as before.
-    let mut port = IpcPlantPort::create_relayed(run, n, &c.sails, &format!("sailtow-bridge-sails-{run}"))?;
-    let relay = std::sync::Mutex::new(StateRelay::open(run, &format!("sailtow-bridge-relay-{run}"))?);
-    let (tx, rx, efd) = inbox().map_err(io_err("eventfd"))?;
-    let session = zsession::open(None, Some(connect)).map_err(zerr("open the session"))?;
+    // back through this thread's epoll set as before. With --in-bridge the
+    // callback answers each state itself and puts the controls.
+    let (mut port, onward) = if in_bridge {
+        (None, Onward::InBridge(Box::new(inbridge::InBridge::new(run, &c.sails, s, control_pub.clone()))))
+    } else {
+        let port = IpcPlantPort::create_relayed(run, n, &c.sails, &format!("sailtow-bridge-sails-{run}"))?;
+        (Some(port), Onward::Relay(Box::new(StateRelay::open(run, &format!("sailtow-bridge-relay-{run}"))?)))
+    };
+    let onward = std::sync::Mutex::new(onward);
     let _token = session.liveliness().declare_token(&keys.sails_alive).wait().map_err(zerr("liveliness token"))?;
     let _peer =
         zsession::watch_liveliness(&session, &keys.plant_alive, &tx, &efd).map_err(zerr("liveliness subscriber"))?;
@@ -488,14 +514,16 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
         let (tx, efd, stamps) = (tx.clone(), efd.clone(), stamps.clone());
         zsession::subscribe_with(&session, &keys.state, move |bytes, t2| match frame::decode(bytes) {
             Ok(Frame::State(sf)) => {
-                if let Ok(mut st) = stamps.lock() {
-                    st[(sf.state.tick as usize) % STAMP_RING] = (sf.state.tick, sf.t1_ns, t2);
-                }
-                let error = match relay.lock() {
-                    Ok(r) => r.publish(&sf.state).err().map(|e| e.to_string()),
-                    Err(_) => Some("the state relay's lock is poisoned".to_string()),
+                let (stop, error) = match onward.lock().as_deref_mut() {
+                    Ok(Onward::Relay(relay)) => {
+                        if let Ok(mut st) = stamps.lock() {
+                            st[(sf.state.tick as usize) % STAMP_RING] = (sf.state.tick, sf.t1_ns, t2);
+                        }
+                        (sf.state.flags & FLAG_STOP != 0, relay.publish(&sf.state).err())
+                    }
+                    Ok(Onward::InBridge(b)) => b.answer(&sf, t2),
+                    Err(_) => (false, Some(LoopError::Protocol("the state's onward lock is poisoned".into()))),
                 };
-                let stop = sf.state.flags & FLAG_STOP != 0;
                 let wake = stop || error.is_some();
                 let _ = tx.send(Inbound::Relayed { stop, error });
                 // This thread learns of the others at its next wake-up
@@ -509,19 +537,22 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
         })
         .map_err(zerr("state subscriber"))?
     };
-    let control_pub = zsession::publisher(&session, &keys.control).map_err(zerr("control publisher"))?;
     let hello_pub = zsession::publisher(&session, &keys.hello).map_err(zerr("hello publisher"))?;
     eprintln!(
-        "sailtow-bridge sails: run {run}: {} on this host, connecting to the plant host at {connect}",
-        sailtow::node::sail::sails_label(&c.sails)
+        "sailtow-bridge sails: run {run}: {label} on this host{}, connecting to the plant host at {connect}",
+        if in_bridge { ", answered in this bridge" } else { "" }
     );
-    port.wait_connected(run, s.run_loop.connect_timeout_s)?;
+    if let Some(port) = port.as_mut() {
+        port.wait_connected(run, s.run_loop.connect_timeout_s)?;
+    }
     if sailtow::node::termination_requested() {
         return Ok(());
     }
     let epoll = Epoll::new().map_err(io_err("epoll"))?;
     epoll.add_fd(efd.0).map_err(io_err("epoll: add the eventfd"))?;
-    epoll.add_fd(port.wake_fd()).map_err(io_err("epoll: add the control listener"))?;
+    if let Some(port) = port.as_ref() {
+        epoll.add_fd(port.wake_fd()).map_err(io_err("epoll: add the control listener"))?;
+    }
     let mut hello = Vec::new();
     frame::encode_hello(&frame::hello(run, n, &c.sails, scenario_hash(s)), &mut hello);
     let mut buf = Vec::with_capacity(frame::CONTROL_FRAME_BYTES);
@@ -530,6 +561,10 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
     let mut stop_at: Option<u64> = None;
     let t0 = clock.now_ns();
     let connect_ns = (s.run_loop.connect_timeout_s * 1e9) as u64;
+    // --in-bridge: when the last state came (the sails' own patience,
+    // loop.peer_timeout_s), and the injected crash that ended them.
+    let mut last_state_ns = t0;
+    let mut crashed: Option<Failure> = None;
     let result: Result<(), Failure> = loop {
         let now = clock.now_ns();
         if !first_state {
@@ -573,11 +608,23 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
                 Inbound::PeerDown => {}
                 Inbound::Relayed { stop, error } => {
                     first_state = true;
+                    last_state_ns = clock.now_ns();
                     if stop && stop_at.is_none() {
                         stop_at = Some(clock.now_ns());
                     }
-                    if let Some(e) = error {
-                        outcome = Some(Err(fail(1, format!("relaying a state to the sails here: {e}"))));
+                    match error {
+                        None => {}
+                        // As a crashed sail process on this host: the run
+                        // goes on without its sails' controls.
+                        Some(e @ LoopError::InjectedCrash(_)) => {
+                            let what = format!("{label}, answered in this bridge: {e}: they answer no more states");
+                            eprintln!("sailtow-bridge sails: {what}; the run goes on");
+                            crashed = Some(fail(e.exit_code(), what));
+                        }
+                        Some(e) if in_bridge => {
+                            outcome = Some(Err(fail(e.exit_code(), format!("answering a state here ({label}): {e}"))));
+                        }
+                        Some(e) => outcome = Some(Err(fail(1, format!("relaying a state to the sails here: {e}")))),
                     }
                 }
                 Inbound::Frame(..) => {}
@@ -586,6 +633,19 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
         if let Some(o) = outcome {
             break o;
         }
+        let Some(port) = port.as_mut() else {
+            // --in-bridge: the controls went onto the link from Zenoh's
+            // callback; the plant is gone once no state came for as long
+            // as a sail process would wait.
+            let quiet_ns = clock.now_ns() - last_state_ns;
+            if first_state && stop_at.is_none() && quiet_ns as f64 > s.run_loop.peer_timeout_s * 1e9 {
+                break Err(LoopError::PlantGone(s.run_loop.peer_timeout_s).into());
+            }
+            if stop_at.is_some_and(|t| clock.now_ns() - t > LINGER_NS) {
+                break Ok(());
+            }
+            continue;
+        };
         port.consume_wakeups();
         let mut put_err = None;
         let r = port.drain(|_slot, ctl| {
@@ -612,5 +672,8 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str) -> Result<(
     };
     drop(port);
     let _ = session.close().wait();
-    result
+    match (result, crashed) {
+        (Ok(()), Some(c)) => Err(c),
+        (r, _) => r,
+    }
 }

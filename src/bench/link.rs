@@ -14,8 +14,12 @@
 //! - **the link with one sail process** (unless the scenario's
 //!   `loop.sail_processes` is already "one"): the same with one process
 //!   playing every sail on the sail host, as the floor has one process
-//!   answering every ping; it runs between the other two, so that a
-//!   round's order is the last one's mirrored;
+//!   answering every ping;
+//! - **the link with the sails in the bridge** (`sailtow sails
+//!   --in-bridge`): every sail answered inside the sail host's bridge,
+//!   from Zenoh's callback, as the floor's pongs are: no sail process and
+//!   no wake-up on the sail host; these two run between the others, so
+//!   that a round's order is the last one's mirrored;
 //! - **the floor**: `sailtow-bridge floor-pong` on the plant host and
 //!   `floor-ping` on the sail host, as many exchanges at the same rate: one
 //!   state-sized ping (1616 B), N control-sized pongs (104 B), the N-th
@@ -67,12 +71,12 @@ pub struct LinkRun {
 }
 
 /// One round: the link's run (the scenario's `loop.sail_processes` on the
-/// sail host), the same run with one sail process for every sail, and the
-/// floor, back to back.
+/// sail host), the same run with one sail process for every sail, with the
+/// sails in the bridge, and the floor, back to back.
 #[derive(Debug, Clone, Serialize)]
 pub struct LinkRound {
     /// Whether the link ran first this round (then the one-process run,
-    /// then the floor; the other rounds the reverse order).
+    /// the in-bridge one, the floor; the other rounds the reverse order).
     pub link_first: bool,
     /// The link's run, with the scenario's process layout.
     #[serde(flatten)]
@@ -81,6 +85,9 @@ pub struct LinkRound {
     /// as the floor has one process answering every pong (None: the
     /// scenario's layout is already that).
     pub one_process: Option<LinkRun>,
+    /// The same with every sail answered inside the sail host's bridge
+    /// (`sailtow sails --in-bridge`), as the floor's pongs are answered.
+    pub in_bridge: LinkRun,
     /// The bare Zenoh ping-pong's round trip [µs].
     pub floor_round_trip: Percentiles,
     /// Ping-pongs whose N-th pong did not come within 100 ms.
@@ -128,6 +135,8 @@ pub struct LinkBench {
     /// The same with one sail process on the sail host (None: the
     /// scenario's layout is already that).
     pub one_process: Option<LinkVerdict>,
+    /// The same with the sails in the sail host's bridge.
+    pub in_bridge: LinkVerdict,
     /// The goal on round_trip_over_floor_p99.
     pub goal_p99_ratio: f64,
     /// The hosts, in words.
@@ -176,23 +185,27 @@ pub fn measure(cfg: &BenchConfig, s: &Scenario, rounds: u32, ticks: u64) -> anyh
             "bench: link, round {}/{rounds}: {}",
             round + 1,
             match (link_first, each) {
-                (true, true) => "the loop across two hosts, the same with one sail process, then bare Zenoh",
+                (true, true) =>
+                    "the loop across two hosts, the same with one sail process, with the sails in the bridge, then bare Zenoh",
                 (false, true) =>
-                    "bare Zenoh, the loop across two hosts with one sail process, then with the scenario's",
-                (true, false) => "the loop across two hosts, then bare Zenoh",
-                (false, false) => "bare Zenoh, then the loop across two hosts",
+                    "bare Zenoh, the loop across two hosts with the sails in the bridge, with one sail process, then with the scenario's",
+                (true, false) => "the loop across two hosts, the same with the sails in the bridge, then bare Zenoh",
+                (false, false) =>
+                    "bare Zenoh, the loop across two hosts with the sails in the bridge, then with the scenario's",
             }
         );
-        let (run, one, floor) = if link_first {
-            let r = m.link_run(round, false)?;
-            let o = if each { Some(m.link_run(round, true)?) } else { None };
-            (r, o, m.floor(round)?)
+        let (run, one, in_bridge, floor) = if link_first {
+            let r = m.link_run(round, Layout::Scenario)?;
+            let o = if each { Some(m.link_run(round, Layout::OneProcess)?) } else { None };
+            let b = m.link_run(round, Layout::InBridge)?;
+            (r, o, b, m.floor(round)?)
         } else {
             let f = m.floor(round)?;
-            let o = if each { Some(m.link_run(round, true)?) } else { None };
-            (m.link_run(round, false)?, o, f)
+            let b = m.link_run(round, Layout::InBridge)?;
+            let o = if each { Some(m.link_run(round, Layout::OneProcess)?) } else { None };
+            (m.link_run(round, Layout::Scenario)?, o, b, f)
         };
-        out.push(round_of(link_first, run, one, floor));
+        out.push(round_of(link_first, run, one, in_bridge, floor));
     }
     hosts.remove()?;
     Ok(LinkBench {
@@ -202,6 +215,7 @@ pub fn measure(cfg: &BenchConfig, s: &Scenario, rounds: u32, ticks: u64) -> anyh
         sail_processes: s.run_loop.sail_processes,
         verdict: LinkVerdict::of(out.iter().map(|r| &r.link)),
         one_process: each.then(|| LinkVerdict::of(out.iter().filter_map(|r| r.one_process.as_ref()))),
+        in_bridge: LinkVerdict::of(out.iter().map(|r| &r.in_bridge)),
         goal_p99_ratio: LINK_GOAL_P99_RATIO,
         hosts: format!(
             "two network namespaces on this machine, {PLANT_ADDR} (plant) and {} (sails), joined by a veth pair; private /dev/shm and /tmp",
@@ -225,7 +239,13 @@ struct FloorFigures {
     lost: u64,
 }
 
-fn round_of(link_first: bool, run: RunFigures, one: Option<RunFigures>, floor: FloorFigures) -> LinkRound {
+fn round_of(
+    link_first: bool,
+    run: RunFigures,
+    one: Option<RunFigures>,
+    in_bridge: RunFigures,
+    floor: FloorFigures,
+) -> LinkRound {
     let f = floor.round_trip.p99_us;
     let judged = |r: RunFigures| LinkRun {
         round_trip_over_floor_p99: r.round_trip.p99_us / f,
@@ -240,6 +260,7 @@ fn round_of(link_first: bool, run: RunFigures, one: Option<RunFigures>, floor: F
         link_first,
         link: judged(run),
         one_process: one.map(judged),
+        in_bridge: judged(in_bridge),
         floor_round_trip: floor.round_trip,
         floor_lost: floor.lost,
     }
@@ -255,14 +276,25 @@ struct Measure<'a> {
     ticks: u64,
 }
 
+/// How the sail host plays its sails in a link run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Layout {
+    /// As the scenario's `loop.sail_processes` says.
+    Scenario,
+    /// One sail process for every sail.
+    OneProcess,
+    /// Inside the bridge (`sailtow sails --in-bridge`).
+    InBridge,
+}
+
 impl Measure<'_> {
     /// The bench's scenario and `--set`s, and this measurement's (with
-    /// `one_process`, one sail process for every sail).
-    fn scenario_args(&self, c: &mut Command, one_process: bool) {
+    /// [`Layout::OneProcess`], one sail process for every sail).
+    fn scenario_args(&self, c: &mut Command, layout: Layout) {
         if let Some(p) = &self.cfg.scenario {
             c.arg(p);
         }
-        let layout = one_process.then(|| "loop.sail_processes=one".to_string());
+        let layout = (layout == Layout::OneProcess).then(|| "loop.sail_processes=one".to_string());
         let mine = [
             "loop.mode=realtime".to_string(),
             format!("loop.rate_hz={LINK_RATE_HZ}"),
@@ -285,20 +317,27 @@ impl Measure<'_> {
         Ok(())
     }
 
-    fn link_run(&self, round: u32, one_process: bool) -> anyhow::Result<RunFigures> {
+    fn link_run(&self, round: u32, layout: Layout) -> anyhow::Result<RunFigures> {
         let id = new_run_id();
-        let name = if one_process { format!("loop-one-{round}") } else { format!("loop-{round}") };
+        let name = match layout {
+            Layout::Scenario => format!("loop-{round}"),
+            Layout::OneProcess => format!("loop-one-{round}"),
+            Layout::InBridge => format!("loop-in-bridge-{round}"),
+        };
         let run_dir = self.dir.join(&name);
         let endpoint = format!("tcp/{PLANT_ADDR}:{LOOP_PORT}");
         let all: Vec<String> = (0..self.s.sail.count).map(|i| i.to_string()).collect();
         let mut p = self.hosts.command(Host::Plant, self.exe);
         p.args(["run", "--quiet", "--run-id", &id, "--out"]).arg(&run_dir);
         p.args(["--remote-sails", &all.join(","), "--listen", &endpoint]);
-        self.scenario_args(&mut p, one_process);
+        self.scenario_args(&mut p, layout);
         self.logged(&mut p, &format!("{name}-plant"))?;
         let mut q = self.hosts.command(Host::Sail, self.exe);
         q.args(["sails", "--connect", &endpoint, "--run-id", &id]);
-        self.scenario_args(&mut q, one_process);
+        if layout == Layout::InBridge {
+            q.arg("--in-bridge");
+        }
+        self.scenario_args(&mut q, layout);
         self.logged(&mut q, &format!("{name}-sails"))?;
         let limit_s = self.ticks as f64 / LINK_RATE_HZ + 2.0 * self.s.run_loop.connect_timeout_s + 60.0;
         let plant = p.spawn().context("start sailtow run on the plant host")?;

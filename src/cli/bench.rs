@@ -327,8 +327,9 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
     }
 }
 
-/// The `--link` table: each round's link against its floor (and the same
-/// with one sail process on the sail host, on the line below its round).
+/// The `--link` table: each round's link against its floor (and on the
+/// lines below its round the same with one sail process on the sail host,
+/// and with the sails in its bridge).
 fn print_link(l: &crate::bench::link::LinkBench) {
     let layout = match l.sail_processes {
         crate::scenario::SailProcesses::One => "in one process",
@@ -359,6 +360,7 @@ fn print_link(l: &crate::bench::link::LinkBench) {
         if let Some(one) = &r.one_process {
             row("", "1 proc", one, &r.floor_round_trip);
         }
+        row("", "bridge", &r.in_bridge, &r.floor_round_trip);
     }
     let verdict = |what: &str, v: &crate::bench::link::LinkVerdict| {
         println!(
@@ -373,4 +375,5 @@ fn print_link(l: &crate::bench::link::LinkBench) {
     if let Some(one) = &l.one_process {
         verdict(", one sail process on the sail host", one);
     }
+    verdict(", the sails in the sail host's bridge", &l.in_bridge);
 }

@@ -28,12 +28,34 @@ pub struct SailsArgs {
     /// sail): not started; standard error says the command line for each.
     #[arg(long, value_name = "LIST", value_delimiter = ',', num_args = 1)]
     pub external_sails: Vec<usize>,
+    /// Answer this host's sails inside the link's bridge, straight from Zenoh's
+    /// callback, with sailtow's own law: no sail process and no iceoryx2 on this host,
+    /// the fewest wake-ups a remote sail can cost.
+    #[arg(long, conflicts_with = "external_sails")]
+    pub in_bridge: bool,
     #[command(flatten)]
     pub rt: crate::rt::RtSettings,
 }
 
 fn run_id(s: &str) -> Result<String, String> {
     crate::msg::check_run_id(s).map(|()| s.to_string())
+}
+
+/// What `--in-bridge` cannot do with scenario `s` for `sails`: a lost
+/// notification (`faults.lost_notify_sails`), since the bridge sends each
+/// control onto the link itself, with no notification on this host to
+/// lose.
+///
+/// # Errors
+/// [`crate::load::BadScenario`] naming the key, its value and what to do.
+pub fn refuse_in_bridge(s: &crate::scenario::Scenario, sails: &[usize]) -> Result<(), crate::load::BadScenario> {
+    let lost: Vec<usize> = sails.iter().copied().filter(|&i| s.faults.loses_notify(i)).collect();
+    if lost.is_empty() {
+        return Ok(());
+    }
+    Err(crate::load::BadScenario(format!(
+        "faults.lost_notify_sails = {lost:?}: with --in-bridge the bridge sends each control onto the link itself and no notification on this host can be lost; leave those sails out of faults.lost_notify_sails or run without --in-bridge"
+    )))
 }
 
 /// Run `sailtow sails`.
@@ -56,6 +78,14 @@ pub fn run(a: &SailsArgs) -> anyhow::Result<()> {
             "--external-sails {i}: sail {i} is not among the sails of this host (--sails {sails:?})"
         )));
     }
+    if a.in_bridge {
+        refuse_in_bridge(&s, &sails)?;
+        if a.rt != crate::rt::RtSettings::default() {
+            bail!(crate::load::BadScenario(
+                "--in-bridge: --rt-priority, --cpu-affinity, --mlockall and --timer-slack-ns set the sail processes, and with --in-bridge there are none: drop them or run without --in-bridge".into()
+            ));
+        }
+    }
     crate::node::catch_termination();
     let exe = this_exe()?;
     let bridge = bridge_exe(&exe)?;
@@ -76,9 +106,21 @@ pub fn run(a: &SailsArgs) -> anyhow::Result<()> {
     let mut b_args = vec!["sails".to_string()];
     b_args.extend(common.iter().cloned());
     b_args.extend(["--sails".into(), list(&sails), "--connect".into(), a.connect.clone()]);
+    if a.in_bridge {
+        b_args.push("--in-bridge".into());
+    }
     let mut link = spawn(&bridge, &b_args)?;
     let ours: Vec<usize> = sails.iter().copied().filter(|i| !external.contains(i)).collect();
-    let groups = sail_groups(ours, s.run_loop.sail_processes);
+    let groups = if a.in_bridge {
+        eprintln!(
+            "sailtow sails: run {}: {} answered inside the link's bridge (--in-bridge): no sail process on this host",
+            a.run_id,
+            crate::node::sail::sails_label(&sails)
+        );
+        Vec::new()
+    } else {
+        sail_groups(ours, s.run_loop.sail_processes)
+    };
     let mut sail_args = common.clone();
     sail_args.extend(a.rt.to_args());
     let mut procs: Vec<(String, Option<Child>)> = Vec::new();

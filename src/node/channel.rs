@@ -13,7 +13,7 @@ use super::LoopError;
 use super::plant::{LoopHooks, NoHooks, PlantOptions, run_paced};
 use super::report::Meas;
 use super::sail::{SailOptions, sail_loop};
-use super::transport::{POLL_NS, PlantPort, SailPort};
+use super::transport::{POLL_NS, PlantPort, SailPort, SailSend};
 use crate::clock::{Clock, Monotonic};
 use crate::msg::{PlantState, SailControl};
 use crate::runfolder::LoopSummary;
@@ -110,24 +110,11 @@ impl PlantPort for ChannelPlantPort {
     }
 }
 
-impl SailPort for ChannelSailPort {
+impl SailSend for ChannelSailPort {
     type Clock = Monotonic;
 
     fn clock(&self) -> &Monotonic {
         &self.clock
-    }
-
-    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
-        let mut newest = match self.state.recv_timeout(Duration::from_nanos(POLL_NS)) {
-            Ok(s) => Some(s),
-            Err(RecvTimeoutError::Timeout) => None,
-            // The plant's port is gone (it ended without a stop).
-            Err(RecvTimeoutError::Disconnected) => return Err(LoopError::PlantGone(0.0)),
-        };
-        while let Ok(s) = self.state.try_recv() {
-            newest = Some(s);
-        }
-        Ok(newest.map(|s| into.copy_used_from(&s)).is_some())
     }
 
     fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {
@@ -139,6 +126,21 @@ impl SailPort for ChannelSailPort {
     fn notify(&mut self) -> Result<(), LoopError> {
         let _ = self.wake_tx.try_send(());
         Ok(())
+    }
+}
+
+impl SailPort for ChannelSailPort {
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
+        let mut newest = match self.state.recv_timeout(Duration::from_nanos(POLL_NS)) {
+            Ok(s) => Some(s),
+            Err(RecvTimeoutError::Timeout) => None,
+            // The plant's port is gone (it ended without a stop).
+            Err(RecvTimeoutError::Disconnected) => return Err(LoopError::PlantGone(0.0)),
+        };
+        while let Ok(s) = self.state.try_recv() {
+            newest = Some(s);
+        }
+        Ok(newest.map(|s| into.copy_used_from(&s)).is_some())
     }
 }
 

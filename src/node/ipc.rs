@@ -11,7 +11,7 @@
 //! period. The event services carry one event id (sailtow notifies id 0
 //! only), so a drain reads one counter, not iceoryx2's default 256.
 
-use super::transport::{POLL_NS, PlantPort, SailPort};
+use super::transport::{POLL_NS, PlantPort, SailPort, SailSend};
 use super::{IpcService, LoopError, create_node, io, ipc, service_name, termination_requested};
 use crate::clock::{Clock, Epoll, Monotonic, TimerFd};
 use crate::msg::{PlantState, SailControl, control_event, control_service, state_service};
@@ -566,24 +566,11 @@ impl IpcSailPort {
     }
 }
 
-impl SailPort for IpcSailPort {
+impl SailSend for IpcSailPort {
     type Clock = Monotonic;
 
     fn clock(&self) -> &Monotonic {
         &self.clock
-    }
-
-    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
-        // Wait for a wake-up (or a poll period), drain them; then the
-        // subscriber is polled whatever woke us.
-        let _ = wait_listener(&self.listener, POLL_MS);
-        // Keep the newest sample (an older one is released as it is
-        // replaced) and copy out what it carries, once.
-        let mut newest = None;
-        while let Some(s) = ipc(self.sub.receive(), || format!("receive on {}", self.st_name))? {
-            newest = Some(s);
-        }
-        Ok(newest.map(|s| into.copy_used_from(&s)).is_some())
     }
 
     fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {
@@ -596,5 +583,20 @@ impl SailPort for IpcSailPort {
     fn notify(&mut self) -> Result<(), LoopError> {
         ipc(self.notifier.notify(), || format!("notify {}", self.ev_name))?;
         Ok(())
+    }
+}
+
+impl SailPort for IpcSailPort {
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
+        // Wait for a wake-up (or a poll period), drain them; then the
+        // subscriber is polled whatever woke us.
+        let _ = wait_listener(&self.listener, POLL_MS);
+        // Keep the newest sample (an older one is released as it is
+        // replaced) and copy out what it carries, once.
+        let mut newest = None;
+        while let Some(s) = ipc(self.sub.receive(), || format!("receive on {}", self.st_name))? {
+            newest = Some(s);
+        }
+        Ok(newest.map(|s| into.copy_used_from(&s)).is_some())
     }
 }

@@ -8,8 +8,8 @@
 //! that wakes late).
 
 use super::LoopError;
-use super::transport::SailPort;
 use super::transport::{POLL_NS, PlantPort};
+use super::transport::{SailPort, SailSend};
 use crate::clock::{Clock, MockClock};
 use crate::msg::{FLAG_STOP, PlantState, SailControl, WIRE_VERSION};
 
@@ -129,16 +129,11 @@ impl MockSailPort {
     }
 }
 
-impl SailPort for MockSailPort {
+impl SailSend for MockSailPort {
     type Clock = MockClock;
 
     fn clock(&self) -> &MockClock {
         &self.clock
-    }
-
-    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
-        self.clock.advance(POLL_NS);
-        Ok(self.states.pop_front().map(|s| into.copy_used_from(&s)).is_some())
     }
 
     fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {
@@ -149,5 +144,12 @@ impl SailPort for MockSailPort {
     fn notify(&mut self) -> Result<(), LoopError> {
         self.notified += 1;
         Ok(())
+    }
+}
+
+impl SailPort for MockSailPort {
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
+        self.clock.advance(POLL_NS);
+        Ok(self.states.pop_front().map(|s| into.copy_used_from(&s)).is_some())
     }
 }

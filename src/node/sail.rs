@@ -3,7 +3,7 @@
 
 use super::ipc::IpcSailPort;
 use super::plant::{LoopHooks, NoHooks};
-use super::transport::SailPort;
+use super::transport::{SailPort, SailSend};
 use super::{LoopError, catch_termination, termination_requested};
 use crate::clock::Clock;
 use crate::control::{Controller, CtrlContext};
@@ -99,10 +99,8 @@ pub fn run_sail_with<C: Controller>(
 }
 
 /// The sail loop, over any transport. One process may play several sails
-/// (`loop.sail_processes = "one"`): it reads each state once, computes
-/// every hosted sail's control from it (one context per tick), sends each
-/// on its own channel and notifies the plant once per tick, and before an
-/// injected delay so that the controls already sent are seen on time.
+/// (`loop.sail_processes = "one"`): it reads each state once and answers
+/// it ([`Answerer::on_state`]).
 ///
 /// # Errors
 /// A protocol mismatch, a missing or dead plant, a transport failure.
@@ -112,57 +110,132 @@ pub fn sail_loop<P: SailPort, C: Controller>(
     controller: &C,
     hooks: &mut impl LoopHooks,
 ) -> Result<SailReport, LoopError> {
-    let label = sails_label(&o.sails);
-    let mut states: Vec<SailState> = Vec::with_capacity(crate::msg::MAX_SAILS);
-    let mut seqs = vec![0_u64; o.sails.len()];
-    let mut last_seq = u64::MAX;
-    // The plant may republish a state (lockstep, after a restart): answer
-    // each (tick, flags) once.
-    let mut answered: Option<(u64, u32)> = None;
+    let mut answerer = Answerer::new(o);
     let mut last_rx_ns = port.clock().now_ns();
     // Until the first state the plant may still be waiting for the other
     // sails to connect (`loop.connect_timeout_s`); then `peer_timeout_s`.
     let mut patience_s = o.connect_timeout_s + o.peer_timeout_s;
-    let mut report = SailReport { controls: 0 };
     // The newest state (what it carries: the header and its sails).
     let mut st = PlantState::empty();
+    loop {
+        let came = port.next_state(&mut st)?;
+        if termination_requested() {
+            return Ok(answerer.report());
+        }
+        let now = port.clock().now_ns();
+        let step = if came { answerer.on_state(port, o, controller, &st)? } else { Step::Old };
+        match step {
+            Step::Stop => return Ok(answerer.report()),
+            Step::Old => {
+                if (now - last_rx_ns) as f64 > patience_s * 1e9 {
+                    return Err(LoopError::PlantGone(patience_s));
+                }
+            }
+            Step::Repeated | Step::Answered => {
+                last_rx_ns = now;
+                patience_s = o.peer_timeout_s;
+                if step == Step::Answered {
+                    hooks.tick(st.tick);
+                }
+            }
+        }
+    }
+}
+
+/// What a state was to an [`Answerer`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Step {
+    /// Not new: the state last answered or skipped (the same `seq`).
+    Old,
+    /// New, but its (tick, flags) was answered already: the plant
+    /// republished it (lockstep, after a restart).
+    Repeated,
+    /// Answered: every hosted sail's control sent (or its fault applied).
+    Answered,
+    /// The plant said stop.
+    Stop,
+}
+
+/// Answers each state for the sails one process plays: the checks (message
+/// version, sails that exist), each (tick, flags) once, the injected
+/// faults, the law, the stamps. Fed by [`sail_loop`] from a [`SailPort`],
+/// or by the link's bridge straight from Zenoh's callback (`sailtow sails
+/// --in-bridge`). Allocates only in [`Answerer::new`].
+#[derive(Debug)]
+pub struct Answerer {
+    states: Vec<SailState>,
+    seqs: Vec<u64>,
+    last_seq: u64,
+    // The plant may republish a state (lockstep, after a restart): answer
+    // each (tick, flags) once.
+    answered: Option<(u64, u32)>,
     // The law's context for the time the next state should carry, computed
     // once this tick's controls are out (`Controller::context` is a pure
     // function of t): used if the next state has exactly that time, so
     // that the next answer does not wait for it. The last state's time.
-    let mut ahead: Option<CtrlContext> = None;
-    let mut last_t_s: Option<f64> = None;
-    // The scenario's faults, only where one can touch a hosted sail: a
-    // process without any answers each state without asking them.
-    let injector = o.injector.as_ref().filter(|inj| o.sails.iter().any(|&i| inj.acts_on_sail(i)));
-    loop {
-        let came = port.next_state(&mut st)?;
-        if termination_requested() {
-            return Ok(report);
+    ahead: Option<CtrlContext>,
+    last_t_s: Option<f64>,
+    // Whether the scenario's faults can touch a hosted sail: if not, each
+    // state is answered without asking them.
+    faults: bool,
+    report: SailReport,
+}
+
+impl Answerer {
+    /// For the sails of `o`.
+    #[must_use]
+    pub fn new(o: &SailOptions) -> Self {
+        Self {
+            states: Vec::with_capacity(crate::msg::MAX_SAILS),
+            seqs: vec![0; o.sails.len()],
+            last_seq: u64::MAX,
+            answered: None,
+            ahead: None,
+            last_t_s: None,
+            faults: o.injector.as_ref().is_some_and(|inj| o.sails.iter().any(|&i| inj.acts_on_sail(i))),
+            report: SailReport { controls: 0 },
         }
-        let now = port.clock().now_ns();
-        if !came || st.seq == last_seq {
-            if (now - last_rx_ns) as f64 > patience_s * 1e9 {
-                return Err(LoopError::PlantGone(patience_s));
-            }
-            continue;
+    }
+
+    /// What was sent so far.
+    #[must_use]
+    pub fn report(&self) -> SailReport {
+        self.report
+    }
+
+    /// Answer state `st` for the sails of `o` (the options this answerer
+    /// was made for) with `controller`, sending on `port`.
+    ///
+    /// # Errors
+    /// A state of another message version; a sail that does not exist; an
+    /// injected crash ([`LoopError::InjectedCrash`]: the process ends, and
+    /// so every sail it plays); the transport's failure.
+    pub fn on_state<P: SailSend, C: Controller>(
+        &mut self,
+        port: &mut P,
+        o: &SailOptions,
+        controller: &C,
+        st: &PlantState,
+    ) -> Result<Step, LoopError> {
+        if st.seq == self.last_seq {
+            return Ok(Step::Old);
         }
-        last_seq = st.seq;
-        last_rx_ns = now;
-        patience_s = o.peer_timeout_s;
+        self.last_seq = st.seq;
         if st.version != WIRE_VERSION {
             return Err(LoopError::Version(format!(
-                "{label}: the plant speaks message version {}, this sail speaks version {WIRE_VERSION}: refusing",
+                "{}: the plant speaks message version {}, this sail speaks version {WIRE_VERSION}: refusing",
+                sails_label(&o.sails),
                 st.version
             )));
         }
         if st.flags & FLAG_STOP != 0 {
-            return Ok(report);
+            return Ok(Step::Stop);
         }
-        if answered == Some((st.tick, st.flags)) {
-            continue;
+        if self.answered == Some((st.tick, st.flags)) {
+            return Ok(Step::Repeated);
         }
-        answered = Some((st.tick, st.flags));
+        self.answered = Some((st.tick, st.flags));
+        let injector = o.injector.as_ref().filter(|_| self.faults);
         let applied = st.flags & FLAG_FINAL == 0;
         // An injected crash of any hosted sail ends the process (in its
         // first incarnation only), and so every sail it plays.
@@ -177,20 +250,21 @@ pub fn sail_loop<P: SailPort, C: Controller>(
         if let Some(bad) = o.sails.iter().find(|i| **i >= n) {
             return Err(LoopError::Protocol(format!("sail {bad} does not exist: the plant has {n} sails")));
         }
-        states.clear();
+        self.states.clear();
         for k in 0..n {
-            states.push(SailState { r_m: Vector3::from(st.pos_m[k]), v_m_s: Vector3::from(st.vel_m_s[k]) });
+            self.states.push(SailState { r_m: Vector3::from(st.pos_m[k]), v_m_s: Vector3::from(st.vel_m_s[k]) });
         }
-        let ctx = (!o.trivial).then(|| match ahead {
+        let ctx = (!o.trivial).then(|| match self.ahead {
             Some(c) if c.t_s.to_bits() == st.t_sim_s.to_bits() => c,
             _ => controller.context(st.t_sim_s),
         });
-        report.controls += answer(port, (&o.sails, injector), controller, ctx.as_ref(), &st, &states, &mut seqs)?;
+        self.report.controls +=
+            answer(port, (&o.sails, injector), controller, ctx.as_ref(), st, &self.states, &mut self.seqs)?;
         if ctx.is_some() {
-            ahead = last_t_s.map(|t| controller.context(st.t_sim_s + (st.t_sim_s - t)));
+            self.ahead = self.last_t_s.map(|t| controller.context(st.t_sim_s + (st.t_sim_s - t)));
         }
-        last_t_s = Some(st.t_sim_s);
-        hooks.tick(st.tick);
+        self.last_t_s = Some(st.t_sim_s);
+        Ok(Step::Answered)
     }
 }
 
@@ -199,7 +273,7 @@ pub fn sail_loop<P: SailPort, C: Controller>(
 /// context `ctx` at its time (None: the IPC floor, zero controls), with
 /// the injected faults (`injector`; None: none can touch these sails);
 /// notify the plant. Returns how many controls were sent.
-fn answer<P: SailPort, C: Controller>(
+fn answer<P: SailSend, C: Controller>(
     port: &mut P,
     (sails, injector): (&[usize], Option<&Injector>),
     controller: &C,
@@ -316,6 +390,34 @@ mod tests {
         let who: Vec<(usize, u32, u64)> = port.sent.iter().map(|(s, c)| (*s, c.sail, c.tick)).collect();
         assert_eq!(who, vec![(0, 1, 0), (1, 4, 0), (0, 1, 1), (1, 4, 1), (0, 1, 2), (1, 4, 2)]);
         assert_eq!(port.notified, 3, "one notification per state");
+    }
+
+    #[test]
+    fn an_answerer_fed_by_hand_sends_what_the_sail_loop_sends_and_says_what_each_state_was() {
+        let (o, setup) = options(vec![0, 3]);
+        let mut states = vec![state(0, 0, 0), state(0, 1, 0), state(1, 2, 0), state(1, 2, 0), state(2, 3, FLAG_FINAL)];
+        for (k, s) in states.iter_mut().enumerate() {
+            s.t_sim_s = 60.0 * s.tick as f64;
+            s.pos_m[0] = [100.0 + k as f64, -20.0, 5.0];
+            s.pos_m[3] = [-80.0, 40.0 + s.tick as f64, 1.0];
+        }
+        states.push(state(2, 4, FLAG_STOP));
+        let mut looped = MockSailPort::new(states.clone());
+        let r = sail_loop(&mut looped, &o, &setup.controller, &mut NoHooks).unwrap();
+        let mut fed = MockSailPort::new(Vec::new());
+        let mut a = Answerer::new(&o);
+        let steps: Vec<Step> = states.iter().map(|s| a.on_state(&mut fed, &o, &setup.controller, s).unwrap()).collect();
+        use Step::{Answered, Old, Repeated, Stop};
+        assert_eq!(steps, vec![Answered, Repeated, Answered, Old, Answered, Stop]);
+        assert_eq!(a.report(), r);
+        // The same controls, bit for bit, but for the clock's stamps.
+        let what = |p: &MockSailPort| -> Vec<(usize, u32, u64, u64, [u64; 3])> {
+            p.sent.iter().map(|(s, c)| (*s, c.sail, c.tick, c.seq, c.accel_m_s2.map(f64::to_bits))).collect()
+        };
+        assert_eq!(what(&fed), what(&looped));
+        assert_eq!(what(&fed).len(), 6);
+        assert!(fed.sent.iter().any(|(_, c)| c.accel_m_s2 != [0.0; 3]), "the law ran");
+        assert_eq!(fed.notified, looped.notified);
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! wire are wrong. No command and no option of sailtow reaches them.
 
 use super::LoopError;
-use super::transport::SailPort;
+use super::transport::{SailPort, SailSend};
 use crate::msg::{PlantState, SailControl};
 
 /// Bad messages a test sail sends before each good one.
@@ -46,15 +46,11 @@ impl<P: SailPort> Misbehaving<P> {
     }
 }
 
-impl<P: SailPort> SailPort for Misbehaving<P> {
+impl<P: SailPort> SailSend for Misbehaving<P> {
     type Clock = P::Clock;
 
     fn clock(&self) -> &P::Clock {
         self.inner.clock()
-    }
-
-    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
-        self.inner.next_state(into)
     }
 
     fn send(&mut self, slot: usize, control: &SailControl) -> Result<(), LoopError> {
@@ -76,5 +72,11 @@ impl<P: SailPort> SailPort for Misbehaving<P> {
 
     fn notify(&mut self) -> Result<(), LoopError> {
         self.inner.notify()
+    }
+}
+
+impl<P: SailPort> SailPort for Misbehaving<P> {
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError> {
+        self.inner.next_state(into)
     }
 }

@@ -64,22 +64,16 @@ pub trait PlantPort {
     }
 }
 
-/// A sail process's side: take the newest state, send controls.
-pub trait SailPort {
+/// A sail's sending half: send controls, wake the plant. What answering
+/// a state needs ([`super::sail::Answerer`]), whether the state came from
+/// a [`SailPort`] or was handed in (the link's bridge answers from
+/// Zenoh's callback, `sailtow sails --in-bridge`).
+pub trait SailSend {
     /// The clock the port's waits and time stamps use.
     type Clock: Clock;
 
     /// The clock.
     fn clock(&self) -> &Self::Clock;
-
-    /// Wait up to one poll period for a state; the newest that came since
-    /// the last call into `into` ([`PlantState::copy_used_from`]: its
-    /// header and the sails it carries). False: none came, `into` is as
-    /// it was.
-    ///
-    /// # Errors
-    /// The transport's failure.
-    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError>;
 
     /// Send the control of the `slot`-th sail this process plays.
     ///
@@ -92,4 +86,16 @@ pub trait SailPort {
     /// # Errors
     /// The transport's failure.
     fn notify(&mut self) -> Result<(), LoopError>;
+}
+
+/// A sail process's side: take the newest state, send controls.
+pub trait SailPort: SailSend {
+    /// Wait up to one poll period for a state; the newest that came since
+    /// the last call into `into` ([`PlantState::copy_used_from`]: its
+    /// header and the sails it carries). False: none came, `into` is as
+    /// it was.
+    ///
+    /// # Errors
+    /// The transport's failure.
+    fn next_state(&mut self, into: &mut PlantState) -> Result<bool, LoopError>;
 }

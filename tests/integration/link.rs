@@ -81,10 +81,11 @@ impl Pair {
         c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("sailtow run starts on the plant host")
     }
 
-    /// `sailtow sails` on the sail host.
-    fn sails(&self, sets: &[&str]) -> Child {
+    /// `sailtow sails` on the sail host, with `flags`.
+    fn sails(&self, sets: &[&str], flags: &[&str]) -> Child {
         let mut c = self.hosts.command(Host::Sail, &self.exe);
         c.args(["sails", "--connect", &Self::endpoint(), "--run-id", &self.id, "--set", CONNECT]);
+        c.args(flags);
         for s in sets {
             c.args(["--set", s]);
         }
@@ -113,8 +114,13 @@ fn finish(c: Child, what: &str, limit_s: f64) -> Output {
 }
 
 fn both(p: &Pair, sets: &[&str], limit_s: f64) -> (Output, Output) {
+    both_with(p, sets, &[], limit_s)
+}
+
+/// [`both`] with `sailtow sails` flags.
+fn both_with(p: &Pair, sets: &[&str], flags: &[&str], limit_s: f64) -> (Output, Output) {
     let plant = p.plant(sets);
-    let sails = p.sails(sets);
+    let sails = p.sails(sets, flags);
     let (a, b) = (finish(plant, "sailtow run", limit_s), finish(sails, "sailtow sails", limit_s));
     let err = |o: &Output| String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(a.status.success(), "plant host: {}\n{}", a.status, err(&a));
@@ -186,6 +192,27 @@ fn lockstep_across_the_link_equals_sim_bit_for_bit_without_and_with_network_faul
     }
     assert_eq!(c["loss"], c["resend"], "every lost message re-sent");
     assert!(s["counts"]["duplicate"].as_u64().unwrap() > 0, "the plant discards the duplicated controls");
+    // The sails answered inside the sail host's bridge (--in-bridge), with
+    // their injected faults: still sim, bit for bit, and no sail process.
+    std::fs::remove_dir_all(p.out()).unwrap();
+    let sail_faults = [
+        "faults.drop_probability=0.05",
+        "faults.freeze_sails=[1]",
+        "faults.freeze_at_tick=50",
+        "faults.freeze_ticks=20",
+    ];
+    let in_bridge: Vec<&str> = clean.iter().chain(&sail_faults).copied().collect();
+    let (_, sails_out) = both_with(&p, &in_bridge, &["--in-bridge"], 120.0);
+    let s = read_json(&p.out().join("summary.json"));
+    let want: Vec<&str> = [ticks].iter().chain(&sail_faults).copied().collect();
+    assert_eq!(s["trajectory_hash"], sim_hash(&want).as_str(), "lockstep with the sails in the bridge = sim");
+    let inj = &s["injected"];
+    assert_eq!(inj["freeze"], 20, "{inj}");
+    assert!(inj["drop_reply"].as_u64().unwrap() > 10, "{inj}");
+    let c = &s["counts"];
+    assert_eq!((&c["complete"], &c["injected_but_answered"], &c["stale"]), (&200.into(), &0.into(), &0.into()), "{c}");
+    let err = String::from_utf8_lossy(&sails_out.stderr);
+    assert!(err.contains("sails 0–5 answered inside the link's bridge (--in-bridge): no sail process"), "{err}");
     p.remove();
 }
 
@@ -277,7 +304,7 @@ fn killing_the_sail_host_is_said_plainly_and_ends_the_run_as_supervision_says() 
         let p = Pair::new(&format!("kill-{policy}"));
         let sets = ["loop.ticks=6000", &format!("supervision.on_sail_exit={policy}")];
         let plant = p.plant(&sets);
-        let sails = p.sails(&sets);
+        let sails = p.sails(&sets, &[]);
         // Once the run is under way, kill everything on the sail host.
         let t = Instant::now();
         while !p.out().join("intervals.csv").is_file()
@@ -340,14 +367,15 @@ fn bench_link_measures_the_loop_across_two_hosts_against_bare_zenoh_interleaved(
     assert_eq!(l["sail_processes"], "per_sail", "{l}");
     let rounds = l["rounds"].as_array().unwrap();
     assert_eq!(rounds.iter().map(|r| r["link_first"].as_bool().unwrap()).collect::<Vec<_>>(), [true, false]);
-    // Each round judges the scenario's layout (a process per sail) and one
-    // sail process for both, each against the round's floor.
-    let mut ratios = [Vec::new(), Vec::new()];
+    // Each round judges the scenario's layout (a process per sail), one
+    // sail process for both and the sails in the bridge, each against the
+    // round's floor.
+    let mut ratios = [Vec::new(), Vec::new(), Vec::new()];
     for r in rounds {
         let floor_p99 = r["floor_round_trip"]["p99_us"].as_f64().unwrap();
         // Every ping-pong is in the floor's histogram or counted lost.
         assert_eq!(r["floor_round_trip"]["count"].as_u64().unwrap() + r["floor_lost"].as_u64().unwrap(), 300, "{r}");
-        for (k, (run, processes)) in [(r, 2), (&r["one_process"], 1)].into_iter().enumerate() {
+        for (k, (run, processes)) in [(r, 2), (&r["one_process"], 1), (&r["in_bridge"], 0)].into_iter().enumerate() {
             let p99 = |k: &str| run[k]["p99_us"].as_f64().unwrap();
             assert!(run["round_trip"]["count"].as_u64().unwrap() > 0, "{r}");
             assert!(p99("link_delay") <= p99("round_trip"), "δ is the round trip less the sail host's hold: {r}");
@@ -362,24 +390,25 @@ fn bench_link_measures_the_loop_across_two_hosts_against_bare_zenoh_interleaved(
             // The sail host ran the layout asked for.
             let name = dir.file_name().unwrap().to_str().unwrap();
             let log = std::fs::read_to_string(dir.with_file_name(format!("{name}-sails.err"))).unwrap();
-            let said = if processes == 1 {
-                "1 sail process on this host (sails 0–1)"
-            } else {
-                "2 sail processes on this host (sail 0, sail 1)"
+            let said = match processes {
+                0 => "sails 0–1 answered inside the link's bridge (--in-bridge): no sail process on this host",
+                1 => "1 sail process on this host (sails 0–1)",
+                _ => "2 sail processes on this host (sail 0, sail 1)",
             };
             assert!(log.contains(said), "{log}");
             ratios[k].push(rt);
         }
     }
-    for (v, r) in [(l, &ratios[0]), (&l["one_process"], &ratios[1])] {
+    for (v, r) in [(l, &ratios[0]), (&l["one_process"], &ratios[1]), (&l["in_bridge"], &ratios[2])] {
         let median = f64::midpoint(r[0], r[1]);
         assert_eq!(v["round_trip_over_floor_p99"].as_f64(), Some(median), "{l}");
         assert_eq!(v["goal_met"].as_bool(), Some(median <= 1.2), "{l}");
     }
     assert!(out.contains("across two hosts") && out.contains("bare Zenoh p99"), "{out}");
     assert!(out.contains("median, one sail process on the sail host: link round trip p99"), "{out}");
+    assert!(out.contains("median, the sails in the sail host's bridge: link round trip p99"), "{out}");
     assert!(
-        err.contains("bench: link, round 2/2: bare Zenoh, the loop across two hosts with one sail process, then with the scenario's"),
+        err.contains("bench: link, round 2/2: bare Zenoh, the loop across two hosts with the sails in the bridge, with one sail process, then with the scenario's"),
         "{err}"
     );
     // The hosts are gone.
@@ -387,4 +416,23 @@ fn bench_link_measures_the_loop_across_two_hosts_against_bare_zenoh_interleaved(
     let ns = String::from_utf8_lossy(&ns.stdout);
     assert!(!ns.lines().any(|n| n.contains(&format!("{pid}-")) && n.contains("bench")), "left behind:\n{ns}");
     std::fs::remove_dir_all(d).unwrap();
+}
+
+/// `sailtow sails --in-bridge` refuses, before it starts anything, what it
+/// cannot do: a foreign controller on the sail host, a lost notification,
+/// and real-time settings for sail processes it does not start.
+#[test]
+fn in_bridge_refuses_external_sails_a_lost_notification_and_rt_flags_naming_each() {
+    let base = ["sails", "--connect", "tcp/127.0.0.1:7999", "--run-id", "in-bridge-refusals", "--in-bridge"];
+    for (extra, says) in [
+        (&["--external-sails", "1"][..], "'--in-bridge' cannot be used with '--external-sails <LIST>'"),
+        (&["--set", "faults.lost_notify_sails=[2]"][..], "faults.lost_notify_sails = [2]: with --in-bridge"),
+        (&["--rt-priority", "10"][..], "--in-bridge: --rt-priority, --cpu-affinity, --mlockall and --timer-slack-ns"),
+    ] {
+        let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+        let o = super::sailtow(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(err.contains(says), "{extra:?}: {err}");
+    }
 }
