@@ -43,25 +43,33 @@ def run(d, sets):
 
 
 def floor(d, rounds, ticks):
-    rows, r_rt, r_d = [], [], []
+    rows, ratios = [], {"loop": ([], []), "bridge": ([], [])}
+    who = {"loop": "a process per sail", "bridge": "in its bridge (`--in-bridge`)"}
     for r in range(1, rounds + 1):
-        l = json.load(open(f"{d}/loop-{r}/summary.json"))["link"]
         f = json.load(open(f"{d}/floor-{r}.json"))["round_trip"]
-        rt, de, fl = l["round_trip"]["p99_us"], l["link_delay"]["p99_us"], f["p99_us"]
-        r_rt.append(rt / fl)
-        r_d.append(de / fl)
-        rows.append(f"| {r} | {l['round_trip']['p50_us']:.0f} / {rt:.0f} | {l['link_delay']['p50_us']:.0f} / {de:.0f} "
-                    f"| {f['p50_us']:.0f} / {fl:.0f} | {rt / fl:.2f} | {de / fl:.2f} |")
+        fl = f["p99_us"]
+        for kind in ("loop", "bridge"):
+            l = json.load(open(f"{d}/{kind}-{r}/summary.json"))["link"]
+            rt, de = l["round_trip"]["p99_us"], l["link_delay"]["p99_us"]
+            ratios[kind][0].append(rt / fl)
+            ratios[kind][1].append(de / fl)
+            rows.append(f"| {r} | {who[kind]} | {l['round_trip']['p50_us']:.0f} / {rt:.0f} "
+                        f"| {l['link_delay']['p50_us']:.0f} / {de:.0f} | {f['p50_us']:.0f} / {fl:.0f} | {rt / fl:.2f} "
+                        f"| {de / fl:.2f} |")
     t = [f"From `scripts/two-hosts.sh floor {d} {rounds} {ticks}`: per round, a realtime 1 kHz run of {ticks} ticks with "
-         f"six remote sails, then {ticks} bare Zenoh ping-pongs at 1 kHz (1616 B out; the sixth 104 B reply ends one) "
-         "between the same two hosts.", "",
-         "| round | link round trip T4 − T1, p50 / p99 [µs] | link delay δ, p50 / p99 [µs] | bare Zenoh, p50 / p99 [µs] "
-         "| round trip p99 ÷ floor p99 | δ p99 ÷ floor p99 |",
-         "|---|---|---|---|---|---|"] + rows
-    t += ["", f"Median over the rounds: round trip p99 ÷ floor p99 = {statistics.median(r_rt):.2f}; "
-              f"δ p99 ÷ floor p99 = {statistics.median(r_d):.2f} (the goal: within 1.2)."]
+         "six remote sails played by a process each on the sail host, the same with the six answered inside the sail "
+         f"host's bridge (`sailtow sails --in-bridge`), then {ticks} bare Zenoh ping-pongs at 1 kHz (1616 B out; the sixth "
+         "104 B reply ends one) between the same two hosts.", "",
+         "| round | the sails on the sail host | link round trip T4 − T1, p50 / p99 [µs] | link delay δ, p50 / p99 [µs] "
+         "| bare Zenoh, p50 / p99 [µs] | round trip p99 ÷ floor p99 | δ p99 ÷ floor p99 |",
+         "|---|---|---|---|---|---|---|"] + rows
+    said = {"loop": "with a process per sail", "bridge": "with the sails in the bridge (`--in-bridge`)"}
+    t += [""] + [f"Median over the rounds {said[k]}: round trip p99 ÷ floor p99 = "
+                 f"{statistics.median(ratios[k][0]):.2f}; δ p99 ÷ floor p99 = {statistics.median(ratios[k][1]):.2f} "
+                 "(the goal: within 1.2)." for k in ("loop", "bridge")]
     open(f"{d}/link-floor.md", "w").write("\n".join(t) + "\n")
-    json.dump({"round_trip_over_floor_p99": r_rt, "delay_over_floor_p99": r_d}, open(f"{d}/link-floor.json", "w"), indent=1)
+    json.dump({k: {"round_trip_over_floor_p99": v[0], "delay_over_floor_p99": v[1]} for k, v in ratios.items()},
+              open(f"{d}/link-floor.json", "w"), indent=1)
     print("\n".join(t))
 
 

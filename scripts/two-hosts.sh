@@ -7,8 +7,10 @@
 #
 #   scripts/two-hosts.sh [OUT_DIR] [KEY=VALUE ...]        one run (the README block)
 #   scripts/two-hosts.sh floor OUT_DIR [ROUNDS] [TICKS]   the link against its floor:
-#     ROUNDS x (a realtime 1 kHz run of TICKS ticks, then TICKS bare Zenoh
-#     ping-pongs with the same payloads between the same two hosts), interleaved;
+#     ROUNDS x (a realtime 1 kHz run of TICKS ticks with a process per sail on
+#     the sail host, the same with the sails in its bridge (sailtow sails
+#     --in-bridge), then TICKS bare Zenoh ping-pongs with the same payloads
+#     between the same two hosts), interleaved;
 #     OUT_DIR/link-floor.md is the table, from the runs' JSON.
 # The tables are written by scripts/two-hosts-report.py.
 #
@@ -41,14 +43,15 @@ host() { # host NS CMD...: the command in that namespace with its own /dev/shm a
 }
 setargs=()
 for kv in "${sets[@]}"; do setargs+=(--set "$kv"); done
-one_run() { # one_run DIR: the walkthrough, both halves, into DIR
+one_run() { # one_run DIR [SAILS_FLAG ...]: the walkthrough, both halves, into DIR
   local d=$1 id=two-hosts-$$-$RANDOM
+  shift
   mkdir -p "$(dirname "$d")"
   host "$p" "$bin/sailtow" run "${setargs[@]}" --remote-sails 0,1,2,3,4,5 --listen tcp/169.254.77.1:7447 \
     --run-id "$id" --out "$d" --quiet > "$d.plant.txt" 2> "$d.plant.err" &
   local plant=$!
   sleep 0.5
-  host "$s" "$bin/sailtow" sails "${setargs[@]}" --connect tcp/169.254.77.1:7447 --run-id "$id" > "$d.sails.txt" 2> "$d.sails.err"
+  host "$s" "$bin/sailtow" sails "${setargs[@]}" "$@" --connect tcp/169.254.77.1:7447 --run-id "$id" > "$d.sails.txt" 2> "$d.sails.err"
   wait "$plant"
   mv "$d.plant.txt" "$d.plant.err" "$d.sails.txt" "$d.sails.err" "$d/"
 }
@@ -56,6 +59,7 @@ if [ $mode = floor ]; then
   mkdir -p "$out"
   for r in $(seq 1 "$rounds"); do
     one_run "$out/loop-$r"
+    one_run "$out/bridge-$r" --in-bridge
     # exec: $! is then the bridge itself, which the kill below ends.
     (exec ip netns exec "$p" "$bin/sailtow-bridge" floor-pong --listen tcp/169.254.77.1:7448) &
     pong=$!
