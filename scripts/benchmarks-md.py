@@ -364,45 +364,42 @@ for label, key, flags in benches:
     w(f"![round trip against its floors, {label}](docs/img/{key}.svg)")
     w("")
 if lk:
-    r_rt = [r["round_trip"]["p99_us"] for r in lk["rounds"]]
-    r_fl = [r["floor_round_trip"]["p99_us"] for r in lk["rounds"]]
-    r_de = [r["link_delay"]["p99_us"] for r in lk["rounds"]]
+    def us(layout, hist, pct="p99_us"):
+        """One figure of each round's run of a layout (None: the scenario's), in µs, as a list."""
+        return ", ".join(f"{(r[layout] if layout else r)[hist][pct]:.0f}" for r in lk["rounds"])
+
+    def judged(v):
+        return (f"{v['round_trip_over_floor_p99']:.2f} × the floor on the median of the rounds' ratios "
+                f"(goal ≤ {lk['goal_p99_ratio']}: {'met' if v['goal_met'] else 'not met'})")
+
     w("## Across two hosts")
     w("")
     w(f"`--link` in the default-scheduling bench above: {lk['hosts']}. Each of {len(lk['rounds'])} rounds ran a realtime "
       f"{lk['rate_hz']:g} Hz loop of {lk['ticks']} ticks with its {lk['sails']} sails on the sail host (`sailtow run --remote-sails` "
       f"and `sailtow sails`) and {lk['ticks']} bare Zenoh ping-pongs between the same hosts (one state-sized ping, "
       f"{lk['sails']} control-sized pongs), the order turned each round. The link's round trip (T4 − T1 at the plant host's "
-      f"bridge) had p99s of {', '.join(f'{x:.0f}' for x in r_rt)} µs, bare Zenoh {', '.join(f'{x:.0f}' for x in r_fl)} µs: "
+      f"bridge) had p99s of {us(None, 'round_trip')} µs, bare Zenoh {us(None, 'floor_round_trip')} µs: "
       f"{lk['round_trip_over_floor_p99']:.2f} × on the median of the rounds' ratios (goal ≤ {lk['goal_p99_ratio']}: "
       f"{'met' if lk['goal_met'] else 'not met'}). The link delay δ, the round trip less the time the sail host held the "
-      f"exchange (its sails' compute and its bridge), had p99s of {', '.join(f'{x:.0f}' for x in r_de)} µs: "
+      f"exchange (its sails' compute and its bridge), had p99s of {us(None, 'link_delay')} µs: "
       f"{lk['delay_over_floor_p99']:.2f} × the floor.")
     one = lk.get("one_process")
     if one:
-        o_rt = [r["one_process"]["round_trip"]["p99_us"] for r in lk["rounds"]]
-        o_de = [r["one_process"]["link_delay"]["p99_us"] for r in lk["rounds"]]
         w("")
         w(f"Each round also ran the same loop with one sail process playing all {lk['sails']} sails on the sail host "
           f"(`--set loop.sail_processes=one` on both halves; it and the in-bridge run below ran between the loop and the floor, "
           f"in an order mirrored each round): "
-          f"the floor's pongs come from one process too. Its round trip had p99s of {', '.join(f'{x:.0f}' for x in o_rt)} µs: "
-          f"{one['round_trip_over_floor_p99']:.2f} × the floor on the median of the rounds' ratios (goal ≤ {lk['goal_p99_ratio']}: "
-          f"{'met' if one['goal_met'] else 'not met'}), and its δ p99s of {', '.join(f'{x:.0f}' for x in o_de)} µs: "
-          f"{one['delay_over_floor_p99']:.2f} ×.")
+          f"the floor's pongs come from one process too. Its round trip had p99s of {us('one_process', 'round_trip')} µs: "
+          f"{judged(one)}, and its δ p99s of {us('one_process', 'link_delay')} µs: {one['delay_over_floor_p99']:.2f} ×.")
     ib = lk.get("in_bridge")
     if ib:
-        b_rt = [r["in_bridge"]["round_trip"]["p99_us"] for r in lk["rounds"]]
-        b_50 = [r["in_bridge"]["round_trip"]["p50_us"] for r in lk["rounds"]]
-        b_de = [r["in_bridge"]["link_delay"]["p99_us"] for r in lk["rounds"]]
         w("")
         w(f"And each round ran it with every sail answered inside the sail host's bridge (`sailtow sails --in-bridge`: the "
           f"sail processes' own answering code and law, called from Zenoh's callback, each control put onto the link as it "
           f"is computed; no sail process and no iceoryx2 on the sail host), as the floor's pongs are answered from the "
-          f"callback. Its round trip had p50s of {', '.join(f'{x:.0f}' for x in b_50)} µs and p99s of "
-          f"{', '.join(f'{x:.0f}' for x in b_rt)} µs: {ib['round_trip_over_floor_p99']:.2f} × the floor on the median of "
-          f"the rounds' ratios (goal ≤ {lk['goal_p99_ratio']}: {'met' if ib['goal_met'] else 'not met'}), and its δ p99s "
-          f"of {', '.join(f'{x:.0f}' for x in b_de)} µs: {ib['delay_over_floor_p99']:.2f} ×.")
+          f"callback. Its round trip had p50s of {us('in_bridge', 'round_trip', 'p50_us')} µs and p99s of "
+          f"{us('in_bridge', 'round_trip')} µs: {judged(ib)}, and its δ p99s "
+          f"of {us('in_bridge', 'link_delay')} µs: {ib['delay_over_floor_p99']:.2f} ×.")
     w("")
 w("## Where a tick's time goes")
 w("")

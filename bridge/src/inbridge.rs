@@ -9,7 +9,7 @@ use sailtow::clock::{Clock, Monotonic};
 use sailtow::link::frame::{self, ControlFrame, StateFrame};
 use sailtow::msg::{FLAG_STOP, SailControl};
 use sailtow::node::LoopError;
-use sailtow::node::sail::{Answerer, SailOptions, Step};
+use sailtow::node::sail::{Answerer, SailOptions};
 use sailtow::node::transport::SailSend;
 use sailtow::sim::Setup;
 use std::sync::Arc;
@@ -53,8 +53,9 @@ pub struct InBridge {
     options: SailOptions,
     answerer: Answerer,
     out: LinkOut,
-    // An injected crash ended them: no state is answered after it.
-    crashed: bool,
+    // An error ended them (an injected crash, a protocol mismatch): no
+    // state is answered after it.
+    ended: bool,
 }
 
 impl InBridge {
@@ -76,7 +77,7 @@ impl InBridge {
             t1_ns: 0,
             t2_ns: 0,
         };
-        Self { setup, options, answerer, out, crashed: false }
+        Self { setup, options, answerer, out, ended: false }
     }
 
     /// Answer the state of frame `sf`, which came at `t2_ns` (this host's
@@ -84,16 +85,13 @@ impl InBridge {
     /// sails (after which they answer nothing).
     pub fn answer(&mut self, sf: &StateFrame, t2_ns: u64) -> (bool, Option<LoopError>) {
         let stop = sf.state.flags & FLAG_STOP != 0;
-        if self.crashed {
+        if self.ended {
             return (stop, None);
         }
         (self.out.t1_ns, self.out.t2_ns) = (sf.t1_ns, t2_ns);
-        match self.answerer.on_state(&mut self.out, &self.options, &self.setup.controller, &sf.state) {
-            Ok(step) => (stop || step == Step::Stop, None),
-            Err(e) => {
-                self.crashed = true;
-                (stop, Some(e))
-            }
-        }
+        // A stop is the state's flag, whatever the answerer made of it.
+        let e = self.answerer.on_state(&mut self.out, &self.options, &self.setup.controller, &sf.state).err();
+        self.ended = e.is_some();
+        (stop, e)
     }
 }

@@ -633,38 +633,35 @@ fn sails(c: &Common, s: &sailtow::scenario::Scenario, connect: &str, in_bridge: 
         if let Some(o) = outcome {
             break o;
         }
-        let Some(port) = port.as_mut() else {
+        if let Some(port) = port.as_mut() {
+            port.consume_wakeups();
+            let mut put_err = None;
+            let r = port.drain(|_slot, ctl| {
+                // Held for the copy only: Zenoh's callback writes the next.
+                let at = |s: &Vec<(u64, u64, u64)>| s[(ctl.tick as usize) % STAMP_RING];
+                let (tick, t1, t2) = stamps.lock().map_or((u64::MAX, 0, 0), |s| at(&s));
+                let (t1, t2) = if tick == ctl.tick { (t1, t2) } else { (0, 0) };
+                let cf = ControlFrame { t1_ns: t1, t2_ns: t2, t3_ns: clock.now_ns(), control: *ctl };
+                frame::encode_control(&cf, &mut buf);
+                if let Err(e) = control_pub.put(buf.clone()).wait() {
+                    put_err = Some(e);
+                }
+                Ok(())
+            });
+            if let Err(e) = r {
+                break Err(e.into());
+            }
+            if let Some(e) = put_err {
+                break Err(zerr("put a control")(e));
+            }
+        } else if first_state
+            && stop_at.is_none()
+            && (clock.now_ns() - last_state_ns) as f64 > s.run_loop.peer_timeout_s * 1e9
+        {
             // --in-bridge: the controls went onto the link from Zenoh's
             // callback; the plant is gone once no state came for as long
             // as a sail process would wait.
-            let quiet_ns = clock.now_ns() - last_state_ns;
-            if first_state && stop_at.is_none() && quiet_ns as f64 > s.run_loop.peer_timeout_s * 1e9 {
-                break Err(LoopError::PlantGone(s.run_loop.peer_timeout_s).into());
-            }
-            if stop_at.is_some_and(|t| clock.now_ns() - t > LINGER_NS) {
-                break Ok(());
-            }
-            continue;
-        };
-        port.consume_wakeups();
-        let mut put_err = None;
-        let r = port.drain(|_slot, ctl| {
-            // Held for the copy only: Zenoh's callback writes the next.
-            let at = |s: &Vec<(u64, u64, u64)>| s[(ctl.tick as usize) % STAMP_RING];
-            let (tick, t1, t2) = stamps.lock().map_or((u64::MAX, 0, 0), |s| at(&s));
-            let (t1, t2) = if tick == ctl.tick { (t1, t2) } else { (0, 0) };
-            let cf = ControlFrame { t1_ns: t1, t2_ns: t2, t3_ns: clock.now_ns(), control: *ctl };
-            frame::encode_control(&cf, &mut buf);
-            if let Err(e) = control_pub.put(buf.clone()).wait() {
-                put_err = Some(e);
-            }
-            Ok(())
-        });
-        if let Err(e) = r {
-            break Err(e.into());
-        }
-        if let Some(e) = put_err {
-            break Err(zerr("put a control")(e));
+            break Err(LoopError::PlantGone(s.run_loop.peer_timeout_s).into());
         }
         if stop_at.is_some_and(|t| clock.now_ns() - t > LINGER_NS) {
             break Ok(());
