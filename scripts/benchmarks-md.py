@@ -102,7 +102,9 @@ for label, key, _ in benches:
                      resolved_verdict(r["cpu"], r["cpu"] is not None and r["cpu"] <= 1.10, 1.10, aa.get("cpu"))))
         p = r["p99_1khz"]
         rows.append((f"1 kHz uncensored round-trip p99 ≤ 1.10 × the library floor's, {who} ({label})",
-                     f"{f2(p)} ×", verdict(p is not None and p <= 1.10)))
+                     f"{f2(p)} × (rounds: {rounds(r.get('per_round_p99_1khz', []))}; of the rounds pooled: "
+                     f"{f2(r.get('p99_1khz_pooled'))} ×)",
+                     resolved_verdict(p, p is not None and p <= 1.10, 1.10, aa.get("p99_1khz"))))
 for label, key, _ in benches:
     bb = b[key]
     x = rate(bb, 1000.0)
@@ -187,8 +189,11 @@ if x1:
     reading.append(
         f"At 1 kHz the bare timer's wake-up lateness had a p99 of {x1['timer_floor']['p99_us']:.1f} µs under the default "
         f"scheduling" + (f" and {rt1['timer_floor']['p99_us']:.1f} µs under SCHED_FIFO" if rt1 else "")
-        + f"; the library floor's round trip had a p99 of {x1['library_floor']['p99_us']:.1f} µs and the full loop's "
-        f"{x1['full_loop']['p99_us']:.1f} µs ({x1['full_over_library_floor_p99']:.2f} ×)."
+        + f"; over all rounds pooled, the library floor's round trip had a p99 of {x1['library_floor']['p99_us']:.1f} µs "
+        f"and the full loop's {x1['full_loop']['p99_us']:.1f} µs ({x1['full_over_library_floor_p99_pooled']:.2f} ×), "
+        f"while the median of the rounds' own ratios was {x1['full_over_library_floor_p99']:.2f} × (the library floor "
+        f"per round: {rounds(x1['library_floor']['per_round_p99_us'], '{:.0f}')} µs; the full loop: "
+        f"{rounds(x1['full_loop']['per_round_p99_us'], '{:.0f}')} µs)."
     )
 
 
@@ -268,9 +273,11 @@ def against_itself(bb, label):
         if not ls:
             continue
         cs = [x for x in aa["per_round_cpu"] if x is not None]
-        cpu = (f", and its CPU per tick {min(cs):.3f} to {max(cs):.3f} × (median {f2(aa['cpu'])})" if cs else "")
+        cpu = (f", its CPU per tick {min(cs):.3f} to {max(cs):.3f} × (median {f2(aa['cpu'])})" if cs else "")
+        ps = [x for x in aa.get("per_round_p99_1khz", []) if x is not None]
+        p99 = (f", its 1 kHz round-trip p99 {min(ps):.3f} to {max(ps):.3f} × (median {f2(aa['p99_1khz'])})" if ps else "")
         parts.append(f"{who}, the second run's lockstep ticks/s came out at {min(ls):.3f} to {max(ls):.3f} × the "
-                     f"first's (median {f2(aa['lockstep'])}){cpu}")
+                     f"first's (median {f2(aa['lockstep'])}){cpu}{p99}")
     if not parts:
         return None
     return (f"With {label}, the library floor ran twice in each round, two runs apart: "
@@ -310,10 +317,12 @@ w("```")
 w("")
 w("## Targets")
 w("")
-w("A lockstep or CPU ratio to the library floor is the median of its rounds' ratios. It counts as met or not "
-  "met only when it is farther from its target than the library floor of the same layout came from itself in the "
-  "same bench (its second run each round over its first, the median; see Reading the figures); otherwise it is "
-  "not resolved.")
+w("A lockstep, CPU or 1 kHz p99 ratio to the library floor is the median of its rounds' ratios, each of two runs "
+  "side by side. It counts as met or not met only when it is farther from its target than the library floor of the "
+  "same layout came from itself in the same bench (its second run each round over its first, the median; see "
+  "Reading the figures); otherwise it is not resolved. A p99 ratio of the rounds' histograms pooled is shown beside "
+  "it: the pooled p99 is the slowest 1 % of all rounds' ticks together, so a round with a long tail in one loop's "
+  "run weighs most in it (Reading the figures gives each round's p99 at 1 kHz).")
 w("")
 w("| target | measured | |")
 w("|---|---|---|")

@@ -61,6 +61,9 @@ pub struct Measured {
     pub cpu_cores: f64,
     /// Tick lateness of this configuration [µs].
     pub tick_lateness: Percentiles,
+    /// Each round's own p99 [µs] (its run's histogram alone), in order:
+    /// what a ratio of neighbouring runs is taken of.
+    pub per_round_p99_us: Vec<f64>,
     #[serde(skip)]
     hist: Histogram<u64>,
 }
@@ -88,14 +91,47 @@ pub struct RateResult {
     pub library_floor: Measured,
     /// The library's floor with one sail process for all sails.
     pub library_floor_one_process: Measured,
-    /// full_loop p99 / library_floor p99 (uncensored round trips).
+    /// The library's floor a second time each round, two runs from its
+    /// first: the floor against itself, how far apart two runs of one loop
+    /// come out here (the resolution of the p99 ratios).
+    pub library_floor_again: Measured,
+    /// The one-process library floor a second time each round, the same way.
+    pub library_floor_one_process_again: Measured,
+    /// full_loop p99 / library_floor p99 (uncensored round trips): the
+    /// median of the rounds' ratios, each of two neighbouring runs.
     pub full_over_library_floor_p99: f64,
-    /// full_loop_one_process p99 / library_floor_one_process p99.
+    /// full_loop p99 / library_floor p99 of the histograms of all rounds
+    /// pooled: the few rounds that met a stall of the machine weigh most.
+    pub full_over_library_floor_p99_pooled: f64,
+    /// full_loop_one_process p99 / library_floor_one_process p99 (the
+    /// median of the rounds' ratios).
     pub one_process_over_library_floor_p99: f64,
-    /// full_loop p99 / ipc_floor p99.
+    /// The same of the pooled histograms.
+    pub one_process_over_library_floor_p99_pooled: f64,
+    /// full_loop p99 / ipc_floor p99 (the median of the rounds' ratios).
     pub full_over_ipc_floor_p99: f64,
-    /// ipc_floor p99 / timer_floor p99.
+    /// ipc_floor p99 / timer_floor p99 (the median of the rounds' ratios).
     pub ipc_floor_over_timer_floor_p99: f64,
+}
+
+/// A p99 ratio of two loops at one rate: each round's ratio of its two
+/// neighbouring runs, their median, and the ratio of the pooled histograms.
+#[derive(Debug, Clone)]
+struct P99Ratio {
+    /// The median of the rounds' ratios.
+    median: f64,
+    /// Each round's ratio, in order.
+    per_round: Vec<f64>,
+    /// Of the histograms of all rounds pooled.
+    pooled: f64,
+}
+
+impl P99Ratio {
+    /// `a` over `b`.
+    fn of(a: &Measured, b: &Measured) -> Self {
+        let per_round: Vec<f64> = a.per_round_p99_us.iter().zip(&b.per_round_p99_us).map(|(x, y)| x / y).collect();
+        Self { median: median(per_round.iter().copied()), per_round, pooled: a.latency.p99_us / b.latency.p99_us }
+    }
 }
 
 /// One lockstep loop's cost per steady-state tick: each round runs it for
@@ -174,26 +210,34 @@ pub struct Ratios {
     pub lockstep: f64,
     /// CPU per tick, loop ÷ floor (the median of the rounds').
     pub cpu: f64,
-    /// 1 kHz uncensored round-trip p99, loop ÷ floor (None: 1 kHz not
+    /// 1 kHz uncensored round-trip p99, loop ÷ floor: the median of the
+    /// rounds' ratios, each of two neighbouring runs (None: 1 kHz not
     /// measured).
     pub p99_1khz: Option<f64>,
+    /// The same of the histograms of all rounds pooled, where the rounds
+    /// that met a stall of the machine weigh most.
+    pub p99_1khz_pooled: Option<f64>,
     /// Each round's lockstep ratio.
     pub per_round_lockstep: Vec<f64>,
     /// Each round's CPU ratio (null: that round did not resolve it).
     pub per_round_cpu: Vec<f64>,
+    /// Each round's 1 kHz p99 ratio (empty: 1 kHz not measured).
+    pub per_round_p99_1khz: Vec<f64>,
 }
 
 impl Ratios {
-    fn of(lp: &[Steady], floor: &[Steady], p99_1khz: Option<f64>) -> Self {
+    fn of(lp: &[Steady], floor: &[Steady], p99_1khz: Option<P99Ratio>) -> Self {
         let per_round_lockstep: Vec<f64> = lp.iter().zip(floor).map(|(a, f)| a.ticks_per_s / f.ticks_per_s).collect();
         let per_round_cpu: Vec<f64> =
             lp.iter().zip(floor).map(|(a, f)| a.cpu_us_per_tick / f.cpu_us_per_tick).collect();
         Self {
             lockstep: median(per_round_lockstep.iter().copied()),
             cpu: median(per_round_cpu.iter().copied()),
-            p99_1khz,
+            p99_1khz: p99_1khz.as_ref().map(|r| r.median),
+            p99_1khz_pooled: p99_1khz.as_ref().map(|r| r.pooled),
             per_round_lockstep,
             per_round_cpu,
+            per_round_p99_1khz: p99_1khz.map(|r| r.per_round).unwrap_or_default(),
         }
     }
 }
@@ -289,13 +333,28 @@ enum RateLoop {
     IpcOne,
     Threads,
     Timer,
+    /// The library floor a second time: its p99 against itself.
+    FloorAgain,
+    /// The one-process library floor a second time.
+    FloorOneAgain,
 }
 
 impl RateLoop {
     /// The order of a round: each loop beside the floor its p99 is
-    /// divided by (as [`LockLoop::ORDER`] in lockstep).
-    const ORDER: [Self; 8] =
-        [Self::Full, Self::Floor, Self::Ipc, Self::One, Self::FloorOne, Self::IpcOne, Self::Threads, Self::Timer];
+    /// divided by, and each floor's second run two places from its first
+    /// (as [`LockLoop::ORDER`] in lockstep).
+    const ORDER: [Self; 10] = [
+        Self::Full,
+        Self::Floor,
+        Self::Ipc,
+        Self::FloorAgain,
+        Self::Threads,
+        Self::IpcOne,
+        Self::FloorOne,
+        Self::One,
+        Self::FloorOneAgain,
+        Self::Timer,
+    ];
 
     /// In words, for the progress line.
     fn label(self) -> &'static str {
@@ -308,6 +367,8 @@ impl RateLoop {
             Self::IpcOne => "IPC floor with one process",
             Self::Threads => "threads",
             Self::Timer => "timer floor",
+            Self::FloorAgain => "library floor again",
+            Self::FloorOneAgain => "library floor with one process again",
         }
     }
 
@@ -321,6 +382,8 @@ impl RateLoop {
             Self::IpcOne => "ipc-one",
             Self::Threads => "threads",
             Self::Timer => "timer",
+            Self::FloorAgain => "floor-again",
+            Self::FloorOneAgain => "floor-one-again",
         }
     }
 }
@@ -503,10 +566,12 @@ struct Acc {
     scheduled: u64,
     cpu_s: f64,
     wall_s: f64,
+    per_round_p99_us: Vec<f64>,
 }
 
 impl Acc {
     fn add(&mut self, h: &Histogram<u64>, late: &Histogram<u64>, complete: u64, scheduled: u64, cpu: f64, wall: f64) {
+        self.per_round_p99_us.push(Percentiles::of(h).p99_us);
         self.hist.get_or_insert_with(new_histogram).add(h).ok();
         self.late.get_or_insert_with(new_histogram).add(late).ok();
         self.complete += complete;
@@ -523,6 +588,7 @@ impl Acc {
             complete_fraction: if self.scheduled == 0 { 0.0 } else { self.complete as f64 / self.scheduled as f64 },
             cpu_cores: self.cpu_s / self.wall_s.max(1e-9),
             tick_lateness: Percentiles::of(&l),
+            per_round_p99_us: self.per_round_p99_us,
             hist: h,
         }
     }
@@ -604,7 +670,8 @@ impl Bench {
             format!("loop.ticks={ticks}"),
             format!("run.duration_s={}", ticks as f64 * self.s.dynamics.dt_s),
         ];
-        let [mut tf, mut ipc, mut full, mut thr, mut one, mut ipc1, mut lib, mut lib1]: [Acc; 8] = Default::default();
+        let [mut tf, mut ipc, mut full, mut thr, mut one, mut ipc1, mut lib, mut lib1, mut lib2, mut lib12]: [Acc; 10] =
+            Default::default();
         let dir = self.cfg.dir.clone();
         for round in 0..rounds {
             on_round(round);
@@ -636,6 +703,12 @@ impl Bench {
                     RateLoop::FloorOne => {
                         self.floor_run(&at, (ticks, Some(rate), true), &mut lib1)?;
                     }
+                    RateLoop::FloorAgain => {
+                        self.floor_run(&at, (ticks, Some(rate), false), &mut lib2)?;
+                    }
+                    RateLoop::FloorOneAgain => {
+                        self.floor_run(&at, (ticks, Some(rate), true), &mut lib12)?;
+                    }
                     RateLoop::IpcOne => {
                         self.process_run(&at, &sets, true, true, &mut ipc1)?;
                     }
@@ -650,16 +723,21 @@ impl Bench {
                 }
             }
         }
-        let (tf, ipc, full, thr, one, ipc1, lib, lib1) =
-            (tf.done(), ipc.done(), full.done(), thr.done(), one.done(), ipc1.done(), lib.done(), lib1.done());
+        let (tf, ipc, full, thr, one, ipc1) = (tf.done(), ipc.done(), full.done(), thr.done(), one.done(), ipc1.done());
+        let (lib, lib1, lib2, lib12) = (lib.done(), lib1.done(), lib2.done(), lib12.done());
+        let (full_lib, one_lib) = (P99Ratio::of(&full, &lib), P99Ratio::of(&one, &lib1));
         self.rates.push(RateResult {
             rate_hz: rate,
-            full_over_library_floor_p99: full.latency.p99_us / lib.latency.p99_us,
-            one_process_over_library_floor_p99: one.latency.p99_us / lib1.latency.p99_us,
+            full_over_library_floor_p99: full_lib.median,
+            full_over_library_floor_p99_pooled: full_lib.pooled,
+            one_process_over_library_floor_p99: one_lib.median,
+            one_process_over_library_floor_p99_pooled: one_lib.pooled,
             library_floor: lib,
             library_floor_one_process: lib1,
-            full_over_ipc_floor_p99: full.latency.p99_us / ipc.latency.p99_us,
-            ipc_floor_over_timer_floor_p99: ipc.latency.p99_us / tf.latency.p99_us,
+            library_floor_again: lib2,
+            library_floor_one_process_again: lib12,
+            full_over_ipc_floor_p99: P99Ratio::of(&full, &ipc).median,
+            ipc_floor_over_timer_floor_p99: P99Ratio::of(&ipc, &tf).median,
             timer_floor: tf,
             ipc_floor: ipc,
             ipc_floor_one_process: ipc1,
@@ -710,20 +788,26 @@ impl Bench {
             round_trip_1khz: at_1k.map(|r| r.library_floor.latency.clone()),
             one_process: PerTick::of(floor_one, sys.floor_one),
             round_trip_1khz_one_process: at_1k.map(|r| r.library_floor_one_process.latency.clone()),
-            one_process_against_itself: Ratios::of(floor_one_again, floor_one, None),
-            against_itself: Ratios::of(floor_again, floor, None),
+            one_process_against_itself: Ratios::of(
+                floor_one_again,
+                floor_one,
+                at_1k.map(|r| P99Ratio::of(&r.library_floor_one_process_again, &r.library_floor_one_process)),
+            ),
+            against_itself: Ratios::of(
+                floor_again,
+                floor,
+                at_1k.map(|r| P99Ratio::of(&r.library_floor_again, &r.library_floor)),
+            ),
             perf: sys.how,
         };
-        let at_1khz = |f: fn(&RateResult) -> f64| self.rates.iter().find(|r| r.rate_hz == 1000.0).map(f);
-        let full_ratios = Ratios::of(full, floor, at_1khz(|r| r.full_over_library_floor_p99));
-        let one_ratios = Ratios::of(one, floor_one, at_1khz(|r| r.one_process_over_library_floor_p99));
-        let ipc_ratios =
-            Ratios::of(ipc, floor, at_1khz(|r| r.ipc_floor.latency.p99_us / r.library_floor.latency.p99_us));
-        let ipc_one_ratios = Ratios::of(
-            ipc_one,
-            floor_one,
-            at_1khz(|r| r.ipc_floor_one_process.latency.p99_us / r.library_floor_one_process.latency.p99_us),
-        );
+        let p99 =
+            |a: fn(&RateResult) -> &Measured, b: fn(&RateResult) -> &Measured| at_1k.map(|r| P99Ratio::of(a(r), b(r)));
+        let full_ratios = Ratios::of(full, floor, p99(|r| &r.full_loop, |r| &r.library_floor));
+        let one_ratios =
+            Ratios::of(one, floor_one, p99(|r| &r.full_loop_one_process, |r| &r.library_floor_one_process));
+        let ipc_ratios = Ratios::of(ipc, floor, p99(|r| &r.ipc_floor, |r| &r.library_floor));
+        let ipc_one_ratios =
+            Ratios::of(ipc_one, floor_one, p99(|r| &r.ipc_floor_one_process, |r| &r.library_floor_one_process));
         let compute =
             compute::Compute::of(&compute_rounds, compute_ticks, self.s.sail.count, &lib.per_tick, &lib.one_process);
         let Some(first) = self.rates.first().cloned() else { bail!("--rate-hz names no rate") };
@@ -1045,7 +1129,42 @@ pub fn write_plot(path: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::{LockLoop, RateLoop, in_round};
+    use super::{Acc, LockLoop, P99Ratio, RateLoop, in_round};
+    use crate::measure::new_histogram;
+
+    /// A loop's run of 1000 ticks: `tail` of them at `tail_ns`, the rest
+    /// at `base_ns`.
+    fn run_of(acc: &mut Acc, base_ns: u64, (tail, tail_ns): (u64, u64)) {
+        let mut h = new_histogram();
+        h.record_n(base_ns, 1000 - tail).unwrap();
+        h.record_n(tail_ns, tail).unwrap();
+        acc.add(&h, &new_histogram(), 1000, 1000, 0.0, 1.0);
+    }
+
+    #[test]
+    fn a_p99_ratio_is_the_median_of_the_rounds_ratios_and_one_stalled_round_does_not_make_it() {
+        // Three rounds: the loop's tail 1.05 × the floor's in two, and in
+        // the middle one a stall of the machine under the loop alone.
+        let (mut lp, mut floor) = (Acc::default(), Acc::default());
+        for tail in [(20, 210_000), (40, 4_000_000), (20, 210_000)] {
+            run_of(&mut lp, 100_000, tail);
+            run_of(&mut floor, 100_000, (20, 200_000));
+        }
+        let (lp, floor) = (lp.done(), floor.done());
+        assert_eq!(lp.per_round_p99_us.len(), 3);
+        let r = P99Ratio::of(&lp, &floor);
+        let each: Vec<f64> = (0..3).map(|k| lp.per_round_p99_us[k] / floor.per_round_p99_us[k]).collect();
+        assert_eq!(r.per_round, each);
+        // The median is the unstalled rounds' ratio (1.05 by the
+        // histogram's resolution), the stalled round's 20 times that.
+        assert_eq!((r.median, r.median), (each[0], each[2]));
+        assert!(each[1] > 15.0, "{r:?}");
+        assert!((r.median - 1.05).abs() < 0.01, "{r:?}");
+        // Pooled, the stalled round's 40 ticks are more than the 1 % of
+        // all 3000: the p99 is the stall's.
+        assert!(r.pooled > 15.0, "{r:?}");
+        assert_eq!(r.pooled, lp.latency.p99_us / floor.latency.p99_us);
+    }
 
     #[test]
     fn every_loop_runs_once_a_round_beside_the_floor_it_is_divided_by() {
@@ -1080,13 +1199,25 @@ mod tests {
             let names: std::collections::BTreeSet<&str> = order.iter().map(|l| l.name()).collect();
             assert_eq!(names.len(), RateLoop::ORDER.len(), "round {round}: {order:?}");
             let at = |l: RateLoop| order.iter().position(|x| *x == l).unwrap();
-            for (a, f) in [(RateLoop::Full, RateLoop::Floor), (RateLoop::One, RateLoop::FloorOne)] {
+            let pairs = [
+                (RateLoop::Full, RateLoop::Floor),
+                (RateLoop::Ipc, RateLoop::Floor),
+                (RateLoop::One, RateLoop::FloorOne),
+                (RateLoop::IpcOne, RateLoop::FloorOne),
+            ];
+            for (a, f) in pairs {
                 assert_eq!(at(a).abs_diff(at(f)), 1, "round {round}: {a:?} beside {f:?} in {order:?}");
             }
+            // Each floor against itself: its second run two places from its first.
+            assert_eq!(at(RateLoop::FloorAgain).abs_diff(at(RateLoop::Floor)), 2, "{order:?}");
+            assert_eq!(at(RateLoop::FloorOneAgain).abs_diff(at(RateLoop::FloorOne)), 2, "{order:?}");
             assert_eq!(at(RateLoop::Full) < at(RateLoop::Floor), round % 2 == 0);
         }
         // The progress line names them in the order they run.
-        assert!(super::rate_round_order(0).starts_with("full loop, library floor, IPC floor, one process"));
-        assert!(super::rate_round_order(1).starts_with("timer floor, threads, IPC floor with one process"));
+        assert!(super::rate_round_order(0).starts_with("full loop, library floor, IPC floor, library floor again"));
+        assert!(
+            super::rate_round_order(1)
+                .starts_with("timer floor, library floor with one process again, one process, library floor with one")
+        );
     }
 }

@@ -212,11 +212,15 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         row("one process", &r.full_loop_one_process);
         row("IPC floor, one proc.", &r.ipc_floor_one_process);
         row("library floor", &r.library_floor);
+        row("lib. floor again", &r.library_floor_again);
         row("lib. floor, one proc.", &r.library_floor_one_process);
+        row("lib. floor one, again", &r.library_floor_one_process_again);
         println!(
-            "  p99 ratios: full / library floor = {:.2}, one process / library floor with one process = {:.2}, full / IPC floor = {:.2}, IPC floor / timer floor = {:.2}",
+            "  p99 ratios (the median of the rounds' ratios; of the rounds pooled): full / library floor = {:.2} ({:.2}), one process / library floor with one process = {:.2} ({:.2}), full / IPC floor = {:.2}, IPC floor / timer floor = {:.2}",
             r.full_over_library_floor_p99,
+            r.full_over_library_floor_p99_pooled,
             r.one_process_over_library_floor_p99,
+            r.one_process_over_library_floor_p99_pooled,
             r.full_over_ipc_floor_p99,
             r.ipc_floor_over_timer_floor_p99
         );
@@ -252,6 +256,11 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         );
     }
     let list = |v: &[f64]| v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(", ");
+    // A 1 kHz p99 ratio: the median of the rounds', the rounds', the pooled.
+    let p99 = |r: &crate::bench::Ratios| match (r.p99_1khz, r.p99_1khz_pooled) {
+        (Some(m), Some(p)) => format!("{m:.2} (rounds {}; pooled {p:.2})", list(&r.per_round_p99_1khz)),
+        _ => "–".into(),
+    };
     // One process is measured against the floor with one sail process. The
     // IPC floor rows are sailtow's own node code (trivial compute) against
     // the library's: what of the gap is not the dynamics and the law.
@@ -274,7 +283,7 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
             r.cpu,
             list(&r.per_round_cpu),
             t[1],
-            r.p99_1khz.map_or("–".into(), |v| format!("{v:.2}")),
+            p99(r),
             t[2],
         );
     }
@@ -285,11 +294,12 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         ("one process".to_string(), &report.library_floor.one_process_against_itself),
     ] {
         println!(
-            "  library floor, {layout}, against itself (a second run each round, two runs from the first: how far apart two runs of one loop come here): lockstep {:.2} (rounds {}), cpu {:.2} (rounds {})",
+            "  library floor, {layout}, against itself (a second run each round, two runs from the first: how far apart two runs of one loop come here): lockstep {:.2} (rounds {}), cpu {:.2} (rounds {}), 1 kHz p99 {}",
             aa.lockstep,
             list(&aa.per_round_lockstep),
             aa.cpu,
-            list(&aa.per_round_cpu)
+            list(&aa.per_round_cpu),
+            p99(aa)
         );
     }
     let c = &report.compute;

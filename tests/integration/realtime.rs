@@ -193,7 +193,15 @@ fn bench_passes_realtime_settings_to_its_runs() {
         let (again, first) = (rate(&format!("lockstep-{run}-again-0-5000")), rate(&format!("lockstep-{run}-0-5000")));
         assert_eq!(aa["per_round_lockstep"][0].as_f64(), Some(again / first), "{key}: {aa}");
         assert_eq!(aa["lockstep"], aa["per_round_lockstep"][0], "{key}: {aa}");
-        assert!(aa["p99_1khz"].is_null(), "{key}: {aa}");
+    }
+    // ... and at 1 kHz: the p99 of its second run over its first's.
+    let p99 =
+        |run: &str| read_json(&d.join(format!("runs/{run}/floor.json")))["round_trip"]["p99_us"].as_f64().unwrap();
+    for (key, run) in [("against_itself", "floor"), ("one_process_against_itself", "floor-one")] {
+        let aa = &lf[key];
+        let (again, first) = (p99(&format!("{run}-again-1000-0")), p99(&format!("{run}-1000-0")));
+        assert_eq!(aa["per_round_p99_1khz"][0].as_f64(), Some(again / first), "{key}: {aa}");
+        assert_eq!(aa["p99_1khz"], aa["per_round_p99_1khz"][0], "{key}: {aa}");
     }
     // The IPC floor at 1 kHz in both layouts: each p99 ratio is its runs'.
     let r1k = &j["rates"][0];
@@ -204,7 +212,12 @@ fn bench_passes_realtime_settings_to_its_runs() {
     ] {
         let (a, b) = (r1k[ipc]["p99_us"].as_f64().unwrap(), r1k[floor]["p99_us"].as_f64().unwrap());
         assert!(a > 0.0 && b > 0.0, "{ipc}: {}", r1k[ipc]);
-        assert_eq!(j[ratios]["p99_1khz"].as_f64(), Some(a / b), "{ratios}: {}", j[ratios]);
+        // One round: its own ratio, the median of one and the pooled one.
+        let r = &j[ratios];
+        assert_eq!(r["p99_1khz_pooled"].as_f64(), Some(a / b), "{ratios}: {r}");
+        assert_eq!(r["per_round_p99_1khz"].as_array().map(Vec::len), Some(1), "{ratios}: {r}");
+        assert_eq!(r["p99_1khz"], r["per_round_p99_1khz"][0], "{ratios}: {r}");
+        assert_eq!(r1k[ipc]["per_round_p99_us"][0].as_f64(), Some(a), "{ipc}: {}", r1k[ipc]);
     }
     assert!(d.join("runs/ipc-one-1000-0/summary.json").is_file(), "the one-process IPC floor ran in realtime");
     // The pure core's compute per lockstep tick (the plant's step, its
