@@ -164,11 +164,30 @@ fn check_bench_baseline(old: &Value, sails: usize, rate_hz: f64) -> Result<(), S
     Ok(())
 }
 
-/// Compare a bench report with its baseline.
+/// Whether a bench report's p99 ratios are the median of the rounds'
+/// ratios (a report from before them holds the ratio of the rounds
+/// pooled, another figure).
+fn p99_of_rounds(v: &Value) -> bool {
+    v.get("full_over_library_floor").and_then(|r| r.get("per_round_p99_1khz")).is_some()
+}
+
+/// Compare a bench report with its baseline. A baseline whose p99 ratios
+/// are of the rounds pooled has its p99 figures listed, not compared.
 #[must_use]
 fn compare_bench(baseline: &str, old: &Value, new: &Value, pct: f64) -> Comparison {
-    let rows = BENCH_FIGURES.iter().map(|(k, b)| ((*k).to_owned(), *b, at(old, k), at(new, k), 0.0)).collect();
-    compare_rows(baseline, pct, rows)
+    let same_p99 = p99_of_rounds(old) == p99_of_rounds(new);
+    let (rows, other): (Vec<_>, Vec<_>) = BENCH_FIGURES
+        .iter()
+        .map(|(k, b)| ((*k).to_owned(), *b, at(old, k), at(new, k), 0.0))
+        .partition(|(k, ..)| same_p99 || !k.contains("p99"));
+    let mut c = compare_rows(baseline, pct, rows);
+    c.not_compared.extend(other.into_iter().map(|(k, ..)| {
+        format!(
+            "{k}: not compared (one report's p99 ratios are of its rounds pooled, the other's the median of its rounds' \
+             ratios: measure the baseline again with this sailtow)"
+        )
+    }));
+    c
 }
 
 /// The soak figures a gate compares, from `soak.json`'s `measured`:
@@ -370,6 +389,35 @@ mod tests {
             c.not_compared
         );
         assert!(c.figures.iter().all(|f| f.name != "full_over_library_floor.p99_1khz"));
+    }
+
+    #[test]
+    fn p99_ratios_of_pooled_rounds_are_not_compared_with_medians_of_the_rounds() {
+        let of_rounds = |p99: f64| {
+            json!({"sails": 6, "rate_hz": 1000.0,
+                   "full_over_library_floor": {"lockstep": 0.9, "cpu": 1.1, "p99_1khz": p99,
+                                               "per_round_p99_1khz": [p99]},
+                   "full_over_ipc_floor_p99": p99})
+        };
+        let pooled = json!({"sails": 6, "rate_hz": 1000.0,
+                            "full_over_library_floor": {"lockstep": 0.9, "cpu": 1.1, "p99_1khz": 1.0},
+                            "full_over_ipc_floor_p99": 1.0});
+        // Like with like: compared, and a worse p99 regresses.
+        let c = compare_bench("b", &of_rounds(1.0), &of_rounds(2.0), 10.0);
+        let names: Vec<&str> = c.regressed().map(|f| f.name.as_str()).collect();
+        assert_eq!(names, ["full_over_library_floor.p99_1khz", "full_over_ipc_floor_p99"], "{}", c.table());
+        // An older baseline: the lockstep figures compared, the p99 ones listed with why.
+        let c = compare_bench("b", &pooled, &of_rounds(2.0), 10.0);
+        assert_eq!(c.regressed().count(), 0, "{}", c.table());
+        let names: Vec<&str> = c.figures.iter().map(|f| f.name.as_str()).collect();
+        assert_eq!(names, ["full_over_library_floor.lockstep", "full_over_library_floor.cpu"], "{}", c.table());
+        for k in ["full_over_library_floor.p99_1khz", "full_over_ipc_floor_p99"] {
+            assert!(
+                c.not_compared.iter().any(|n| n.starts_with(k) && n.contains("pooled")),
+                "{k}: {:?}",
+                c.not_compared
+            );
+        }
     }
 
     #[test]
