@@ -273,11 +273,14 @@ def against_itself(bb, label):
         if not ls:
             continue
         cs = [x for x in aa["per_round_cpu"] if x is not None]
-        cpu = (f", its CPU per tick {min(cs):.3f} to {max(cs):.3f} × (median {f2(aa['cpu'])})" if cs else "")
         ps = [x for x in aa.get("per_round_p99_1khz", []) if x is not None]
-        p99 = (f", its 1 kHz round-trip p99 {min(ps):.3f} to {max(ps):.3f} × (median {f2(aa['p99_1khz'])})" if ps else "")
-        parts.append(f"{who}, the second run's lockstep ticks/s came out at {min(ls):.3f} to {max(ls):.3f} × the "
-                     f"first's (median {f2(aa['lockstep'])}){cpu}{p99}")
+        spans = [f"the second run's lockstep ticks/s came out at {min(ls):.3f} to {max(ls):.3f} × the first's "
+                 f"(median {f2(aa['lockstep'])})"]
+        if cs:
+            spans.append(f"its CPU per tick {min(cs):.3f} to {max(cs):.3f} × (median {f2(aa['cpu'])})")
+        if ps:
+            spans.append(f"its 1 kHz round-trip p99 {min(ps):.3f} to {max(ps):.3f} × (median {f2(aa['p99_1khz'])})")
+        parts.append(f"{who}, " + ", ".join(spans[:-1]) + (", and " if len(spans) > 1 else "") + spans[-1])
     if not parts:
         return None
     return (f"With {label}, the library floor ran twice in each round, two runs apart: "
