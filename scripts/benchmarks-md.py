@@ -260,7 +260,21 @@ def compute_room(bb, label):
             + f"and {c['law_one_process_us']:.2f} µs for the law of all sails in one process, {c['law_per_sail_us']:.2f} µs with a process per sail. "
             f"The library floor does none of it; added to its figures, the compute leaves any node code at best a lockstep ratio of "
             f"{bn['lockstep_at_most']:.3f} and a CPU ratio of {f2(bn['cpu_at_least'])} with 6 sail processes "
-            f"({reach(bn)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one ({reach(b1)}).")
+            f"({reach(bn)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one ({reach(b1)})."
+            + cold_room(c, reach))
+
+
+def cold_room(c, reach):
+    # The same compute timed cold (the caches evicted before each call) and the bounds it leaves.
+    k, bn, b1 = c.get("cold"), c.get("bound_cold"), c.get("bound_cold_one_process")
+    if not k or not bn or not b1:
+        return ""
+    return (f" Timed cold, with {c['cold_evict_bytes'] >> 10} KiB written before each call as the other processes of a "
+            f"tick leave the core's caches, the step took {k['step_us']:.2f} µs, the scoring {k['score_us']:.2f} µs and "
+            f"the law {k['law_one_process_us']:.2f} µs in one process, {k['law_per_sail_us']:.2f} µs with a process per "
+            f"sail; that compute leaves at best {bn['lockstep_at_most']:.3f} and {f2(bn['cpu_at_least'])} with 6 sail "
+            f"processes ({reach(bn)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one "
+            f"({reach(b1)}).")
 
 
 def against_itself(bb, label):
@@ -292,9 +306,10 @@ for label, key, _ in benches:
     sentence = against_itself(b[key], spoken(label))
     if sentence:
         reading.append(sentence)
-sentence = compute_room(b["bench"], "the default scheduling")
-if sentence:
-    reading.append(sentence)
+for key, label in (("bench", "the default scheduling"), ("bench-one-cpu", "everything on CPU 1")):
+    sentence = compute_room(b[key], label)
+    if sentence:
+        reading.append(sentence)
 best = max(layouts, key=lambda r: r["realtime_10khz"]["complete_fraction"])
 reading.append(
     "Of the four layouts in [Where a tick's time goes](#where-a-ticks-time-goes), the one with the most complete "

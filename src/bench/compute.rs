@@ -6,6 +6,12 @@
 //! this. From it, the best ratios against the floor that any node code
 //! could reach ([`Bound`]): if a target lies beyond them, the target asks
 //! the compute to be free, and no change to the loop can meet it.
+//!
+//! Timed warm, the compute finds its code and data in the core's caches.
+//! In the loop it does not: the plant and six sail processes share two
+//! cores, and each runs after the others have filled the caches with
+//! theirs. So each part is also timed cold, with [`EVICT_BYTES`] written
+//! before each call, and the bounds are given for both.
 
 use crate::bench::{PerTick, median};
 use crate::clock::monotonic_ns;
@@ -21,13 +27,101 @@ use std::hint::black_box;
 /// no plant drifts far from its start).
 pub const STEPS_PER_PLANT: usize = 500;
 
-/// One round's timing, each the mean over `ticks` ticks [µs per tick].
+/// Bytes written before each cold call, a byte per cache line: twice a
+/// core's L2 on the machines this runs on (1 MiB), so that the call finds
+/// its code and data out of the core's own caches.
+pub const EVICT_BYTES: usize = 2 << 20;
+
+/// Ticks timed cold per round (each call is timed alone, after an
+/// eviction).
+pub const COLD_TICKS: usize = 200;
+
+/// One round's timing, each the mean over `ticks` ticks [µs per tick]:
+/// warm, then cold.
 #[derive(Debug, Clone, Copy)]
 pub struct Round {
     step_us: f64,
     score_us: f64,
     law_one_process_us: f64,
     law_per_sail_us: f64,
+    cold: Parts,
+}
+
+/// The four parts of a tick's compute [µs per tick].
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Parts {
+    /// The plant's step of every sail.
+    pub step_us: f64,
+    /// The plant's scoring of the formation.
+    pub score_us: f64,
+    /// The law of every sail, its context once (one sail process).
+    pub law_one_process_us: f64,
+    /// The law of every sail, its context once per sail (a process each).
+    pub law_per_sail_us: f64,
+}
+
+/// Write a byte in every cache line of `buf`: what the other processes of
+/// a tick do to the core's caches.
+fn evict(buf: &mut [u8]) {
+    for b in buf.iter_mut().step_by(64) {
+        *b = b.wrapping_add(1);
+    }
+    black_box(&*buf);
+}
+
+/// Time `f` alone, less the clock's own cost `clock_ns` [ns].
+fn timed(clock_ns: u64, f: impl FnOnce()) -> u64 {
+    let t0 = monotonic_ns();
+    f();
+    (monotonic_ns() - t0).saturating_sub(clock_ns)
+}
+
+/// The parts timed cold: [`COLD_TICKS`] ticks, each call after an eviction
+/// of [`EVICT_BYTES`] (each sail's law after its own, as each sail process
+/// meets it).
+fn measure_cold(setup: &Setup, ctrl: &[Vector3<f64>]) -> Parts {
+    let c = &setup.controller;
+    let n = setup.initial.len();
+    let mut buf = vec![0_u8; EVICT_BYTES];
+    // The clock's own cost: the least of a few empty timings.
+    let clock_ns = (0..64)
+        .map(|_| {
+            let t0 = monotonic_ns();
+            monotonic_ns() - t0
+        })
+        .min()
+        .unwrap_or(0);
+    let mut plant = Plant::new(setup.dynamics, &setup.initial, setup.dt_s);
+    let mut metrics = FormationMetrics::new(n, setup.metrics.clone());
+    let (mut step, mut score, mut one, mut per_sail) = (0, 0, 0, 0);
+    for j in 0..COLD_TICKS {
+        evict(&mut buf);
+        step += timed(clock_ns, || plant.step_held(black_box(ctrl)));
+        evict(&mut buf);
+        let t = j as f64 * setup.dt_s;
+        score += timed(clock_ns, || {
+            metrics.observe(t, setup.dt_s, black_box(plant.states()), black_box(ctrl), |e| {
+                black_box(e);
+            });
+        });
+        let t_s = plant.t_s();
+        evict(&mut buf);
+        one += timed(clock_ns, || {
+            let ctx = c.context(black_box(t_s));
+            for i in 0..n {
+                black_box(c.control(&ctx, i, black_box(plant.states())));
+            }
+        });
+        for i in 0..n {
+            evict(&mut buf);
+            per_sail += timed(clock_ns, || {
+                let ctx = c.context(black_box(t_s));
+                black_box(c.control(&ctx, i, black_box(plant.states())));
+            });
+        }
+    }
+    let us = |ns: u64| ns as f64 / 1e3 / COLD_TICKS as f64;
+    Parts { step_us: us(step), score_us: us(score), law_one_process_us: us(one), law_per_sail_us: us(per_sail) }
 }
 
 /// Time the compute of `ticks` lockstep ticks of `setup` (at least
@@ -94,6 +188,7 @@ pub fn measure(setup: &Setup, ticks: usize) -> Round {
         score_us: us(score_ns),
         law_one_process_us: us(one_ns),
         law_per_sail_us: us(per_sail_ns),
+        cold: measure_cold(setup, &ctrl),
     }
 }
 
@@ -151,6 +246,15 @@ pub struct Compute {
     pub bound: Bound,
     /// The same with one sail process for every sail.
     pub bound_one_process: Bound,
+    /// The parts timed cold ([`EVICT_BYTES`] written before each call,
+    /// [`COLD_TICKS`] ticks a round; the medians over the rounds).
+    pub cold: Parts,
+    /// Bytes written before each cold call.
+    pub cold_evict_bytes: usize,
+    /// The best ratios with the compute cold, a process per sail.
+    pub bound_cold: Bound,
+    /// The same with one sail process for every sail.
+    pub bound_cold_one_process: Bound,
 }
 
 impl Compute {
@@ -162,6 +266,13 @@ impl Compute {
         let (step, score, one, per_sail) =
             (m(|r| r.step_us), m(|r| r.score_us), m(|r| r.law_one_process_us), m(|r| r.law_per_sail_us));
         let one_sail = per_sail / sails.max(1) as f64;
+        let cold = Parts {
+            step_us: m(|r| r.cold.step_us),
+            score_us: m(|r| r.cold.score_us),
+            law_one_process_us: m(|r| r.cold.law_one_process_us),
+            law_per_sail_us: m(|r| r.cold.law_per_sail_us),
+        };
+        let cold_one_sail = cold.law_per_sail_us / sails.max(1) as f64;
         Self {
             ticks,
             step_us: step,
@@ -174,6 +285,18 @@ impl Compute {
             per_round_law_per_sail_us: rounds.iter().map(|r| r.law_per_sail_us).collect(),
             bound: Bound::of(floor, step + one_sail, step + score + per_sail),
             bound_one_process: Bound::of(floor_one, step + one, step + score + one),
+            bound_cold: Bound::of(
+                floor,
+                cold.step_us + cold_one_sail,
+                cold.step_us + cold.score_us + cold.law_per_sail_us,
+            ),
+            bound_cold_one_process: Bound::of(
+                floor_one,
+                cold.step_us + cold.law_one_process_us,
+                cold.step_us + cold.score_us + cold.law_one_process_us,
+            ),
+            cold,
+            cold_evict_bytes: EVICT_BYTES,
         }
     }
 }
@@ -196,7 +319,8 @@ mod tests {
 
     #[test]
     fn the_bounds_add_the_compute_to_the_floor() {
-        let r = |s, o, p| Round { step_us: s, score_us: 0.5, law_one_process_us: o, law_per_sail_us: p };
+        let cold = Parts { step_us: 4.0, score_us: 1.0, law_one_process_us: 0.6, law_per_sail_us: 1.8 };
+        let r = |s, o, p| Round { step_us: s, score_us: 0.5, law_one_process_us: o, law_per_sail_us: p, cold };
         let rounds = [r(2.0, 0.2, 0.6), r(3.0, 0.4, 1.2), r(2.5, 0.3, 0.9)];
         // 20000 ticks/s: a 50 µs period; 100 µs of CPU (6 processes), 25 µs (one).
         let c = Compute::of(&rounds, 1000, 6, &per_tick(20_000.0, 100.0), &per_tick(40_000.0, 25.0));
@@ -210,6 +334,11 @@ mod tests {
         // One process: a 25 µs period; the step and the whole law.
         assert_eq!(c.bound_one_process.lockstep_at_most, 25.0 / (25.0 + 2.5 + 0.3));
         assert_eq!(c.bound_one_process.cpu_at_least, (25.0 + 2.5 + 0.5 + 0.3) / 25.0);
+        // Cold, the same sums of the cold parts.
+        assert_eq!(c.bound_cold.lockstep_at_most, 50.0 / (50.0 + 4.0 + 1.8 / 6.0));
+        assert_eq!(c.bound_cold.cpu_at_least, (100.0 + 4.0 + 1.0 + 1.8) / 100.0);
+        assert_eq!(c.bound_cold_one_process.lockstep_at_most, 25.0 / (25.0 + 4.0 + 0.6));
+        assert_eq!(c.bound_cold_one_process.cpu_at_least, (25.0 + 4.0 + 1.0 + 0.6) / 25.0);
     }
 
     #[test]
@@ -219,5 +348,7 @@ mod tests {
         let r = measure(&setup, 10);
         // At least one plant's worth of steps was timed, each part took time.
         assert!(r.step_us > 0.0 && r.score_us > 0.0 && r.law_one_process_us > 0.0 && r.law_per_sail_us > 0.0, "{r:?}");
+        let c = r.cold;
+        assert!(c.step_us > 0.0 && c.score_us > 0.0 && c.law_one_process_us > 0.0 && c.law_per_sail_us > 0.0, "{r:?}");
     }
 }

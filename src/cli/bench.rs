@@ -315,13 +315,28 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         c.law_per_sail_us,
         list(&c.per_round_law_per_sail_us)
     );
-    for (name, b) in [("a process per sail", &c.bound), ("one sail process", &c.bound_one_process)] {
+    let k = &c.cold;
+    println!(
+        "  compute per tick cold ({} KiB written before each call, as the other processes of a tick leave the core's caches; {} ticks a round): plant step {:.2} µs, scoring {:.2} µs, law {:.2} µs with one sail process, {:.2} µs with a process per sail",
+        c.cold_evict_bytes >> 10,
+        crate::bench::compute::COLD_TICKS,
+        k.step_us,
+        k.score_us,
+        k.law_one_process_us,
+        k.law_per_sail_us
+    );
+    for (name, how, b) in [
+        ("a process per sail", "", &c.bound),
+        ("one sail process", "", &c.bound_one_process),
+        ("a process per sail", ", cold", &c.bound_cold),
+        ("one sail process", ", cold", &c.bound_cold_one_process),
+    ] {
         let beyond: Vec<&str> = [(b.lockstep_at_most < 0.95, "lockstep"), (b.cpu_at_least > 1.10, "cpu")]
             .into_iter()
             .filter_map(|(out, what)| out.then_some(what))
             .collect();
         println!(
-            "  best any node code could reach with {name} (the library floor plus the compute): lockstep {:.3}, cpu {:.3}{}",
+            "  best any node code could reach with {name} (the library floor plus the compute{how}): lockstep {:.3}, cpu {:.3}{}",
             b.lockstep_at_most,
             b.cpu_at_least,
             if beyond.is_empty() {

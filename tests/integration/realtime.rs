@@ -244,8 +244,28 @@ fn bench_passes_realtime_settings_to_its_runs() {
             None => assert!(bound["cpu_at_least"].is_null(), "an unresolved floor CPU leaves no bound: {bound}"),
         }
     }
+    // The same parts timed cold (the caches evicted before each call), and
+    // the bounds with them.
+    let k = &c["cold"];
+    for key in ["step_us", "score_us", "law_one_process_us", "law_per_sail_us"] {
+        assert!(num(&k[key]) > 0.0, "cold {key}: {c}");
+    }
+    assert_eq!(c["cold_evict_bytes"], 2 << 20);
+    let (step, score) = (num(&k["step_us"]), num(&k["score_us"]));
+    let (one, per_sail) = (num(&k["law_one_process_us"]), num(&k["law_per_sail_us"]));
+    for (bound, floor, on_path, total) in [
+        (&c["bound_cold"], lf, step + per_sail / 2.0, step + score + per_sail),
+        (&c["bound_cold_one_process"], &lf["one_process"], step + one, step + score + one),
+    ] {
+        let period_us = 1e6 / num(&floor["lockstep_ticks_per_s"]);
+        assert_eq!(num(&bound["lockstep_at_most"]), period_us / (period_us + on_path), "{bound}");
+        if let Some(cpu) = floor["cpu_us_per_tick"].as_f64() {
+            assert_eq!(num(&bound["cpu_at_least"]), (cpu + total) / cpu, "{bound}");
+        }
+    }
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("compute per tick") && out.contains("best any node code could reach"), "{out}");
+    assert!(out.contains("compute per tick cold") && out.contains("plus the compute, cold"), "{out}");
     let run = read_json(&d.join("runs/full-1000-0/summary.json"));
     assert_eq!(run["realtime_settings"]["requested"]["timer_slack_ns"], 20000);
     assert_no_leftovers(&owned.folder(&d.join("runs/full-1000-0")));
