@@ -322,68 +322,57 @@ fn in_round<T: Copy>(order: &[T], round: u32, k: usize) -> T {
     order[if round.is_multiple_of(2) { k } else { order.len() - 1 - k }]
 }
 
-/// The loops measured at each realtime rate.
+/// The loops measured at each realtime rate: every lockstep loop, and the
+/// bare timer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum RateLoop {
-    Full,
-    Floor,
-    Ipc,
-    One,
-    FloorOne,
-    IpcOne,
-    Threads,
+    Loop(LockLoop),
     Timer,
-    /// The library floor a second time: its p99 against itself.
-    FloorAgain,
-    /// The one-process library floor a second time.
-    FloorOneAgain,
 }
 
 impl RateLoop {
-    /// The order of a round: each loop beside the floor its p99 is
-    /// divided by, and each floor's second run two places from its first
-    /// (as [`LockLoop::ORDER`] in lockstep).
-    const ORDER: [Self; 10] = [
-        Self::Full,
-        Self::Floor,
-        Self::Ipc,
-        Self::FloorAgain,
-        Self::Threads,
-        Self::IpcOne,
-        Self::FloorOne,
-        Self::One,
-        Self::FloorOneAgain,
-        Self::Timer,
-    ];
+    /// The order of a round: lockstep's ([`LockLoop::ORDER`]: each loop
+    /// beside the floor its p99 is divided by, each floor's second run two
+    /// places from its first), then the timer floor.
+    const ORDER: [Self; LockLoop::ORDER.len() + 1] = {
+        let mut order = [Self::Timer; LockLoop::ORDER.len() + 1];
+        let mut k = 0;
+        while k < LockLoop::ORDER.len() {
+            order[k] = Self::Loop(LockLoop::ORDER[k]);
+            k += 1;
+        }
+        order
+    };
 
     /// In words, for the progress line.
     fn label(self) -> &'static str {
         match self {
-            Self::Full => "full loop",
-            Self::Floor => "library floor",
-            Self::Ipc => "IPC floor",
-            Self::One => "one process",
-            Self::FloorOne => "library floor with one process",
-            Self::IpcOne => "IPC floor with one process",
-            Self::Threads => "threads",
+            Self::Loop(LockLoop::Full) => "full loop",
+            Self::Loop(LockLoop::Floor) => "library floor",
+            Self::Loop(LockLoop::Ipc) => "IPC floor",
+            Self::Loop(LockLoop::One) => "one process",
+            Self::Loop(LockLoop::FloorOne) => "library floor with one process",
+            Self::Loop(LockLoop::IpcOne) => "IPC floor with one process",
+            Self::Loop(LockLoop::Threads) => "threads",
+            Self::Loop(LockLoop::FloorAgain) => "library floor again",
+            Self::Loop(LockLoop::FloorOneAgain) => "library floor with one process again",
             Self::Timer => "timer floor",
-            Self::FloorAgain => "library floor again",
-            Self::FloorOneAgain => "library floor with one process again",
         }
     }
 
+    /// Its run folders' prefix.
     fn name(self) -> &'static str {
         match self {
-            Self::Full => "full",
-            Self::Floor => "floor",
-            Self::Ipc => "ipc",
-            Self::One => "one",
-            Self::FloorOne => "floor-one",
-            Self::IpcOne => "ipc-one",
-            Self::Threads => "threads",
+            Self::Loop(LockLoop::Full) => "full",
+            Self::Loop(LockLoop::Floor) => "floor",
+            Self::Loop(LockLoop::Ipc) => "ipc",
+            Self::Loop(LockLoop::One) => "one",
+            Self::Loop(LockLoop::FloorOne) => "floor-one",
+            Self::Loop(LockLoop::IpcOne) => "ipc-one",
+            Self::Loop(LockLoop::Threads) => "threads",
+            Self::Loop(LockLoop::FloorAgain) => "floor-again",
+            Self::Loop(LockLoop::FloorOneAgain) => "floor-one-again",
             Self::Timer => "timer",
-            Self::FloorAgain => "floor-again",
-            Self::FloorOneAgain => "floor-one-again",
         }
     }
 }
@@ -670,17 +659,23 @@ impl Bench {
             format!("loop.ticks={ticks}"),
             format!("run.duration_s={}", ticks as f64 * self.s.dynamics.dt_s),
         ];
-        let [mut tf, mut ipc, mut full, mut thr, mut one, mut ipc1, mut lib, mut lib1, mut lib2, mut lib12]: [Acc; 10] =
-            Default::default();
+        // One accumulator per loop, indexed as the lockstep samples are.
+        let mut accs: [Acc; LockLoop::ALL.len()] = Default::default();
+        let mut tf = Acc::default();
         let dir = self.cfg.dir.clone();
         for round in 0..rounds {
             on_round(round);
             for k in 0..RateLoop::ORDER.len() {
                 let which = in_round(&RateLoop::ORDER, round, k);
                 let at = dir.join(format!("{}-{rate}-{round}", which.name()));
-                match which {
-                    RateLoop::Full => {
-                        let fs = self.process_run(&at, &sets, false, false, &mut full)?;
+                let RateLoop::Loop(l) = which else {
+                    timer_floor(rate, per, &mut tf)?;
+                    continue;
+                };
+                let acc = &mut accs[l as usize];
+                match l {
+                    LockLoop::Full => {
+                        let fs = self.process_run(&at, &sets, false, false, acc)?;
                         if self.first_full_rt.is_none() {
                             self.first_full_rt = Some(
                                 fs.extra
@@ -691,40 +686,33 @@ impl Bench {
                             );
                         }
                     }
-                    RateLoop::Floor => {
-                        self.floor_run(&at, (ticks, Some(rate), false), &mut lib)?;
+                    LockLoop::Floor | LockLoop::FloorAgain => {
+                        self.floor_run(&at, (ticks, Some(rate), false), acc)?;
                     }
-                    RateLoop::Ipc => {
-                        self.process_run(&at, &sets, true, false, &mut ipc)?;
+                    LockLoop::FloorOne | LockLoop::FloorOneAgain => {
+                        self.floor_run(&at, (ticks, Some(rate), true), acc)?;
                     }
-                    RateLoop::One => {
-                        self.process_run(&at, &sets, false, true, &mut one)?;
+                    LockLoop::Ipc => {
+                        self.process_run(&at, &sets, true, false, acc)?;
                     }
-                    RateLoop::FloorOne => {
-                        self.floor_run(&at, (ticks, Some(rate), true), &mut lib1)?;
+                    LockLoop::One => {
+                        self.process_run(&at, &sets, false, true, acc)?;
                     }
-                    RateLoop::FloorAgain => {
-                        self.floor_run(&at, (ticks, Some(rate), false), &mut lib2)?;
+                    LockLoop::IpcOne => {
+                        self.process_run(&at, &sets, true, true, acc)?;
                     }
-                    RateLoop::FloorOneAgain => {
-                        self.floor_run(&at, (ticks, Some(rate), true), &mut lib12)?;
-                    }
-                    RateLoop::IpcOne => {
-                        self.process_run(&at, &sets, true, true, &mut ipc1)?;
-                    }
-                    RateLoop::Threads => {
+                    LockLoop::Threads => {
                         let cpu0 = cpu_s(libc::RUSAGE_SELF);
                         let (r, m) = self.threads_run(&at, &sets)?;
                         let cpu = cpu_s(libc::RUSAGE_SELF) - cpu0;
                         let c = &r.counts;
-                        thr.add(&m.round_trip.total, &m.lateness.total, c.complete, c.ticks + c.missed, cpu, r.wall_s);
+                        acc.add(&m.round_trip.total, &m.lateness.total, c.complete, c.ticks + c.missed, cpu, r.wall_s);
                     }
-                    RateLoop::Timer => timer_floor(rate, per, &mut tf)?,
                 }
             }
         }
-        let (tf, ipc, full, thr, one, ipc1) = (tf.done(), ipc.done(), full.done(), thr.done(), one.done(), ipc1.done());
-        let (lib, lib1, lib2, lib12) = (lib.done(), lib1.done(), lib2.done(), lib12.done());
+        let [full, thr, one, lib, lib1, ipc, ipc1, lib12, lib2] = accs.map(Acc::done);
+        let tf = tf.done();
         let (full_lib, one_lib) = (P99Ratio::of(&full, &lib), P99Ratio::of(&one, &lib1));
         self.rates.push(RateResult {
             rate_hz: rate,
@@ -1193,6 +1181,7 @@ mod tests {
 
     #[test]
     fn every_rate_loop_runs_once_a_round_beside_the_floor_its_p99_is_divided_by() {
+        use RateLoop::Loop;
         for round in 0..4 {
             let order: Vec<RateLoop> =
                 (0..RateLoop::ORDER.len()).map(|k| in_round(&RateLoop::ORDER, round, k)).collect();
@@ -1200,18 +1189,18 @@ mod tests {
             assert_eq!(names.len(), RateLoop::ORDER.len(), "round {round}: {order:?}");
             let at = |l: RateLoop| order.iter().position(|x| *x == l).unwrap();
             let pairs = [
-                (RateLoop::Full, RateLoop::Floor),
-                (RateLoop::Ipc, RateLoop::Floor),
-                (RateLoop::One, RateLoop::FloorOne),
-                (RateLoop::IpcOne, RateLoop::FloorOne),
+                (Loop(LockLoop::Full), Loop(LockLoop::Floor)),
+                (Loop(LockLoop::Ipc), Loop(LockLoop::Floor)),
+                (Loop(LockLoop::One), Loop(LockLoop::FloorOne)),
+                (Loop(LockLoop::IpcOne), Loop(LockLoop::FloorOne)),
             ];
             for (a, f) in pairs {
                 assert_eq!(at(a).abs_diff(at(f)), 1, "round {round}: {a:?} beside {f:?} in {order:?}");
             }
             // Each floor against itself: its second run two places from its first.
-            assert_eq!(at(RateLoop::FloorAgain).abs_diff(at(RateLoop::Floor)), 2, "{order:?}");
-            assert_eq!(at(RateLoop::FloorOneAgain).abs_diff(at(RateLoop::FloorOne)), 2, "{order:?}");
-            assert_eq!(at(RateLoop::Full) < at(RateLoop::Floor), round % 2 == 0);
+            assert_eq!(at(Loop(LockLoop::FloorAgain)).abs_diff(at(Loop(LockLoop::Floor))), 2, "{order:?}");
+            assert_eq!(at(Loop(LockLoop::FloorOneAgain)).abs_diff(at(Loop(LockLoop::FloorOne))), 2, "{order:?}");
+            assert_eq!(at(Loop(LockLoop::Full)) < at(Loop(LockLoop::Floor)), round % 2 == 0);
         }
         // The progress line names them in the order they run.
         assert!(super::rate_round_order(0).starts_with("full loop, library floor, IPC floor, library floor again"));

@@ -230,37 +230,27 @@ fn bench_passes_realtime_settings_to_its_runs() {
         assert_eq!(c[format!("per_round_{k}")].as_array().map(Vec::len), Some(1), "{k}: {c}");
         assert_eq!(c[format!("per_round_{k}")][0], c[k], "{k}: the median of one round is that round");
     }
-    let (step, score) = (num(&c["step_us"]), num(&c["score_us"]));
-    let (one, per_sail) = (num(&c["law_one_process_us"]), num(&c["law_per_sail_us"]));
-    // The scoring costs CPU, but runs while the sails compute: off the path.
-    for (bound, floor, on_path, total) in [
-        (&c["bound"], lf, step + per_sail / 2.0, step + score + per_sail),
-        (&c["bound_one_process"], &lf["one_process"], step + one, step + score + one),
-    ] {
-        let period_us = 1e6 / num(&floor["lockstep_ticks_per_s"]);
-        assert_eq!(num(&bound["lockstep_at_most"]), period_us / (period_us + on_path), "{bound}");
-        match floor["cpu_us_per_tick"].as_f64() {
-            Some(cpu) => assert_eq!(num(&bound["cpu_at_least"]), (cpu + total) / cpu, "{bound}"),
-            None => assert!(bound["cpu_at_least"].is_null(), "an unresolved floor CPU leaves no bound: {bound}"),
-        }
-    }
-    // The same parts timed cold (the caches evicted before each call), and
-    // the bounds with them.
+    // The same parts timed cold (the caches evicted before each call).
     let k = &c["cold"];
     for key in ["step_us", "score_us", "law_one_process_us", "law_per_sail_us"] {
         assert!(num(&k[key]) > 0.0, "cold {key}: {c}");
     }
     assert_eq!(c["cold_evict_bytes"], 2 << 20);
-    let (step, score) = (num(&k["step_us"]), num(&k["score_us"]));
-    let (one, per_sail) = (num(&k["law_one_process_us"]), num(&k["law_per_sail_us"]));
-    for (bound, floor, on_path, total) in [
-        (&c["bound_cold"], lf, step + per_sail / 2.0, step + score + per_sail),
-        (&c["bound_cold_one_process"], &lf["one_process"], step + one, step + score + one),
-    ] {
-        let period_us = 1e6 / num(&floor["lockstep_ticks_per_s"]);
-        assert_eq!(num(&bound["lockstep_at_most"]), period_us / (period_us + on_path), "{bound}");
-        if let Some(cpu) = floor["cpu_us_per_tick"].as_f64() {
-            assert_eq!(num(&bound["cpu_at_least"]), (cpu + total) / cpu, "{bound}");
+    // The bounds: warm and cold, each layout. The scoring costs CPU, but
+    // runs while the sails compute: off the path.
+    for (parts, suffix) in [(c, ""), (k, "_cold")] {
+        let (step, score) = (num(&parts["step_us"]), num(&parts["score_us"]));
+        let (one, per_sail) = (num(&parts["law_one_process_us"]), num(&parts["law_per_sail_us"]));
+        for (bound, floor, on_path, total) in [
+            (&c[format!("bound{suffix}")], lf, step + per_sail / 2.0, step + score + per_sail),
+            (&c[format!("bound{suffix}_one_process")], &lf["one_process"], step + one, step + score + one),
+        ] {
+            let period_us = 1e6 / num(&floor["lockstep_ticks_per_s"]);
+            assert_eq!(num(&bound["lockstep_at_most"]), period_us / (period_us + on_path), "{bound}");
+            match floor["cpu_us_per_tick"].as_f64() {
+                Some(cpu) => assert_eq!(num(&bound["cpu_at_least"]), (cpu + total) / cpu, "{bound}"),
+                None => assert!(bound["cpu_at_least"].is_null(), "an unresolved floor CPU leaves no bound: {bound}"),
+            }
         }
     }
     let out = String::from_utf8_lossy(&o.stdout);
