@@ -3,9 +3,12 @@
 # Usage: scripts/bench.sh [DURATION_S]   (default 10 s per measurement and rate)
 # Every figure BENCHMARKS.md states is written from this run's files by
 # scripts/benchmarks-md.py.
-# The bench runs twice: with the default scheduling, and with the RT flags
-# in $BENCH_RT (default: --rt-priority 10 --mlockall; where they are not
-# permitted each process warns and the run goes on, as the summary records).
+# The bench runs three times: with the default scheduling; with the RT
+# flags in $BENCH_RT (default: --rt-priority 10 --mlockall
+# --cpu-dma-latency-us 0, what cyclictest asks for by default: SCHED_FIFO,
+# locked memory, and idle CPUs that poll instead of halting; where they are
+# not permitted each process warns and the run goes on, as the JSON
+# records); and with everything on CPU 1.
 # As root, the default-scheduling bench also measures the loop across two
 # hosts (network namespaces) against bare Zenoh (--link; the bridge is built).
 set -euo pipefail
@@ -24,7 +27,7 @@ bin=target/release/sailtow
 "$bin" host-check > "$out/host.txt"
 "$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 8 --lockstep-ticks 50000 "${link[@]}" \
   --json "$out/bench.json" --plot docs/img/bench.svg --out "$out/runs" > "$out/bench.txt" 2> "$out/bench.log"
-rt="${BENCH_RT:---rt-priority 10 --mlockall}"
+rt="${BENCH_RT:---rt-priority 10 --mlockall --cpu-dma-latency-us 0}"
 # shellcheck disable=SC2086
 "$bin" bench --rate-hz 1000,10000 --duration-s "$dur" --rounds 8 --lockstep-ticks 50000 $rt \
   --json "$out/bench-rt.json" --plot docs/img/bench-rt.svg --out "$out/runs-rt" > "$out/bench-rt.txt" 2> "$out/bench-rt.log"

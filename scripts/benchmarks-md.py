@@ -28,9 +28,14 @@ def text(name):
         return f"({name} was not written)"
 
 
+# The realtime bench's label says what was in force: a CPU latency request
+# of 0 µs (the bench process held it for the whole bench, as its JSON
+# records) makes idle CPUs poll instead of halting.
+rt_settings = load("bench-rt.json").get("realtime_settings", {})
+rt_label = "SCHED_FIFO" + (", idle CPUs polling" if rt_settings.get("cpu_latency_target_us") == 0 else "")
 benches = [
     ("default scheduling", "bench", ""),
-    ("SCHED_FIFO", "bench-rt", rt_flags),
+    (rt_label, "bench-rt", rt_flags),
     ("everything on CPU 1", "bench-one-cpu", one_flags),
 ]
 b = {key: load(f"{key}.json") for _, key, _ in benches}
@@ -188,7 +193,7 @@ if x1:
     rt1 = rate(b["bench-rt"], 1000.0)
     reading.append(
         f"At 1 kHz the bare timer's wake-up lateness had a p99 of {x1['timer_floor']['p99_us']:.1f} µs under the default "
-        f"scheduling" + (f" and {rt1['timer_floor']['p99_us']:.1f} µs under SCHED_FIFO" if rt1 else "")
+        f"scheduling" + (f" and {rt1['timer_floor']['p99_us']:.1f} µs under {rt_label}" if rt1 else "")
         + f"; over all rounds pooled, the library floor's round trip had a p99 of {x1['library_floor']['p99_us']:.1f} µs "
         f"and the full loop's {x1['full_loop']['p99_us']:.1f} µs ({x1['full_over_library_floor_p99_pooled']:.2f} ×), "
         f"while the median of the rounds' own ratios was {x1['full_over_library_floor_p99']:.2f} × (the library floor "

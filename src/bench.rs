@@ -827,6 +827,7 @@ impl Bench {
             realtime_settings: serde_json::json!({
                 "requested": self.cfg.rt,
                 "refused_to_bench_process": self.refused,
+                "cpu_latency_target_us": crate::rt::cpu_latency_target_us(),
                 "full_loop_processes": self.first_full_rt,
             }),
         })

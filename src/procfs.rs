@@ -45,6 +45,22 @@ pub struct ProcRt {
     /// Timer slack of the main thread [ns] (`/proc/<pid>/timerslack_ns`;
     /// None where it cannot be read).
     pub timer_slack_ns: Option<u64>,
+    /// Whether it holds a CPU latency request open (one of its descriptors
+    /// is [`crate::rt::CPU_DMA_LATENCY`]; `--cpu-dma-latency-us`).
+    pub holds_cpu_latency_request: bool,
+    /// The strictest CPU latency request on the machine when it was read
+    /// [µs] (2000000000: none), whoever holds it; None where it cannot be
+    /// read (not root).
+    pub cpu_latency_target_us: Option<i64>,
+}
+
+/// Whether process `pid` has [`crate::rt::CPU_DMA_LATENCY`] open (the
+/// targets of its `/proc/<pid>/fd` links); false where they cannot be read.
+#[must_use]
+pub fn holds_cpu_latency_request(pid: u32) -> bool {
+    let Ok(fds) = std::fs::read_dir(format!("/proc/{pid}/fd")) else { return false };
+    fds.flatten()
+        .any(|e| std::fs::read_link(e.path()).is_ok_and(|t| t == std::path::Path::new(crate::rt::CPU_DMA_LATENCY)))
 }
 
 /// The name of a scheduling policy number.
@@ -145,6 +161,8 @@ pub fn realtime(pid: u32) -> Option<ProcRt> {
         timer_slack_ns: std::fs::read_to_string(format!("/proc/{pid}/timerslack_ns"))
             .ok()
             .and_then(|t| t.trim().parse().ok()),
+        holds_cpu_latency_request: holds_cpu_latency_request(pid),
+        cpu_latency_target_us: crate::rt::cpu_latency_target_us(),
     })
 }
 

@@ -1,5 +1,5 @@
 //! Real-time settings of the loop processes: SCHED_FIFO priority, CPU
-//! affinity, mlockall and timer slack. `sailtow run`, `soak` and `bench`
+//! affinity, mlockall, timer slack and a CPU latency request. `sailtow run`, `soak` and `bench`
 //! take them as flags and the orchestrator passes them on; each plant and
 //! sail process applies them to itself at start, before it starts any
 //! thread (threads inherit them), and where the kernel refuses one it
@@ -28,6 +28,49 @@ pub struct RtSettings {
     /// Timer slack of the plant and every sail process [ns] (default: 1).
     #[arg(long, value_name = "N", value_parser = timer_slack_ns, allow_negative_numbers = true)]
     pub timer_slack_ns: Option<u64>,
+    /// Hold a CPU latency request of N µs (/dev/cpu_dma_latency) in the plant and every sail process
+    /// while they run: with 0, an idle CPU polls instead of entering an idle state it must be woken
+    /// from (in a KVM guest whose haltpoll never polls, a halt and a VM exit), as cyclictest asks by
+    /// default. It holds for the whole machine; needs root.
+    #[arg(long, value_name = "N", value_parser = cpu_dma_latency_us, allow_negative_numbers = true)]
+    pub cpu_dma_latency_us: Option<u32>,
+}
+
+/// The device through which a process asks the kernel to keep every
+/// CPU's wake-up latency within a bound: the request holds while the
+/// descriptor is open and the strictest open one wins.
+pub const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
+
+/// The largest CPU latency request `--cpu-dma-latency-us` takes [µs]: 1 s.
+pub const MAX_CPU_DMA_LATENCY_US: u32 = 1_000_000;
+
+/// Ask the kernel to keep every CPU's wake-up latency within `us` µs for
+/// as long as this process lives: the descriptor of [`CPU_DMA_LATENCY`]
+/// is left open on purpose, and the kernel drops the request when the
+/// process exits, however it exits.
+///
+/// # Errors
+/// The OS error of the open or the write (EACCES where not root).
+pub fn hold_cpu_latency_us(us: u32) -> std::io::Result<()> {
+    use std::io::Write;
+    use std::os::fd::IntoRawFd;
+    let mut f = std::fs::OpenOptions::new().write(true).open(CPU_DMA_LATENCY)?;
+    // The device takes the request as a native-endian 32-bit integer.
+    f.write_all(&i32::try_from(us).unwrap_or(i32::MAX).to_ne_bytes())?;
+    // Never closed: closing would drop the request.
+    let _held = f.into_raw_fd();
+    Ok(())
+}
+
+/// The strictest CPU latency request in force on this machine [µs]
+/// ([`CPU_DMA_LATENCY`] read back; 2000000000 when nobody asked), None
+/// where it cannot be read (not root).
+#[must_use]
+pub fn cpu_latency_target_us() -> Option<i64> {
+    use std::io::Read;
+    let mut b = [0u8; 4];
+    std::fs::File::open(CPU_DMA_LATENCY).ok()?.read_exact(&mut b).ok()?;
+    Some(i64::from(i32::from_ne_bytes(b)))
 }
 
 /// A set of CPUs, as given (`0-1,3`) and as numbers.
@@ -145,6 +188,17 @@ pub fn timer_slack_ns(s: &str) -> Result<u64, String> {
     }
 }
 
+/// Value parser of `--cpu-dma-latency-us`: 0 µs ..= 1 s.
+///
+/// # Errors
+/// A message naming the value and the range.
+pub fn cpu_dma_latency_us(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(n) if n <= MAX_CPU_DMA_LATENCY_US => Ok(n),
+        _ => Err(format!("must be a whole number of µs from 0 to {MAX_CPU_DMA_LATENCY_US}, got {s}")),
+    }
+}
+
 /// The symbolic name of an errno value.
 #[must_use]
 pub fn errno_name(e: i32) -> &'static str {
@@ -175,7 +229,11 @@ impl RtSettings {
     /// Whether any setting was asked for (the timer slack default aside).
     #[must_use]
     pub fn any(&self) -> bool {
-        self.rt_priority.is_some() || self.cpu_affinity.is_some() || self.mlockall || self.timer_slack_ns.is_some()
+        self.rt_priority.is_some()
+            || self.cpu_affinity.is_some()
+            || self.mlockall
+            || self.timer_slack_ns.is_some()
+            || self.cpu_dma_latency_us.is_some()
     }
 
     /// The flags that ask a plant or sail process for these settings.
@@ -194,12 +252,16 @@ impl RtSettings {
         if let Some(n) = self.timer_slack_ns {
             a.extend(["--timer-slack-ns".to_string(), n.to_string()]);
         }
+        if let Some(n) = self.cpu_dma_latency_us {
+            a.extend(["--cpu-dma-latency-us".to_string(), n.to_string()]);
+        }
         a
     }
 
     /// Apply the settings to the calling thread (the process's main thread
     /// before it starts others: they inherit them): timer slack (1 ns when
-    /// none is asked for), CPU affinity, mlockall, SCHED_FIFO. Each one the
+    /// none is asked for), CPU affinity, mlockall, the CPU latency request
+    /// (held until the process exits), SCHED_FIFO. Each one the
     /// kernel refuses is printed as one warning line on standard error,
     /// prefixed by `who`, and returned; the others still apply.
     pub fn apply(&self, who: &str) -> Vec<String> {
@@ -224,6 +286,14 @@ impl RtSettings {
         // SAFETY: mlockall takes flags.
         if self.mlockall && unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
             warnings.push(format!("--mlockall not applied: {}", os_error("mlockall(MCL_CURRENT | MCL_FUTURE)")));
+        }
+        if let Some(us) = self.cpu_dma_latency_us
+            && let Err(e) = hold_cpu_latency_us(us)
+        {
+            warnings.push(format!(
+                "--cpu-dma-latency-us {us} not applied: {}",
+                describe(&format!("writing {us} to {CPU_DMA_LATENCY}"), &e)
+            ));
         }
         if let Some(p) = self.rt_priority {
             let param = libc::sched_param { sched_priority: i32::from(p) };
@@ -375,6 +445,11 @@ mod tests {
         }
         assert_eq!(timer_slack_ns("50000"), Ok(50_000));
         assert!(timer_slack_ns("0").is_err());
+        assert_eq!(cpu_dma_latency_us("0"), Ok(0));
+        assert_eq!(cpu_dma_latency_us("1000000"), Ok(1_000_000));
+        for bad in ["-1", "1000001", "x", "0.5"] {
+            assert!(cpu_dma_latency_us(bad).unwrap_err().contains("from 0 to 1000000"), "{bad}");
+        }
     }
 
     #[test]
@@ -384,11 +459,24 @@ mod tests {
             cpu_affinity: Some(CpuList { cpus: vec![0, 1] }),
             mlockall: true,
             timer_slack_ns: Some(1000),
+            cpu_dma_latency_us: Some(0),
         };
         assert_eq!(
             s.to_args(),
-            ["--rt-priority", "5", "--cpu-affinity", "0-1", "--mlockall", "--timer-slack-ns", "1000"]
+            [
+                "--rt-priority",
+                "5",
+                "--cpu-affinity",
+                "0-1",
+                "--mlockall",
+                "--timer-slack-ns",
+                "1000",
+                "--cpu-dma-latency-us",
+                "0"
+            ]
         );
+        let only_latency = RtSettings { cpu_dma_latency_us: Some(0), ..RtSettings::default() };
+        assert!(only_latency.any());
         assert!(RtSettings::default().to_args().is_empty());
         assert!(!RtSettings::default().any() && s.any());
         let j = serde_json::to_value(&s).unwrap();

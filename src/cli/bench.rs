@@ -196,8 +196,16 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         "sailtow bench: {sails} sails, {} s per measurement in {rounds} interleaved rounds; kernel {}, {} CPUs, {}",
         a.duration_s, h.kernel, h.cpus, h.sched_policy
     );
+    // The CPU latency request holds for the whole machine, and this
+    // process held it for the whole bench, where it was applied.
+    let idle = match (a.rt.cpu_dma_latency_us, crate::rt::cpu_latency_target_us()) {
+        (Some(0), Some(0)) => "; idle CPUs poll (a CPU latency request of 0 µs held)".to_string(),
+        (Some(us), Some(t)) if t <= i64::from(us) => format!("; a CPU latency request of {us} µs held"),
+        (Some(us), _) => format!("; --cpu-dma-latency-us {us} asked for, not in force"),
+        (None, _) => String::new(),
+    };
     println!(
-        "deadline {deadline_fraction} of a period after the slot; full loop: {layout}; scheduling of this process {}",
+        "deadline {deadline_fraction} of a period after the slot; full loop: {layout}; scheduling of this process {}{idle}",
         h.sched_policy
     );
     for r in &report.rates {

@@ -41,6 +41,9 @@ struct HostCheck {
     /// How long an idle vCPU polls before it halts, with the haltpoll
     /// driver (`haltpoll.guest_halt_poll_ns`) [ns].
     guest_halt_poll_ns: Option<u64>,
+    /// The strictest CPU latency request in force [µs] (/dev/cpu_dma_latency
+    /// read back; 2000000000: none); None where it cannot be read.
+    cpu_latency_target_us: Option<i64>,
     notes: Vec<String>,
 }
 
@@ -157,6 +160,7 @@ fn gather() -> HostCheck {
         hypervisor: hypervisor(),
         cpuidle_driver: read("/sys/devices/system/cpu/cpuidle/current_driver"),
         guest_halt_poll_ns: read("/sys/module/haltpoll/parameters/guest_halt_poll_ns").and_then(|s| s.parse().ok()),
+        cpu_latency_target_us: crate::rt::cpu_latency_target_us(),
         notes: Vec::new(),
     }
 }
@@ -204,8 +208,11 @@ fn notes(h: &HostCheck) -> Vec<String> {
     }
     if h.cpuidle_driver.as_deref() == Some("haltpoll") {
         match h.guest_halt_poll_ns {
+            Some(0) if h.cpu_latency_target_us == Some(0) => n.push(
+                "cpuidle haltpoll with guest_halt_poll_ns 0, and a CPU latency request of 0 µs in force: an idle vCPU polls instead of halting while the request is held".into(),
+            ),
             Some(0) => n.push(
-                "cpuidle haltpoll with guest_halt_poll_ns 0 (a KVM guest that never polls): an idle vCPU halts at once, so waking a process on the other CPU is a VM exit and a wake-up by the host, which a lockstep tick pays at every hand-over that crosses CPUs (BENCHMARKS.md, \"Where a tick's time goes\")"
+                "cpuidle haltpoll with guest_halt_poll_ns 0 (a KVM guest that never polls): an idle vCPU halts at once, so waking a process on the other CPU is a VM exit and a wake-up by the host, which a lockstep tick pays at every hand-over that crosses CPUs (BENCHMARKS.md, \"Where a tick's time goes\"); as root, `--cpu-dma-latency-us 0` makes idle CPUs poll instead for the run (and keeps both CPUs busy)"
                     .into(),
             ),
             Some(ns) => n.push(format!(
@@ -261,6 +268,11 @@ fn print(h: &HostCheck) {
         (Some(d), Some(ns)) if d == "haltpoll" => println!("  CPU idle             {d} (guest_halt_poll_ns {ns})"),
         (Some(d), _) => println!("  CPU idle             {d}"),
         (None, _) => println!("  CPU idle             not visible"),
+    }
+    match h.cpu_latency_target_us {
+        Some(us) if us >= 2_000_000_000 => println!("  CPU latency target   none requested ({us} µs)"),
+        Some(us) => println!("  CPU latency target   {us} µs (/dev/cpu_dma_latency, held by some process)"),
+        None => println!("  CPU latency target   not readable (/dev/cpu_dma_latency needs root)"),
     }
     println!("what it means:");
     for note in &h.notes {

@@ -157,14 +157,19 @@ pub fn print_realtime(rt: &crate::rt::RtSettings, out: &RunOutcome) {
     for p in &out.realtime {
         let r = &p.rt;
         println!(
-            "    {:<w$} pid {:<7} {} priority {}  CPUs {}  VmLck {} kB  timer slack {}",
+            "    {:<w$} pid {:<7} {} priority {}  CPUs {}  VmLck {} kB  timer slack {}{}",
             p.process,
             p.pid,
             r.policy,
             r.rt_priority,
             r.cpus_allowed_list,
             r.vm_lck_kb,
-            r.timer_slack_ns.map_or("?".into(), |n| format!("{n} ns"))
+            r.timer_slack_ns.map_or("?".into(), |n| format!("{n} ns")),
+            match (r.holds_cpu_latency_request, r.cpu_latency_target_us) {
+                (true, Some(us)) => format!("  CPU latency request held (machine's target {us} µs)"),
+                (true, None) => "  CPU latency request held".into(),
+                (false, _) => String::new(),
+            }
         );
     }
 }

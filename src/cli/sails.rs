@@ -82,7 +82,7 @@ pub fn run(a: &SailsArgs) -> anyhow::Result<()> {
         refuse_in_bridge(&s, &sails)?;
         if a.rt != crate::rt::RtSettings::default() {
             bail!(crate::load::BadScenario(
-                "--in-bridge: --rt-priority, --cpu-affinity, --mlockall and --timer-slack-ns set the sail processes, and with --in-bridge there are none: drop them or run without --in-bridge".into()
+                "--in-bridge: --rt-priority, --cpu-affinity, --mlockall, --timer-slack-ns and --cpu-dma-latency-us set the sail processes, and with --in-bridge there are none: drop them or run without --in-bridge".into()
             ));
         }
     }

@@ -440,8 +440,22 @@ fn host_check_reports_the_machine() {
     let poll_ns = sys("/sys/module/haltpoll/parameters/guest_halt_poll_ns").and_then(|s| s.parse::<u64>().ok());
     assert_eq!(v["guest_halt_poll_ns"].as_u64(), poll_ns);
     let never_polls = driver.as_deref() == Some("haltpoll") && poll_ns == Some(0);
-    let noted = v["notes"].as_array().unwrap().iter().any(|n| n.as_str().unwrap().contains("never polls"));
+    // Another test may hold a CPU latency request of 0 µs meanwhile, and
+    // then the note says that idle CPUs poll for it instead.
+    let noted = v["notes"].as_array().unwrap().iter().any(|n| {
+        let n = n.as_str().unwrap();
+        n.contains("never polls") || n.contains("a CPU latency request of 0 µs in force")
+    });
     assert_eq!(noted, never_polls);
+    // The machine's CPU latency target is what the device reads back, for
+    // root only: a request in [0, 2000000000] µs.
+    // SAFETY: geteuid has no arguments.
+    if unsafe { libc::geteuid() } == 0 && std::path::Path::new("/dev/cpu_dma_latency").exists() {
+        let us = v["cpu_latency_target_us"].as_i64().unwrap();
+        assert!((0..=2_000_000_000).contains(&us), "{us}");
+    } else {
+        assert!(v["cpu_latency_target_us"].is_null());
+    }
     // A guest is one whose CPU says so (cpuinfo's `hypervisor` flag), and
     // one without a cpuidle driver gets the note on the default idle.
     let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap();

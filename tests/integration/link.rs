@@ -427,7 +427,8 @@ fn in_bridge_refuses_external_sails_a_lost_notification_and_rt_flags_naming_each
     for (extra, says) in [
         (&["--external-sails", "1"][..], "'--in-bridge' cannot be used with '--external-sails <LIST>'"),
         (&["--set", "faults.lost_notify_sails=[2]"][..], "faults.lost_notify_sails = [2]: with --in-bridge"),
-        (&["--rt-priority", "10"][..], "--in-bridge: --rt-priority, --cpu-affinity, --mlockall and --timer-slack-ns"),
+        (&["--rt-priority", "10"][..], "--in-bridge: --rt-priority, --cpu-affinity, --mlockall, --timer-slack-ns and"),
+        (&["--cpu-dma-latency-us", "0"][..], "--timer-slack-ns and --cpu-dma-latency-us set the sail processes"),
     ] {
         let args: Vec<&str> = base.iter().chain(extra).copied().collect();
         let o = super::sailtow(&args);

@@ -1,5 +1,5 @@
 //! Real-time settings (`--rt-priority`, `--cpu-affinity`, `--mlockall`,
-//! `--timer-slack-ns`): passed to every process, applied where the kernel
+//! `--timer-slack-ns`, `--cpu-dma-latency-us`): passed to every process, applied where the kernel
 //! allows, and recorded as /proc shows them. Harmless values: priority 1,
 //! short runs.
 
@@ -19,6 +19,20 @@ fn live_settings(pid: i32) -> Option<(u64, u64, String)> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let cpus = status.lines().find_map(|l| l.strip_prefix("Cpus_allowed_list:"))?.trim().to_string();
     Some((policy, prio, cpus))
+}
+
+/// Whether process `pid` holds /dev/cpu_dma_latency open, read here from
+/// its descriptors.
+fn held_latency(pid: i32) -> bool {
+    std::fs::read_dir(format!("/proc/{pid}/fd")).is_ok_and(|d| {
+        d.flatten().any(|e| std::fs::read_link(e.path()).is_ok_and(|t| t.to_str() == Some("/dev/cpu_dma_latency")))
+    })
+}
+
+/// The machine's CPU latency target [µs], read from the device here (root only).
+fn latency_target_us() -> Option<i32> {
+    let b = std::fs::read("/dev/cpu_dma_latency").ok()?;
+    Some(i32::from_ne_bytes(b.get(..4)?.try_into().ok()?))
 }
 
 fn plant_pid(id: &str) -> Option<i32> {
@@ -43,6 +57,7 @@ fn realtime_settings_reach_every_process_and_summary_json_records_what_proc_says
         .args(["run", "--quiet", "--out", d.to_str().unwrap(), "--run-id", &id])
         .args(["--set", "sail.count=2", "--set", "loop.ticks=3000"])
         .args(["--rt-priority", "1", "--cpu-affinity", "0", "--mlockall", "--timer-slack-ns", "50000"])
+        .args(["--cpu-dma-latency-us", "0"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -51,10 +66,13 @@ fn realtime_settings_reach_every_process_and_summary_json_records_what_proc_says
     // What /proc says about the plant while it runs, read by this test.
     let t = Instant::now();
     let mut live = None;
+    let (mut latency_live, mut target_live) = (None, None);
     while live.is_none() && t.elapsed() < Duration::from_secs(20) {
         if let Some(pid) = plant_pid(&id) {
             std::thread::sleep(Duration::from_millis(800));
             live = live_settings(pid);
+            latency_live = Some(held_latency(pid));
+            target_live = latency_target_us();
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -68,6 +86,7 @@ fn realtime_settings_reach_every_process_and_summary_json_records_what_proc_says
     assert_eq!(rs["requested"]["cpu_affinity"], "0");
     assert_eq!(rs["requested"]["mlockall"], true);
     assert_eq!(rs["requested"]["timer_slack_ns"], 50000);
+    assert_eq!(rs["requested"]["cpu_dma_latency_us"], 0);
     let procs = rs["processes"].as_array().unwrap();
     assert_eq!(procs.iter().map(|p| p["process"].as_str().unwrap()).collect::<Vec<_>>(), ["plant", "sail 0", "sail 1"]);
     // The recorded settings are what /proc showed this test.
@@ -95,6 +114,19 @@ fn realtime_settings_reach_every_process_and_summary_json_records_what_proc_says
         if !err.contains("--mlockall not applied") {
             assert!(p["vm_lck_kb"].as_u64().unwrap() > 0, "{p}");
         }
+        // The latency request is held by each process for its life, and
+        // while one holds 0 µs the machine's target is 0.
+        let applied = !err.contains("--cpu-dma-latency-us 0 not applied");
+        assert_eq!(p["holds_cpu_latency_request"], applied, "{p}");
+        if applied {
+            assert_eq!(p["cpu_latency_target_us"], 0, "{p}");
+        }
+    }
+    // What this test saw while the plant ran: it held the request (as its
+    // descriptors show) and the machine's target was 0.
+    if !err.contains("--cpu-dma-latency-us 0 not applied") {
+        assert_eq!(latency_live, Some(true), "the plant held /dev/cpu_dma_latency");
+        assert_eq!(target_live, Some(0));
     }
     for w in err.lines().filter(|l| l.contains("warning:")) {
         assert!(w.contains("not applied") && w.contains("failed with E"), "warning names the setting and errno: {w}");
@@ -112,6 +144,7 @@ fn bench_passes_realtime_settings_to_its_runs() {
     let child = Command::new(env!("CARGO_BIN_EXE_sailtow"))
         .args(["bench", "--rate-hz", "1000", "--duration-s", "0.3", "--rounds", "1", "--lockstep-ticks", "5000"])
         .args(["--set", "sail.count=2", "--timer-slack-ns", "20000", "--cpu-affinity", "0-1"])
+        .args(["--cpu-dma-latency-us", "0"])
         .args(["--out", d.join("runs").to_str().unwrap(), "--json", json.to_str().unwrap()])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -127,10 +160,22 @@ fn bench_passes_realtime_settings_to_its_runs() {
     assert_eq!(rs["requested"]["timer_slack_ns"], 20000);
     let procs = rs["full_loop_processes"].as_array().unwrap();
     assert_eq!(procs.len(), 3);
+    // The CPU latency request: held by the bench process for the whole
+    // bench (the machine's target still 0 at its end) and by each loop
+    // process; where the device refused it (not root), a warning says so.
+    assert_eq!(rs["requested"]["cpu_dma_latency_us"], 0);
+    let refused = rs["refused_to_bench_process"].as_array().unwrap();
+    let applied = !refused.iter().any(|w| w.as_str().unwrap().contains("--cpu-dma-latency-us 0 not applied"));
+    if applied {
+        assert_eq!(rs["cpu_latency_target_us"], 0, "{rs}");
+    }
     for p in procs {
         // SCHED_OTHER: the slack asked for is in force.
         assert_eq!(p["timer_slack_ns"], 20000, "{p}");
+        assert_eq!(p["holds_cpu_latency_request"], applied, "{p}");
     }
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(out.contains("idle CPUs poll (a CPU latency request of 0 µs held)"), applied, "{out}");
     // The library floor and the ratios to it (issue 13), each lockstep
     // figure with one entry per round.
     let lf = &j["library_floor"];
@@ -330,6 +375,8 @@ fn bad_realtime_values_exit_2_naming_the_flag() {
             ("--cpu-affinity", "1-0"),
             ("--cpu-affinity", "x"),
             ("--timer-slack-ns", "0"),
+            ("--cpu-dma-latency-us", "-1"),
+            ("--cpu-dma-latency-us", "1000001"),
         ] {
             let o = Command::new(env!("CARGO_BIN_EXE_sailtow")).args(cmd).args([flag, value]).output().unwrap();
             let e = String::from_utf8_lossy(&o.stderr);
