@@ -253,8 +253,17 @@ def compute_room(bb, label):
     if not c:
         return None
     bn, b1 = c["bound"], c["bound_one_process"]
+    full, one = bb["full_over_library_floor"], bb["one_process_over_library_floor"]
 
-    def reach(bd):
+    def reach(bd, measured):
+        # A loop measured beyond a bound shows that bound's premise (that
+        # much compute on the tick's path, that cold) did not hold here.
+        beats = [f"{w} {x:.3f}" for w, x, o in (
+            ("lockstep", measured["lockstep"], measured["lockstep"] > bd["lockstep_at_most"]),
+            ("CPU", measured["cpu"], bd["cpu_at_least"] is not None and measured["cpu"] < bd["cpu_at_least"])) if o]
+        if beats:
+            return (f"the full loop measured {' and '.join(beats)}, beyond it: its compute did not all run on the "
+                    "tick's path as timed")
         out = [w for w, o in (("lockstep", bd["lockstep_at_most"] < 0.95),
                               ("CPU", bd["cpu_at_least"] is not None and bd["cpu_at_least"] > 1.10)) if o]
         return ("within reach of both targets" if not out
@@ -265,8 +274,8 @@ def compute_room(bb, label):
             + f"and {c['law_one_process_us']:.2f} µs for the law of all sails in one process, {c['law_per_sail_us']:.2f} µs with a process per sail. "
             f"The library floor does none of it; added to its figures, the compute leaves any node code at best a lockstep ratio of "
             f"{bn['lockstep_at_most']:.3f} and a CPU ratio of {f2(bn['cpu_at_least'])} with 6 sail processes "
-            f"({reach(bn)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one ({reach(b1)})."
-            + cold_room(c, reach))
+            f"({reach(bn, full)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one ({reach(b1, one)})."
+            + cold_room(c, lambda bd, which: reach(bd, full if which == "full" else one)))
 
 
 def cold_room(c, reach):
@@ -278,8 +287,8 @@ def cold_room(c, reach):
             f"tick leave the core's caches, the step took {k['step_us']:.2f} µs, the scoring {k['score_us']:.2f} µs and "
             f"the law {k['law_one_process_us']:.2f} µs in one process, {k['law_per_sail_us']:.2f} µs with a process per "
             f"sail; that compute leaves at best {bn['lockstep_at_most']:.3f} and {f2(bn['cpu_at_least'])} with 6 sail "
-            f"processes ({reach(bn)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one "
-            f"({reach(b1)}).")
+            f"processes ({reach(bn, 'full')}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one "
+            f"({reach(b1, 'one')}).")
 
 
 def against_itself(bb, label):
@@ -311,8 +320,8 @@ for label, key, _ in benches:
     sentence = against_itself(b[key], spoken(label))
     if sentence:
         reading.append(sentence)
-for key, label in (("bench", "the default scheduling"), ("bench-one-cpu", "everything on CPU 1")):
-    sentence = compute_room(b[key], label)
+for label, key, _ in benches:
+    sentence = compute_room(b[key], spoken(label))
     if sentence:
         reading.append(sentence)
 best = max(layouts, key=lambda r: r["realtime_10khz"]["complete_fraction"])

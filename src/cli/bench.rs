@@ -333,30 +333,53 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         k.law_one_process_us,
         k.law_per_sail_us
     );
-    for (name, how, b) in [
-        ("a process per sail", "", &c.bound),
-        ("one sail process", "", &c.bound_one_process),
-        ("a process per sail", ", cold", &c.bound_cold),
-        ("one sail process", ", cold", &c.bound_cold_one_process),
+    let (full, one) = (&report.full_over_library_floor, &report.one_process_over_library_floor);
+    for (name, how, b, measured) in [
+        ("a process per sail", "", &c.bound, full),
+        ("one sail process", "", &c.bound_one_process, one),
+        ("a process per sail", ", cold", &c.bound_cold, full),
+        ("one sail process", ", cold", &c.bound_cold_one_process, one),
     ] {
-        let beyond: Vec<&str> = [(b.lockstep_at_most < 0.95, "lockstep"), (b.cpu_at_least > 1.10, "cpu")]
-            .into_iter()
-            .filter_map(|(out, what)| out.then_some(what))
-            .collect();
         println!(
             "  best any node code could reach with {name} (the library floor plus the compute{how}): lockstep {:.3}, cpu {:.3}{}",
             b.lockstep_at_most,
             b.cpu_at_least,
-            if beyond.is_empty() {
-                String::new()
-            } else {
-                format!(" ({} target out of reach here: it leaves the compute no room)", beyond.join(" and "))
-            }
+            bound_note(b, measured)
         );
     }
     println!("  syscalls: {} (not counted for the IPC floor)", report.library_floor.perf);
     if let Some(l) = &report.link {
         print_link(l);
+    }
+}
+
+/// What a bound of the compute says of the targets, against the loop's
+/// measured ratios: a target it leaves no room for is out of reach, unless
+/// the loop measured beyond the bound, and then the bound's premise (that
+/// much compute on the tick's path, that cold) did not hold in this run.
+fn bound_note(b: &crate::bench::compute::Bound, measured: &crate::bench::Ratios) -> String {
+    let beats: Vec<String> = [
+        (measured.lockstep > b.lockstep_at_most, "lockstep", measured.lockstep),
+        (measured.cpu < b.cpu_at_least, "cpu", measured.cpu),
+    ]
+    .into_iter()
+    .filter(|(beat, _, _)| *beat)
+    .map(|(_, what, x)| format!("{what} {x:.3}"))
+    .collect();
+    if !beats.is_empty() {
+        return format!(
+            " (the loop measured {}, beyond this bound: its compute did not all run on the tick's path as timed here)",
+            beats.join(" and ")
+        );
+    }
+    let beyond: Vec<&str> = [(b.lockstep_at_most < 0.95, "lockstep"), (b.cpu_at_least > 1.10, "cpu")]
+        .into_iter()
+        .filter_map(|(out, what)| out.then_some(what))
+        .collect();
+    if beyond.is_empty() {
+        String::new()
+    } else {
+        format!(" ({} target out of reach here: it leaves the compute no room)", beyond.join(" and "))
     }
 }
 
@@ -409,4 +432,39 @@ fn print_link(l: &crate::bench::link::LinkBench) {
         verdict(", one sail process on the sail host", one);
     }
     verdict(", the sails in the sail host's bridge", &l.in_bridge);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bound_note;
+    use crate::bench::Ratios;
+    use crate::bench::compute::Bound;
+
+    fn ratios(lockstep: f64, cpu: f64) -> Ratios {
+        Ratios {
+            lockstep,
+            cpu,
+            p99_1khz: None,
+            p99_1khz_pooled: None,
+            per_round_lockstep: vec![lockstep],
+            per_round_cpu: vec![cpu],
+            per_round_p99_1khz: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_bound_the_loop_measured_beyond_is_not_called_out_of_reach() {
+        let b = Bound { lockstep_at_most: 0.932, cpu_at_least: 1.085 };
+        // Measured below the bound: the lockstep target is out of reach.
+        let n = bound_note(&b, &ratios(0.90, 1.12));
+        assert!(n.contains("lockstep target out of reach here") && !n.contains("cpu target"), "{n}");
+        // Measured beyond it: the bound's premise did not hold, and it says
+        // which figure beat it.
+        let n = bound_note(&b, &ratios(0.940, 1.107));
+        assert!(n.contains("measured lockstep 0.940, beyond this bound") && !n.contains("out of reach"), "{n}");
+        let n = bound_note(&b, &ratios(0.90, 1.05));
+        assert!(n.contains("measured cpu 1.050, beyond this bound"), "{n}");
+        // Within reach of both targets: nothing to say.
+        assert_eq!(bound_note(&Bound { lockstep_at_most: 0.99, cpu_at_least: 1.02 }, &ratios(0.9, 1.2)), "");
+    }
 }
