@@ -1,9 +1,10 @@
 //! Real-time settings of the loop processes: SCHED_FIFO priority, CPU
-//! affinity, mlockall, timer slack and a CPU latency request. `sailtow run`, `soak` and `bench`
-//! take them as flags and the orchestrator passes them on; each plant and
-//! sail process applies them to itself at start, before it starts any
-//! thread (threads inherit them), and where the kernel refuses one it
-//! prints one warning line naming the setting and the errno and goes on.
+//! affinity, mlockall, timer slack and a CPU latency request. `sailtow
+//! run`, `soak` and `bench` take them as flags and the orchestrator passes
+//! them on; each plant and sail process applies them to itself at start,
+//! before it starts any thread (threads inherit them), and where the
+//! kernel refuses one it prints one warning line naming the setting and
+//! the errno and goes on.
 //! What was in force is read back from /proc by the orchestrator
 //! ([`crate::procfs::realtime`]) and recorded in summary.json.
 
