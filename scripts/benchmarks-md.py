@@ -275,10 +275,10 @@ def compute_room(bb, label):
             f"The library floor does none of it; added to its figures, the compute leaves any node code at best a lockstep ratio of "
             f"{bn['lockstep_at_most']:.3f} and a CPU ratio of {f2(bn['cpu_at_least'])} with 6 sail processes "
             f"({reach(bn, full)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one ({reach(b1, one)})."
-            + cold_room(c, lambda bd, which: reach(bd, full if which == "full" else one)))
+            + cold_room(c, lambda bd: reach(bd, full), lambda bd: reach(bd, one)))
 
 
-def cold_room(c, reach):
+def cold_room(c, reach_full, reach_one):
     # The same compute timed cold (the caches evicted before each call) and the bounds it leaves.
     k, bn, b1 = c.get("cold"), c.get("bound_cold"), c.get("bound_cold_one_process")
     if not k or not bn or not b1:
@@ -287,8 +287,8 @@ def cold_room(c, reach):
             f"tick leave the core's caches, the step took {k['step_us']:.2f} µs, the scoring {k['score_us']:.2f} µs and "
             f"the law {k['law_one_process_us']:.2f} µs in one process, {k['law_per_sail_us']:.2f} µs with a process per "
             f"sail; that compute leaves at best {bn['lockstep_at_most']:.3f} and {f2(bn['cpu_at_least'])} with 6 sail "
-            f"processes ({reach(bn, 'full')}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one "
-            f"({reach(b1, 'one')}).")
+            f"processes ({reach_full(bn)}), and {b1['lockstep_at_most']:.3f} and {f2(b1['cpu_at_least'])} with one "
+            f"({reach_one(b1)}).")
 
 
 def against_itself(bb, label):

@@ -36,14 +36,11 @@ pub const EVICT_BYTES: usize = 2 << 20;
 /// eviction).
 pub const COLD_TICKS: usize = 200;
 
-/// One round's timing, each the mean over `ticks` ticks [µs per tick]:
-/// warm, then cold.
+/// One round's timing, each the mean over its ticks [µs per tick]: warm,
+/// then cold.
 #[derive(Debug, Clone, Copy)]
 pub struct Round {
-    step_us: f64,
-    score_us: f64,
-    law_one_process_us: f64,
-    law_per_sail_us: f64,
+    warm: Parts,
     cold: Parts,
 }
 
@@ -58,6 +55,34 @@ pub struct Parts {
     pub law_one_process_us: f64,
     /// The law of every sail, its context once per sail (a process each).
     pub law_per_sail_us: f64,
+}
+
+impl Parts {
+    /// The median of each part over the rounds' `pick`.
+    fn median(rounds: &[Round], pick: fn(&Round) -> &Parts) -> Self {
+        let m = |f: fn(&Parts) -> f64| median(rounds.iter().map(|r| f(pick(r))));
+        Self {
+            step_us: m(|p| p.step_us),
+            score_us: m(|p| p.score_us),
+            law_one_process_us: m(|p| p.law_one_process_us),
+            law_per_sail_us: m(|p| p.law_per_sail_us),
+        }
+    }
+
+    /// The best ratios this compute leaves against the floor with a
+    /// process per sail (`floor`, `sails` of them) and with one sail
+    /// process (`floor_one`).
+    fn bounds(&self, floor: &PerTick, floor_one: &PerTick, sails: usize) -> (Bound, Bound) {
+        let one_sail = self.law_per_sail_us / sails.max(1) as f64;
+        (
+            Bound::of(floor, self.step_us + one_sail, self.step_us + self.score_us + self.law_per_sail_us),
+            Bound::of(
+                floor_one,
+                self.step_us + self.law_one_process_us,
+                self.step_us + self.score_us + self.law_one_process_us,
+            ),
+        )
+    }
 }
 
 /// Write a byte in every cache line of `buf`: what the other processes of
@@ -184,10 +209,12 @@ pub fn measure(setup: &Setup, ticks: usize) -> Round {
     let per_sail_ns = monotonic_ns() - t0;
     let us = |ns: u64| ns as f64 / 1e3 / ticks as f64;
     Round {
-        step_us: us(step_ns),
-        score_us: us(score_ns),
-        law_one_process_us: us(one_ns),
-        law_per_sail_us: us(per_sail_ns),
+        warm: Parts {
+            step_us: us(step_ns),
+            score_us: us(score_ns),
+            law_one_process_us: us(one_ns),
+            law_per_sail_us: us(per_sail_ns),
+        },
         cold: measure_cold(setup, &ctrl),
     }
 }
@@ -262,41 +289,26 @@ impl Compute {
     /// (`sails`: how many the law served).
     #[must_use]
     pub fn of(rounds: &[Round], ticks: usize, sails: usize, floor: &PerTick, floor_one: &PerTick) -> Self {
-        let m = |f: fn(&Round) -> f64| median(rounds.iter().map(f));
-        let (step, score, one, per_sail) =
-            (m(|r| r.step_us), m(|r| r.score_us), m(|r| r.law_one_process_us), m(|r| r.law_per_sail_us));
-        let one_sail = per_sail / sails.max(1) as f64;
-        let cold = Parts {
-            step_us: m(|r| r.cold.step_us),
-            score_us: m(|r| r.cold.score_us),
-            law_one_process_us: m(|r| r.cold.law_one_process_us),
-            law_per_sail_us: m(|r| r.cold.law_per_sail_us),
-        };
-        let cold_one_sail = cold.law_per_sail_us / sails.max(1) as f64;
+        let (warm, cold) = (Parts::median(rounds, |r| &r.warm), Parts::median(rounds, |r| &r.cold));
+        let (bound, bound_one_process) = warm.bounds(floor, floor_one, sails);
+        let (bound_cold, bound_cold_one_process) = cold.bounds(floor, floor_one, sails);
+        let each = |f: fn(&Parts) -> f64| rounds.iter().map(|r| f(&r.warm)).collect();
         Self {
             ticks,
-            step_us: step,
-            score_us: score,
-            law_one_process_us: one,
-            law_per_sail_us: per_sail,
-            per_round_step_us: rounds.iter().map(|r| r.step_us).collect(),
-            per_round_score_us: rounds.iter().map(|r| r.score_us).collect(),
-            per_round_law_one_process_us: rounds.iter().map(|r| r.law_one_process_us).collect(),
-            per_round_law_per_sail_us: rounds.iter().map(|r| r.law_per_sail_us).collect(),
-            bound: Bound::of(floor, step + one_sail, step + score + per_sail),
-            bound_one_process: Bound::of(floor_one, step + one, step + score + one),
-            bound_cold: Bound::of(
-                floor,
-                cold.step_us + cold_one_sail,
-                cold.step_us + cold.score_us + cold.law_per_sail_us,
-            ),
-            bound_cold_one_process: Bound::of(
-                floor_one,
-                cold.step_us + cold.law_one_process_us,
-                cold.step_us + cold.score_us + cold.law_one_process_us,
-            ),
+            step_us: warm.step_us,
+            score_us: warm.score_us,
+            law_one_process_us: warm.law_one_process_us,
+            law_per_sail_us: warm.law_per_sail_us,
+            per_round_step_us: each(|p| p.step_us),
+            per_round_score_us: each(|p| p.score_us),
+            per_round_law_one_process_us: each(|p| p.law_one_process_us),
+            per_round_law_per_sail_us: each(|p| p.law_per_sail_us),
+            bound,
+            bound_one_process,
             cold,
             cold_evict_bytes: EVICT_BYTES,
+            bound_cold,
+            bound_cold_one_process,
         }
     }
 }
@@ -320,7 +332,10 @@ mod tests {
     #[test]
     fn the_bounds_add_the_compute_to_the_floor() {
         let cold = Parts { step_us: 4.0, score_us: 1.0, law_one_process_us: 0.6, law_per_sail_us: 1.8 };
-        let r = |s, o, p| Round { step_us: s, score_us: 0.5, law_one_process_us: o, law_per_sail_us: p, cold };
+        let r = |s, o, p| Round {
+            warm: Parts { step_us: s, score_us: 0.5, law_one_process_us: o, law_per_sail_us: p },
+            cold,
+        };
         let rounds = [r(2.0, 0.2, 0.6), r(3.0, 0.4, 1.2), r(2.5, 0.3, 0.9)];
         // 20000 ticks/s: a 50 µs period; 100 µs of CPU (6 processes), 25 µs (one).
         let c = Compute::of(&rounds, 1000, 6, &per_tick(20_000.0, 100.0), &per_tick(40_000.0, 25.0));
@@ -347,7 +362,8 @@ mod tests {
         let setup = Setup::from_scenario(&s);
         let r = measure(&setup, 10);
         // At least one plant's worth of steps was timed, each part took time.
-        assert!(r.step_us > 0.0 && r.score_us > 0.0 && r.law_one_process_us > 0.0 && r.law_per_sail_us > 0.0, "{r:?}");
+        let w = r.warm;
+        assert!(w.step_us > 0.0 && w.score_us > 0.0 && w.law_one_process_us > 0.0 && w.law_per_sail_us > 0.0, "{r:?}");
         let c = r.cold;
         assert!(c.step_us > 0.0 && c.score_us > 0.0 && c.law_one_process_us > 0.0 && c.law_per_sail_us > 0.0, "{r:?}");
     }
