@@ -190,6 +190,14 @@ impl PerTick {
     }
 }
 
+/// The targets of a loop against the library floor: lockstep
+/// ticks/s at least this share of the floor's,
+pub const TARGET_LOCKSTEP_AT_LEAST: f64 = 0.95;
+/// CPU per tick at most this multiple of the floor's,
+pub const TARGET_CPU_AT_MOST: f64 = 1.10;
+/// and the 1 kHz uncensored round-trip p99 at most this multiple.
+pub const TARGET_P99_AT_MOST: f64 = 1.10;
+
 /// The median of the finite values (NaN, written as null, for none: a
 /// round whose figure was not resolved does not count).
 pub(crate) fn median(xs: impl Iterator<Item = f64>) -> f64 {

@@ -49,7 +49,8 @@ pub struct ProcRt {
     /// is [`crate::rt::CPU_DMA_LATENCY`]; `--cpu-dma-latency-us`).
     pub holds_cpu_latency_request: bool,
     /// The strictest CPU latency request on the machine when it was read
-    /// [µs] (2000000000: none), whoever holds it; None where it cannot be
+    /// [µs] ([`crate::rt::NO_CPU_LATENCY_REQUEST_US`]: none), whoever holds
+    /// it; None where it cannot be
     /// read (not root).
     pub cpu_latency_target_us: Option<i64>,
 }

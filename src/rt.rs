@@ -42,6 +42,10 @@ pub struct RtSettings {
 /// descriptor is open and the strictest open one wins.
 pub const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
 
+/// What [`CPU_DMA_LATENCY`] reads when no process holds a request [µs]
+/// (the kernel's `PM_QOS_CPU_LATENCY_DEFAULT_VALUE`).
+pub const NO_CPU_LATENCY_REQUEST_US: i64 = 2_000_000_000;
+
 /// The largest CPU latency request `--cpu-dma-latency-us` takes [µs]: 1 s.
 pub const MAX_CPU_DMA_LATENCY_US: u32 = 1_000_000;
 
@@ -64,7 +68,8 @@ pub fn hold_cpu_latency_us(us: u32) -> std::io::Result<()> {
 }
 
 /// The strictest CPU latency request in force on this machine [µs]
-/// ([`CPU_DMA_LATENCY`] read back; 2000000000 when nobody asked), None
+/// ([`CPU_DMA_LATENCY`] read back; [`NO_CPU_LATENCY_REQUEST_US`] when
+/// nobody asked), None
 /// where it cannot be read (not root).
 #[must_use]
 pub fn cpu_latency_target_us() -> Option<i64> {

@@ -6,7 +6,9 @@
 
 use super::args;
 use super::sim::{ScenarioArgs, run_dir};
-use crate::bench::{Bench, BenchConfig, BenchReport, Measured};
+use crate::bench::{
+    Bench, BenchConfig, BenchReport, Measured, TARGET_CPU_AT_MOST, TARGET_LOCKSTEP_AT_LEAST, TARGET_P99_AT_MOST,
+};
 use crate::gate::{Baseline, Report};
 use crate::load::BadScenario;
 use anyhow::Context;
@@ -197,8 +199,10 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         a.duration_s, h.kernel, h.cpus, h.sched_policy
     );
     // The CPU latency request holds for the whole machine, and this
-    // process held it for the whole bench, where it was applied.
-    let idle = match (a.rt.cpu_dma_latency_us, crate::rt::cpu_latency_target_us()) {
+    // process held it for the whole bench, where it was applied: the
+    // machine's target as the JSON records it.
+    let target_us = report.realtime_settings["cpu_latency_target_us"].as_i64();
+    let idle = match (a.rt.cpu_dma_latency_us, target_us) {
         (Some(0), Some(0)) => "; idle CPUs poll (a CPU latency request of 0 µs held)".to_string(),
         (Some(us), Some(t)) if t <= i64::from(us) => format!("; a CPU latency request of {us} µs held"),
         (Some(us), _) => format!("; --cpu-dma-latency-us {us} asked for, not in force"),
@@ -279,9 +283,16 @@ fn print_report(a: &BenchArgs, report: &BenchReport, deadline_fraction: f64, lay
         ("IPC floor, one process", &report.ipc_floor_one_process_over_library_floor, true),
     ] {
         let (what, t) = if node_code {
-            (" (sailtow's node code, no dynamics, no law)", ["", "", ""])
+            (" (sailtow's node code, no dynamics, no law)", [String::new(), String::new(), String::new()])
         } else {
-            ("", ["; target ≥ 0.95", "; target ≤ 1.10", " (target ≤ 1.10)"])
+            (
+                "",
+                [
+                    format!("; target ≥ {TARGET_LOCKSTEP_AT_LEAST:.2}"),
+                    format!("; target ≤ {TARGET_CPU_AT_MOST:.2}"),
+                    format!(" (target ≤ {TARGET_P99_AT_MOST:.2})"),
+                ],
+            )
         };
         println!(
             "  {name} / library floor{what}: lockstep {:.2} (rounds {}{}), cpu {:.2} (rounds {}{}), 1 kHz p99 {}{}",
@@ -372,10 +383,11 @@ fn bound_note(b: &crate::bench::compute::Bound, measured: &crate::bench::Ratios)
             beats.join(" and ")
         );
     }
-    let beyond: Vec<&str> = [(b.lockstep_at_most < 0.95, "lockstep"), (b.cpu_at_least > 1.10, "cpu")]
-        .into_iter()
-        .filter_map(|(out, what)| out.then_some(what))
-        .collect();
+    let beyond: Vec<&str> =
+        [(b.lockstep_at_most < TARGET_LOCKSTEP_AT_LEAST, "lockstep"), (b.cpu_at_least > TARGET_CPU_AT_MOST, "cpu")]
+            .into_iter()
+            .filter_map(|(out, what)| out.then_some(what))
+            .collect();
     if beyond.is_empty() {
         String::new()
     } else {

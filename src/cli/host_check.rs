@@ -42,7 +42,8 @@ struct HostCheck {
     /// driver (`haltpoll.guest_halt_poll_ns`) [ns].
     guest_halt_poll_ns: Option<u64>,
     /// The strictest CPU latency request in force [µs] (/dev/cpu_dma_latency
-    /// read back; 2000000000: none); None where it cannot be read.
+    /// read back; [`crate::rt::NO_CPU_LATENCY_REQUEST_US`]: none); None
+    /// where it cannot be read.
     cpu_latency_target_us: Option<i64>,
     notes: Vec<String>,
 }
@@ -270,7 +271,9 @@ fn print(h: &HostCheck) {
         (None, _) => println!("  CPU idle             not visible"),
     }
     match h.cpu_latency_target_us {
-        Some(us) if us >= 2_000_000_000 => println!("  CPU latency target   none requested ({us} µs)"),
+        Some(us) if us >= crate::rt::NO_CPU_LATENCY_REQUEST_US => {
+            println!("  CPU latency target   none requested ({us} µs)")
+        }
         Some(us) => println!("  CPU latency target   {us} µs (/dev/cpu_dma_latency, held by some process)"),
         None => println!("  CPU latency target   not readable (/dev/cpu_dma_latency needs root)"),
     }
