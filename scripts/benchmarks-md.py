@@ -97,19 +97,21 @@ def resolved_verdict(x, ok, target, aa):
 for label, key, _ in benches:
     bb = b[key]
     lf = bb["library_floor"]
+    tg = bb["targets"]
+    tl, tc, tp = tg["lockstep_at_least"], tg["cpu_at_most"], tg["p99_at_most"]
     for who, r, aa in (("6 sail processes", bb["full_over_library_floor"], lf.get("against_itself") or {}),
                        ("one sail process", bb["one_process_over_library_floor"], lf.get("one_process_against_itself") or {})):
-        rows.append((f"lockstep ticks/s ≥ 0.95 × the library floor, {who} ({label})",
+        rows.append((f"lockstep ticks/s ≥ {tl:.2f} × the library floor, {who} ({label})",
                      f"{f2(r['lockstep'])} × (rounds: {rounds(r['per_round_lockstep'])})",
-                     resolved_verdict(r["lockstep"], r["lockstep"] is not None and r["lockstep"] >= 0.95, 0.95, aa.get("lockstep"))))
-        rows.append((f"CPU per lockstep tick ≤ 1.10 × the library floor, {who} ({label})",
+                     resolved_verdict(r["lockstep"], r["lockstep"] is not None and r["lockstep"] >= tl, tl, aa.get("lockstep"))))
+        rows.append((f"CPU per lockstep tick ≤ {tc:.2f} × the library floor, {who} ({label})",
                      f"{f2(r['cpu'])} × (rounds: {rounds(r['per_round_cpu'])})",
-                     resolved_verdict(r["cpu"], r["cpu"] is not None and r["cpu"] <= 1.10, 1.10, aa.get("cpu"))))
+                     resolved_verdict(r["cpu"], r["cpu"] is not None and r["cpu"] <= tc, tc, aa.get("cpu"))))
         p = r["p99_1khz"]
-        rows.append((f"1 kHz uncensored round-trip p99 ≤ 1.10 × the library floor's, {who} ({label})",
+        rows.append((f"1 kHz uncensored round-trip p99 ≤ {tp:.2f} × the library floor's, {who} ({label})",
                      f"{f2(p)} × (rounds: {rounds(r.get('per_round_p99_1khz', []))}; of the rounds pooled: "
                      f"{f2(r.get('p99_1khz_pooled'))} ×)",
-                     resolved_verdict(p, p is not None and p <= 1.10, 1.10, aa.get("p99_1khz"))))
+                     resolved_verdict(p, p is not None and p <= tp, tp, aa.get("p99_1khz"))))
 for label, key, _ in benches:
     bb = b[key]
     x = rate(bb, 1000.0)
@@ -254,6 +256,7 @@ def compute_room(bb, label):
         return None
     bn, b1 = c["bound"], c["bound_one_process"]
     full, one = bb["full_over_library_floor"], bb["one_process_over_library_floor"]
+    tg = bb["targets"]
 
     def reach(bd, measured):
         # A loop measured beyond a bound shows that bound's premise (that
@@ -264,8 +267,8 @@ def compute_room(bb, label):
         if beats:
             return (f"the full loop measured {' and '.join(beats)}, beyond it: its compute did not all run on the "
                     "tick's path as timed")
-        out = [w for w, o in (("lockstep", bd["lockstep_at_most"] < 0.95),
-                              ("CPU", bd["cpu_at_least"] is not None and bd["cpu_at_least"] > 1.10)) if o]
+        out = [w for w, o in (("lockstep", bd["lockstep_at_most"] < tg["lockstep_at_least"]),
+                              ("CPU", bd["cpu_at_least"] is not None and bd["cpu_at_least"] > tg["cpu_at_most"])) if o]
         return ("within reach of both targets" if not out
                 else f"beyond the {' and '.join(out)} target{'s' if len(out) > 1 else ''} whatever the node code")
     return (f"With {label}, the pure core's compute per lockstep tick, timed warm in the bench's own process after each "

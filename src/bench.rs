@@ -198,6 +198,27 @@ pub const TARGET_CPU_AT_MOST: f64 = 1.10;
 /// and the 1 kHz uncensored round-trip p99 at most this multiple.
 pub const TARGET_P99_AT_MOST: f64 = 1.10;
 
+/// The three targets, as bench JSON records them (`targets`), so that
+/// BENCHMARKS.md judges by the same ones.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Targets {
+    /// [`TARGET_LOCKSTEP_AT_LEAST`].
+    pub lockstep_at_least: f64,
+    /// [`TARGET_CPU_AT_MOST`].
+    pub cpu_at_most: f64,
+    /// [`TARGET_P99_AT_MOST`].
+    pub p99_at_most: f64,
+}
+
+impl Targets {
+    /// The targets of this build.
+    pub const OF_THIS_BUILD: Self = Self {
+        lockstep_at_least: TARGET_LOCKSTEP_AT_LEAST,
+        cpu_at_most: TARGET_CPU_AT_MOST,
+        p99_at_most: TARGET_P99_AT_MOST,
+    };
+}
+
 /// The median of the finite values (NaN, written as null, for none: a
 /// round whose figure was not resolved does not count).
 pub(crate) fn median(xs: impl Iterator<Item = f64>) -> f64 {
@@ -447,6 +468,8 @@ pub struct Lockstep {
 /// The JSON of `sailtow bench`: the first rate's figures at the top level.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
+    /// The targets against the library floor the ratios are judged by.
+    pub targets: Targets,
     /// First rate [Hz].
     pub rate_hz: f64,
     /// First rate: timer floor.
@@ -808,6 +831,7 @@ impl Bench {
             compute::Compute::of(&compute_rounds, compute_ticks, self.s.sail.count, &lib.per_tick, &lib.one_process);
         let Some(first) = self.rates.first().cloned() else { bail!("--rate-hz names no rate") };
         Ok(BenchReport {
+            targets: Targets::OF_THIS_BUILD,
             compute,
             full_over_library_floor_lockstep: full_ratios.lockstep,
             full_over_library_floor_cpu: full_ratios.cpu,

@@ -50,8 +50,7 @@ pub struct ProcRt {
     pub holds_cpu_latency_request: bool,
     /// The strictest CPU latency request on the machine when it was read
     /// [µs] ([`crate::rt::NO_CPU_LATENCY_REQUEST_US`]: none), whoever holds
-    /// it; None where it cannot be
-    /// read (not root).
+    /// it; None where it cannot be read (not root).
     pub cpu_latency_target_us: Option<i64>,
 }
 

@@ -69,8 +69,7 @@ pub fn hold_cpu_latency_us(us: u32) -> std::io::Result<()> {
 
 /// The strictest CPU latency request in force on this machine [µs]
 /// ([`CPU_DMA_LATENCY`] read back; [`NO_CPU_LATENCY_REQUEST_US`] when
-/// nobody asked), None
-/// where it cannot be read (not root).
+/// nobody asked), None where it cannot be read (not root).
 #[must_use]
 pub fn cpu_latency_target_us() -> Option<i64> {
     use std::io::Read;

@@ -210,6 +210,11 @@ fn bench_passes_realtime_settings_to_its_runs() {
     for key in ["full_over_library_floor_lockstep", "full_over_library_floor_p99_1khz"] {
         assert!(j[key].as_f64().is_some_and(|x| x > 0.0), "{key}: {}", j[key]);
     }
+    // The targets the ratios are judged by (BENCHMARKS.md reads them here).
+    let t = &j["targets"];
+    assert_eq!(t["lockstep_at_least"].as_f64(), Some(sailtow::bench::TARGET_LOCKSTEP_AT_LEAST), "{t}");
+    assert_eq!(t["cpu_at_most"].as_f64(), Some(sailtow::bench::TARGET_CPU_AT_MOST), "{t}");
+    assert_eq!(t["p99_at_most"].as_f64(), Some(sailtow::bench::TARGET_P99_AT_MOST), "{t}");
     assert!(resolved(&j["full_over_library_floor_cpu"], &["full", "floor"], "CPU"), "{err}");
     let one_cpu = &j["one_process_over_library_floor"]["cpu"];
     assert!(resolved(one_cpu, &["one-process", "floor-one-process"], "CPU"), "{one_cpu}\n{err}");
